@@ -1,0 +1,41 @@
+# stewart-fmu: set-up, FMU build, main job, tests and benchmarks.
+# `make demo` and `make test` are all a fresh machine needs (Python 3.11 and the package registries).
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: all demo fmus test bench lint clean
+
+all: demo
+
+$(STAMP): pyproject.toml
+	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found; set PYTHON=/path/to/python3.11"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+fmus: $(STAMP)
+	$(BIN)/stewart-fmu build-fmus --out fmus
+
+# The main job: build the FMUs, run the plant FMU with fmpy's own command line on the sample
+# forces, plot it, and write the inverse-dynamics forces of trajectory II (the paper's Fig. 4).
+demo: fmus
+	mkdir -p results
+	$(BIN)/fmpy simulate fmus/StewartPlatform.fmu --input-file examples/plant_forces.csv \
+		--stop-time 2 --output-file results/plant_fmpy.csv
+	$(BIN)/stewart-fmu plot-plant results/plant_fmpy.csv --inputs examples/plant_forces.csv
+	$(BIN)/stewart-fmu inverse-dynamics circle_osc --out results
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: fmus
+	$(BIN)/python benchmarks/bench_plant.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+
+clean:
+	rm -rf fmus/*.fmu results build

@@ -1,0 +1,54 @@
+"""Exceptions raised by the Stewart platform core.
+
+Every exception carries a message that names the variable, the value and the allowed range,
+so that a command line or an FMU can pass it on to a person unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+class StewartError(Exception):
+    """Base class of all errors raised by :mod:`stewart_fmu`."""
+
+
+class ParameterError(StewartError, ValueError):
+    """A parameter or an input value is outside its allowed range, or not finite."""
+
+
+class StrokeError(StewartError):
+    """A leg length is outside the actuator stroke ``[L_min, L_max]``."""
+
+
+class KinematicsError(StewartError):
+    """Forward kinematics did not converge, or a pose cannot be reached."""
+
+
+class IntegrationError(StewartError):
+    """The plant state became non-finite while integrating a step."""
+
+
+def check_finite(names: str | Sequence[str], values: object) -> None:
+    """Raise :class:`ParameterError` if any entry of ``values`` is NaN or infinite.
+
+    Parameters
+    ----------
+    names : str or sequence of str
+        Name of the variable (entries are then called ``name[i]``), or one name per entry
+        (for example ``["F1", ..., "F6"]``), used in the message.
+    values : array_like
+        Scalar or array to check.
+
+    """
+    array = np.atleast_1d(np.asarray(values, dtype=float))
+    bad = np.flatnonzero(~np.isfinite(array))
+    if bad.size:
+        index = int(bad[0])
+        if isinstance(names, str):
+            label = names if array.size == 1 else f"{names}[{index}]"
+        else:
+            label = names[index]
+        raise ParameterError(f"{label} = {array[index]} is not finite; allowed: a finite real number")

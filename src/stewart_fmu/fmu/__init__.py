@@ -1,0 +1,1 @@
+"""Thin PythonFMU adapters between FMI variables and the core, and the FMU build."""

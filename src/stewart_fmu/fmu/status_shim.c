@@ -1,0 +1,173 @@
+/*
+ * FMI 2.0 status shim around a PythonFMU binary.
+ *
+ * Why: PythonFMU 0.7.0 turns every Python exception into fmi2Fatal and then destroys the
+ * Python instance, so a host cannot go on after bad input; and the Python side has no other
+ * way to return fmi2Error. Our adapters therefore never raise: they log the reason with
+ * status fmi2Error and return normally. This shim forwards every FMI call to the PythonFMU
+ * library (loaded from the same folder under the name INNER_LIBRARY), watches the log
+ * messages the call emits, and returns fmi2Error when one of them had status fmi2Error,
+ * so that the host sees the status the FMI standard asks for, with the message.
+ *
+ * Built by `make fmus` (stewart_fmu.fmu.build) with gcc; compiled as the FMU's
+ * binaries/linux64/<modelIdentifier>.so.
+ */
+#define _GNU_SOURCE /* dladdr */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#ifndef INNER_LIBRARY
+#error "INNER_LIBRARY (file name of the PythonFMU library beside this one) must be defined"
+#endif
+
+typedef struct {
+    fmi2Component inner;
+    fmi2CallbackFunctions host;    /* the host's callbacks */
+    fmi2CallbackFunctions wrapped; /* given to the inner FMU: our logger, the host's memory */
+    int error_logged;
+    fmi2FreeInstanceTYPE* freeInstance;
+#define SHIM_SLOT(name) name##TYPE* name;
+#include "status_shim_functions.h"
+#undef SHIM_SLOT
+} Shim;
+
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    Shim* shim = (Shim*)env;
+    char buffer[8192];
+    va_list args;
+    va_start(args, message);
+    vsnprintf(buffer, sizeof buffer, message ? message : "", args);
+    va_end(args);
+    if (status == fmi2Error) shim->error_logged = 1;
+    if (shim->host.logger) shim->host.logger(shim->host.componentEnvironment, name, status, category, "%s", buffer);
+}
+
+static void* open_inner(const fmi2CallbackFunctions* functions, fmi2String instanceName)
+{
+    Dl_info info;
+    char path[4096];
+    if (!dladdr((void*)&open_inner, &info) || !info.dli_fname) return NULL;
+    const char* slash = strrchr(info.dli_fname, '/');
+    size_t folder = slash ? (size_t)(slash - info.dli_fname + 1) : 0;
+    if (folder + strlen(INNER_LIBRARY) + 1 > sizeof path) return NULL;
+    memcpy(path, info.dli_fname, folder);
+    strcpy(path + folder, INNER_LIBRARY);
+    void* library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!library && functions && functions->logger)
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal",
+                          "cannot load %s: %s", path, dlerror());
+    return library;
+}
+
+static fmi2Status shim_status(Shim* shim, fmi2Status status)
+{
+    if (shim->error_logged && status < fmi2Error) return fmi2Error;
+    return status;
+}
+
+const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char* fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions* functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    void* library = open_inner(functions, instanceName);
+    if (!library) return NULL;
+    Shim* shim = (Shim*)calloc(1, sizeof(Shim));
+    if (!shim) return NULL;
+    shim->freeInstance = (fmi2FreeInstanceTYPE*)dlsym(library, "fmi2FreeInstance");
+#define SHIM_SLOT(name) shim->name = (name##TYPE*)dlsym(library, #name);
+#include "status_shim_functions.h"
+#undef SHIM_SLOT
+    fmi2InstantiateTYPE* instantiate = (fmi2InstantiateTYPE*)dlsym(library, "fmi2Instantiate");
+    if (!instantiate || !shim->freeInstance) {
+        free(shim);
+        return NULL;
+    }
+    shim->host = *functions;
+    shim->wrapped = *functions;
+    shim->wrapped.logger = shim_logger;
+    shim->wrapped.componentEnvironment = shim;
+    shim->inner = instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &shim->wrapped, visible,
+                              loggingOn);
+    if (!shim->inner) {
+        free(shim);
+        return NULL;
+    }
+    return shim;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    Shim* shim = (Shim*)c;
+    if (!shim) return;
+    shim->freeInstance(shim->inner);
+    free(shim);
+}
+
+/* Every other function: forward, then report fmi2Error if the call logged an error. */
+#define SHIM_FORWARD(name, params, args)                                   \
+    fmi2Status name params                                                 \
+    {                                                                      \
+        Shim* shim = (Shim*)c;                                             \
+        if (!shim->name) return fmi2Error;                                 \
+        shim->error_logged = 0;                                            \
+        return shim_status(shim, shim->name args);                         \
+    }
+
+SHIM_FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]),
+             (shim->inner, on, n, cats))
+SHIM_FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
+                                   fmi2Real t1), (shim->inner, td, tol, t0, sd, t1))
+SHIM_FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (shim->inner))
+SHIM_FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (shim->inner))
+SHIM_FORWARD(fmi2Terminate, (fmi2Component c), (shim->inner))
+SHIM_FORWARD(fmi2Reset, (fmi2Component c), (shim->inner))
+SHIM_FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
+             (shim->inner, vr, n, v))
+SHIM_FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate* s), (shim->inner, s))
+SHIM_FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (shim->inner, s))
+SHIM_FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate* s), (shim->inner, s))
+SHIM_FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t* n), (shim->inner, s, n))
+SHIM_FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n),
+             (shim->inner, s, b, n))
+SHIM_FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate* s),
+             (shim->inner, b, n, s))
+SHIM_FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
+                                            const fmi2ValueReference z[], size_t nz, const fmi2Real dz[],
+                                            fmi2Real dv[]), (shim->inner, u, nu, z, nz, dz, dv))
+SHIM_FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                           const fmi2Integer order[], const fmi2Real v[]),
+             (shim->inner, vr, n, order, v))
+SHIM_FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                            const fmi2Integer order[], fmi2Real v[]),
+             (shim->inner, vr, n, order, v))
+SHIM_FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_prior), (shim->inner, t, h, no_prior))
+SHIM_FORWARD(fmi2CancelStep, (fmi2Component c), (shim->inner))
+SHIM_FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status* v), (shim->inner, k, v))
+SHIM_FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real* v), (shim->inner, k, v))
+SHIM_FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer* v), (shim->inner, k, v))
+SHIM_FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean* v), (shim->inner, k, v))
+SHIM_FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String* v), (shim->inner, k, v))

@@ -1,0 +1,110 @@
+"""PythonFMU adapter of the plant: FMI variables <-> :class:`stewart_fmu.model.plant.Plant`.
+
+It only translates; the physics is in :mod:`stewart_fmu.model`. No module-level state: one
+Python interpreter serves every FMU instance in a process.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pythonfmu import DefaultExperiment, Fmi2Slave
+from pythonfmu.enums import Fmi2Status
+
+from stewart_fmu.errors import ParameterError
+from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.variables import Variable, group, platform_parameter_variables, register_variables
+from stewart_fmu.model.parameters import PlatformParameters
+from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.platform import (
+    FORCE_NAMES,
+    HOME_POSE,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    RATE_NAMES,
+    StewartPlatformModel,
+)
+
+_POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+_RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+_INITIAL_POSE = tuple(f"{name}0" for name in POSE_NAMES)
+_INITIAL_RATES = tuple(f"{name}0" for name in RATE_NAMES)
+_STROKE_POLICY = "stroke_limit_is_error"
+
+
+def _variables() -> list[Variable]:
+    initial_pose = group(_INITIAL_POSE, "parameter", _POSE_UNITS, "Initial value of the pose coordinate {name}")
+    initial_pose = [Variable(v.name, v.causality, float(HOME_POSE[i]), v.unit, v.description)
+                    for i, v in enumerate(initial_pose)]
+    return [
+        *group(FORCE_NAMES, "input", "N", "Force of actuator {index} along its leg (positive pushes away)"),
+        *group(POSE_NAMES, "output", _POSE_UNITS, "Platform pose coordinate {name} in the base frame"),
+        *group(RATE_NAMES, "output", _RATE_UNITS, "Time derivative {name} of a pose coordinate"),
+        *group(LEG_NAMES, "output", "m", "Length of leg {index}, base joint to platform joint"),
+        *group(LEG_RATE_NAMES, "output", "m/s", "Rate of extension of leg {index}"),
+        *initial_pose,
+        *group(_INITIAL_RATES, "parameter", _RATE_UNITS, "Initial value of the rate {name}"),
+        *platform_parameter_variables(),
+        Variable(_STROKE_POLICY, "parameter", True, "",
+                 "A step that takes a leg out of [L_min, L_max] fails with fmi2Error (true) or logs a warning (false)"),
+    ]
+
+
+class StewartPlatform(Fmi2Slave):
+    """Stewart platform plant: improved Lagrangian dynamics, leg forces in, pose and legs out."""
+
+    author = "stewart-fmu"
+    description = "6-DOF Stewart platform with pod spin and joint friction (improved Lagrangian model)"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
+    VARIABLES: tuple[Variable, ...] = tuple(_variables())
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.values: dict[str, Any] = {}
+        register_variables(self, self.VARIABLES, self.values)
+        self.plant: Plant | None = None
+        self._parameters: PlatformParameters | None = None
+
+    def _read_parameters(self) -> PlatformParameters:
+        return PlatformParameters(**{name: self.values[name] for name in PlatformParameters.names()})
+
+    def _publish(self) -> None:
+        plant = self.plant
+        for names, values in ((POSE_NAMES, plant.pose), (RATE_NAMES, plant.rates),
+                              (LEG_NAMES, plant.leg_lengths), (LEG_RATE_NAMES, plant.leg_rates)):
+            self.values.update(zip(names, (float(v) for v in values), strict=True))
+
+    def _initialize(self) -> None:
+        self._parameters = self._read_parameters()
+        self.plant = Plant(
+            StewartPlatformModel(self._parameters),
+            q0=[self.values[name] for name in _INITIAL_POSE],
+            qd0=[self.values[name] for name in _INITIAL_RATES],
+            stroke_is_error=bool(self.values[_STROKE_POLICY]),
+            warn=lambda message: self.log(message, Fmi2Status.warning),
+        )
+        self._publish()
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        if self.plant is None:
+            raise ParameterError("the plant is not initialized (fmi2ExitInitializationMode failed or was not called)")
+        parameters = self._read_parameters()
+        if parameters != self._parameters:  # a tunable parameter changed since the last step
+            self.plant.model.set_parameters(parameters)
+            self._parameters = parameters
+        self.plant.time = current_time
+        self.plant.step([self.values[name] for name in FORCE_NAMES], step_size)
+        self._publish()
+
+    def exit_initialization_mode(self) -> None:
+        """Build the model (CasADi functions) and set the initial state from the parameters."""
+        run_guarded(self, "fmi2ExitInitializationMode", self._initialize)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """Advance the plant by ``step_size`` (s) with the input forces held."""
+        return run_guarded(self, "fmi2DoStep", lambda: self._step(current_time, step_size))
+
+    def terminate(self) -> None:
+        """Release the CasADi objects (hosts that are not Python can crash at exit otherwise)."""
+        self.plant = None

@@ -1,0 +1,91 @@
+"""Declarations of FMU variables: each variable is written once, in a table of :class:`Variable`.
+
+The adapters register their variables from such a table, and the build reads the same table
+to add units to ``modelDescription.xml`` (PythonFMU 0.7.0 writes none).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+
+from stewart_fmu.model.parameters import PlatformParameters
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable.
+
+    Attributes
+    ----------
+    name : str
+        FMI name (part of the contract: scenarios wire by it).
+    causality : str
+        ``"input"``, ``"output"`` or ``"parameter"``.
+    start : float, bool or str
+        Start value; its Python type selects the FMI type (Real, Boolean, String).
+    unit : str
+        Unit (``""`` for none).
+    description : str
+        Text for ``modelDescription.xml``.
+    tunable : bool
+        For parameters: may change between steps (``tunable``) or only before
+        initialization (``fixed``).
+
+    """
+
+    name: str
+    causality: str
+    start: Any
+    unit: str
+    description: str
+    tunable: bool = False
+
+
+def register_variables(slave: Fmi2Slave, variables: Iterable[Variable], values: dict[str, Any]) -> None:
+    """Register every variable on ``slave``, stored in ``values`` under its name.
+
+    ``values`` receives each start value; getters and setters read and write it there, so a
+    setter never raises (PythonFMU would turn an exception into fmi2Fatal): values are checked
+    where they are used.
+    """
+    for variable in variables:
+        values[variable.name] = variable.start
+        kind = {bool: Boolean, str: String}.get(type(variable.start), Real)
+        extra: dict[str, Any] = {}
+        if variable.causality == "parameter":
+            extra["variability"] = Fmi2Variability.tunable if variable.tunable else Fmi2Variability.fixed
+        slave.register_variable(
+            kind(
+                variable.name,
+                causality=getattr(Fmi2Causality, variable.causality),
+                description=variable.description,
+                getter=lambda name=variable.name: values[name],
+                setter=lambda value, name=variable.name: values.__setitem__(name, value),
+                **extra,
+            )
+        )
+
+
+def platform_parameter_variables() -> list[Variable]:
+    """The plant's physical parameters, from :class:`PlatformParameters` (tunable)."""
+    defaults = PlatformParameters()
+    return [
+        Variable(spec.name, "parameter", getattr(defaults, spec.name), spec.metadata["unit"],
+                 spec.metadata["description"], tunable=True)
+        for spec in dataclasses.fields(PlatformParameters)
+    ]
+
+
+def group(names: Iterable[str], causality: str, unit: str | Iterable[str], template: str) -> list[Variable]:
+    """Variables of one kind: ``template`` is formatted with ``name`` and ``index`` (from 1)."""
+    names = list(names)
+    units = [unit] * len(names) if isinstance(unit, str) else list(unit)
+    return [
+        Variable(name, causality, 0.0, unit_, template.format(name=name, index=i + 1))
+        for i, (name, unit_) in enumerate(zip(names, units, strict=True))
+    ]

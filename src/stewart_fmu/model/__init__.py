@@ -1,0 +1,1 @@
+"""The Stewart platform model: parameters, kinematics, Lagrangian dynamics, friction, plant."""

@@ -1,0 +1,101 @@
+"""CasADi functions of the Stewart platform model, built once per :class:`StewartModel`.
+
+Every function takes the parameter vector ``p`` (see :meth:`PlatformParameters.to_vector`) as
+its last argument, so one set of functions serves any parameter values: a plant and an NMPC
+prediction model with other parameters, or a tunable parameter changed mid-run.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from stewart_fmu.model.dynamics import dynamics_expressions
+from stewart_fmu.model.kinematics import ParameterView, base_joints, platform_joints
+from stewart_fmu.model.parameters import PlatformParameters
+
+
+def _solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
+    """Solve ``matrix x = rhs`` for a symmetric positive definite 6x6 matrix, unrolled.
+
+    A symbolic Cholesky factorisation: a few hundred operations, no symbolic inverse, and far
+    cheaper to evaluate and differentiate than a general symbolic QR.
+    """
+    n = matrix.shape[0]
+    lower = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diagonal = matrix[j, j] - sum(lower[j][k] ** 2 for k in range(j))
+        lower[j][j] = ca.sqrt(diagonal)
+        for i in range(j + 1, n):
+            lower[i][j] = (matrix[i, j] - sum(lower[i][k] * lower[j][k] for k in range(j))) / lower[j][j]
+    forward = [None] * n
+    for i in range(n):
+        forward[i] = (rhs[i] - sum(lower[i][k] * forward[k] for k in range(i))) / lower[i][i]
+    solution = [None] * n
+    for i in reversed(range(n)):
+        solution[i] = (forward[i] - sum(lower[k][i] * solution[k] for k in range(i + 1, n))) / lower[i][i]
+    return ca.vertcat(*solution)
+
+
+class StewartModel:
+    """The model's CasADi functions (SX, built once in the constructor).
+
+    Attributes
+    ----------
+    leg_vectors : casadi.Function
+        ``(q, p) -> legs``: the vectors from base to platform joints, columns of 3x6 (m).
+    leg_lengths : casadi.Function
+        ``(q, p) -> L`` (m): inverse kinematics.
+    leg_jacobian : casadi.Function
+        ``(q, p) -> J = dL/dq``.
+    mass_matrix, coriolis, gravity, friction : casadi.Function
+        ``M(q, p)``, ``N(q, q', p)``, ``G(q, p)``, ``Q_f(q, q', p)``.
+    energy : casadi.Function
+        ``(q, q', p) -> (K, U)`` (J).
+    friction_power : casadi.Function
+        ``(q, q', p) -> -q'^T Q_f`` (W).
+    forward_dynamics : casadi.Function
+        ``(q, q', F, p) -> q''``.
+    inverse_dynamics : casadi.Function
+        ``(q, q', q'', p) -> F`` (N).
+    ode : casadi.Function
+        ``(x, F, p) -> x'`` with ``x = [q; q']``.
+
+    """
+
+    n_params: int = len(PlatformParameters.names())
+
+    def __init__(self) -> None:
+        q = ca.SX.sym("q", 6)
+        qd = ca.SX.sym("qd", 6)
+        qdd = ca.SX.sym("qdd", 6)
+        force = ca.SX.sym("F", 6)
+        p = ca.SX.sym("p", self.n_params)
+        terms = dynamics_expressions(q, qd, p)
+        generalised = terms.leg_jacobian.T @ force - terms.coriolis - terms.gravity - terms.friction
+        acceleration = _solve_spd(terms.mass_matrix, generalised)
+        needed = terms.mass_matrix @ qdd + terms.coriolis + terms.gravity + terms.friction
+
+        legs = platform_joints(q, ParameterView(p)) - base_joints(ParameterView(p))
+        self.leg_vectors = ca.Function("leg_vectors", [q, p], [legs], ["q", "p"], ["legs"])
+        self.leg_lengths = ca.Function("leg_lengths", [q, p], [terms.leg_lengths], ["q", "p"], ["L"])
+        self.leg_jacobian = ca.Function("leg_jacobian", [q, p], [terms.leg_jacobian], ["q", "p"], ["J"])
+        self.leg_rates = ca.Function("leg_rates", [q, qd, p], [terms.leg_rates], ["q", "qd", "p"], ["dL"])
+        self.mass_matrix = ca.Function("mass_matrix", [q, p], [terms.mass_matrix], ["q", "p"], ["M"])
+        self.coriolis = ca.Function("coriolis", [q, qd, p], [terms.coriolis], ["q", "qd", "p"], ["N"])
+        self.gravity = ca.Function("gravity", [q, p], [terms.gravity], ["q", "p"], ["G"])
+        self.friction = ca.Function("friction", [q, qd, p], [terms.friction], ["q", "qd", "p"], ["Qf"])
+        self.energy = ca.Function(
+            "energy", [q, qd, p], [terms.kinetic, terms.potential], ["q", "qd", "p"], ["K", "U"]
+        )
+        self.friction_power = ca.Function(
+            "friction_power", [q, qd, p], [terms.friction_power], ["q", "qd", "p"], ["P"]
+        )
+        self.forward_dynamics = ca.Function(
+            "forward_dynamics", [q, qd, force, p], [acceleration], ["q", "qd", "F", "p"], ["qdd"]
+        )
+        # J^T F = M q'' + N + G + Q_f, solved for F numerically (J is a general 6x6 matrix).
+        self.generalised_force = ca.Function(
+            "generalised_force", [q, qd, qdd, p], [needed], ["q", "qd", "qdd", "p"], ["tau"]
+        )
+        x = ca.vertcat(q, qd)
+        self.ode = ca.Function("ode", [x, force, p], [ca.vertcat(qd, acceleration)], ["x", "F", "p"], ["xdot"])

@@ -1,0 +1,154 @@
+"""The plant: the platform's state advanced over a step with the leg forces held.
+
+Integrator: classical Runge-Kutta 4 with fixed substeps of at most 2.5 ms. The smoothed
+Coulomb terms make the equations stiff at small speeds (eigenvalues near -100 1/s with the
+default friction, from ``tanh(v / 0.01)``); 2.5 ms keeps ``|lambda h| ~ 0.25``, well inside
+RK4's stability region, and ``tests/test_integrator.py`` measures the error against CVODES
+at tolerance 1e-12. A fixed step keeps the cost per step constant, which real-time hosts need.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+
+from stewart_fmu.errors import IntegrationError, ParameterError, StrokeError, check_finite
+from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, MAX_ABS_PITCH_RAD, StewartPlatformModel
+
+NOMINAL_STEP_S = 0.01
+"""Communication step the integrator is tuned for (s); longer steps are split into these."""
+
+SUBSTEPS = 4
+"""RK4 substeps per nominal step (so at most 2.5 ms each)."""
+
+
+def rk4_step_function(ode: ca.Function, n_params: int, substeps: int = SUBSTEPS) -> ca.Function:
+    """``(x, F, p, h) -> x(t + h)``: ``substeps`` RK4 steps with ``F`` held (a CasADi function).
+
+    Parameters
+    ----------
+    ode : casadi.Function
+        ``(x, F, p) -> x'``.
+    n_params : int
+        Length of the parameter vector.
+    substeps : int
+        Number of RK4 steps of ``h / substeps`` each.
+
+    """
+    x = ca.MX.sym("x", 12)
+    force = ca.MX.sym("F", 6)
+    p = ca.MX.sym("p", n_params)
+    h = ca.MX.sym("h")
+    dt = h / substeps
+    state = x
+    for _ in range(substeps):
+        k1 = ode(state, force, p)
+        k2 = ode(state + dt / 2 * k1, force, p)
+        k3 = ode(state + dt / 2 * k2, force, p)
+        k4 = ode(state + dt * k3, force, p)
+        state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4_step", [x, force, p, h], [state], ["x", "F", "p", "h"], ["x_next"])
+
+
+class Plant:
+    """The Stewart platform as a sampled plant: state ``x = [q; q']``, forces held over a step.
+
+    Parameters
+    ----------
+    model : StewartPlatformModel, optional
+        Model and parameters (SPEC.md defaults when omitted).
+    q0, qd0 : array_like, optional
+        Initial pose (m, rad) and rates (m/s, rad/s); home at rest by default.
+    stroke_is_error : bool
+        When true, a step that takes a leg out of the stroke raises :class:`StrokeError` and
+        leaves the state as it was before the step; when false, ``warn`` is called instead.
+    warn : callable, optional
+        Receives warning messages (for example an FMU logger); ignored warnings otherwise.
+
+    """
+
+    def __init__(
+        self,
+        model: StewartPlatformModel | None = None,
+        q0: object = HOME_POSE,
+        qd0: object = np.zeros(6),
+        stroke_is_error: bool = True,
+        warn: Callable[[str], None] | None = None,
+    ) -> None:
+        self.model = model if model is not None else StewartPlatformModel()
+        self.stroke_is_error = stroke_is_error
+        self.warn = warn if warn is not None else (lambda message: None)
+        self._step = rk4_step_function(self.model.functions.ode, self.model.functions.n_params)
+        self.time = 0.0
+        self.reset(q0, qd0)
+
+    def reset(self, q0: object = HOME_POSE, qd0: object = np.zeros(6), time: float = 0.0) -> None:
+        """Set the state; the initial legs must be inside the stroke."""
+        pose = self.model.check_pose(q0)
+        rates = np.asarray(qd0, dtype=float).reshape(6)
+        check_finite(("vx0", "vy0", "vz0", "droll0", "dpitch0", "dyaw0"), rates)
+        self.model.check_stroke(self.model.leg_lengths(pose, check_stroke=False), " in the initial state")
+        self.state = np.concatenate([pose, rates])
+        self.time = float(time)
+
+    @property
+    def pose(self) -> np.ndarray:
+        """Pose ``q`` (m, rad)."""
+        return self.state[:6]
+
+    @property
+    def rates(self) -> np.ndarray:
+        """Pose rates ``q'`` (m/s, rad/s)."""
+        return self.state[6:]
+
+    @property
+    def leg_lengths(self) -> np.ndarray:
+        """Leg lengths (m)."""
+        return self.model.leg_lengths(self.pose, check_stroke=False)
+
+    @property
+    def leg_rates(self) -> np.ndarray:
+        """Leg extension rates (m/s)."""
+        return self.model.leg_rates(self.pose, self.rates)
+
+    def step(self, forces: object, dt: float) -> np.ndarray:
+        """Advance the state by ``dt`` (s) with the leg forces ``F`` (N) held; return the state.
+
+        Raises
+        ------
+        ParameterError
+            A force is not finite, or ``dt`` is not a positive finite number.
+        StrokeError
+            A leg leaves the stroke (when ``stroke_is_error``); the state stays unchanged.
+        IntegrationError
+            The state became non-finite or reached the Euler-angle singularity.
+
+        """
+        force = np.asarray(forces, dtype=float).reshape(6)
+        check_finite(FORCE_NAMES, force)
+        if not (math.isfinite(dt) and dt > 0):
+            raise ParameterError(f"step size dt = {dt} s is out of range; allowed: a finite number > 0")
+        pieces = max(1, math.ceil(dt / NOMINAL_STEP_S - 1e-9))
+        h = dt / pieces
+        state = self.state
+        for _ in range(pieces):
+            state = np.asarray(self._step(state, force, self.model.p, h)).reshape(12)
+        end = self.time + dt
+        if not np.all(np.isfinite(state)) or abs(state[4]) > MAX_ABS_PITCH_RAD:
+            raise IntegrationError(
+                f"the plant state left the valid region at t = {end:.4f} s (pitch = {state[4]:.4g} rad, "
+                f"finite = {bool(np.all(np.isfinite(state)))}); the forces {np.round(force, 3)} N drove it away"
+            )
+        lengths = self.model.leg_lengths(state[:6], check_stroke=False)
+        try:
+            self.model.check_stroke(lengths, f" at t = {end:.4f} s")
+        except StrokeError as error:
+            if self.stroke_is_error:
+                raise
+            self.warn(str(error))
+        self.state = state
+        self.time = end
+        return state

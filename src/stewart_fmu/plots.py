@@ -1,0 +1,70 @@
+"""Figures of the project, written as PNG files (matplotlib, no screen needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: works on machines without a display
+
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES  # noqa: E402
+
+
+def _columns(frame: pd.DataFrame, names: tuple[str, ...]) -> list[str]:
+    """The columns of ``frame`` called ``name`` or ``<component>.name``, in ``names`` order."""
+    found = []
+    for name in names:
+        matches = [c for c in frame.columns if c == name or c.endswith(f".{name}")]
+        if not matches:
+            raise KeyError(f"column {name!r} not found in the results; columns are {list(frame.columns)}")
+        found.append(matches[0])
+    return found
+
+
+def plot_leg_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
+    """Six leg forces (N) against time (s), one panel each (the paper's Fig. 4)."""
+    fig, axes = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
+    for ax, column, name in zip(axes.T.ravel(), _columns(frame, FORCE_NAMES), FORCE_NAMES, strict=True):
+        ax.plot(frame["time"], frame[column], color="tab:blue", lw=1.2)
+        ax.set_ylabel(f"{name} (N)")
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_plant_run(frame: pd.DataFrame, path: Path, title: str) -> Path:
+    """Pose, leg lengths and input forces of a plant run against time."""
+    fig, (ax_pos, ax_ang, ax_leg, ax_force) = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    pose = _columns(frame, POSE_NAMES)
+    for column, name in zip(pose[:3], POSE_NAMES[:3], strict=True):
+        ax_pos.plot(frame["time"], frame[column], label=name)
+    ax_pos.set_ylabel("position (m)")
+    for column, name in zip(pose[3:], POSE_NAMES[3:], strict=True):
+        ax_ang.plot(frame["time"], frame[column], label=name)
+    ax_ang.set_ylabel("angle (rad)")
+    for column, name in zip(_columns(frame, LEG_NAMES), LEG_NAMES, strict=True):
+        ax_leg.plot(frame["time"], frame[column], label=name)
+    ax_leg.set_ylabel("leg length (m)")
+    force_columns = [c for c in frame.columns if c.split(".")[-1] in FORCE_NAMES]
+    for column in force_columns:
+        ax_force.plot(frame["time"], frame[column], label=column.split(".")[-1])
+    ax_force.set_ylabel("force (N)")
+    ax_force.set_xlabel("time (s)")
+    for ax in (ax_pos, ax_ang, ax_leg, ax_force):
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(ncol=6, fontsize=8, loc="upper left")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

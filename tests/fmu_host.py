@@ -1,0 +1,78 @@
+"""A small FMI host on fmpy's FMU2Slave that records the FMU's log messages, for the tests."""
+
+from __future__ import annotations
+
+from ctypes import byref
+from pathlib import Path
+from typing import Any
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy import calloc, free  # the C allocator fmpy itself uses
+from fmpy.logging import addLoggerProxy
+
+__all__ = ["FMICallException", "FmuHost"]
+
+
+class FmuHost:
+    """One FMU instance: set variables by name, step, read outputs, keep every log message."""
+
+    def __init__(self, fmu: Path, instance_name: str = "instance", unzip_dir: str | None = None) -> None:
+        self.description = read_model_description(str(fmu))
+        self.unzip_dir = unzip_dir or extract(str(fmu))
+        self.variables = {v.name: v for v in self.description.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._callbacks))
+        self.slave = FMU2Slave(
+            guid=self.description.guid,
+            unzipDirectory=self.unzip_dir,
+            modelIdentifier=self.description.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
+
+    def _log(self, env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+        self.messages.append((status, message.decode("utf-8", "replace")))
+
+    def errors(self) -> list[str]:
+        """Messages logged with status fmi2Error or worse."""
+        return [text for status, text in self.messages if status >= 3]
+
+    def set(self, **values: Any) -> None:
+        for name, value in values.items():
+            variable = self.variables[name]
+            reference = [variable.valueReference]
+            if variable.type == "Boolean":
+                self.slave.setBoolean(reference, [bool(value)])
+            elif variable.type == "String":
+                self.slave.setString(reference, [value])
+            else:
+                self.slave.setReal(reference, [float(value)])
+
+    def get(self, *names: str) -> list[float]:
+        return self.slave.getReal([self.variables[name].valueReference for name in names])
+
+    def initialize(self, **parameters: Any) -> None:
+        self.slave.setupExperiment(startTime=0.0)
+        self.slave.enterInitializationMode()
+        self.set(**parameters)
+        self.slave.exitInitializationMode()
+
+    def close(self) -> None:
+        try:
+            self.slave.terminate()
+        except FMICallException:
+            pass
+        self.slave.freeInstance()

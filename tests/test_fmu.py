@@ -1,0 +1,187 @@
+"""The built StewartPlatform FMU: validation, model description, agreement with the core, bad input."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+import pandas as pd
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+from fmu_host import FMICallException, FmuHost
+
+from stewart_fmu.model.parameters import PlatformParameters
+from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES
+
+REPO = Path(__file__).resolve().parents[1]
+FMI2_ERROR = 3
+
+
+@pytest.fixture(scope="module")
+def plant_fmu(fmu_dir: Path) -> Path:
+    return fmu_dir / "StewartPlatform.fmu"
+
+
+def test_fmu_passes_fmpy_validate(plant_fmu: Path) -> None:
+    assert validate_fmu(str(plant_fmu)) == []
+
+
+def test_model_description_has_contract_variables_with_units(plant_fmu: Path) -> None:
+    description = read_model_description(str(plant_fmu))
+    variables = {v.name: v for v in description.modelVariables}
+    for name in FORCE_NAMES:
+        assert variables[name].causality == "input" and variables[name].unit == "N"
+    for name in (*POSE_NAMES, *RATE_NAMES, *LEG_NAMES, *(f"dL{i}" for i in range(1, 7))):
+        assert variables[name].causality == "output"
+        assert variables[name].unit, name
+    for name in PlatformParameters.names():
+        assert variables[name].causality == "parameter", name
+    for name in ("x0", "y0", "z0", "roll0", "pitch0", "yaw0", "vx0", "vy0", "vz0", "droll0", "dpitch0", "dyaw0"):
+        assert variables[name].causality == "parameter"
+    assert float(variables["z0"].start) == 0.5
+    assert all(v.description for v in description.modelVariables)
+    assert variables["base_angle_1"].unit == "deg"
+
+
+def test_outputs_are_initial_unknowns_without_dependencies(plant_fmu: Path) -> None:
+    import zipfile
+
+    with zipfile.ZipFile(plant_fmu) as archive:
+        root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+        names = archive.namelist()
+    initial = root.find("ModelStructure/InitialUnknowns")
+    outputs = root.find("ModelStructure/Outputs")
+    assert len(initial) == len(outputs) == 24
+    assert all(unknown.get("dependencies") == "" for unknown in initial)
+    assert "resources/requirements.txt" in names
+    assert "resources/stewart_fmu/model/dynamics.py" in names  # carries the project code
+
+
+def _sample_forces(n: int) -> np.ndarray:
+    t = np.arange(n) * 0.01
+    return 3.8662 + 0.2 * np.sin(2 * np.pi * t[:, None] + np.arange(6)[None, :])
+
+
+def test_fmu_trajectory_equals_core_plant(plant_fmu: Path) -> None:
+    steps = 60
+    forces = _sample_forces(steps)
+    host = FmuHost(plant_fmu)
+    try:
+        host.initialize(I_pod_axial=0.01)
+        fmu_states = []
+        for k in range(steps):
+            host.set(**dict(zip(FORCE_NAMES, forces[k], strict=True)))
+            host.slave.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+            fmu_states.append(host.get(*POSE_NAMES, *RATE_NAMES))
+    finally:
+        host.close()
+    from stewart_fmu.model.platform import StewartPlatformModel
+
+    plant = Plant(StewartPlatformModel(PlatformParameters(I_pod_axial=0.01)))
+    core_states = [plant.step(forces[k], 0.01).copy() for k in range(steps)]
+    difference = np.max(np.abs(np.array(fmu_states) - np.array(core_states)))
+    assert difference < 1e-12
+    assert np.max(np.abs(np.array(core_states)[-1, :6] - [0, 0, 0.5, 0, 0, 0])) > 1e-4  # it did move
+
+
+def _expect_error(host: FmuHost, call, *words: str) -> str:
+    with pytest.raises(FMICallException) as failure:
+        call()
+    assert failure.value.status == FMI2_ERROR, host.messages
+    text = " | ".join(host.errors())
+    for word in words:
+        assert word in text, text
+    return text
+
+
+def test_nan_force_is_fmi2_error_naming_the_input_and_host_goes_on(plant_fmu: Path) -> None:
+    host = FmuHost(plant_fmu, "nan")
+    try:
+        host.initialize()
+        host.set(F2=float("nan"))
+        _expect_error(host, lambda: host.slave.doStep(0.0, 0.01), "F2", "finite")
+        assert host.get("z") == [0.5]  # the state was not lost
+        host.set(F2=3.8662)
+        host.slave.doStep(0.0, 0.01)  # the same instance goes on with good input
+    finally:
+        host.close()
+    second = FmuHost(plant_fmu, "after")
+    try:
+        second.initialize()
+        second.slave.doStep(0.0, 0.01)
+    finally:
+        second.close()
+
+
+@pytest.mark.parametrize(
+    ("parameters", "words"),
+    [
+        ({"m_platform": -1.0}, ("m_platform", "allowed range")),
+        ({"I_pod_axial": 0.02}, ("I_pod_axial", "0.0125")),
+        ({"z0": 0.9}, ("leg", "stroke")),
+        ({"L_min": 0.8}, ("L_max",)),
+    ],
+)
+def test_bad_parameter_is_fmi2_error_at_initialization(plant_fmu: Path, parameters: dict, words: tuple) -> None:
+    host = FmuHost(plant_fmu, "bad")
+    try:
+        host.slave.setupExperiment(startTime=0.0)
+        host.slave.enterInitializationMode()
+        host.set(**parameters)
+        _expect_error(host, host.slave.exitInitializationMode, *words)
+        _expect_error(host, lambda: host.slave.doStep(0.0, 0.01), "not initialized")
+    finally:
+        host.close()
+
+
+def test_leg_leaving_the_stroke_is_fmi2_error_naming_leg_and_time(plant_fmu: Path) -> None:
+    host = FmuHost(plant_fmu, "stroke")
+    try:
+        host.initialize()
+        host.set(**dict.fromkeys(FORCE_NAMES, 20.0))  # pushes the platform up and out of the stroke
+        failed_at = None
+        for k in range(200):
+            try:
+                host.slave.doStep(k * 0.01, 0.01)
+            except FMICallException as error:
+                assert error.status == FMI2_ERROR
+                failed_at = k
+                break
+        assert failed_at is not None
+        text = " | ".join(host.errors())
+        assert "leg" in text and "stroke" in text and f"t = {(failed_at + 1) * 0.01:.4f} s" in text, text
+        lengths = host.get(*LEG_NAMES)
+        assert max(lengths) <= 0.75  # the outputs hold the last state inside the stroke
+    finally:
+        host.close()
+
+
+def test_stroke_as_warning_when_asked(plant_fmu: Path) -> None:
+    host = FmuHost(plant_fmu, "warn")
+    try:
+        host.initialize(stroke_limit_is_error=False)
+        host.set(**dict.fromkeys(FORCE_NAMES, 20.0))
+        for k in range(40):
+            host.slave.doStep(k * 0.01, 0.01)
+        assert max(host.get(*LEG_NAMES)) > 0.75
+        assert any(status == 1 and "stroke" in text for status, text in host.messages)
+    finally:
+        host.close()
+
+
+def test_fmpy_command_line_runs_the_sample_input(plant_fmu: Path, tmp_path: Path) -> None:
+    output = tmp_path / "out.csv"
+    command = [sys.executable, "-m", "fmpy.cli", "simulate", str(plant_fmu),
+               "--input-file", str(REPO / "examples" / "plant_forces.csv"), "--stop-time", "2",
+               "--output-file", str(output)]
+    subprocess.run(command, check=True, capture_output=True, timeout=300)
+    frame = pd.read_csv(output)
+    assert frame["time"].iloc[-1] == pytest.approx(2.0)
+    assert len(frame) == 201
+    legs = frame[list(LEG_NAMES)].to_numpy()
+    assert np.all((legs >= 0.40) & (legs <= 0.75))
