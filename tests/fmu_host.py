@@ -6,7 +6,7 @@ from ctypes import byref
 from pathlib import Path
 from typing import Any
 
-from fmpy import extract, read_model_description
+from fmpy import calloc, extract, free, read_model_description  # the C allocator fmpy itself uses
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -15,7 +15,6 @@ from fmpy.fmi2 import (
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
 )
-from fmpy import calloc, free  # the C allocator fmpy itself uses
 from fmpy.logging import addLoggerProxy
 
 __all__ = ["FMICallException", "FmuHost"]

@@ -19,6 +19,7 @@ def feedforward_forces(model: StewartPlatformModel, trajectory: Trajectory, time
     -------
     pandas.DataFrame
         Columns ``time`` (s) and ``F1``..``F6`` (N).
+
     """
     poses, rates, accelerations = trajectory.evaluate(times)
     forces = np.empty((len(times), 6))

@@ -1,0 +1,36 @@
+"""The command line: the inverse-dynamics figure of trajectory II, and one-line errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from stewart_fmu.cli import main
+
+
+def test_inverse_dynamics_writes_forces_of_trajectory_ii(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["inverse-dynamics", "circle_osc", "--out", str(tmp_path), "--duration", "2"]) == 0
+    frame = pd.read_csv(tmp_path / "inverse_dynamics_circle_osc.csv")
+    assert list(frame.columns) == ["time", "F1", "F2", "F3", "F4", "F5", "F6"]
+    assert len(frame) == 201 and frame["time"].iloc[-1] == pytest.approx(2.0)
+    forces = frame.drop(columns="time").to_numpy()
+    assert np.all(np.abs(forces) < 20.0)  # the paper's bound holds for the feed-forward alone
+    assert forces.std(axis=0).min() > 0.1  # and the forces vary along the trajectory
+    assert (tmp_path / "inverse_dynamics_circle_osc.png").stat().st_size > 10_000
+
+
+def test_unknown_trajectory_is_one_line_and_exit_1(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["inverse-dynamics", "square", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == "error: trajectory = 'square' is unknown; allowed: circle, circle_osc, eight, eight_osc"
+
+
+def test_hold_forces_file_has_fmpy_input_layout(tmp_path: Path) -> None:
+    out = tmp_path / "forces.csv"
+    assert main(["hold-forces", "--out", str(out), "--duration", "1"]) == 0
+    frame = pd.read_csv(out)
+    assert list(frame.columns) == ["time", "F1", "F2", "F3", "F4", "F5", "F6"]
+    assert frame["F1"].mean() == pytest.approx(3.866, abs=0.05)

@@ -1,0 +1,119 @@
+"""Dynamics: mass matrix, inverse/forward dynamics, energy and power balance, friction, pod spin."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_kinematics import _leg_function, random_poses
+
+from stewart_fmu.model.model import StewartModel
+from stewart_fmu.model.parameters import PlatformParameters
+from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
+
+
+def random_states(n: int, seed: int, speed: float = 0.5) -> list[tuple[np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    return [(pose, rng.normal(size=6) * speed) for pose in random_poses(n, seed)]
+
+
+@pytest.mark.parametrize("axial", [0.0, 0.0125])
+def test_mass_matrix_symmetric_positive_definite(functions: StewartModel, axial: float) -> None:
+    model = StewartPlatformModel(PlatformParameters(I_pod_axial=axial), functions)
+    for pose in random_poses(50, seed=5):
+        mass = model.mass_matrix(pose)
+        assert np.array_equal(mass, mass.T)
+        assert np.linalg.eigvalsh(mass).min() > 0.05
+
+
+def test_inverse_then_forward_dynamics_returns_the_acceleration(model: StewartPlatformModel) -> None:
+    rng = np.random.default_rng(6)
+    worst = 0.0
+    for pose, rates in random_states(50, seed=6):
+        qdd = rng.normal(size=6) * 2.0
+        forces = model.inverse_dynamics(pose, rates, qdd)
+        worst = max(worst, float(np.max(np.abs(model.forward_dynamics(pose, rates, forces) - qdd))))
+    assert worst < 1e-9
+
+
+def test_static_forces_hold_the_platform(model: StewartPlatformModel) -> None:
+    for pose in random_poses(10, seed=7):
+        forces = model.static_forces(pose)
+        assert np.max(np.abs(model.forward_dynamics(pose, np.zeros(6), forces))) < 1e-10
+    assert np.allclose(model.static_forces(HOME_POSE), model.static_forces(HOME_POSE)[0])  # symmetric at home
+
+
+@pytest.mark.parametrize("friction", [True, False])
+def test_power_balance_dE_dt_equals_actuator_plus_friction_power(functions: StewartModel, friction: bool) -> None:
+    """d(K + U)/dt along the motion = F . L' + P_friction: checks M, N (eq. 10) and G together."""
+    model = StewartPlatformModel(PlatformParameters(friction=friction, I_pod_axial=0.008), functions)
+    rng = np.random.default_rng(8)
+    eps = 1e-6
+    for pose, rates in random_states(20, seed=8):
+        forces = rng.normal(size=6) * 5
+        qdd = model.forward_dynamics(pose, rates, forces)
+        ahead = sum(model.energy(pose + eps * rates, rates + eps * qdd))
+        behind = sum(model.energy(pose - eps * rates, rates - eps * qdd))
+        rate_of_energy = (ahead - behind) / (2 * eps)
+        power = forces @ model.leg_rates(pose, rates) + model.friction_power(pose, rates)
+        assert rate_of_energy == pytest.approx(power, abs=1e-6 * (1 + abs(power)))
+
+
+def test_friction_power_is_never_positive(model: StewartPlatformModel) -> None:
+    powers = []
+    for speed in (1e-4, 1e-2, 0.3, 3.0):
+        for pose, rates in random_states(40, seed=9, speed=speed):
+            powers.append(model.friction_power(pose, rates))
+    assert max(powers) <= 0.0
+    assert min(powers) < -1e-3  # friction does act
+
+
+def test_friction_switch_removes_every_friction_term(functions: StewartModel) -> None:
+    model = StewartPlatformModel(PlatformParameters(friction=False), functions)
+    for pose, rates in random_states(5, seed=10):
+        assert model.friction_power(pose, rates) == 0.0
+
+
+def test_pod_spin_enters_the_kinetic_energy(functions: StewartModel) -> None:
+    """K(I_axial) - K(0) = sum over the 12 pods of 1/2 I_axial (th1' u1 . n)^2."""
+    axial = 0.0125
+    with_spin = StewartPlatformModel(PlatformParameters(I_pod_axial=axial), functions)
+    without = StewartPlatformModel(PlatformParameters(I_pod_axial=0.0), functions)
+    legs = _leg_function()
+    for pose, rates in random_states(10, seed=11):
+        spins = [np.array(v).ravel()[0] for v in legs(pose, rates, with_spin.p)[3::7]]
+        expected = sum(0.5 * axial * 2 * spin**2 for spin in spins)
+        assert expected > 0
+        difference = with_spin.energy(pose, rates)[0] - without.energy(pose, rates)[0]
+        assert difference == pytest.approx(expected, rel=1e-10)
+
+
+def _energy_drift(model: StewartPlatformModel, q0: np.ndarray, qd0: np.ndarray, duration: float) -> float:
+    plant = Plant(model, q0=q0, qd0=qd0, stroke_is_error=False)
+    start = sum(model.energy(plant.pose, plant.rates))
+    worst = 0.0
+    for _ in range(round(duration / 0.01)):
+        plant.step(np.zeros(6), 0.01)
+        worst = max(worst, abs(sum(model.energy(plant.pose, plant.rates)) - start))
+    return worst / abs(start)
+
+
+def test_energy_conserved_without_friction_and_forces(functions: StewartModel) -> None:
+    """Free flight for 1 s (no gravity) and a toss under gravity for 0.3 s, pods spinning."""
+    model = StewartPlatformModel(PlatformParameters(friction=False, gravity=0.0, I_pod_axial=0.0125), functions)
+    drift = _energy_drift(model, HOME_POSE, np.array([0.04, -0.03, 0.02, 0.3, -0.2, 0.5]), duration=1.0)
+    assert drift < 1e-9, f"relative energy drift over 1 s: {drift:.2e}"
+    tossed = StewartPlatformModel(PlatformParameters(friction=False, I_pod_axial=0.0125), functions)
+    drift = _energy_drift(tossed, HOME_POSE, np.array([0.05, 0.02, 0.8, 0.2, 0.3, -0.4]), duration=0.3)
+    assert drift < 1e-9, f"relative energy drift over 0.3 s with gravity: {drift:.2e}"
+
+
+def test_friction_only_removes_energy_in_free_motion(functions: StewartModel) -> None:
+    model = StewartPlatformModel(PlatformParameters(gravity=0.0), functions)
+    plant = Plant(model, qd0=np.array([0.04, -0.03, 0.02, 0.3, -0.2, 0.5]), stroke_is_error=False)
+    energies = [model.energy(plant.pose, plant.rates)[0]]
+    for _ in range(50):
+        plant.step(np.zeros(6), 0.01)
+        energies.append(model.energy(plant.pose, plant.rates)[0])
+    assert np.all(np.diff(energies) <= 1e-15)
+    assert energies[-1] < 0.5 * energies[0]
