@@ -176,9 +176,19 @@ def test_stroke_as_warning_when_asked(plant_fmu: Path) -> None:
 
 def test_fmpy_command_line_runs_the_sample_input(plant_fmu: Path, tmp_path: Path) -> None:
     output = tmp_path / "out.csv"
-    command = [sys.executable, "-m", "fmpy.cli", "simulate", str(plant_fmu),
-               "--input-file", str(REPO / "examples" / "plant_forces.csv"), "--stop-time", "2",
-               "--output-file", str(output)]
+    command = [
+        sys.executable,
+        "-m",
+        "fmpy.cli",
+        "simulate",
+        str(plant_fmu),
+        "--input-file",
+        str(REPO / "examples" / "plant_forces.csv"),
+        "--stop-time",
+        "2",
+        "--output-file",
+        str(output),
+    ]
     subprocess.run(command, check=True, capture_output=True, timeout=300)
     frame = pd.read_csv(output)
     assert frame["time"].iloc[-1] == pytest.approx(2.0)

@@ -11,16 +11,30 @@ from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
 
 def _leg_pd(model: StewartPlatformModel, state: np.ndarray, t: float, hold: np.ndarray) -> np.ndarray:
     """Leg-space PD towards a moving reference, so the unstable plant stays in its workspace."""
-    reference = HOME_POSE + np.array([0.05 * np.sin(2 * t), 0.05 * np.cos(2 * t) - 0.05, 0.02 * np.sin(4 * t),
-                                      0.05 * np.sin(3 * t), 0.0, 0.03 * np.sin(t)])
+    reference = HOME_POSE + np.array(
+        [
+            0.05 * np.sin(2 * t),
+            0.05 * np.cos(2 * t) - 0.05,
+            0.02 * np.sin(4 * t),
+            0.05 * np.sin(3 * t),
+            0.0,
+            0.03 * np.sin(t),
+        ]
+    )
     error = model.leg_lengths(reference) - model.leg_lengths(state[:6])
     return hold + 300.0 * error - 20.0 * model.leg_rates(state[:6], state[6:])
 
 
 def test_rk4_plant_matches_tight_tolerance_reference(model: StewartPlatformModel) -> None:
     x, force = ca.SX.sym("x", 12), ca.SX.sym("F", 6)
-    reference = ca.integrator("reference", "cvodes", {"x": x, "p": force, "ode": model.functions.ode(x, force, model.p)},
-                              0.0, 0.01, {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 100000})
+    reference = ca.integrator(
+        "reference",
+        "cvodes",
+        {"x": x, "p": force, "ode": model.functions.ode(x, force, model.p)},
+        0.0,
+        0.01,
+        {"abstol": 1e-12, "reltol": 1e-12, "max_num_steps": 100000},
+    )
     plant = Plant(model)
     hold = model.static_forces(HOME_POSE)
     exact = plant.state.copy()

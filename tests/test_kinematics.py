@@ -34,9 +34,16 @@ def test_home_leg_length_is_spec_value(model: StewartPlatformModel) -> None:
 def test_rotation_matrix_is_rz_ry_rx_and_orthonormal() -> None:
     roll, pitch, yaw = 0.3, -0.2, 0.7
     rotation = np.array(ca.DM(rotation_matrix(roll, pitch, yaw)))
-    def rx(a): return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    def ry(a): return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
-    def rz(a): return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+    def rx(a):
+        return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+
+    def ry(a):
+        return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+    def rz(a):
+        return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
     assert np.allclose(rotation, rz(yaw) @ ry(pitch) @ rx(roll), atol=1e-15)
     assert np.allclose(rotation[2], [-np.sin(pitch), np.cos(pitch) * np.sin(roll), np.cos(pitch) * np.cos(roll)])
     assert np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-15)
@@ -55,10 +62,12 @@ def test_leg_jacobian_matches_finite_differences(model: StewartPlatformModel) ->
     eps = 1e-6
     for pose in random_poses(20, seed=2):
         jacobian = model.leg_jacobian(pose)
-        numeric = np.column_stack([
-            (model.leg_lengths(pose + eps * e, False) - model.leg_lengths(pose - eps * e, False)) / (2 * eps)
-            for e in np.eye(6)
-        ])
+        numeric = np.column_stack(
+            [
+                (model.leg_lengths(pose + eps * e, False) - model.leg_lengths(pose - eps * e, False)) / (2 * eps)
+                for e in np.eye(6)
+            ]
+        )
         assert np.allclose(jacobian, numeric, atol=1e-8)
 
 
@@ -89,8 +98,15 @@ def _leg_function() -> ca.Function:
     outputs = []
     for leg in leg_kinematics(q, qd, ParameterView(p)):
         spin_axis = ca.dot(leg.pod_angular_velocity, leg.direction)
-        outputs += [leg.direction, ca.jtimes(leg.direction, q, qd), leg.pod_angular_velocity, spin_axis,
-                    leg.dtheta1, leg.theta1, leg.theta2]
+        outputs += [
+            leg.direction,
+            ca.jtimes(leg.direction, q, qd),
+            leg.pod_angular_velocity,
+            spin_axis,
+            leg.dtheta1,
+            leg.theta1,
+            leg.theta2,
+        ]
     return ca.Function("legs", [q, qd, p], outputs)
 
 
@@ -107,7 +123,7 @@ def test_pod_angular_velocity_is_leg_swing_plus_universal_joint_spin() -> None:
         rates = rng.normal(size=6) * 0.3
         values = [np.array(v).ravel() for v in legs(pose, rates, p)]
         for i in range(6):
-            n, ndot, omega, spin, dth1 = values[7 * i: 7 * i + 5]
+            n, ndot, omega, spin, dth1 = values[7 * i : 7 * i + 5]
             across = omega - spin * n
             assert np.allclose(across, np.cross(n, ndot), atol=1e-12)
             assert spin == pytest.approx(dth1[0] * np.dot(frames[i], n), abs=1e-12)

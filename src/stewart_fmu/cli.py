@@ -36,8 +36,11 @@ def _inverse_dynamics(args: argparse.Namespace) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / f"inverse_dynamics_{trajectory.name}.csv"
     frame.to_csv(csv, index=False)
-    png = plot_leg_forces(frame, args.out / f"inverse_dynamics_{trajectory.name}.png",
-                          f"Leg forces to follow trajectory {trajectory.title} (inverse dynamics)")
+    png = plot_leg_forces(
+        frame,
+        args.out / f"inverse_dynamics_{trajectory.name}.png",
+        f"Leg forces to follow trajectory {trajectory.title} (inverse dynamics)",
+    )
     forces = frame.drop(columns="time").to_numpy()
     print(f"wrote {csv} and {png}: |F| <= {np.abs(forces).max():.3f} N")
 

@@ -70,8 +70,9 @@ TRAJECTORIES: dict[str, Trajectory] = {
     traj.name: traj
     for traj in (
         Trajectory("circle", "I - circle", _sine(_AMPLITUDE_X), _cosine(0.07), _zero()),
-        Trajectory("circle_osc", "II - oscillating circle", _sine(_AMPLITUDE_X), _cosine(0.10),
-                   _sine(_AMPLITUDE_Z, _OMEGA_Z)),
+        Trajectory(
+            "circle_osc", "II - oscillating circle", _sine(_AMPLITUDE_X), _cosine(0.10), _sine(_AMPLITUDE_Z, _OMEGA_Z)
+        ),
         Trajectory("eight", "III - eight", _sine(_AMPLITUDE_X), _EIGHT, _zero()),
         Trajectory("eight_osc", "IV - oscillating eight", _sine(_AMPLITUDE_X), _EIGHT, _sine(_AMPLITUDE_Z, _OMEGA_Z)),
     )

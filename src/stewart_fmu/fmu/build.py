@@ -45,8 +45,9 @@ class FmuRecipe:
 
 
 RECIPES: dict[str, FmuRecipe] = {
-    "StewartPlatform": FmuRecipe("StewartPlatform", FMU_DIR / "stewart_platform_fmu.py",
-                                 "stewart_fmu.fmu.stewart_platform_fmu"),
+    "StewartPlatform": FmuRecipe(
+        "StewartPlatform", FMU_DIR / "stewart_platform_fmu.py", "stewart_fmu.fmu.stewart_platform_fmu"
+    ),
 }
 
 
@@ -87,8 +88,19 @@ def compile_shim(inner_library: str, output: Path) -> str | None:
     if compiler is None:
         return "no C compiler (gcc) found"
     headers = Path(fmpy.__file__).parent / "c-code"
-    command = [compiler, "-O2", "-shared", "-fPIC", f'-DINNER_LIBRARY="{inner_library}"', f"-I{headers}",
-               f"-I{FMU_DIR}", str(SHIM_SOURCE), "-o", str(output), "-ldl"]
+    command = [
+        compiler,
+        "-O2",
+        "-shared",
+        "-fPIC",
+        f'-DINNER_LIBRARY="{inner_library}"',
+        f"-I{headers}",
+        f"-I{FMU_DIR}",
+        str(SHIM_SOURCE),
+        "-o",
+        str(output),
+        "-ldl",
+    ]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     return None if result.returncode == 0 else f"gcc failed: {result.stderr.strip()}"
 
@@ -110,8 +122,11 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
         shim = temp_dir / "shim.so"
         problem = compile_shim(inner_name, shim)
         if problem:
-            print(f"warning: {recipe.model_identifier}: status shim not built ({problem}); "
-                  "errors will reach the host as fmi2Discard/fmi2Fatal", file=sys.stderr)
+            print(
+                f"warning: {recipe.model_identifier}: status shim not built ({problem}); "
+                "errors will reach the host as fmi2Discard/fmi2Fatal",
+                file=sys.stderr,
+            )
         with zipfile.ZipFile(raw) as source, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
             for item in source.infolist():
                 data = source.read(item)

@@ -35,8 +35,9 @@ _STROKE_POLICY = "stroke_limit_is_error"
 
 def _variables() -> list[Variable]:
     initial_pose = group(_INITIAL_POSE, "parameter", _POSE_UNITS, "Initial value of the pose coordinate {name}")
-    initial_pose = [Variable(v.name, v.causality, float(HOME_POSE[i]), v.unit, v.description)
-                    for i, v in enumerate(initial_pose)]
+    initial_pose = [
+        Variable(v.name, v.causality, float(HOME_POSE[i]), v.unit, v.description) for i, v in enumerate(initial_pose)
+    ]
     return [
         *group(FORCE_NAMES, "input", "N", "Force of actuator {index} along its leg (positive pushes away)"),
         *group(POSE_NAMES, "output", _POSE_UNITS, "Platform pose coordinate {name} in the base frame"),
@@ -46,8 +47,13 @@ def _variables() -> list[Variable]:
         *initial_pose,
         *group(_INITIAL_RATES, "parameter", _RATE_UNITS, "Initial value of the rate {name}"),
         *platform_parameter_variables(),
-        Variable(_STROKE_POLICY, "parameter", True, "",
-                 "A step that takes a leg out of [L_min, L_max] fails with fmi2Error (true) or logs a warning (false)"),
+        Variable(
+            _STROKE_POLICY,
+            "parameter",
+            True,
+            "",
+            "A step that takes a leg out of [L_min, L_max] fails with fmi2Error (true) or logs a warning (false)",
+        ),
     ]
 
 
@@ -71,8 +77,12 @@ class StewartPlatform(Fmi2Slave):
 
     def _publish(self) -> None:
         plant = self.plant
-        for names, values in ((POSE_NAMES, plant.pose), (RATE_NAMES, plant.rates),
-                              (LEG_NAMES, plant.leg_lengths), (LEG_RATE_NAMES, plant.leg_rates)):
+        for names, values in (
+            (POSE_NAMES, plant.pose),
+            (RATE_NAMES, plant.rates),
+            (LEG_NAMES, plant.leg_lengths),
+            (LEG_RATE_NAMES, plant.leg_rates),
+        ):
             self.values.update(zip(names, (float(v) for v in values), strict=True))
 
     def _initialize(self) -> None:

@@ -75,8 +75,14 @@ def platform_parameter_variables() -> list[Variable]:
     """The plant's physical parameters, from :class:`PlatformParameters` (tunable)."""
     defaults = PlatformParameters()
     return [
-        Variable(spec.name, "parameter", getattr(defaults, spec.name), spec.metadata["unit"],
-                 spec.metadata["description"], tunable=True)
+        Variable(
+            spec.name,
+            "parameter",
+            getattr(defaults, spec.name),
+            spec.metadata["unit"],
+            spec.metadata["description"],
+            tunable=True,
+        )
         for spec in dataclasses.fields(PlatformParameters)
     ]
 

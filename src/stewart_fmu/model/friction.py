@@ -27,9 +27,7 @@ def spherical_friction_torque(w_rel: ca.SX, level: ca.SX, v_smooth: ca.SX) -> ca
     return level * ca.tanh(speed / v_smooth) / speed * w_rel
 
 
-def friction_terms(
-    q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics], leg_rates: ca.SX
-) -> ca.SX:
+def friction_terms(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics], leg_rates: ca.SX) -> ca.SX:
     """Generalised friction force ``Q_f(q, q')`` of all 18 joints, zero when ``friction`` is off.
 
     Parameters

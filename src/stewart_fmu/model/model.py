@@ -84,12 +84,8 @@ class StewartModel:
         self.coriolis = ca.Function("coriolis", [q, qd, p], [terms.coriolis], ["q", "qd", "p"], ["N"])
         self.gravity = ca.Function("gravity", [q, p], [terms.gravity], ["q", "p"], ["G"])
         self.friction = ca.Function("friction", [q, qd, p], [terms.friction], ["q", "qd", "p"], ["Qf"])
-        self.energy = ca.Function(
-            "energy", [q, qd, p], [terms.kinetic, terms.potential], ["q", "qd", "p"], ["K", "U"]
-        )
-        self.friction_power = ca.Function(
-            "friction_power", [q, qd, p], [terms.friction_power], ["q", "qd", "p"], ["P"]
-        )
+        self.energy = ca.Function("energy", [q, qd, p], [terms.kinetic, terms.potential], ["q", "qd", "p"], ["K", "U"])
+        self.friction_power = ca.Function("friction_power", [q, qd, p], [terms.friction_power], ["q", "qd", "p"], ["P"])
         self.forward_dynamics = ca.Function(
             "forward_dynamics", [q, qd, force, p], [acceleration], ["q", "qd", "F", "p"], ["qdd"]
         )

@@ -82,9 +82,7 @@ class PlatformParameters:
     tau_coulomb_universal: float = _param(
         0.005, "N.m", "Coulomb friction torque on each axis of each universal joint", 0.0, 1e4
     )
-    tau_coulomb_spherical: float = _param(
-        0.005, "N.m", "Coulomb friction torque of each spherical joint", 0.0, 1e4
-    )
+    tau_coulomb_spherical: float = _param(0.005, "N.m", "Coulomb friction torque of each spherical joint", 0.0, 1e4)
     v_smooth: float = _param(
         0.01, "m/s", "Speed scale of the tanh that smooths every Coulomb term (m/s or rad/s)", 0.0, 10.0, True
     )
@@ -152,8 +150,11 @@ class PlatformParameters:
                     f"{name} = {value} m puts the pod's centre of mass beyond the shortest leg; "
                     f"allowed range [0, L_min = {self.L_min}] m"
                 )
-        inertia = {"I_platform_xx": self.I_platform_xx, "I_platform_yy": self.I_platform_yy,
-                   "I_platform_zz": self.I_platform_zz}
+        inertia = {
+            "I_platform_xx": self.I_platform_xx,
+            "I_platform_yy": self.I_platform_yy,
+            "I_platform_zz": self.I_platform_zz,
+        }
         for name, value in inertia.items():
             others = sum(inertia.values()) - value
             if value > others * (1 + 1e-12):

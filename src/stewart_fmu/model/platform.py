@@ -91,8 +91,7 @@ class StewartPlatformModel:
         for i, length in enumerate(lengths):
             if not lo <= length <= hi:
                 raise StrokeError(
-                    f"leg {i + 1} (L{i + 1}) length {length:.6g} m is outside the stroke "
-                    f"[{lo:g}, {hi:g}] m{when}"
+                    f"leg {i + 1} (L{i + 1}) length {length:.6g} m is outside the stroke [{lo:g}, {hi:g}] m{when}"
                 )
 
     def leg_lengths(self, q: object, check_stroke: bool = True) -> np.ndarray:
@@ -196,4 +195,3 @@ class StewartPlatformModel:
     def friction_power(self, q: object, qd: object) -> float:
         """Power of all joint friction (W); never positive."""
         return float(self.functions.friction_power(self.check_pose(q), _vector6(RATE_NAMES, qd), self.p))
-

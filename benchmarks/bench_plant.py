@@ -1,0 +1,118 @@
+"""Plant benchmark (`make bench`): cost per 0.01 s step, core object and FMU through fmpy.
+
+Prints absolute times and ratios to baselines run in the same process (absolute times on
+shared machines drift; the ratios are the figures to compare):
+- model evaluation: one ODE right-hand side ``x' = f(x, F)`` is the unit everything is
+  measured in (an RK4 step of 4 substeps costs 16 of them);
+- core ``Plant.step`` against the 16 ODE evaluations it needs (Python overhead);
+- the FMU through fmpy against the core plant (the cost of FMI and PythonFMU);
+- each against the 10 ms real-time budget of a 100 Hz loop.
+"""
+
+from __future__ import annotations
+
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+
+from fmu_host import FmuHost  # noqa: E402
+
+from stewart_fmu.model.plant import SUBSTEPS, Plant  # noqa: E402
+from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, StewartPlatformModel  # noqa: E402
+
+
+def per_call(
+    action: Callable[[int], None] | None,
+    repeats: int,
+    rounds: int = 5,
+    setup: Callable[[], Callable[[int], None]] | None = None,
+) -> float:
+    """Median over ``rounds`` of the mean time of ``repeats`` calls (s).
+
+    ``setup``, when given, makes a fresh ``action`` before each round, untimed (the open-loop
+    plant drifts out of its stroke in a few seconds, so each round starts again at home).
+    """
+    results = []
+    for _ in range(rounds):
+        if setup is not None:
+            action = setup()
+        start = time.perf_counter()
+        for k in range(repeats):
+            action(k)
+        results.append((time.perf_counter() - start) / repeats)
+    return statistics.median(results)
+
+
+def forces_at(k: int, hold: np.ndarray) -> np.ndarray:
+    return hold + 0.2 * np.sin(2 * np.pi * k * 0.01 + np.arange(6))
+
+
+def main() -> None:
+    model = StewartPlatformModel()
+    f = model.functions
+    hold = model.static_forces(HOME_POSE)
+    x = np.concatenate([HOME_POSE, np.full(6, 0.01)])
+    q, qd = x[:6], x[6:]
+
+    ode = per_call(lambda k: f.ode(x, hold, model.p), 2000)
+    mass = per_call(lambda k: f.mass_matrix(q, model.p), 2000)
+    fdyn = per_call(lambda k: f.forward_dynamics(q, qd, hold, model.p), 2000)
+    ik = per_call(lambda k: f.leg_lengths(q, model.p), 2000)
+
+    def core_run() -> Callable[[int], None]:
+        plant = Plant(model)
+        return lambda k: plant.step(forces_at(k, hold), 0.01)
+
+    core = per_call(None, 150, rounds=3, setup=core_run)
+
+    fmu_path = REPO / "fmus" / "StewartPlatform.fmu"
+    if not fmu_path.exists():
+        raise SystemExit(f"error: {fmu_path} not found; run `make fmus` first")
+    hosts: list[FmuHost] = []
+
+    def fmu_run() -> Callable[[int], None]:
+        if hosts:
+            hosts.pop().close()
+        host = FmuHost(fmu_path, "bench")
+        hosts.append(host)
+        host.initialize()
+        inputs = [host.variables[name].valueReference for name in FORCE_NAMES]
+        outputs = [host.variables[name].valueReference for name in ("x", "y", "z", "roll", "pitch", "yaw")]
+
+        def fmu_step(k: int) -> None:
+            host.slave.setReal(inputs, list(forces_at(k, hold)))
+            host.slave.doStep(k * 0.01, 0.01)
+            host.slave.getReal(outputs)
+
+        return fmu_step
+
+    fmu = per_call(None, 150, rounds=3, setup=fmu_run)
+    hosts.pop().close()
+
+    stage_evals = 4 * SUBSTEPS
+    print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")
+    print("model evaluation (CasADi SX virtual machine)")
+    print(f"  ODE right-hand side f(x, F)   {ode * 1e6:8.1f} us   1.00 (baseline)")
+    print(f"  forward dynamics q''          {fdyn * 1e6:8.1f} us   {fdyn / ode:.2f}")
+    print(f"  mass matrix M(q)              {mass * 1e6:8.1f} us   {mass / ode:.2f}")
+    print(f"  inverse kinematics L(q)       {ik * 1e6:8.1f} us   {ik / ode:.2f}")
+    print("plant, per 0.01 s step")
+    print(
+        f"  core Plant.step               {core * 1e3:8.3f} ms   {core / ode:.1f} ODE evaluations "
+        f"(RK4 needs {stage_evals}); {core / 0.01:.2f} of real time"
+    )
+    print(
+        f"  FMU through fmpy              {fmu * 1e3:8.3f} ms   {fmu / core:.2f} x core; {fmu / 0.01:.2f} of real time"
+    )
+
+
+if __name__ == "__main__":
+    main()
