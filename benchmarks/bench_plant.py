@@ -5,7 +5,8 @@ shared machines drift; the ratios are the figures to compare):
 - model evaluation: one ODE right-hand side ``x' = f(x, F)`` is the unit everything is
   measured in (an RK4 step of 4 substeps costs 16 of them);
 - core ``Plant.step`` against the 16 ODE evaluations it needs (Python overhead);
-- the FMU through fmpy against the core plant (the cost of FMI and PythonFMU);
+- the compiled step (generated C, as shipped in the FMU) against the uncompiled one;
+- the FMU through fmpy against the core plant;
 - each against the 10 ms real-time budget of a 100 Hz loop.
 """
 
@@ -25,7 +26,9 @@ sys.path.insert(0, str(REPO / "tests"))
 
 from fmu_host import FmuHost  # noqa: E402
 
-from stewart_fmu.model.plant import SUBSTEPS, Plant  # noqa: E402
+from stewart_fmu.fmu.build import COMPILE_CACHE  # noqa: E402
+from stewart_fmu.model.compiled import compile_function, load_compiled  # noqa: E402
+from stewart_fmu.model.plant import SUBSTEPS, Plant, rk4_step_function  # noqa: E402
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, StewartPlatformModel  # noqa: E402
 
 
@@ -73,6 +76,17 @@ def main() -> None:
 
     core = per_call(None, 150, rounds=3, setup=core_run)
 
+    library, message = compile_function(rk4_step_function(f.ode, f.n_params), COMPILE_CACHE)
+    compiled = None
+    if library is not None:
+        step_function = load_compiled("rk4_step", library)
+
+        def compiled_run() -> Callable[[int], None]:
+            plant = Plant(model, step_function=step_function)
+            return lambda k: plant.step(forces_at(k, hold), 0.01)
+
+        compiled = per_call(None, 150, rounds=3, setup=compiled_run)
+
     fmu_path = REPO / "fmus" / "StewartPlatform.fmu"
     if not fmu_path.exists():
         raise SystemExit(f"error: {fmu_path} not found; run `make fmus` first")
@@ -109,6 +123,13 @@ def main() -> None:
         f"  core Plant.step               {core * 1e3:8.3f} ms   {core / ode:.1f} ODE evaluations "
         f"(RK4 needs {stage_evals}); {core / 0.01:.2f} of real time"
     )
+    if compiled is None:
+        print(f"  core Plant.step, compiled     not available: {message}")
+    else:
+        print(
+            f"  core Plant.step, compiled     {compiled * 1e3:8.3f} ms   {core / compiled:.1f} x faster than "
+            f"uncompiled; {compiled / 0.01:.3f} of real time"
+        )
     print(
         f"  FMU through fmpy              {fmu * 1e3:8.3f} ms   {fmu / core:.2f} x core; {fmu / 0.01:.2f} of real time"
     )

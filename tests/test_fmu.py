@@ -195,3 +195,27 @@ def test_fmpy_command_line_runs_the_sample_input(plant_fmu: Path, tmp_path: Path
     assert len(frame) == 201
     legs = frame[list(LEG_NAMES)].to_numpy()
     assert np.all((legs >= 0.40) & (legs <= 0.75))
+
+
+def test_fmu_without_compiled_step_warns_and_runs_uncompiled(plant_fmu: Path, tmp_path: Path) -> None:
+    import zipfile
+
+    stripped = tmp_path / "StewartPlatform.fmu"
+    with zipfile.ZipFile(plant_fmu) as source, zipfile.ZipFile(stripped, "w") as target:
+        for item in source.infolist():
+            if item.filename != "resources/plant_step.so":
+                target.writestr(item, source.read(item))
+    results = []
+    for path in (plant_fmu, stripped):
+        host = FmuHost(path, "fallback")
+        try:
+            host.initialize()
+            for k in range(10):
+                host.set(**dict(zip(FORCE_NAMES, _sample_forces(10)[k], strict=True)))
+                host.slave.doStep(k * 0.01, 0.01)
+            results.append(host.get(*POSE_NAMES))
+            warnings = [text for status, text in host.messages if status == 1]
+        finally:
+            host.close()
+    assert any("runs uncompiled" in text for text in warnings), warnings
+    assert np.allclose(results[0], results[1], rtol=0, atol=1e-13)

@@ -8,17 +8,21 @@
    ``<model>.so`` and loads PythonFMU's library beside it, so that errors reach the host as
    fmi2Error. Without gcc the FMU keeps PythonFMU's binary and a warning says so.
 3. ``resources/requirements.txt``: the runtime dependencies of the project code it carries.
+4. For the plant, ``resources/plant_step.so``: the RK4 step generated as C and compiled
+   (cached by content in ``~/.cache/stewart-fmu``); the FMU falls back to CasADi's virtual
+   machine, with a warning, where it is missing or cannot be loaded.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from xml.dom import minidom
@@ -35,18 +39,40 @@ SHIM_SOURCE = FMU_DIR / "status_shim.c"
 RUNTIME_REQUIREMENTS = FMU_DIR / "requirements.txt"
 
 
+COMPILE_CACHE = Path(os.environ.get("STEWART_FMU_CACHE", Path.home() / ".cache" / "stewart-fmu"))
+"""Where compiled libraries are kept between builds (set STEWART_FMU_CACHE to move it)."""
+
+
 @dataclass(frozen=True)
 class FmuRecipe:
-    """What goes into one FMU: the adapter script and its class."""
+    """What goes into one FMU: the adapter script and its class, and compiled resources."""
 
     model_identifier: str
     script: Path
     module: str
+    compiled: Callable[[], dict[str, Path]] = dict
+
+
+def _compiled_plant_step() -> dict[str, Path]:
+    from stewart_fmu.fmu.stewart_platform_fmu import COMPILED_STEP_LIBRARY
+    from stewart_fmu.model.compiled import compile_function
+    from stewart_fmu.model.model import StewartModel
+    from stewart_fmu.model.plant import rk4_step_function
+
+    functions = StewartModel()
+    library, message = compile_function(rk4_step_function(functions.ode, functions.n_params), COMPILE_CACHE)
+    if library is None:
+        print(f"warning: StewartPlatform: plant step not compiled ({message}); it will run uncompiled", file=sys.stderr)
+        return {}
+    return {COMPILED_STEP_LIBRARY: library}
 
 
 RECIPES: dict[str, FmuRecipe] = {
     "StewartPlatform": FmuRecipe(
-        "StewartPlatform", FMU_DIR / "stewart_platform_fmu.py", "stewart_fmu.fmu.stewart_platform_fmu"
+        "StewartPlatform",
+        FMU_DIR / "stewart_platform_fmu.py",
+        "stewart_fmu.fmu.stewart_platform_fmu",
+        _compiled_plant_step,
     ),
 }
 
@@ -139,6 +165,8 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
                 elif "__pycache__" in name or name.endswith((".pyc", ".c", ".h")):
                     continue
                 out.writestr(name, data)
+            for resource, path in recipe.compiled().items():
+                out.write(path, f"resources/{resource}")
     return target
 
 

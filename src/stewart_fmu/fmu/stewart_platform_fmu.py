@@ -6,6 +6,7 @@ Python interpreter serves every FMU instance in a process.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from pythonfmu import DefaultExperiment, Fmi2Slave
@@ -14,6 +15,7 @@ from pythonfmu.enums import Fmi2Status
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.fmu.guard import run_guarded
 from stewart_fmu.fmu.variables import Variable, group, platform_parameter_variables, register_variables
+from stewart_fmu.model.compiled import load_compiled
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import (
@@ -31,6 +33,8 @@ _RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _INITIAL_POSE = tuple(f"{name}0" for name in POSE_NAMES)
 _INITIAL_RATES = tuple(f"{name}0" for name in RATE_NAMES)
 _STROKE_POLICY = "stroke_limit_is_error"
+COMPILED_STEP_LIBRARY = "plant_step.so"
+"""File name, in the FMU's resources, of the compiled plant step (built by `make fmus`)."""
 
 
 def _variables() -> list[Variable]:
@@ -85,6 +89,18 @@ class StewartPlatform(Fmi2Slave):
         ):
             self.values.update(zip(names, (float(v) for v in values), strict=True))
 
+    def _compiled_step(self) -> Any:
+        """The compiled plant step shipped in the FMU's resources, or None (then uncompiled)."""
+        library = Path(self.resources or ".") / COMPILED_STEP_LIBRARY
+        if not library.exists():
+            self.log(f"{library} not in the FMU: the plant runs uncompiled (slower)", Fmi2Status.warning)
+            return None
+        try:
+            return load_compiled("rk4_step", library)
+        except RuntimeError as error:
+            self.log(f"cannot load {library} ({error}); the plant runs uncompiled (slower)", Fmi2Status.warning)
+            return None
+
     def _initialize(self) -> None:
         self._parameters = self._read_parameters()
         self.plant = Plant(
@@ -93,6 +109,7 @@ class StewartPlatform(Fmi2Slave):
             qd0=[self.values[name] for name in _INITIAL_RATES],
             stroke_is_error=bool(self.values[_STROKE_POLICY]),
             warn=lambda message: self.log(message, Fmi2Status.warning),
+            step_function=self._compiled_step(),
         )
         self._publish()
 

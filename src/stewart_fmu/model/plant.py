@@ -77,11 +77,14 @@ class Plant:
         qd0: object = np.zeros(6),
         stroke_is_error: bool = True,
         warn: Callable[[str], None] | None = None,
+        step_function: ca.Function | None = None,
     ) -> None:
         self.model = model if model is not None else StewartPlatformModel()
         self.stroke_is_error = stroke_is_error
         self.warn = warn if warn is not None else (lambda message: None)
-        self._step = rk4_step_function(self.model.functions.ode, self.model.functions.n_params)
+        if step_function is None:
+            step_function = rk4_step_function(self.model.functions.ode, self.model.functions.n_params)
+        self._step = step_function
         self.time = 0.0
         self.reset(q0, qd0)
 

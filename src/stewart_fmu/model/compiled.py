@@ -1,0 +1,57 @@
+"""Compiled CasADi functions: C generated once, compiled with gcc, cached by content.
+
+The plant's step runs about 19 times faster compiled than in CasADi's SX virtual machine.
+gcc -O1 builds code as fast as -O3 in far less time (about 30 s for the plant step), so the
+library is built once per content hash and reused; when it cannot be built or loaded, the
+caller falls back to the uncompiled function.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+
+def compile_function(function: ca.Function, cache_dir: Path) -> tuple[Path | None, str]:
+    """Generate C for ``function`` and compile it into ``cache_dir`` (reused when present).
+
+    Returns
+    -------
+    (path, message)
+        The shared library, or None with the reason it could not be built.
+
+    """
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        return None, "no C compiler (gcc) found"
+    with tempfile.TemporaryDirectory(prefix="stewart_fmu_codegen_") as temp:
+        generator = ca.CodeGenerator(f"{function.name()}.c")
+        generator.add(function)
+        generator.generate(f"{temp}/")
+        source = Path(temp) / f"{function.name()}.c"
+        digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+        library = cache_dir / f"{function.name()}_{digest}.so"
+        if library.exists():
+            return library, f"reused {library}"
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        partial = library.with_suffix(".so.partial")
+        result = subprocess.run(
+            [compiler, "-O1", "-shared", "-fPIC", str(source), "-o", str(partial)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if result.returncode != 0:
+            return None, f"gcc failed: {result.stderr.strip()[:500]}"
+        partial.replace(library)  # atomic: a concurrent build never loads half a library
+    return library, f"compiled {library}"
+
+
+def load_compiled(name: str, library: Path) -> ca.Function:
+    """Load function ``name`` from a compiled library (raises RuntimeError if it cannot)."""
+    return ca.external(name, str(library))
