@@ -19,6 +19,23 @@ from fmpy.logging import addLoggerProxy
 
 __all__ = ["FMICallException", "FmuHost"]
 
+# fmpy's native logger proxy (which formats the variadic message) keeps one Python logger per
+# process, so all hosts share one callbacks struct and the messages are routed by instance name.
+_HOSTS: dict[str, FmuHost] = {}
+
+
+def _route(env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+    host = _HOSTS.get(name.decode("utf-8", "replace"))
+    if host is not None:
+        host.messages.append((status, message.decode("utf-8", "replace")))
+
+
+_CALLBACKS = fmi2CallbackFunctions()
+_CALLBACKS.logger = fmi2CallbackLoggerTYPE(_route)
+_CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+_CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+addLoggerProxy(byref(_CALLBACKS))
+
 
 class FmuHost:
     """One FMU instance: set variables by name, step, read outputs, keep every log message."""
@@ -28,22 +45,17 @@ class FmuHost:
         self.unzip_dir = unzip_dir or extract(str(fmu))
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[tuple[int, str]] = []
-        self._callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(self._log)
-        self._callbacks.logger = self._logger
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self._callbacks))
+        if instance_name in _HOSTS:
+            raise ValueError(f"an FmuHost called {instance_name!r} is open already; names must be unique")
+        _HOSTS[instance_name] = self
         self.slave = FMU2Slave(
             guid=self.description.guid,
             unzipDirectory=self.unzip_dir,
             modelIdentifier=self.description.coSimulation.modelIdentifier,
             instanceName=instance_name,
         )
-        self.slave.instantiate(callbacks=self._callbacks, loggingOn=True)
-
-    def _log(self, env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
-        self.messages.append((status, message.decode("utf-8", "replace")))
+        self.instance_name = instance_name
+        self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=True)
 
     def errors(self) -> list[str]:
         """Messages logged with status fmi2Error or worse."""
@@ -75,3 +87,4 @@ class FmuHost:
         except FMICallException:
             pass
         self.slave.freeInstance()
+        _HOSTS.pop(self.instance_name, None)

@@ -219,3 +219,22 @@ def test_fmu_without_compiled_step_warns_and_runs_uncompiled(plant_fmu: Path, tm
             host.close()
     assert any("runs uncompiled" in text for text in warnings), warnings
     assert np.allclose(results[0], results[1], rtol=0, atol=1e-13)
+
+
+def test_tunable_parameter_takes_effect_and_is_checked_mid_run(plant_fmu: Path) -> None:
+    heavy = FmuHost(plant_fmu, "heavy")
+    light = FmuHost(plant_fmu, "light")
+    try:
+        for host in (heavy, light):
+            host.initialize()
+            host.set(**dict.fromkeys(FORCE_NAMES, 3.8662))
+            host.slave.doStep(0.0, 0.01)
+        heavy.set(m_platform=3.0)  # tunable: changed between steps
+        for host in (heavy, light):
+            host.slave.doStep(0.01, 0.01)
+        assert heavy.get("vz")[0] < light.get("vz")[0] - 1e-3  # the heavier platform sinks faster
+        heavy.set(m_platform=-2.0)
+        _expect_error(heavy, lambda: heavy.slave.doStep(0.02, 0.01), "m_platform = -2 kg is out of range")
+    finally:
+        heavy.close()
+        light.close()

@@ -38,17 +38,13 @@ COMPILED_STEP_LIBRARY = "plant_step.so"
 
 
 def _variables() -> list[Variable]:
-    initial_pose = group(_INITIAL_POSE, "parameter", _POSE_UNITS, "Initial value of the pose coordinate {name}")
-    initial_pose = [
-        Variable(v.name, v.causality, float(HOME_POSE[i]), v.unit, v.description) for i, v in enumerate(initial_pose)
-    ]
     return [
         *group(FORCE_NAMES, "input", "N", "Force of actuator {index} along its leg (positive pushes away)"),
         *group(POSE_NAMES, "output", _POSE_UNITS, "Platform pose coordinate {name} in the base frame"),
         *group(RATE_NAMES, "output", _RATE_UNITS, "Time derivative {name} of a pose coordinate"),
         *group(LEG_NAMES, "output", "m", "Length of leg {index}, base joint to platform joint"),
         *group(LEG_RATE_NAMES, "output", "m/s", "Rate of extension of leg {index}"),
-        *initial_pose,
+        *group(_INITIAL_POSE, "parameter", _POSE_UNITS, "Initial value of the pose coordinate {name}", HOME_POSE),
         *group(_INITIAL_RATES, "parameter", _RATE_UNITS, "Initial value of the rate {name}"),
         *platform_parameter_variables(),
         Variable(

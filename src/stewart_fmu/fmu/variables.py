@@ -87,11 +87,21 @@ def platform_parameter_variables() -> list[Variable]:
     ]
 
 
-def group(names: Iterable[str], causality: str, unit: str | Iterable[str], template: str) -> list[Variable]:
-    """Variables of one kind: ``template`` is formatted with ``name`` and ``index`` (from 1)."""
+def group(
+    names: Iterable[str],
+    causality: str,
+    unit: str | Iterable[str],
+    template: str,
+    starts: Iterable[float] | None = None,
+) -> list[Variable]:
+    """Variables of one kind: ``template`` is formatted with ``name`` and ``index`` (from 1).
+
+    ``unit`` is one unit for all or one per name; ``starts`` the start values (0 by default).
+    """
     names = list(names)
     units = [unit] * len(names) if isinstance(unit, str) else list(unit)
+    start_values = [0.0] * len(names) if starts is None else [float(v) for v in starts]
     return [
-        Variable(name, causality, 0.0, unit_, template.format(name=name, index=i + 1))
-        for i, (name, unit_) in enumerate(zip(names, units, strict=True))
+        Variable(name, causality, start, unit_, template.format(name=name, index=i + 1))
+        for i, (name, unit_, start) in enumerate(zip(names, units, start_values, strict=True))
     ]
