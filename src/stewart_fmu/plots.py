@@ -11,7 +11,7 @@ matplotlib.use("Agg")  # files only: works on machines without a display
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES  # noqa: E402
+from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_NAMES  # noqa: E402
 
 
 def _columns(frame: pd.DataFrame, names: tuple[str, ...]) -> list[str]:
@@ -45,9 +45,10 @@ def plot_plant_run(frame: pd.DataFrame, path: Path, title: str) -> Path:
     """Pose, leg lengths and input forces of a plant run against time."""
     fig, (ax_pos, ax_ang, ax_leg, ax_force) = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     pose = _columns(frame, POSE_NAMES)
-    for column, name in zip(pose[:3], POSE_NAMES[:3], strict=True):
-        ax_pos.plot(frame["time"], frame[column], label=name)
-    ax_pos.set_ylabel("position (m)")
+    # Displacement from home: on one axis with z = 0.5 m, centimetres of x and y would not show.
+    for column, name, home in zip(pose[:3], POSE_NAMES[:3], HOME_POSE[:3], strict=True):
+        ax_pos.plot(frame["time"], frame[column] - home, label=f"{name} - {home:g}" if home else name)
+    ax_pos.set_ylabel("position about home (m)")
     for column, name in zip(pose[3:], POSE_NAMES[3:], strict=True):
         ax_ang.plot(frame["time"], frame[column], label=name)
     ax_ang.set_ylabel("angle (rad)")
