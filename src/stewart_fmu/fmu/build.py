@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import importlib
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -32,6 +31,7 @@ import fmpy
 from pythonfmu.builder import FmuBuilder
 
 from stewart_fmu.fmu.variables import Variable
+from stewart_fmu.model.compiled import c_compiler
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 FMU_DIR = Path(__file__).resolve().parent
@@ -110,7 +110,7 @@ def patch_model_description(xml: bytes, variables: Iterable[Variable]) -> bytes:
 
 def compile_shim(inner_library: str, output: Path) -> str | None:
     """Compile the status shim; return None, or why it could not be built."""
-    compiler = shutil.which("gcc") or shutil.which("cc")
+    compiler = c_compiler()
     if compiler is None:
         return "no C compiler (gcc) found"
     headers = Path(fmpy.__file__).parent / "c-code"

@@ -17,6 +17,11 @@ from pathlib import Path
 import casadi as ca
 
 
+def c_compiler() -> str | None:
+    """Path of the C compiler (gcc, else cc), or None."""
+    return shutil.which("gcc") or shutil.which("cc")
+
+
 def compile_function(function: ca.Function, cache_dir: Path) -> tuple[Path | None, str]:
     """Generate C for ``function`` and compile it into ``cache_dir`` (reused when present).
 
@@ -26,7 +31,7 @@ def compile_function(function: ca.Function, cache_dir: Path) -> tuple[Path | Non
         The shared library, or None with the reason it could not be built.
 
     """
-    compiler = shutil.which("gcc") or shutil.which("cc")
+    compiler = c_compiler()
     if compiler is None:
         return None, "no C compiler (gcc) found"
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_codegen_") as temp:

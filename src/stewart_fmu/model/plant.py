@@ -67,6 +67,9 @@ class Plant:
         leaves the state as it was before the step; when false, ``warn`` is called instead.
     warn : callable, optional
         Receives warning messages (for example an FMU logger); ignored warnings otherwise.
+    step_function : casadi.Function, optional
+        A compiled equivalent of :func:`rk4_step_function` (see
+        :mod:`stewart_fmu.model.compiled`); the uncompiled one is built when omitted.
 
     """
 
