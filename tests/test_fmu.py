@@ -238,3 +238,14 @@ def test_tunable_parameter_takes_effect_and_is_checked_mid_run(plant_fmu: Path) 
     finally:
         heavy.close()
         light.close()
+
+
+def test_rejected_tunable_parameter_stays_rejected(plant_fmu: Path) -> None:
+    host = FmuHost(plant_fmu, "rejected")
+    try:
+        host.initialize()
+        host.set(**dict.fromkeys(FORCE_NAMES, 3.8662), m_platform=-2.0)
+        for k in range(2):  # every step refuses it, not only the first
+            _expect_error(host, lambda k=k: host.slave.doStep(k * 0.01, 0.01), "m_platform = -2 kg")
+    finally:
+        host.close()

@@ -70,10 +70,17 @@ class StewartPlatform(Fmi2Slave):
         self.values: dict[str, Any] = {}
         register_variables(self, self.VARIABLES, self.values)
         self.plant: Plant | None = None
-        self._parameters: PlatformParameters | None = None
+        self._parameter_values: tuple[Any, ...] | None = None
+
+    def _parameter_tuple(self) -> tuple[Any, ...]:
+        return tuple(self.values[name] for name in PlatformParameters.names())
 
     def _read_parameters(self) -> PlatformParameters:
-        return PlatformParameters(**{name: self.values[name] for name in PlatformParameters.names()})
+        """The parameters as set now; remembered only once they pass validation."""
+        values = self._parameter_tuple()
+        parameters = PlatformParameters(**dict(zip(PlatformParameters.names(), values, strict=True)))
+        self._parameter_values = values
+        return parameters
 
     def _publish(self) -> None:
         plant = self.plant
@@ -98,9 +105,8 @@ class StewartPlatform(Fmi2Slave):
             return None
 
     def _initialize(self) -> None:
-        self._parameters = self._read_parameters()
         self.plant = Plant(
-            StewartPlatformModel(self._parameters),
+            StewartPlatformModel(self._read_parameters()),
             q0=[self.values[name] for name in _INITIAL_POSE],
             qd0=[self.values[name] for name in _INITIAL_RATES],
             stroke_is_error=bool(self.values[_STROKE_POLICY]),
@@ -112,10 +118,9 @@ class StewartPlatform(Fmi2Slave):
     def _step(self, current_time: float, step_size: float) -> None:
         if self.plant is None:
             raise ParameterError("the plant is not initialized (fmi2ExitInitializationMode failed or was not called)")
-        parameters = self._read_parameters()
-        if parameters != self._parameters:  # a tunable parameter changed since the last step
-            self.plant.model.set_parameters(parameters)
-            self._parameters = parameters
+        # Tunable parameters: compare the raw values (cheap) and validate only when they changed.
+        if self._parameter_tuple() != self._parameter_values:
+            self.plant.model.set_parameters(self._read_parameters())
         self.plant.time = current_time
         self.plant.step([self.values[name] for name in FORCE_NAMES], step_size)
         self._publish()

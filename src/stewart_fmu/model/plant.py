@@ -96,8 +96,10 @@ class Plant:
         pose = self.model.check_pose(q0)
         rates = np.asarray(qd0, dtype=float).reshape(6)
         check_finite(("vx0", "vy0", "vz0", "droll0", "dpitch0", "dyaw0"), rates)
-        self.model.check_stroke(self.model.leg_lengths(pose, check_stroke=False), " in the initial state")
+        lengths = self.model.leg_lengths(pose, check_stroke=False)
+        self.model.check_stroke(lengths, " in the initial state")
         self.state = np.concatenate([pose, rates])
+        self._leg_lengths = lengths
         self.time = float(time)
 
     @property
@@ -112,8 +114,8 @@ class Plant:
 
     @property
     def leg_lengths(self) -> np.ndarray:
-        """Leg lengths (m)."""
-        return self.model.leg_lengths(self.pose, check_stroke=False)
+        """Leg lengths (m), kept from the stroke check of the last step (not evaluated twice)."""
+        return self._leg_lengths
 
     @property
     def leg_rates(self) -> np.ndarray:
@@ -156,5 +158,6 @@ class Plant:
                 raise
             self.warn(str(error))
         self.state = state
+        self._leg_lengths = lengths
         self.time = end
         return state
