@@ -31,8 +31,8 @@ class IntegrationError(StewartError):
     """The plant state became non-finite while integrating a step."""
 
 
-def check_finite(names: str | Sequence[str], values: object) -> None:
-    """Raise :class:`ParameterError` if any entry of ``values`` is NaN or infinite.
+def check_finite(names: str | Sequence[str], values: object) -> np.ndarray:
+    """Raise :class:`ParameterError` if any entry of ``values`` is NaN or infinite; else return them.
 
     Parameters
     ----------
@@ -41,6 +41,11 @@ def check_finite(names: str | Sequence[str], values: object) -> None:
         (for example ``["F1", ..., "F6"]``), used in the message.
     values : array_like
         Scalar or array to check.
+
+    Returns
+    -------
+    numpy.ndarray
+        The values as a flat float array.
 
     """
     array = np.atleast_1d(np.asarray(values, dtype=float))
@@ -52,3 +57,4 @@ def check_finite(names: str | Sequence[str], values: object) -> None:
         else:
             label = names[index]
         raise ParameterError(f"{label} = {array[index]} is not finite; allowed: a finite real number")
+    return array.ravel()

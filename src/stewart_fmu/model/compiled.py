@@ -13,6 +13,7 @@ import hashlib
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -23,8 +24,19 @@ def c_compiler() -> str | None:
     return shutil.which("gcc") or shutil.which("cc")
 
 
-def compile_function(function: ca.Function, cache_dir: Path) -> tuple[Path | None, str]:
-    """Generate C for ``function`` and compile it into ``cache_dir`` (reused when present).
+def compile_function(
+    function: ca.Function | Sequence[ca.Function], cache_dir: Path, name: str | None = None
+) -> tuple[Path | None, str]:
+    """Generate C for ``function`` (or several) and compile it into ``cache_dir`` (reused when present).
+
+    Parameters
+    ----------
+    function : casadi.Function or sequence of them
+        What goes into the library; each keeps its name.
+    cache_dir : Path
+        Where libraries are kept, named by the hash of their C source.
+    name : str, optional
+        Library name (default: the name of the first function).
 
     Returns
     -------
@@ -36,12 +48,15 @@ def compile_function(function: ca.Function, cache_dir: Path) -> tuple[Path | Non
     if compiler is None:
         return None, "no C compiler (gcc) found"
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_codegen_") as temp:
-        generator = ca.CodeGenerator(f"{function.name()}.c")
-        generator.add(function)
+        functions = [function] if isinstance(function, ca.Function) else list(function)
+        name = name or functions[0].name()
+        generator = ca.CodeGenerator(f"{name}.c")
+        for item in functions:
+            generator.add(item)
         generator.generate(f"{temp}/")
-        source = Path(temp) / f"{function.name()}.c"
+        source = Path(temp) / f"{name}.c"
         digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-        library = cache_dir / f"{function.name()}_{digest}.so"
+        library = cache_dir / f"{name}_{digest}.so"
         if library.exists():
             return library, f"reused {library}"
         cache_dir.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ HOME_HEIGHT_M = 0.5
 """Height of the platform frame above the base frame at the home pose (m)."""
 
 
-def _param(
+def declare(
     default: float,
     unit: str,
     description: str,
@@ -29,7 +29,7 @@ def _param(
     high: float = math.inf,
     low_open: bool = False,
 ) -> Any:
-    """Declare one parameter: default, unit, description and allowed range ``[low, high]``."""
+    """Declare one parameter (a dataclass field): default, unit, description, allowed range ``[low, high]``."""
     return field(
         default=default,
         metadata={"unit": unit, "description": description, "low": low, "high": high, "low_open": low_open},
@@ -37,7 +37,7 @@ def _param(
 
 
 def _angle(default: float, what: str) -> Any:
-    return _param(default, "deg", what, -360.0, 360.0)
+    return declare(default, "deg", what, -360.0, 360.0)
 
 
 @dataclass(frozen=True)
@@ -47,8 +47,8 @@ class PlatformParameters:
     The defaults are SPEC.md's (the paper's Table 1 and the values the spec fixes).
     """
 
-    r_base: float = _param(0.5, "m", "Radius of the base joint circle", 0.0, 10.0, low_open=True)
-    r_platform: float = _param(0.5, "m", "Radius of the platform joint circle", 0.0, 10.0, low_open=True)
+    r_base: float = declare(0.5, "m", "Radius of the base joint circle", 0.0, 10.0, low_open=True)
+    r_platform: float = declare(0.5, "m", "Radius of the platform joint circle", 0.0, 10.0, low_open=True)
     base_angle_1: float = _angle(-15.0, "Angle of base joint 1 on its circle")
     base_angle_2: float = _angle(15.0, "Angle of base joint 2 on its circle")
     base_angle_3: float = _angle(105.0, "Angle of base joint 3 on its circle")
@@ -61,34 +61,34 @@ class PlatformParameters:
     platform_angle_4: float = _angle(165.0, "Angle of platform joint 4 on its circle")
     platform_angle_5: float = _angle(195.0, "Angle of platform joint 5 on its circle")
     platform_angle_6: float = _angle(285.0, "Angle of platform joint 6 on its circle")
-    m_platform: float = _param(1.5, "kg", "Mass of the moving platform", 0.0, 1e4, low_open=True)
-    I_platform_xx: float = _param(0.08, "kg.m2", "Platform inertia about its x axis", 0.0, 1e4, low_open=True)
-    I_platform_yy: float = _param(0.08, "kg.m2", "Platform inertia about its y axis", 0.0, 1e4, low_open=True)
-    I_platform_zz: float = _param(0.08, "kg.m2", "Platform inertia about its z axis", 0.0, 1e4, low_open=True)
-    m_lower_pod: float = _param(0.1, "kg", "Mass of each lower pod (cylinder)", 0.0, 1e3)
-    m_upper_pod: float = _param(0.1, "kg", "Mass of each upper pod (rod)", 0.0, 1e3)
-    d_lower_pod: float = _param(0.15, "m", "Distance of the lower pod centre of mass from its base joint", 0.0, 10.0)
-    d_upper_pod: float = _param(
+    m_platform: float = declare(1.5, "kg", "Mass of the moving platform", 0.0, 1e4, low_open=True)
+    I_platform_xx: float = declare(0.08, "kg.m2", "Platform inertia about its x axis", 0.0, 1e4, low_open=True)
+    I_platform_yy: float = declare(0.08, "kg.m2", "Platform inertia about its y axis", 0.0, 1e4, low_open=True)
+    I_platform_zz: float = declare(0.08, "kg.m2", "Platform inertia about its z axis", 0.0, 1e4, low_open=True)
+    m_lower_pod: float = declare(0.1, "kg", "Mass of each lower pod (cylinder)", 0.0, 1e3)
+    m_upper_pod: float = declare(0.1, "kg", "Mass of each upper pod (rod)", 0.0, 1e3)
+    d_lower_pod: float = declare(0.15, "m", "Distance of the lower pod centre of mass from its base joint", 0.0, 10.0)
+    d_upper_pod: float = declare(
         0.15, "m", "Distance of the upper pod centre of mass from its platform joint", 0.0, 10.0
     )
-    I_pod_transverse: float = _param(
+    I_pod_transverse: float = declare(
         0.00625, "kg.m2", "Inertia of each pod about a transverse axis through its centre of mass", 0.0, 1e3
     )
-    I_pod_axial: float = _param(
+    I_pod_axial: float = declare(
         0.0, "kg.m2", "Inertia of each pod about the leg axis (at most 2 I_pod_transverse)", 0.0, 2e3
     )
-    c_prismatic: float = _param(1.0, "N.s/m", "Viscous friction of each prismatic joint", 0.0, 1e5)
-    f_coulomb_prismatic: float = _param(0.2, "N", "Coulomb friction force of each prismatic joint", 0.0, 1e5)
-    tau_coulomb_universal: float = _param(
+    c_prismatic: float = declare(1.0, "N.s/m", "Viscous friction of each prismatic joint", 0.0, 1e5)
+    f_coulomb_prismatic: float = declare(0.2, "N", "Coulomb friction force of each prismatic joint", 0.0, 1e5)
+    tau_coulomb_universal: float = declare(
         0.005, "N.m", "Coulomb friction torque on each axis of each universal joint", 0.0, 1e4
     )
-    tau_coulomb_spherical: float = _param(0.005, "N.m", "Coulomb friction torque of each spherical joint", 0.0, 1e4)
-    v_smooth: float = _param(
+    tau_coulomb_spherical: float = declare(0.005, "N.m", "Coulomb friction torque of each spherical joint", 0.0, 1e4)
+    v_smooth: float = declare(
         0.01, "m/s", "Speed scale of the tanh that smooths every Coulomb term (m/s or rad/s)", 0.0, 10.0, True
     )
-    gravity: float = _param(9.81, "m/s2", "Gravitational acceleration along -z", 0.0, 100.0)
-    L_min: float = _param(0.40, "m", "Shortest leg length of the actuator stroke", 0.0, 10.0, low_open=True)
-    L_max: float = _param(0.75, "m", "Longest leg length of the actuator stroke", 0.0, 10.0, low_open=True)
+    gravity: float = declare(9.81, "m/s2", "Gravitational acceleration along -z", 0.0, 100.0)
+    L_min: float = declare(0.40, "m", "Shortest leg length of the actuator stroke", 0.0, 10.0, low_open=True)
+    L_max: float = declare(0.75, "m", "Longest leg length of the actuator stroke", 0.0, 10.0, low_open=True)
     friction: bool = field(
         default=True, metadata={"unit": "", "description": "Switches all joint friction on (true) or off (false)"}
     )
@@ -140,7 +140,7 @@ class PlatformParameters:
                 if not isinstance(value, (bool, np.bool_)):
                     raise ParameterError(f"friction = {value!r} is not a Boolean; allowed: true or false")
                 continue
-            _check_range(spec.name, value, spec.metadata)
+            check_range(spec.name, value, spec.metadata)
         if not self.L_min < self.L_max:
             raise ParameterError(f"L_max = {self.L_max} m must be greater than L_min = {self.L_min} m")
         for name in ("d_lower_pod", "d_upper_pod"):
@@ -170,7 +170,8 @@ class PlatformParameters:
             )
 
 
-def _check_range(name: str, value: Any, meta: Any) -> None:
+def check_range(name: str, value: Any, meta: Any) -> None:
+    """Raise :class:`ParameterError` unless ``value`` is a finite number in the range of ``meta``."""
     low, high, low_open = meta["low"], meta["high"], meta["low_open"]
     bracket = "(" if low_open else "["
     allowed = f"allowed range {bracket}{low:g}, {high:g}] {meta['unit']}".rstrip()
@@ -183,3 +184,20 @@ def _check_range(name: str, value: Any, meta: Any) -> None:
     too_low = number <= low if low_open else number < low
     if too_low or number > high:
         raise ParameterError(f"{name} = {number:g} {meta['unit']} is out of range; {allowed}".replace("  ", " "))
+
+
+def validate_declared(settings: Any) -> None:
+    """Check every field of a dataclass declared with :func:`declare` against its range.
+
+    Boolean fields must be Booleans; integer fields (their default is an ``int``) must be
+    whole numbers.
+    """
+    for spec in dataclasses.fields(settings):
+        value = getattr(settings, spec.name)
+        if isinstance(spec.default, bool):
+            if not isinstance(value, (bool, np.bool_)):
+                raise ParameterError(f"{spec.name} = {value!r} is not a Boolean; allowed: true or false")
+            continue
+        check_range(spec.name, value, spec.metadata)
+        if isinstance(spec.default, int) and float(value) != int(value):
+            raise ParameterError(f"{spec.name} = {value!r} is not a whole number")

@@ -1,0 +1,346 @@
+"""Nonlinear model predictive control of the platform (the paper's eqs. 12-17, SPEC.md section 5).
+
+One real-time iteration per sample (a Gauss-Newton SQP step, warm started from the shifted
+previous plan):
+
+1. the prediction model's intervals are linearised along the shifted plan, all ``N`` at once
+   (:class:`NmpcFunctions`, compiled C when available, on two threads);
+2. the states are eliminated (condensing), leaving a dense QP in the ``6 N`` forces and the
+   slack ``s`` of the soft output bounds;
+3. the QP, with the objective of eq. 15, the hard bounds on ``u`` and ``du`` and the soft
+   bounds of eq. 16, is solved by DAQP (a dual active-set solver for dense QPs, in CasADi).
+
+Objective (eq. 15), over nodes ``j = 1..N`` and intervals ``j = 0..N-1``::
+
+    sum ||y_j - r_j||^2_Q + ||u_j - u_s,j||^2_R + ||du_j||^2_S + ||s||^2_T  (+ terminal cost)
+
+with ``y_j = q_j + y_hat`` (the bias of eqs. 13-14: measured pose minus the pose that the
+previous sample predicted for now), ``r_j`` the reference previewed from its value and rate
+(and the rate's change since the last sample), ``u_s,j`` the prediction model's inverse
+dynamics along the preview, and, because the open loop is unstable and the horizon short,
+the cost of the last node replaced by ``||x_N - x_ref,N||^2_P`` with ``P`` from the discrete
+Riccati equation of the model linearised at the reference.
+
+Timing convention: the reference given to :meth:`Nmpc.step` is the target of the first
+predicted node, one sample after the measured state (what a Gauss-Seidel master delivers when
+the trajectory steps before the controller).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from stewart_fmu.control.buffered import BufferedFunction
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.errors import check_finite
+from stewart_fmu.model.parameters import PlatformParameters
+from stewart_fmu.model.platform import POSE_NAMES, RATE_NAMES
+
+STATUS_SOLVED = 0
+STATUS_FALLBACK = 1
+"""The QP failed: the shifted previous plan was applied."""
+
+_REFERENCE_NAMES = tuple(f"{name}_ref" for name in (*POSE_NAMES, *RATE_NAMES))
+_THREADS = 2
+
+
+@dataclass(frozen=True)
+class NmpcStep:
+    """What one control step produced.
+
+    Attributes
+    ----------
+    force : numpy.ndarray
+        Leg forces to apply over the next sample (N).
+    status : int
+        ``STATUS_SOLVED`` (0) or ``STATUS_FALLBACK`` (1).
+    solve_time : float
+        Wall time of the whole step (s).
+    message : str
+        Why the QP failed (empty when solved).
+
+    """
+
+    force: np.ndarray
+    status: int
+    solve_time: float
+    message: str = ""
+
+
+class Nmpc:
+    """The NMPC controller: measured state and reference in, leg forces out.
+
+    Parameters
+    ----------
+    settings : NmpcSettings, optional
+        Weights, bounds, horizon (SPEC.md defaults when omitted).
+    params : PlatformParameters, optional
+        Parameters of the prediction model (independent of the plant's).
+    functions : NmpcFunctions, optional
+        The prediction model's functions, for example loaded compiled; built when omitted.
+
+    """
+
+    def __init__(
+        self,
+        settings: NmpcSettings | None = None,
+        params: PlatformParameters | None = None,
+        functions: NmpcFunctions | None = None,
+    ) -> None:
+        self.functions = functions or NmpcFunctions.build()
+        self.params = params or PlatformParameters()
+        self.p = self.params.to_vector()
+        self.settings = settings or NmpcSettings()
+        self._build()
+        self.reset()
+
+    # -- configuration -----------------------------------------------------------------
+    def set_parameters(self, params: PlatformParameters) -> None:
+        """Change the prediction model's parameters (takes effect at the next step)."""
+        self.params = params
+        self.p = params.to_vector()
+        self._terminal_weight = None
+
+    def set_settings(self, settings: NmpcSettings) -> None:
+        """Change weights, bounds or horizon (a new horizon restarts from a cold plan)."""
+        horizon_changed = settings.horizon != self.settings.horizon
+        self.settings = settings
+        self._build()
+        self._terminal_weight = None
+        if horizon_changed:
+            self.reset()
+
+    def _build(self) -> None:
+        n = self.settings.horizon
+        nu = 6 * n
+        self._stage_map = BufferedFunction(self.functions.stage.map(n, "thread", _THREADS))
+        self._legs_map = BufferedFunction(self.functions.legs.map(n))
+        self._hold_map = BufferedFunction(self.functions.hold.map(n))
+        n_var, n_con = nu + 12, 30 * n
+        qp = ca.conic(
+            "nmpc_qp",
+            "daqp",
+            {"h": ca.Sparsity.dense(n_var, n_var), "a": ca.Sparsity.dense(n_con, n_var)},
+            {"error_on_fail": False},
+        )
+        self._qp = BufferedFunction(qp, densify=False)
+        # du_j = u_j - u_{j-1}: D U - e, with e = [u_prev, 0, ...]
+        self._difference = np.eye(nu) - np.eye(nu, k=-6)
+        # Fixed parts of the QP: the du rows and the slack columns of the soft bounds.
+        constraints = self._qp.input("a")
+        constraints[:nu, :nu] = self._difference
+        slack_pose = np.tile(np.hstack([np.eye(6), np.zeros((6, 6))]), (n, 1))
+        slack_legs = np.tile(np.hstack([np.zeros((6, 6)), np.eye(6)]), (n, 1))
+        for block, slack in enumerate((slack_pose, -slack_pose, slack_legs, -slack_legs)):
+            rows = slice(nu * (block + 1), nu * (block + 2))
+            constraints[rows, nu:] = slack
+        self._terminal_weight: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the plan, the bias and the previous sample (a cold start at the next step)."""
+        self._plan: np.ndarray | None = None  # (N, 6) forces
+        self._states: np.ndarray | None = None  # (N + 1, 12) predicted states
+        self._previous_force: np.ndarray | None = None
+        self._previous_rate_ref: np.ndarray | None = None
+        self._predicted_pose: np.ndarray | None = None
+        self.bias = np.zeros(6)
+
+    # -- the control step --------------------------------------------------------------
+    def step(self, state: object, pose_ref: object, rate_ref: object) -> NmpcStep:
+        """Compute the forces for the next sample.
+
+        Parameters
+        ----------
+        state : array_like
+            Measured ``[q; q']`` (m, rad, m/s, rad/s).
+        pose_ref, rate_ref : array_like
+            Reference pose (m, rad) and its rate (m/s, rad/s) at the first predicted node.
+
+        Raises
+        ------
+        ParameterError
+            When an input is NaN or infinite.
+
+        """
+        start = time.perf_counter()
+        x0 = check_finite((*POSE_NAMES, *RATE_NAMES), state)
+        reference = check_finite(_REFERENCE_NAMES, np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]))
+        s = self.settings
+        n, h = s.horizon, s.sample_time
+
+        pose_preview, rate_preview, acceleration = self._preview(reference[:6], reference[6:], n, h)
+        if s.bias_correction and self._predicted_pose is not None:
+            self.bias = x0[:6] - self._predicted_pose
+        else:
+            self.bias = np.zeros(6)
+        hold_map = self._hold_map
+        hold_map.inputs[0][:] = pose_preview.T
+        hold_map.inputs[1][:] = rate_preview.T
+        hold_map.inputs[2][:] = acceleration[:, None]
+        hold_map.inputs[3][:] = self.p[:, None]
+        hold_map()
+        hold = hold_map.outputs[0].T.copy()
+        plan, states = self._linearisation_points(x0, hold)
+        if self._terminal_weight is None:
+            self._terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
+
+        force, status, message = self._solve(x0, plan, states, pose_preview, rate_preview, hold)
+        self._previous_force = force
+        return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
+
+    def _preview(
+        self, pose: np.ndarray, rate: np.ndarray, n: int, h: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference at nodes 1..N from its value, rate and the rate's change since the last sample."""
+        if self._previous_rate_ref is None:
+            acceleration = np.zeros(6)
+        else:
+            acceleration = (rate - self._previous_rate_ref) / h
+        self._previous_rate_ref = rate
+        ahead = h * np.arange(n)[:, None]
+        return pose + ahead * rate + 0.5 * ahead**2 * acceleration, rate + ahead * acceleration, acceleration
+
+    def _linearisation_points(self, x0: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Forces (N, 6) and states (N + 1, 12) to linearise at: the shifted plan, or a cold rollout."""
+        s = self.settings
+        if self._plan is None:
+            plan = np.clip(hold, s.F_min, s.F_max)
+            states = np.empty((s.horizon + 1, 12))
+            states[0] = x0
+            for j in range(s.horizon):
+                states[j + 1] = np.asarray(self.functions.stage(states[j], plan[j], self.p, s.sample_time)[0]).ravel()
+            return plan, states
+        plan = np.vstack([self._plan[1:], self._plan[-1:]])
+        states = np.vstack([x0[None, :], self._states[2:], self._states[-1:]])
+        return plan, states
+
+    def _riccati(self, pose: np.ndarray, rate: np.ndarray, force: np.ndarray) -> np.ndarray | None:
+        """Terminal weight ``P`` from the discrete Riccati equation at the reference (None: off)."""
+        s = self.settings
+        if not s.terminal_cost:
+            return np.zeros((12, 12))
+        _, a, b = self.functions.stage(np.concatenate([pose, rate]), force, self.p, s.sample_time)
+        state_weight = np.diag(np.concatenate([s.Q, np.zeros(6)]))
+        return scipy.linalg.solve_discrete_are(np.asarray(a), np.asarray(b), state_weight, np.diag(s.R))
+
+    def _solve(
+        self,
+        x0: np.ndarray,
+        plan: np.ndarray,
+        states: np.ndarray,
+        pose_preview: np.ndarray,
+        rate_preview: np.ndarray,
+        hold: np.ndarray,
+    ) -> tuple[np.ndarray, int, str]:
+        s = self.settings
+        n, h = s.horizon, s.sample_time
+        nu = 6 * n
+        stage = self._stage_map
+        stage.inputs[0][:] = states[:-1].T
+        stage.inputs[1][:] = plan.T
+        stage.inputs[2][:] = self.p[:, None]
+        stage.inputs[3][:] = h
+        stage()
+        x_next, a_all, b_all = stage.outputs
+        a_all = a_all.reshape(12, n, 12).transpose(1, 0, 2)
+        b_all = b_all.reshape(12, n, 6).transpose(1, 0, 2)
+        defects = x_next.T - states[1:]
+
+        # Condensing: X_{j+1} = X0_j + G_j U, from dx_{j+1} = A_j dx_j + B_j du_j + d_j, dx_0 = 0.
+        sensitivity = np.zeros((n, 12, nu))
+        offset = np.zeros((n, 12))
+        previous_g, previous_c = np.zeros((12, nu)), np.zeros(12)
+        for j in range(n):
+            previous_g = a_all[j] @ previous_g
+            previous_g[:, 6 * j : 6 * j + 6] += b_all[j]
+            previous_c = a_all[j] @ previous_c + defects[j]
+            sensitivity[j], offset[j] = previous_g, previous_c
+        free = states[1:] + offset - sensitivity @ plan.ravel()  # (n, 12): X = free + G U
+
+        target = np.hstack([pose_preview - self.bias, rate_preview])
+        terminal = self._terminal_weight if s.terminal_cost else None
+        tracked = n - 1 if terminal is not None else n
+        g_pose = sensitivity[:tracked, :6, :].reshape(-1, nu)
+        q_weight = np.tile(s.Q, tracked)
+        residual = (target[:tracked, :6] - free[:tracked, :6]).ravel()
+        hessian = g_pose.T @ (q_weight[:, None] * g_pose)
+        gradient = -g_pose.T @ (q_weight * residual)
+        if terminal is not None:
+            g_last = sensitivity[-1]
+            hessian += g_last.T @ terminal @ g_last
+            gradient -= g_last.T @ terminal @ (target[-1] - free[-1])
+        r_weight = np.tile(s.R, n)
+        hessian += np.diag(r_weight)
+        gradient -= r_weight * hold.ravel()
+        s_weight = np.tile(s.S, n)
+        change_offset = np.zeros(nu)
+        change_bound = np.full(nu, s.dF_max)
+        if self._previous_force is None:
+            s_weight[:6] = 0.0  # no previous force to change from
+            change_bound[:6] = np.inf
+        else:
+            change_offset[:6] = self._previous_force
+        d = self._difference
+        hessian += d.T @ (s_weight[:, None] * d)
+        gradient -= d.T @ (s_weight * change_offset)
+
+        # Soft output bounds (eq. 16): pose and leg lengths at nodes 1..N, one slack vector s.
+        legs = self._legs_map
+        legs.inputs[0][:] = states[1:].T
+        legs.inputs[1][:] = self.p[:, None]
+        legs()
+        lengths = legs.outputs[0].T
+        leg_jacobians = legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2)
+        g_all_pose = sensitivity[:, :6, :]
+        g_legs = (leg_jacobians @ g_all_pose).reshape(-1, nu)
+        legs_free = lengths + np.einsum("nij,nj->ni", leg_jacobians, free[:, :6] - states[1:, :6])
+        pose_free = free[:, :6] + self.bias
+        g_all_pose = g_all_pose.reshape(-1, nu)
+        qp = self._qp
+        constraints = qp.input("a")
+        for block, rows in enumerate((g_all_pose, g_all_pose, g_legs, g_legs)):
+            constraints[nu * (block + 1) : nu * (block + 2), :nu] = rows
+        inf = np.full(6 * n, np.inf)
+        pose_low = (np.tile(s.pose_lower, (n, 1)) - pose_free).ravel()
+        pose_high = (np.tile(s.pose_upper, (n, 1)) - pose_free).ravel()
+        legs_low = (self.params.L_min - legs_free).ravel()
+        legs_high = (self.params.L_max - legs_free).ravel()
+        lower = np.concatenate([change_offset - change_bound, pose_low, -inf, legs_low, -inf])
+        upper = np.concatenate([change_offset + change_bound, inf, pose_high, inf, legs_high])
+
+        slack_weight = np.concatenate([np.full(6, s.T_pose), np.full(6, s.T_leg)])
+        qp.input("h")[:] = scipy.linalg.block_diag(hessian, np.diag(slack_weight))
+        qp.input("g")[:, 0] = np.concatenate([gradient, np.zeros(12)])
+        qp.input("lba")[:, 0] = lower
+        qp.input("uba")[:, 0] = upper
+        qp.input("lbx")[:, 0] = np.concatenate([np.full(nu, s.F_min), np.zeros(12)])
+        qp.input("ubx")[:, 0] = np.concatenate([np.full(nu, s.F_max), np.full(12, np.inf)])
+        try:
+            qp()
+        except RuntimeError as error:  # CasADi refuses an ill-posed QP (for example NaN data)
+            return self._fallback(plan, states, f"QP rejected: {str(error).splitlines()[-1]}")
+        forces = qp.output("x")[:nu, 0].copy()
+        stats = qp.stats()
+        if not stats.get("success", False) or not np.all(np.isfinite(forces)):
+            return self._fallback(plan, states, f"QP failed ({stats.get('return_status', 'unknown')})")
+        self._plan = forces.reshape(n, 6)
+        predicted = free + sensitivity @ forces
+        self._states = np.vstack([x0[None, :], predicted])
+        self._predicted_pose = predicted[0, :6]
+        return self._plan[0].copy(), STATUS_SOLVED, ""
+
+    def _fallback(self, plan: np.ndarray, states: np.ndarray, why: str) -> tuple[np.ndarray, int, str]:
+        """Apply the shifted previous plan (clipped to the bounds) and keep it as the plan."""
+        s = self.settings
+        force = np.clip(plan[0], s.F_min, s.F_max)
+        if self._previous_force is not None:
+            force = np.clip(force, self._previous_force - s.dF_max, self._previous_force + s.dF_max)
+        self._plan, self._states = plan, states
+        self._predicted_pose = None
+        return force, STATUS_FALLBACK, f"{why}: applied the shifted previous plan"

@@ -1,0 +1,1 @@
+"""Co-simulation: the master algorithm on fmpy, scenarios, metrics and results."""
