@@ -217,7 +217,7 @@ def test_fmu_without_compiled_step_warns_and_runs_uncompiled(plant_fmu: Path, tm
             warnings = [text for status, text in host.messages if status == 1]
         finally:
             host.close()
-    assert any("runs uncompiled" in text for text in warnings), warnings
+    assert any("running uncompiled" in text for text in warnings), warnings
     assert np.allclose(results[0], results[1], rtol=0, atol=1e-13)
 
 

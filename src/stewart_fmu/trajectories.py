@@ -6,6 +6,7 @@ reference preview and the inverse dynamics need no numerical differentiation.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -13,6 +14,12 @@ import numpy as np
 
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import HOME_HEIGHT_M
+from stewart_fmu.model.platform import POSE_NAMES, RATE_NAMES
+
+REFERENCE_POSE_NAMES = tuple(f"{name}_ref" for name in POSE_NAMES)
+"""FMU names of the reference pose (SPEC.md section 6): ``x_ref`` .. ``yaw_ref``."""
+REFERENCE_RATE_NAMES = tuple(f"{name}_ref" for name in RATE_NAMES)
+"""FMU names of the reference rates: ``vx_ref`` .. ``dyaw_ref``."""
 
 _AMPLITUDE_X = 0.07
 _AMPLITUDE_EIGHT = 0.07
@@ -52,6 +59,11 @@ class Trajectory:
     x: Axis
     y: Axis
     z: Axis
+    scale: float = 1.0
+
+    def scaled(self, factor: float) -> Trajectory:
+        """The same trajectory with every amplitude multiplied by ``factor``."""
+        return dataclasses.replace(self, scale=factor)
 
     def evaluate(self, t: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference pose, rate and acceleration at times ``t`` (s), each of shape ``(n, 6)``."""
@@ -60,7 +72,7 @@ class Trajectory:
         for order in range(3):
             values = np.zeros((times.size, 6))
             for column, axis in enumerate((self.x, self.y, self.z)):
-                values[:, column] = axis[order](times)
+                values[:, column] = self.scale * axis[order](times)
             out.append(values)
         out[0][:, 2] += HOME_HEIGHT_M
         return out[0], out[1], out[2]

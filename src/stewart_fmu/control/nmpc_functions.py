@@ -21,7 +21,9 @@ from stewart_fmu.model.dynamics import dynamics_expressions
 from stewart_fmu.model.model import StewartModel, _solve_spd
 
 LIBRARY_NAME = "nmpc_functions"
-"""Name of the compiled library (``<name>.so`` in the NMPC FMU's resources)."""
+"""Name of the compiled library."""
+LIBRARY_FILE = f"{LIBRARY_NAME}.so"
+"""Its file name in the NMPC FMU's resources."""
 
 
 @dataclass(frozen=True)

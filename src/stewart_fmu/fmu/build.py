@@ -67,13 +67,29 @@ def _compiled_plant_step() -> dict[str, Path]:
     return {COMPILED_STEP_LIBRARY: library}
 
 
+def _compiled_nmpc_functions() -> dict[str, Path]:
+    from stewart_fmu.control.nmpc_functions import LIBRARY_FILE, LIBRARY_NAME, NmpcFunctions
+    from stewart_fmu.model.compiled import compile_function
+
+    library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
+    if library is None:
+        print(f"warning: NMPC: prediction model not compiled ({message}); it will run uncompiled", file=sys.stderr)
+        return {}
+    return {LIBRARY_FILE: library}
+
+
+def _recipe(model_identifier: str, module: str, compiled: Callable[[], dict[str, Path]] = dict) -> FmuRecipe:
+    return FmuRecipe(model_identifier, FMU_DIR / f"{module}.py", f"stewart_fmu.fmu.{module}", compiled)
+
+
 RECIPES: dict[str, FmuRecipe] = {
-    "StewartPlatform": FmuRecipe(
-        "StewartPlatform",
-        FMU_DIR / "stewart_platform_fmu.py",
-        "stewart_fmu.fmu.stewart_platform_fmu",
-        _compiled_plant_step,
-    ),
+    recipe.model_identifier: recipe
+    for recipe in (
+        _recipe("StewartPlatform", "stewart_platform_fmu", _compiled_plant_step),
+        _recipe("Trajectory", "trajectory_fmu"),
+        _recipe("PID", "pid_fmu"),
+        _recipe("NMPC", "nmpc_fmu", _compiled_nmpc_functions),
+    )
 }
 
 

@@ -14,7 +14,14 @@ from pythonfmu.enums import Fmi2Status
 
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.fmu.guard import run_guarded
-from stewart_fmu.fmu.variables import Variable, group, platform_parameter_variables, register_variables
+from stewart_fmu.fmu.resources import load_resource_library
+from stewart_fmu.fmu.variables import (
+    DeclaredGroup,
+    Variable,
+    group,
+    platform_parameter_variables,
+    register_variables,
+)
 from stewart_fmu.model.compiled import load_compiled
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
@@ -24,12 +31,12 @@ from stewart_fmu.model.platform import (
     LEG_NAMES,
     LEG_RATE_NAMES,
     POSE_NAMES,
+    POSE_UNITS,
     RATE_NAMES,
+    RATE_UNITS,
     StewartPlatformModel,
 )
 
-_POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
-_RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _INITIAL_POSE = tuple(f"{name}0" for name in POSE_NAMES)
 _INITIAL_RATES = tuple(f"{name}0" for name in RATE_NAMES)
 _STROKE_POLICY = "stroke_limit_is_error"
@@ -40,12 +47,12 @@ COMPILED_STEP_LIBRARY = "plant_step.so"
 def _variables() -> list[Variable]:
     return [
         *group(FORCE_NAMES, "input", "N", "Force of actuator {index} along its leg (positive pushes away)"),
-        *group(POSE_NAMES, "output", _POSE_UNITS, "Platform pose coordinate {name} in the base frame"),
-        *group(RATE_NAMES, "output", _RATE_UNITS, "Time derivative {name} of a pose coordinate"),
+        *group(POSE_NAMES, "output", POSE_UNITS, "Platform pose coordinate {name} in the base frame"),
+        *group(RATE_NAMES, "output", RATE_UNITS, "Time derivative {name} of a pose coordinate"),
         *group(LEG_NAMES, "output", "m", "Length of leg {index}, base joint to platform joint"),
         *group(LEG_RATE_NAMES, "output", "m/s", "Rate of extension of leg {index}"),
-        *group(_INITIAL_POSE, "parameter", _POSE_UNITS, "Initial value of the pose coordinate {name}", HOME_POSE),
-        *group(_INITIAL_RATES, "parameter", _RATE_UNITS, "Initial value of the rate {name}"),
+        *group(_INITIAL_POSE, "parameter", POSE_UNITS, "Initial value of the pose coordinate {name}", HOME_POSE),
+        *group(_INITIAL_RATES, "parameter", RATE_UNITS, "Initial value of the rate {name}"),
         *platform_parameter_variables(),
         Variable(
             _STROKE_POLICY,
@@ -70,17 +77,7 @@ class StewartPlatform(Fmi2Slave):
         self.values: dict[str, Any] = {}
         register_variables(self, self.VARIABLES, self.values)
         self.plant: Plant | None = None
-        self._parameter_values: tuple[Any, ...] | None = None
-
-    def _parameter_tuple(self) -> tuple[Any, ...]:
-        return tuple(self.values[name] for name in PlatformParameters.names())
-
-    def _read_parameters(self) -> PlatformParameters:
-        """The parameters as set now; remembered only once they pass validation."""
-        values = self._parameter_tuple()
-        parameters = PlatformParameters(**dict(zip(PlatformParameters.names(), values, strict=True)))
-        self._parameter_values = values
-        return parameters
+        self.platform_parameters = DeclaredGroup(PlatformParameters, self.values)
 
     def _publish(self) -> None:
         plant = self.plant
@@ -94,19 +91,11 @@ class StewartPlatform(Fmi2Slave):
 
     def _compiled_step(self) -> Any:
         """The compiled plant step shipped in the FMU's resources, or None (then uncompiled)."""
-        library = Path(self.resources or ".") / COMPILED_STEP_LIBRARY
-        if not library.exists():
-            self.log(f"{library} not in the FMU: the plant runs uncompiled (slower)", Fmi2Status.warning)
-            return None
-        try:
-            return load_compiled("rk4_step", library)
-        except RuntimeError as error:
-            self.log(f"cannot load {library} ({error}); the plant runs uncompiled (slower)", Fmi2Status.warning)
-            return None
+        return load_resource_library(self, COMPILED_STEP_LIBRARY, lambda path: load_compiled("rk4_step", Path(path)))
 
     def _initialize(self) -> None:
         self.plant = Plant(
-            StewartPlatformModel(self._read_parameters()),
+            StewartPlatformModel(self.platform_parameters.read()),
             q0=[self.values[name] for name in _INITIAL_POSE],
             qd0=[self.values[name] for name in _INITIAL_RATES],
             stroke_is_error=bool(self.values[_STROKE_POLICY]),
@@ -119,8 +108,8 @@ class StewartPlatform(Fmi2Slave):
         if self.plant is None:
             raise ParameterError("the plant is not initialized (fmi2ExitInitializationMode failed or was not called)")
         # Tunable parameters: compare the raw values (cheap) and validate only when they changed.
-        if self._parameter_tuple() != self._parameter_values:
-            self.plant.model.set_parameters(self._read_parameters())
+        if self.platform_parameters.changed():
+            self.plant.model.set_parameters(self.platform_parameters.read())
         self.plant.time = current_time
         self.plant.step([self.values[name] for name in FORCE_NAMES], step_size)
         self._publish()

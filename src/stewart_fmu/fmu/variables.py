@@ -11,7 +11,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 
 from stewart_fmu.model.parameters import PlatformParameters
 
@@ -27,7 +27,7 @@ class Variable:
     causality : str
         ``"input"``, ``"output"`` or ``"parameter"``.
     start : float, bool or str
-        Start value; its Python type selects the FMI type (Real, Boolean, String).
+        Start value; its Python type selects the FMI type (Real, Integer, Boolean, String).
     unit : str
         Unit (``""`` for none).
     description : str
@@ -55,10 +55,12 @@ def register_variables(slave: Fmi2Slave, variables: Iterable[Variable], values: 
     """
     for variable in variables:
         values[variable.name] = variable.start
-        kind = {bool: Boolean, str: String}.get(type(variable.start), Real)
+        kind = {bool: Boolean, int: Integer, str: String}.get(type(variable.start), Real)
         extra: dict[str, Any] = {}
         if variable.causality == "parameter":
             extra["variability"] = Fmi2Variability.tunable if variable.tunable else Fmi2Variability.fixed
+        elif kind is not Real:
+            extra["variability"] = Fmi2Variability.discrete  # FMI 2.0: only Reals may be continuous
         slave.register_variable(
             kind(
                 variable.name,
@@ -71,9 +73,21 @@ def register_variables(slave: Fmi2Slave, variables: Iterable[Variable], values: 
         )
 
 
-def platform_parameter_variables() -> list[Variable]:
-    """The plant's physical parameters, from :class:`PlatformParameters` (tunable)."""
-    defaults = PlatformParameters()
+def declared_variables(declared: type, names: Iterable[str] | None = None, tunable: bool = True) -> list[Variable]:
+    """Parameters from a dataclass declared with :func:`~stewart_fmu.model.parameters.declare`.
+
+    Parameters
+    ----------
+    declared : type
+        The dataclass (for example :class:`PlatformParameters`); its defaults are the starts.
+    names : iterable of str, optional
+        Only these fields (all by default).
+    tunable : bool
+        Declare them ``tunable`` (changes are validated and take effect at the next step).
+
+    """
+    defaults = declared()
+    wanted = None if names is None else set(names)
     return [
         Variable(
             spec.name,
@@ -81,10 +95,45 @@ def platform_parameter_variables() -> list[Variable]:
             getattr(defaults, spec.name),
             spec.metadata["unit"],
             spec.metadata["description"],
-            tunable=True,
+            tunable=tunable,
         )
-        for spec in dataclasses.fields(PlatformParameters)
+        for spec in dataclasses.fields(declared)
+        if wanted is None or spec.name in wanted
     ]
+
+
+def platform_parameter_variables(names: Iterable[str] | None = None) -> list[Variable]:
+    """The platform's physical parameters, from :class:`PlatformParameters` (tunable)."""
+    return declared_variables(PlatformParameters, names)
+
+
+class DeclaredGroup:
+    """The values of one declared dataclass's parameters among an FMU's variables.
+
+    Compares the raw values (cheap, every step) and builds and validates the dataclass only
+    when they changed; a rejected change stays rejected (it is checked again next step).
+    """
+
+    def __init__(self, declared: type, values: dict[str, Any], defaults: dict[str, Any] | None = None) -> None:
+        self.declared = declared
+        self.values = values
+        self.names = [spec.name for spec in dataclasses.fields(declared) if spec.name in values]
+        self.defaults = defaults or {}
+        self._accepted: tuple[Any, ...] | None = None
+
+    def _raw(self) -> tuple[Any, ...]:
+        return tuple(self.values[name] for name in self.names)
+
+    def changed(self) -> bool:
+        """Whether a value differs from the last accepted ones."""
+        return self._raw() != self._accepted
+
+    def read(self) -> Any:
+        """The dataclass built from the current values (raises ParameterError if invalid)."""
+        raw = self._raw()
+        instance = self.declared(**self.defaults, **dict(zip(self.names, raw, strict=True)))
+        self._accepted = raw
+        return instance
 
 
 def group(

@@ -20,6 +20,16 @@ from stewart_fmu.errors import ParameterError
 HOME_HEIGHT_M = 0.5
 """Height of the platform frame above the base frame at the home pose (m)."""
 
+GEOMETRY_NAMES = (
+    "r_base",
+    "r_platform",
+    *(f"base_angle_{i}" for i in range(1, 7)),
+    *(f"platform_angle_{i}" for i in range(1, 7)),
+    "L_min",
+    "L_max",
+)
+"""The parameters that inverse kinematics needs (a PID's parameters, for example)."""
+
 
 def declare(
     default: float,

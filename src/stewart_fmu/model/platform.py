@@ -19,6 +19,8 @@ HOME_POSE = np.array([0.0, 0.0, HOME_HEIGHT_M, 0.0, 0.0, 0.0])
 
 POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
 RATE_NAMES = ("vx", "vy", "vz", "droll", "dpitch", "dyaw")
+POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
+RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 FORCE_NAMES = tuple(f"F{i}" for i in range(1, 7))
 LEG_NAMES = tuple(f"L{i}" for i in range(1, 7))
 LEG_RATE_NAMES = tuple(f"dL{i}" for i in range(1, 7))

@@ -1,0 +1,102 @@
+"""The paper's PID in joint space (SPEC.md section 5): one loop per leg.
+
+Reference pose -> inverse kinematics -> reference leg lengths ``L_ref``; with ``e = L_ref - L``,
+``F_i = kp e_i + ki int(e_i) dt + kd e_i'``, sampled every step. The error rate is
+``e' = L_ref' - L'``: the measured leg rates and the reference lengths' change over the last
+sample (so no derivative kick from the step in the reference at t = 0 beyond one sample).
+No saturation by default; with ``saturate`` the forces are clipped to ``[-F_limit, F_limit]`` and
+the integrator holds while the output is clipped in the direction of the error (anti-windup by
+conditional integration).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from stewart_fmu.errors import ParameterError, check_finite
+from stewart_fmu.model.parameters import declare, validate_declared
+from stewart_fmu.model.platform import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, StewartPlatformModel
+
+_REFERENCE_NAMES = tuple(f"{name}_ref" for name in POSE_NAMES)
+
+
+@dataclass(frozen=True)
+class PidSettings:
+    """Gains and saturation of the PID (the field names are the PID FMU's parameter names)."""
+
+    kp: float = declare(200.0, "N/m", "Proportional gain on each leg's length error", 0.0, 1e7)
+    ki: float = declare(800.0, "N/(m.s)", "Integral gain on each leg's length error", 0.0, 1e8)
+    kd: float = declare(10.0, "N.s/m", "Derivative gain on each leg's length error rate", 0.0, 1e6)
+    saturate: bool = declare(False, "", "Clip the forces to [-F_limit, F_limit] with anti-windup")
+    F_limit: float = declare(20.0, "N", "Force limit when saturate is true", 0.0, 1e5, low_open=True)
+
+    def __post_init__(self) -> None:
+        validate_declared(self)
+
+    @classmethod
+    def names(cls) -> list[str]:
+        """Names of all settings."""
+        return [f.name for f in dataclasses.fields(cls)]
+
+
+class Pid:
+    """Six independent PID loops on the leg lengths.
+
+    Parameters
+    ----------
+    settings : PidSettings, optional
+        Gains (the paper's by default).
+    model : StewartPlatformModel, optional
+        Its inverse kinematics turns the reference pose into leg lengths.
+
+    """
+
+    def __init__(self, settings: PidSettings | None = None, model: StewartPlatformModel | None = None) -> None:
+        self.settings = settings or PidSettings()
+        self.model = model or StewartPlatformModel()
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the integrators and forget the previous reference."""
+        self.integral = np.zeros(6)
+        self._previous_reference: np.ndarray | None = None
+
+    def step(self, pose_ref: object, lengths: object, rates: object, dt: float) -> np.ndarray:
+        """Forces (N) for the next sample of ``dt`` (s).
+
+        Parameters
+        ----------
+        pose_ref : array_like
+            Reference pose (m, rad); unreachable poses raise :class:`~stewart_fmu.errors.StrokeError`.
+        lengths, rates : array_like
+            Measured leg lengths (m) and rates (m/s).
+        dt : float
+            Sample time (s), positive.
+
+        """
+        if not dt > 0:
+            raise ParameterError(f"step size = {dt} s is not positive; allowed range (0, inf) s")
+        pose = check_finite(_REFERENCE_NAMES, pose_ref)
+        measured = check_finite(LEG_NAMES, lengths)
+        measured_rate = check_finite(LEG_RATE_NAMES, rates)
+        reference = self.model.leg_lengths(pose)  # StrokeError names the leg of an unreachable reference
+        if self._previous_reference is None:
+            reference_rate = np.zeros(6)
+        else:
+            reference_rate = (reference - self._previous_reference) / dt
+        self._previous_reference = reference
+        error = reference - measured
+        s = self.settings
+        integral = self.integral + error * dt
+        force = s.kp * error + s.ki * integral + s.kd * (reference_rate - measured_rate)
+        if s.saturate:
+            clipped = np.clip(force, -s.F_limit, s.F_limit)
+            # Conditional integration: hold the integrator of a loop pushed further into its limit.
+            winding = (clipped != force) & (np.sign(error) == np.sign(force))
+            integral = np.where(winding, self.integral, integral)
+            force = clipped
+        self.integral = integral
+        return force
