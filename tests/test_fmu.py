@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-from fmu_host import FMICallException, FmuHost
 
+from stewart_fmu.cosim.host import FMICallException, FmuHost
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES

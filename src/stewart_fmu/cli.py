@@ -76,6 +76,47 @@ def _build_fmus(args: argparse.Namespace) -> None:
         raise StewartError("FMU build failed (see above)")
 
 
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def _run(args: argparse.Namespace) -> None:
+    from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
+
+    out = args.out or Path("results") / args.scenario.resolve().name
+    _, metrics = run_scenario_folder(args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn)
+    summary = (
+        f"RMS position error after 1 s {metrics['rms_position_error_after_1s_m'] * 1e3:.3g} mm, "
+        f"max |F| {metrics['max_abs_force_N']:.3g} N"
+    )
+    if "solve_time_median_s" in metrics:
+        summary += f", NMPC step median {metrics['solve_time_median_s'] * 1e3:.3g} ms"
+    print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE} and plots: {summary}")
+
+
+def _compare(args: argparse.Namespace) -> None:
+    from stewart_fmu.cosim.run import compare
+
+    table = compare(args.scenarios, args.out, args.stop_time, args.algorithm, not args.no_progress, _warn)
+    print(table.to_string(index=False))
+    print(f"wrote {args.out / 'comparison.md'}, {args.out / 'comparison.csv'} and figures")
+
+
+def _write_scenarios(args: argparse.Namespace) -> None:
+    from stewart_fmu.cosim.scenario import write_scenarios
+
+    for path in write_scenarios(args.out):
+        print(f"wrote {path}")
+
+
+def _add_run_options(command: argparse.ArgumentParser) -> None:
+    from stewart_fmu.cosim.master import ALGORITHMS
+
+    command.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's, 20 s)")
+    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel", help="step order")
+    command.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``stewart-fmu``."""
     parser = argparse.ArgumentParser(prog="stewart-fmu", description=__doc__.splitlines()[0])
@@ -105,6 +146,22 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--inputs", type=Path, help="input CSV with the forces F1..F6, to plot as well")
     plot.add_argument("--out", type=Path, help="PNG to write (default: beside the CSV)")
     plot.set_defaults(run=_plot_plant)
+
+    run = commands.add_parser("run", help="run a scenario with the project's master: results.csv, metrics.json, PNGs")
+    run.add_argument("scenario", type=Path, help="scenario folder, for example scenarios/circle_osc_nmpc")
+    run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
+    _add_run_options(run)
+    run.set_defaults(run=_run)
+
+    comparison = commands.add_parser("compare", help="run all eight scenarios: NMPC against PID table and figures")
+    comparison.add_argument("--scenarios", type=Path, default=Path("scenarios"), help="folder of the scenarios")
+    comparison.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    _add_run_options(comparison)
+    comparison.set_defaults(run=_compare)
+
+    scenarios = commands.add_parser("write-scenarios", help="(re)write the eight reference scenarios' SSD files")
+    scenarios.add_argument("--out", type=Path, default=Path("scenarios"))
+    scenarios.set_defaults(run=_write_scenarios)
     return parser
 
 

@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only: works on machines without a display
 
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_NAMES  # noqa: E402
@@ -69,3 +70,88 @@ def plot_plant_run(frame: pd.DataFrame, path: Path, title: str) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+# -- scenario runs ----------------------------------------------------------------------------
+_AXES_CM = (("x", "x (cm)", 0.0), ("y", "y (cm)", 0.0), ("z", "z - 50 (cm)", 0.5))
+
+
+def _save(fig: plt.Figure, path: Path, title: str) -> Path:
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_tracking(runs: dict[str, pd.DataFrame], path: Path, title: str, until: float | None = None) -> Path:
+    """Platform position per axis (cm) against the reference, for one or several runs.
+
+    ``runs`` maps a label (``"NMPC"``, ``"PID"``) to a results table; the reference is taken
+    from the first. ``until`` (s) cuts the time axis (the paper's zoom on the first 0.5 s).
+    """
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    first = next(iter(runs.values()))
+    keep = slice(None) if until is None else first["time"] <= until + 1e-9
+    time = first["time"][keep]
+    for ax, (name, label, offset) in zip(axes, _AXES_CM, strict=True):
+        ax.plot(time, 100 * (first[f"trajectory.{name}_ref"][keep] - offset), "k--", lw=1.5, label="reference")
+        for run_label, frame in runs.items():
+            ax.plot(time, 100 * (frame[f"platform.{name}"][keep] - offset), lw=1.2, label=run_label)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=9)
+    axes[-1].set_xlabel("time (s)")
+    return _save(fig, path, title)
+
+
+def plot_path_3d(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
+    """3-D path of the platform (cm) and the reference."""
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    first = next(iter(runs.values()))
+    ax.plot(*(100 * (first[f"trajectory.{n}_ref"] - o) for n, _, o in _AXES_CM), "k--", lw=1.2, label="reference")
+    for run_label, frame in runs.items():
+        ax.plot(*(100 * (frame[f"platform.{n}"] - o) for n, _, o in _AXES_CM), lw=1.0, label=run_label)
+    ax.set_xlabel("x (cm)")
+    ax.set_ylabel("y (cm)")
+    ax.set_zlabel("z - 50 (cm)")
+    ax.legend()
+    return _save(fig, path, title)
+
+
+def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
+    """Position error (mm, log scale) and orientation error (deg) against time."""
+    from stewart_fmu.cosim.metrics import tracking_errors
+
+    fig, (ax_pos, ax_ang) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for run_label, frame in runs.items():
+        position, orientation = tracking_errors(frame)
+        ax_pos.semilogy(frame["time"], 1e3 * np.maximum(position, 1e-9), lw=1.0, label=run_label)
+        ax_ang.plot(frame["time"], np.degrees(orientation), lw=1.0, label=run_label)
+    ax_pos.set_ylabel("position error (mm)")
+    ax_ang.set_ylabel("orientation error (deg)")
+    ax_ang.set_xlabel("time (s)")
+    for ax in (ax_pos, ax_ang):
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=9)
+    return _save(fig, path, title)
+
+
+def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
+    """Leg forces (N) applied to the plant, and the NMPC's solve time per step when present."""
+    solve = "controller.solve_time" in frame
+    fig, axes = plt.subplots(2 if solve else 1, 1, figsize=(9, 7 if solve else 4.5), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    for name in FORCE_NAMES:
+        ax.plot(frame["time"], frame[f"platform.{name}"], lw=1.0, label=name)
+    ax.set_ylabel("leg force (N)")
+    ax.legend(ncol=6, fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    if solve:
+        ax_time = axes[1, 0]
+        ax_time.plot(frame["time"][1:], 1e3 * frame["controller.solve_time"][1:], lw=0.8, color="tab:gray")
+        ax_time.set_ylabel("NMPC step time (ms)")
+        ax_time.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time (s)")
+    return _save(fig, path, title)

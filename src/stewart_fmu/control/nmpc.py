@@ -325,7 +325,8 @@ class Nmpc:
             qp()
         except RuntimeError as error:  # CasADi refuses an ill-posed QP (for example NaN data)
             return self._fallback(plan, states, f"QP rejected: {str(error).splitlines()[-1]}")
-        forces = qp.output("x")[:nu, 0].copy()
+        # The QP meets the bounds to its tolerance (1e-14 N); the applied forces meet them exactly.
+        forces = np.clip(qp.output("x")[:nu, 0], s.F_min, s.F_max)
         stats = qp.stats()
         if not stats.get("success", False) or not np.all(np.isfinite(forces)):
             return self._fallback(plan, states, f"QP failed ({stats.get('return_status', 'unknown')})")

@@ -1,4 +1,7 @@
-"""A small FMI host on fmpy's FMU2Slave that records the FMU's log messages, for the tests."""
+"""A small FMI host on fmpy's FMU2Slave: one FMU instance, variables by name, every log message kept.
+
+The master algorithm runs each component through one; the tests use it to drive single FMUs.
+"""
 
 from __future__ import annotations
 
@@ -45,8 +48,10 @@ class FmuHost:
         self.unzip_dir = unzip_dir or extract(str(fmu))
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[tuple[int, str]] = []
-        if instance_name in _HOSTS:
-            raise ValueError(f"an FmuHost called {instance_name!r} is open already; names must be unique")
+        base, count = instance_name, 1
+        while instance_name in _HOSTS:  # routing needs unique names (several runs in one process)
+            count += 1
+            instance_name = f"{base}#{count}"
         _HOSTS[instance_name] = self
         self.slave = FMU2Slave(
             guid=self.description.guid,
@@ -62,6 +67,7 @@ class FmuHost:
         return [text for status, text in self.messages if status >= 3]
 
     def set(self, **values: Any) -> None:
+        """Set variables by name (Real, Integer, Boolean or String, as the FMU declares them)."""
         for name, value in values.items():
             variable = self.variables[name]
             reference = [variable.valueReference]
@@ -69,19 +75,24 @@ class FmuHost:
                 self.slave.setBoolean(reference, [bool(value)])
             elif variable.type == "String":
                 self.slave.setString(reference, [value])
+            elif variable.type in ("Integer", "Enumeration"):
+                self.slave.setInteger(reference, [int(value)])
             else:
                 self.slave.setReal(reference, [float(value)])
 
     def get(self, *names: str) -> list[float]:
+        """Values of Real variables by name."""
         return self.slave.getReal([self.variables[name].valueReference for name in names])
 
-    def initialize(self, **parameters: Any) -> None:
-        self.slave.setupExperiment(startTime=0.0)
+    def initialize(self, start_time: float = 0.0, stop_time: float | None = None, **parameters: Any) -> None:
+        """Set up the experiment, set ``parameters`` in initialization mode, leave it."""
+        self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
         self.slave.enterInitializationMode()
         self.set(**parameters)
         self.slave.exitInitializationMode()
 
     def close(self) -> None:
+        """Terminate (errors ignored) and free the instance."""
         try:
             self.slave.terminate()
         except FMICallException:

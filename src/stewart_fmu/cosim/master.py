@@ -1,0 +1,251 @@
+"""The master algorithm: a scenario's FMUs stepped together at a fixed step, on fmpy's FMU2Slave.
+
+fmpy's own SSP runner ignores parameter bindings and the ``DefaultExperiment``; this master
+applies both. Every FMU is instantiated with fmpy's ``FMU2Slave``, initialized with its
+parameter values, and stepped from ``t_k = t_0 + k h`` to ``t_{k+1}`` (time is an integer step
+count times the step, never an accumulated sum). Results are stamped at the end of each step;
+the row at ``t_0`` holds the outputs after initialization.
+
+Step orders
+-----------
+``gauss-seidel`` (default)
+    Components step one after the other in the scenario's order (trajectory, controller,
+    plant), each first reading the newest outputs of the others. The controller sees the
+    plant's state at ``t_k`` and the reference at ``t_{k+1}``, and its forces act on the plant
+    over the same step: no delay in the loop.
+``jacobi``
+    All components read the outputs at ``t_k``, then all step (what libcosim does). The forces
+    that act over ``[t_k, t_{k+1}]`` were computed from the state at ``t_{k-1}``: one step of
+    delay in the loop.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from tqdm import tqdm
+
+from stewart_fmu.cosim.host import FmuHost
+from stewart_fmu.cosim.scenario import ComponentSpec, Scenario, ScenarioError
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+_NUMERIC = ("Real", "Integer", "Enumeration", "Boolean")
+
+
+@dataclass
+class _Link:
+    """Values copied from one component's outputs to another's inputs, as two index lists."""
+
+    source: int
+    source_slots: list[int]
+    target_references: list[int]
+
+
+class _Running:
+    """One component while the scenario runs: its host and the variables the master touches."""
+
+    def __init__(self, spec: ComponentSpec, scenario: Scenario) -> None:
+        self.spec = spec
+        if not spec.source.is_file():
+            raise ScenarioError(
+                f"scenario {scenario.name}: component {spec.name!r}: FMU not found: {spec.source} "
+                "(build the FMUs with `make fmus`)"
+            )
+        try:
+            description = read_model_description(str(spec.source))
+        except Exception as error:  # noqa: BLE001 - fmpy raises several types for a broken archive
+            raise ScenarioError(f"scenario {scenario.name}: {spec.source} is not a valid FMU ({error})") from None
+        variables = {v.name: v for v in description.modelVariables}
+        for name in [c.name for c in spec.connectors] + list(spec.parameters):
+            if name not in variables:
+                raise ScenarioError(
+                    f"scenario {scenario.name}: component {spec.name!r} ({spec.source.name}) has no variable "
+                    f"{name!r}; it has: {', '.join(sorted(v for v in variables if len(v) < 20)[:40])}"
+                )
+        self.variables = variables
+        self.recorded = [
+            c.name for c in spec.connectors if c.kind in ("input", "output") and variables[c.name].type in _NUMERIC
+        ]
+        self.real_recorded = [variables[n].valueReference for n in self.recorded if variables[n].type == "Real"]
+        self.host: FmuHost | None = None
+
+    def start(self) -> None:
+        self.host = FmuHost(self.spec.source, self.spec.name)
+
+    def read(self) -> np.ndarray:
+        """The recorded variables' values now, in the order of :attr:`recorded`."""
+        slave = self.host.slave
+        values = np.empty(len(self.recorded))
+        reals = slave.getReal(self.real_recorded) if self.real_recorded else []
+        real_iter = iter(reals)
+        for i, name in enumerate(self.recorded):
+            variable = self.variables[name]
+            if variable.type == "Real":
+                values[i] = next(real_iter)
+            elif variable.type == "Boolean":
+                values[i] = float(slave.getBoolean([variable.valueReference])[0])
+            else:
+                values[i] = float(slave.getInteger([variable.valueReference])[0])
+        return values
+
+    def messages_since(self, start: int) -> list[str]:
+        return [text for _, text in self.host.messages[start:]] if self.host else []
+
+
+class Master:
+    """Runs a :class:`Scenario` with a fixed step.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to run (see :func:`stewart_fmu.cosim.scenario.load_scenario`).
+    algorithm : str
+        ``"gauss-seidel"`` (default) or ``"jacobi"``.
+    progress : bool
+        Show a progress bar (on a terminal).
+    warn : callable, optional
+        Receives warnings that the FMUs log (printed to stderr by the command line).
+
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        algorithm: str = "gauss-seidel",
+        progress: bool = True,
+        warn: Callable[[str], None] | None = None,
+    ) -> None:
+        if algorithm not in ALGORITHMS:
+            raise ScenarioError(f"algorithm = {algorithm!r} is unknown; allowed: {', '.join(ALGORITHMS)}")
+        self.scenario = scenario
+        self.algorithm = algorithm
+        self.progress = progress
+        self.warn = warn or (lambda message: None)
+
+    def _steps(self, stop_time: float) -> int:
+        s = self.scenario
+        count = (stop_time - s.start_time) / s.step_size
+        if not count >= 1 or abs(count - round(count)) > 1e-9 * max(1.0, count):
+            raise ScenarioError(
+                f"stop time = {stop_time:g} s is not a whole number (>= 1) of steps of {s.step_size:g} s "
+                f"after the start time {s.start_time:g} s"
+            )
+        return round(count)
+
+    def _links(self, running: list[_Running]) -> dict[int, list[_Link]]:
+        """For each component, the values to copy into its inputs, grouped by source component."""
+        index = {r.spec.name: i for i, r in enumerate(running)}
+        links: dict[int, dict[int, _Link]] = {}
+        for c in self.scenario.connections:
+            for element in (c.start_element, c.end_element):
+                if element not in index:
+                    raise ScenarioError(f"scenario {self.scenario.name}: connection to unknown component {element!r}")
+            source, target = index[c.start_element], index[c.end_element]
+            source_variable = running[source].variables[c.start_connector]
+            target_variable = running[target].variables[c.end_connector]
+            if source_variable.type != "Real" or target_variable.type != "Real":
+                raise ScenarioError(
+                    f"scenario {self.scenario.name}: connection {c.start_element}.{c.start_connector} -> "
+                    f"{c.end_element}.{c.end_connector}: only Real connections are supported"
+                )
+            link = links.setdefault(target, {}).setdefault(source, _Link(source, [], []))
+            link.source_slots.append(running[source].recorded.index(c.start_connector))
+            link.target_references.append(target_variable.valueReference)
+        return {target: list(by_source.values()) for target, by_source in links.items()}
+
+    def run(self, stop_time: float | None = None) -> pd.DataFrame:
+        """Run from the start to ``stop_time`` (s; the scenario's by default).
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``time`` and one column per recorded connector, ``<component>.<variable>``.
+
+        Raises
+        ------
+        ScenarioError
+            A missing or invalid FMU, an unknown variable, or an FMU call that failed; the
+            message names the component, the call, the time and what the FMU logged.
+
+        """
+        s = self.scenario
+        stop = s.stop_time if stop_time is None else float(stop_time)
+        n_steps = self._steps(stop)
+        h = s.step_size
+        running = [_Running(spec, s) for spec in s.components]
+        links = self._links(running)
+        columns = ["time"] + [f"{r.spec.name}.{name}" for r in running for name in r.recorded]
+        table = np.empty((n_steps + 1, len(columns)))
+        try:
+            for component in running:
+                component.start()
+            for component in running:
+                self._call(component, "initialization", s.start_time, lambda c=component: self._initialize(c, stop))
+            outputs = [component.read() for component in running]
+            # Exchange the initial values in order, so that every input holds its source's output.
+            for i, component in enumerate(running):
+                self._set_inputs(i, running, links, outputs)
+                outputs[i] = component.read()
+            table[0] = np.concatenate([[s.start_time], *outputs])
+            bar = tqdm(total=n_steps, desc=s.name, unit="step", disable=not self.progress, leave=False)
+            with bar:
+                for k in range(n_steps):
+                    time = s.start_time + k * h
+                    if self.algorithm == "jacobi":
+                        snapshot = [values.copy() for values in outputs]
+                        for i in range(len(running)):
+                            self._set_inputs(i, running, links, snapshot)
+                    for i, component in enumerate(running):
+                        if self.algorithm == "gauss-seidel":
+                            self._set_inputs(i, running, links, outputs)
+                        self._call(component, "fmi2DoStep", time, lambda c=component, t=time: c.host.slave.doStep(t, h))
+                        # Read after its step: its inputs do not change again before the next one.
+                        outputs[i] = component.read()
+                    table[k + 1] = np.concatenate([[s.start_time + (k + 1) * h], *outputs])
+                    bar.update()
+        finally:
+            for component in running:
+                if component.host is not None:
+                    unzip = component.host.unzip_dir
+                    component.host.close()
+                    shutil.rmtree(unzip, ignore_errors=True)
+        return pd.DataFrame(table, columns=columns)
+
+    def _initialize(self, component: _Running, stop: float) -> None:
+        component.host.initialize(start_time=self.scenario.start_time, stop_time=stop, **component.spec.parameters)
+
+    @staticmethod
+    def _set_inputs(target: int, running: list[_Running], links: dict[int, list[_Link]], outputs: list) -> None:
+        """Set component ``target``'s inputs from ``outputs`` (one array per component)."""
+        for link in links.get(target, []):
+            values = outputs[link.source][link.source_slots]
+            running[target].host.slave.setReal(link.target_references, list(values))
+
+    def _call(self, component: _Running, call: str, time: float, action: Callable[[], object]) -> None:
+        seen = len(component.host.messages)
+        try:
+            result = action()
+        except FMICallException as error:
+            logged = "; ".join(component.messages_since(seen)) or str(error)
+            raise ScenarioError(
+                f"scenario {self.scenario.name}: {component.spec.name} ({component.spec.source.name}) {call} "
+                f"at t = {time:.4g} s failed: {logged}"
+            ) from None
+        if isinstance(result, int) and result != 0:
+            raise ScenarioError(f"scenario {self.scenario.name}: {component.spec.name} {call} returned status {result}")
+        for status, text in component.host.messages[seen:]:
+            if status in (1, 2):  # fmi2Warning, fmi2Discard
+                self.warn(f"{component.spec.name} at t = {time:.4g} s: {text}")
+
+
+def run_scenario(
+    scenario: Scenario, stop_time: float | None = None, algorithm: str = "gauss-seidel", progress: bool = True
+) -> pd.DataFrame:
+    """Run ``scenario`` with the project's master (see :class:`Master`)."""
+    return Master(scenario, algorithm, progress).run(stop_time)

@@ -1,0 +1,67 @@
+"""Tracking metrics of a scenario run (SPEC.md section 7), from its results table."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from stewart_fmu.cosim.scenario import CONTROLLER, PLATFORM, TRAJECTORY
+from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES
+
+TRANSIENT_S = 1.0
+"""Metrics "after 1 s" leave out the initial transient (s)."""
+SETTLING_BAND_M = 0.002
+"""The transient has settled once the position error stays below this band (m)."""
+
+
+def _pose(frame: pd.DataFrame, component: str, suffix: str = "") -> np.ndarray:
+    return frame[[f"{component}.{name}{suffix}" for name in POSE_NAMES]].to_numpy()
+
+
+def tracking_errors(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Position error (m, Euclidean) and orientation error (rad, norm of the angle errors) per row."""
+    error = _pose(frame, PLATFORM) - _pose(frame, TRAJECTORY, "_ref")
+    return np.linalg.norm(error[:, :3], axis=1), np.linalg.norm(error[:, 3:], axis=1)
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(values**2))) if values.size else math.nan
+
+
+def settling_time(times: np.ndarray, error: np.ndarray, band: float = SETTLING_BAND_M) -> float | None:
+    """First time (s) after which ``error`` stays within ``band``; None if it never does."""
+    outside = np.flatnonzero(error > band)
+    if outside.size == 0:
+        return float(times[0])
+    if outside[-1] == len(error) - 1:
+        return None
+    return float(times[outside[-1] + 1])
+
+
+def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
+    """The metrics of one run (SI units; keys say which)."""
+    times = frame["time"].to_numpy()
+    position, orientation = tracking_errors(frame)
+    after = times >= TRANSIENT_S - 1e-9
+    forces = frame[[f"{PLATFORM}.{name}" for name in FORCE_NAMES]].to_numpy()
+    metrics: dict[str, float | int | None] = {
+        "rms_position_error_m": _rms(position),
+        "rms_position_error_after_1s_m": _rms(position[after]),
+        "max_position_error_after_1s_m": float(position[after].max()) if after.any() else math.nan,
+        "rms_orientation_error_rad": _rms(orientation),
+        "max_orientation_error_after_1s_rad": float(orientation[after].max()) if after.any() else math.nan,
+        "max_abs_force_N": float(np.abs(forces[1:]).max()) if len(forces) > 1 else 0.0,
+        "settling_time_s": settling_time(times, position),
+        "settling_band_m": SETTLING_BAND_M,
+        "duration_s": float(times[-1] - times[0]),
+        "steps": len(times) - 1,
+    }
+    solve = f"{CONTROLLER}.solve_time"
+    if solve in frame:
+        solve_times = frame[solve].to_numpy()[1:]  # row 0: after initialization, nothing solved yet
+        metrics["solve_time_median_s"] = float(np.median(solve_times))
+        metrics["solve_time_max_s"] = float(solve_times.max())
+        metrics["solver_fallbacks"] = int(np.count_nonzero(frame[f"{CONTROLLER}.status"].to_numpy()[1:]))
+    return metrics

@@ -1,0 +1,121 @@
+"""Running scenarios and writing their results: ``stewart-fmu run`` and ``stewart-fmu compare``."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics
+from stewart_fmu.cosim.scenario import CONTROLLERS, load_scenario
+from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
+from stewart_fmu.trajectories import TRAJECTORIES
+
+RESULTS_FILE = "results.csv"
+METRICS_FILE = "metrics.json"
+
+
+def write_run(frame: pd.DataFrame, out: Path, title: str, label: str) -> dict:
+    """Write ``results.csv``, ``metrics.json`` and the PNG plots of one run into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(out / RESULTS_FILE, index=False, float_format="%.12g")
+    metrics = compute_metrics(frame)
+    (out / METRICS_FILE).write_text(json.dumps(metrics, indent=2) + "\n")
+    runs = {label: frame}
+    plot_tracking(runs, out / "tracking.png", f"{title}: tracking per axis")
+    plot_path_3d(runs, out / "path_3d.png", f"{title}: path")
+    plot_errors(runs, out / "errors.png", f"{title}: tracking errors")
+    plot_forces(frame, out / "forces.png", f"{title}: leg forces")
+    return metrics
+
+
+def run_scenario_folder(
+    folder: Path,
+    out: Path,
+    stop_time: float | None = None,
+    algorithm: str = "gauss-seidel",
+    progress: bool = True,
+    warn: Callable[[str], None] | None = None,
+) -> tuple[pd.DataFrame, dict]:
+    """Run the scenario in ``folder`` with the project's master and write its results into ``out``."""
+    scenario = load_scenario(folder)
+    frame = Master(scenario, algorithm, progress, warn).run(stop_time)
+    controller = scenario.name.rsplit("_", 1)[-1].upper()
+    metrics = write_run(frame, out, scenario.name, controller)
+    return frame, metrics
+
+
+_TABLE_METRICS = (
+    ("rms_position_error_after_1s_m", "RMS position error after 1 s (mm)", 1e3),
+    ("max_position_error_after_1s_m", "max position error after 1 s (mm)", 1e3),
+    ("rms_orientation_error_rad", "RMS orientation error (mrad)", 1e3),
+    ("max_abs_force_N", "max abs F (N)", 1.0),
+    ("settling_time_s", "settling time (s)", 1.0),
+    ("solve_time_median_s", "median step time (ms)", 1e3),
+    ("solve_time_max_s", "max step time (ms)", 1e3),
+)
+
+
+def comparison_table(metrics: dict[str, dict]) -> pd.DataFrame:
+    """One row per scenario (trajectory, controller), the metrics in display units."""
+    rows = []
+    for name, values in metrics.items():
+        trajectory, controller = name.rsplit("_", 1)
+        row = {"trajectory": trajectory, "controller": controller.upper()}
+        for key, label, scale in _TABLE_METRICS:
+            value = values.get(key)
+            row[label] = None if value is None else value * scale
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _cell(column: str, value: object) -> str:
+    if isinstance(value, float) and not pd.isna(value):
+        return f"{value:.3g}"
+    if isinstance(value, str):
+        return value
+    return f"not within {SETTLING_BAND_M * 1e3:g} mm" if column.startswith("settling") else "-"
+
+
+def _markdown(table: pd.DataFrame) -> str:
+    lines = ["| " + " | ".join(table.columns) + " |", "|" + "|".join("---" for _ in table.columns) + "|"]
+    for _, row in table.iterrows():
+        lines.append("| " + " | ".join(_cell(column, value) for column, value in row.items()) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def compare(
+    scenarios: Path,
+    out: Path,
+    stop_time: float | None = None,
+    algorithm: str = "gauss-seidel",
+    progress: bool = True,
+    warn: Callable[[str], None] | None = None,
+) -> pd.DataFrame:
+    """Run all eight scenarios, write each one's results and the NMPC-against-PID table and figures.
+
+    Writes ``out/<scenario>/...`` (as :func:`run_scenario_folder`), ``out/comparison.md``,
+    ``out/comparison.csv``, and per trajectory ``out/compare_<trajectory>.png`` (tracking per
+    axis, NMPC against PID: the paper's Figs. 5, 8, 10, 11) and
+    ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9).
+    """
+    metrics: dict[str, dict] = {}
+    for trajectory in TRAJECTORIES:
+        runs = {}
+        for controller in CONTROLLERS:
+            name = f"{trajectory}_{controller}"
+            frame, metrics[name] = run_scenario_folder(
+                scenarios / name, out / name, stop_time, algorithm, progress, warn
+            )
+            runs[controller.upper()] = frame
+        title = TRAJECTORIES[trajectory].title
+        plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
+        plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)
+        plot_errors(runs, out / f"compare_{trajectory}_errors.png", f"Trajectory {title}: tracking errors")
+    table = comparison_table(metrics)
+    table.to_csv(out / "comparison.csv", index=False)
+    (out / "comparison.md").write_text(_markdown(table))
+    return table
