@@ -28,3 +28,15 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for recipe in RECIPES.values():
         build_fmu(recipe, folder)
     return folder
+
+
+@pytest.fixture(scope="session")
+def nmpc_functions():
+    """The NMPC's prediction functions, compiled (cached like `make fmus` caches them)."""
+    from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
+    from stewart_fmu.fmu.build import COMPILE_CACHE
+    from stewart_fmu.model.compiled import compile_function
+
+    functions = NmpcFunctions.build()
+    library, message = compile_function(functions.all(), COMPILE_CACHE, LIBRARY_NAME)
+    return NmpcFunctions.load(str(library)) if library is not None else functions

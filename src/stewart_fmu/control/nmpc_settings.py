@@ -66,8 +66,8 @@ class NmpcSettings:
     S_4: float = _s(4)
     S_5: float = _s(5)
     S_6: float = _s(6)
-    T_pose: float = _weight(1e7, "1/m2", "Weight T on the squared slack of the soft pose (workspace) bounds")
-    T_leg: float = _weight(1e7, "1/m2", "Weight T on the squared slack of the soft leg-stroke bounds")
+    T_pose: float = _weight(1e9, "1/m2", "Weight T on the squared slack of the soft pose (workspace) bounds")
+    T_leg: float = _weight(1e9, "1/m2", "Weight T on the squared slack of the soft leg-stroke bounds")
     F_min: float = declare(-20.0, "N", "Lower bound on every leg force (hard)", -1e4, 0.0)
     F_max: float = declare(20.0, "N", "Upper bound on every leg force (hard)", 0.0, 1e4)
     dF_max: float = declare(

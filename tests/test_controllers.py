@@ -1,0 +1,173 @@
+"""The controllers' cores: PID (stability, anti-windup) and NMPC (bounds, tracking, sensitivities, failure)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stewart_fmu.control.nmpc import STATUS_FALLBACK, STATUS_SOLVED, Nmpc
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.control.pid import Pid, PidSettings
+from stewart_fmu.cosim.scenario import PID_SCENARIO_KD
+from stewart_fmu.errors import ParameterError
+from stewart_fmu.model.parameters import PlatformParameters
+from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
+from stewart_fmu.trajectories import get_trajectory
+
+H = 0.01
+HOME = np.array(HOME_POSE)
+
+
+def _hold_home_with_pid(gains: PidSettings, model: StewartPlatformModel, steps: int) -> np.ndarray:
+    plant = Plant(model, q0=[0.01, 0, 0.5, 0, 0, 0.01], stroke_is_error=False)
+    pid = Pid(gains, model)
+    errors = []
+    for _ in range(steps):
+        plant.step(pid.step(HOME, plant.leg_lengths, plant.leg_rates, H), H)
+        errors.append(np.abs(plant.pose - HOME).max())
+    return np.array(errors)
+
+
+def test_paper_pid_gains_break_the_routh_criterion_of_the_heaviest_leg_mode(model: StewartPlatformModel) -> None:
+    # Per leg, m s^3 + kd s^2 + kp s + ki is stable only if kd kp > m ki; m is an eigenvalue of
+    # the leg-space mass matrix J^-T M J^-1.
+    jacobian_inverse = np.linalg.inv(model.leg_jacobian(HOME))
+    leg_masses = np.linalg.eigvalsh(jacobian_inverse.T @ model.mass_matrix(HOME) @ jacobian_inverse)
+    paper = PidSettings()
+    critical_kd = leg_masses.max() * paper.ki / paper.kp
+    assert paper.kd < critical_kd < PID_SCENARIO_KD / 2
+    # ... and the simulation agrees: the paper's gains let a 1 cm offset grow, the scenario's damp it.
+    paper_errors = _hold_home_with_pid(paper, model, 400)
+    scenario_errors = _hold_home_with_pid(PidSettings(kd=PID_SCENARIO_KD), model, 400)
+    assert paper_errors[-50:].max() > paper_errors[0]
+    assert scenario_errors[-1] < 0.05 * scenario_errors[0]
+
+
+def test_pid_saturation_clips_and_holds_the_integrator(model: StewartPlatformModel) -> None:
+    pid = Pid(PidSettings(saturate=True, F_limit=5.0), model)
+    lengths = model.leg_lengths(HOME)
+    far = HOME + np.array([0, 0, 0.1, 0, 0, 0])  # legs 10 cm longer: +20 N unclipped from kp alone
+    for _ in range(10):
+        force = pid.step(far, lengths, np.zeros(6), H)
+        assert np.all(np.abs(force) <= 5.0)
+    assert np.allclose(pid.integral, pid.integral[0])  # held after the first step, not wound up
+    assert np.all(pid.integral < 0.1 * 10 * H)
+
+
+def test_pid_bad_input_names_the_variable(model: StewartPlatformModel) -> None:
+    with pytest.raises(ParameterError, match="L3 = nan"):
+        Pid(model=model).step(HOME, [0.56, 0.56, np.nan, 0.56, 0.56, 0.56], np.zeros(6), H)
+    with pytest.raises(ParameterError, match="kd = -1"):
+        PidSettings(kd=-1.0)
+
+
+def test_nmpc_settings_name_the_bad_value() -> None:
+    with pytest.raises(ParameterError, match="horizon = 1"):
+        NmpcSettings(horizon=1)
+    with pytest.raises(ParameterError, match="F_max = -5"):
+        NmpcSettings(F_max=-5.0)
+    with pytest.raises(ParameterError, match="x_max"):
+        NmpcSettings(x_min=0.1, x_max=0.05)
+
+
+def _closed_loop(controller: Nmpc, trajectory: str, steps: int) -> dict:
+    plant = Plant()
+    reference = get_trajectory(trajectory)
+    forces, errors, statuses, poses = [], [], [], []
+    for k in range(steps):
+        pose, rate, _ = reference.evaluate((k + 1) * H)
+        result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
+        plant.step(result.force, H)
+        forces.append(result.force)
+        statuses.append(result.status)
+        poses.append(plant.pose)
+        errors.append(np.linalg.norm(plant.pose[:3] - pose[0][:3]))
+    return {
+        "forces": np.array(forces),
+        "errors": np.array(errors),
+        "status": np.array(statuses),
+        "poses": np.array(poses),
+    }
+
+
+def test_nmpc_tracks_the_circle_within_bounds(nmpc_functions: NmpcFunctions) -> None:
+    run = _closed_loop(Nmpc(functions=nmpc_functions), "circle", 120)
+    assert np.all(np.abs(run["forces"]) <= 20.0)
+    assert np.all(run["status"] == STATUS_SOLVED)
+    assert run["errors"][0] > 0.02  # starts 7 cm off the reference
+    assert run["errors"][60:].max() < 1e-4  # settled within 0.6 s to better than 0.1 mm
+
+
+def test_nmpc_soft_workspace_bound_holds_the_platform_back(nmpc_functions: NmpcFunctions) -> None:
+    # The circle reaches x = 7 cm at t = pi/2; a soft bound at 3 cm keeps the platform there.
+    bounded = _closed_loop(Nmpc(NmpcSettings(x_max=0.03), functions=nmpc_functions), "circle", 200)
+    assert np.all(bounded["status"] == STATUS_SOLVED)
+    assert 0.029 < bounded["poses"][:, 0].max() < 0.031  # measured 3.01 cm with T = 1e9 1/m^2
+    free = _closed_loop(Nmpc(functions=nmpc_functions), "circle", 200)
+    assert free["poses"][:, 0].max() > 0.069
+
+
+def test_nmpc_prediction_with_mismatched_mass_still_tracks(nmpc_functions: NmpcFunctions) -> None:
+    wrong = PlatformParameters(m_platform=1.8)  # 20 % heavier than the plant
+    run = _closed_loop(Nmpc(params=wrong, functions=nmpc_functions), "circle", 150)
+    assert np.all(np.abs(run["forces"]) <= 20.0)
+    assert run["errors"][100:].max() < 2e-3
+
+
+def test_nmpc_nan_measurement_names_the_input(nmpc_functions: NmpcFunctions) -> None:
+    state = np.r_[HOME, np.zeros(6)]
+    state[7] = np.nan
+    with pytest.raises(ParameterError, match="vy = nan"):
+        Nmpc(functions=nmpc_functions).step(state, HOME, np.zeros(6))
+
+
+def test_nmpc_qp_failure_applies_the_shifted_plan_and_reports_it(nmpc_functions: NmpcFunctions) -> None:
+    controller = Nmpc(functions=nmpc_functions)
+    state = np.r_[HOME, np.zeros(6)]
+    first = controller.step(state, HOME + [0.01, 0, 0, 0, 0, 0], np.zeros(6))
+    plan = controller._plan.copy()
+
+    def broken() -> int:
+        raise RuntimeError("Ill-posed problem detected")
+
+    controller._qp.__class__ = type("Broken", (type(controller._qp),), {"__call__": lambda self: broken()})
+    second = controller.step(state, HOME + [0.01, 0, 0, 0, 0, 0], np.zeros(6))
+    assert first.status == STATUS_SOLVED and second.status == STATUS_FALLBACK
+    assert "shifted previous plan" in second.message
+    assert np.allclose(second.force, np.clip(plan[1], first.force - 10, first.force + 10))
+
+
+def test_compiled_and_uncompiled_nmpc_functions_agree(nmpc_functions: NmpcFunctions) -> None:
+    uncompiled = NmpcFunctions.build()
+    rng = np.random.default_rng(3)
+    p = PlatformParameters().to_vector()
+    for _ in range(3):
+        x = np.r_[HOME + rng.normal(0, 0.01, 6), rng.normal(0, 0.1, 6)]
+        u = rng.normal(3.9, 2.0, 6)
+        for a, b in zip(uncompiled.stage(x, u, p, H), nmpc_functions.stage(x, u, p, H), strict=True):
+            assert np.allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12)
+
+
+def test_interval_sensitivities_match_finite_differences_of_the_rk4_interval() -> None:
+    functions = NmpcFunctions.build()
+    p = PlatformParameters().to_vector()
+    x = np.r_[HOME + [0.02, -0.01, 0.01, 0.02, -0.01, 0.03], [0.05, 0.03, -0.02, 0.1, 0.0, -0.05]]
+    u = np.full(6, 3.9)
+    _, a, b = (np.asarray(m) for m in functions.stage(x, u, p, H))
+    step = 1e-6
+    columns = []
+    for j in range(18):
+        delta = np.zeros(18)
+        delta[j] = step
+        plus = functions.stage(x + delta[:12], u + delta[12:], p, H)[0]
+        minus = functions.stage(x - delta[:12], u - delta[12:], p, H)[0]
+        columns.append((np.asarray(plus) - np.asarray(minus)).ravel() / (2 * step))
+    exact = np.array(columns).T
+    # Frozen-Jacobian transition: exact to O(h^2). The stiff smoothed-Coulomb terms (h lambda ~ -1)
+    # make A and B differ by 2.7e-2 and 3.0e-2 of their largest entries here: an inexact
+    # Gauss-Newton Jacobian only,
+    # since the defects use the exact RK4 step.
+    assert np.abs(a - exact[:, :12]).max() < 5e-2 * np.abs(exact[:, :12]).max()
+    assert np.abs(b - exact[:, 12:]).max() < 5e-2 * np.abs(exact[:, 12:]).max()
