@@ -167,7 +167,6 @@ def test_interval_sensitivities_match_finite_differences_of_the_rk4_interval() -
     exact = np.array(columns).T
     # Frozen-Jacobian transition: exact to O(h^2). The stiff smoothed-Coulomb terms (h lambda ~ -1)
     # make A and B differ by 2.7e-2 and 3.0e-2 of their largest entries here: an inexact
-    # Gauss-Newton Jacobian only,
-    # since the defects use the exact RK4 step.
+    # Gauss-Newton Jacobian only, since the defects use the exact RK4 step.
     assert np.abs(a - exact[:, :12]).max() < 5e-2 * np.abs(exact[:, :12]).max()
     assert np.abs(b - exact[:, 12:]).max() < 5e-2 * np.abs(exact[:, 12:]).max()

@@ -1,0 +1,141 @@
+"""Scenarios and the master algorithm: end-to-end runs through the built FMUs, against in-process loops."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from stewart_fmu.cli import main
+from stewart_fmu.control.pid import Pid, PidSettings
+from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.metrics import compute_metrics
+from stewart_fmu.cosim.scenario import PID_SCENARIO_KD, SSD_FILE, load_scenario, scenario_names, scenario_xml
+from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES
+from stewart_fmu.trajectories import get_trajectory
+
+REPO = Path(__file__).resolve().parents[1]
+H = 0.01
+
+
+def _scenario(tmp_path: Path, fmu_dir: Path, name: str, edit: tuple[str, str] | None = None) -> Path:
+    """A copy of scenario ``name`` whose components come from ``fmu_dir`` (optionally edited)."""
+    trajectory, controller = name.rsplit("_", 1)
+    text = scenario_xml(trajectory, controller, fmu_folder=str(fmu_dir))
+    if edit is not None:
+        assert edit[0] in text
+        text = text.replace(*edit)
+    folder = tmp_path / name
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / SSD_FILE).write_text(text)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def short_runs(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> dict[str, pd.DataFrame]:
+    """circle_osc with each controller for 3 s through the built FMUs and the master (Gauss-Seidel)."""
+    folder = tmp_path_factory.mktemp("scenarios")
+    return {
+        controller: Master(load_scenario(_scenario(folder, fmu_dir, f"circle_osc_{controller}")), progress=False).run(
+            3.0
+        )
+        for controller in ("nmpc", "pid")
+    }
+
+
+def test_committed_scenarios_are_what_the_generator_writes() -> None:
+    for name in scenario_names():
+        trajectory, controller = name.rsplit("_", 1)
+        assert (REPO / "scenarios" / name / SSD_FILE).read_text() == scenario_xml(trajectory, controller), name
+        scenario = load_scenario(REPO / "scenarios" / name)
+        assert (scenario.start_time, scenario.stop_time, scenario.step_size) == (0.0, 20.0, 0.01)
+
+
+def test_nmpc_run_keeps_bounds_and_tracks_after_the_transient(short_runs: dict[str, pd.DataFrame]) -> None:
+    frame = short_runs["nmpc"]
+    assert len(frame) == 301 and np.allclose(frame["time"], np.arange(301) * H, rtol=0, atol=1e-12)
+    forces = frame[[f"platform.{name}" for name in FORCE_NAMES]].to_numpy()
+    assert np.abs(forces).max() <= 20.0
+    assert np.all(frame["controller.status"] == 0)
+    metrics = compute_metrics(frame)
+    assert metrics["max_position_error_after_1s_m"] < 1e-4  # measured 2.1e-5 m
+    assert metrics["settling_time_s"] < 0.6  # measured 0.37 s (the paper: about 0.4 s)
+    assert metrics["solve_time_median_s"] > 0
+
+
+def test_nmpc_tracks_better_than_pid_on_the_same_run(short_runs: dict[str, pd.DataFrame]) -> None:
+    nmpc, pid = (compute_metrics(short_runs[c]) for c in ("nmpc", "pid"))
+    assert nmpc["rms_position_error_after_1s_m"] < 0.01 * pid["rms_position_error_after_1s_m"]
+    assert nmpc["rms_orientation_error_rad"] < pid["rms_orientation_error_rad"]
+
+
+def test_master_equals_an_in_process_loop_of_the_same_cores(short_runs: dict[str, pd.DataFrame]) -> None:
+    frame = short_runs["pid"]
+    plant, pid, trajectory = Plant(), Pid(PidSettings(kd=PID_SCENARIO_KD)), get_trajectory("circle_osc")
+    poses = [plant.pose]
+    for k in range(300):
+        reference, _, _ = trajectory.evaluate((k + 1) * H)  # Gauss-Seidel: the trajectory steps first
+        plant.step(pid.step(reference[0], plant.leg_lengths, plant.leg_rates, H), H)
+        poses.append(plant.pose)
+    master = frame[[f"platform.{name}" for name in POSE_NAMES]].to_numpy()
+    # The FMU runs the compiled plant step, the loop CasADi's virtual machine: 1e-13 apart per step.
+    assert np.abs(master - np.array(poses)).max() < 1e-9
+
+
+def test_jacobi_order_delays_the_loop_by_one_step(tmp_path: Path, fmu_dir: Path) -> None:
+    # (NMPC: the scenario's PID, kd = 40 N s/m, is unstable with the extra step of delay.)
+    scenario = load_scenario(_scenario(tmp_path, fmu_dir, "circle_nmpc"))
+    seidel = Master(scenario, "gauss-seidel", progress=False).run(0.3)
+    jacobi = Master(scenario, "jacobi", progress=False).run(0.3)
+    forces = [f"controller.{name}" for name in FORCE_NAMES]
+    inputs = [f"platform.{name}" for name in FORCE_NAMES]
+    # Jacobi: the plant's forces over a step are the controller's outputs of the step before.
+    assert np.allclose(jacobi[inputs].to_numpy()[1:], jacobi[forces].to_numpy()[:-1], rtol=0, atol=1e-12)
+    assert np.allclose(seidel[inputs].to_numpy(), seidel[forces].to_numpy(), rtol=0, atol=1e-12)
+    assert not np.allclose(seidel["platform.x"], jacobi["platform.x"])
+
+
+def test_cli_run_writes_results_metrics_and_plots(tmp_path: Path, fmu_dir: Path, capsys) -> None:
+    folder = _scenario(tmp_path, fmu_dir, "eight_pid")
+    out = tmp_path / "out"
+    assert main(["run", str(folder), "--out", str(out), "--stop-time", "1.5", "--no-progress"]) == 0
+    frame = pd.read_csv(out / "results.csv")
+    assert len(frame) == 151 and frame.columns[0] == "time"
+    assert {"trajectory.x_ref", "controller.F1", "platform.x", "platform.F1", "platform.L6"} <= set(frame.columns)
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("rms_position_error_m", "rms_position_error_after_1s_m", "max_position_error_after_1s_m"):
+        assert metrics[key] > 0
+    assert metrics["max_abs_force_N"] > 0
+    for png in ("tracking.png", "path_3d.png", "errors.png", "forces.png"):
+        assert (out / png).stat().st_size > 10_000
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("name", "edit", "words"),
+    [
+        ("circle_pid", ("<ssd:Elements>", "<ssd:Elements"), "not well-formed XML"),
+        ("circle_pid", ("ssd:Connections", "ssd:Wires"), "not a valid SSP 1.0"),
+        ("circle_pid", ("PID.fmu", "PIDX.fmu"), "FMU not found"),
+        ("circle_pid", ('value="circle"', 'value="square"'), "trajectory = 'square' is unknown; allowed: circle"),
+        ("circle_nmpc", ('"F6"', '"F7"'), "has no variable 'F7'"),
+        ("circle_nmpc", ('stopTime="20"', 'stopTime="-1"'), "stopTime > startTime"),
+    ],
+)
+def test_broken_scenarios_fail_with_one_clear_line(
+    tmp_path: Path, fmu_dir: Path, capsys, name: str, edit: tuple[str, str], words: str
+) -> None:
+    folder = _scenario(tmp_path, fmu_dir, name, edit)
+    assert main(["run", str(folder), "--out", str(tmp_path / "out"), "--no-progress"]) == 1
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and error[0].startswith("error: ") and words in error[0], error
+
+
+def test_missing_scenario_folder_fails_with_one_clear_line(tmp_path: Path, capsys) -> None:
+    assert main(["run", str(tmp_path / "nothing"), "--no-progress"]) == 1
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "SystemStructure.ssd: not found" in error[0]
