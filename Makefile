@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo fmus test bench lint clean
+.PHONY: all demo fmus compare test bench lint clean
 
 all: demo
 
@@ -19,20 +19,25 @@ $(STAMP): pyproject.toml
 fmus: $(STAMP)
 	$(BIN)/stewart-fmu build-fmus --out fmus
 
-# The main job: build the FMUs, run the plant FMU with fmpy's own command line on the sample
-# forces, plot it, and write the inverse-dynamics forces of trajectory II (the paper's Fig. 4).
+# The main job: build the FMUs, run reference scenario II with the NMPC through the master
+# (results.csv, metrics.json, plots), then the plant FMU alone with fmpy's own command line.
 demo: fmus
-	mkdir -p results
+	$(BIN)/stewart-fmu run scenarios/circle_osc_nmpc --out results/circle_osc_nmpc
 	$(BIN)/fmpy simulate fmus/StewartPlatform.fmu --input-file examples/plant_forces.csv \
 		--stop-time 2 --output-file results/plant_fmpy.csv
 	$(BIN)/stewart-fmu plot-plant results/plant_fmpy.csv --inputs examples/plant_forces.csv
 	$(BIN)/stewart-fmu inverse-dynamics circle_osc --out results
+
+# All eight scenarios: NMPC against PID per trajectory (results/comparison.md, figures).
+compare: fmus
+	$(BIN)/stewart-fmu compare --out results
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: fmus
 	$(BIN)/python benchmarks/bench_plant.py
+	$(BIN)/python benchmarks/bench_nmpc.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

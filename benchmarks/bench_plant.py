@@ -14,22 +14,19 @@ from __future__ import annotations
 
 import platform
 import statistics
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from stewart_fmu.cosim.host import FmuHost
+from stewart_fmu.fmu.build import COMPILE_CACHE
+from stewart_fmu.model.compiled import compile_function, load_compiled
+from stewart_fmu.model.plant import SUBSTEPS, Plant, rk4_step_function
+from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, StewartPlatformModel
+
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
-
-from fmu_host import FmuHost  # noqa: E402
-
-from stewart_fmu.fmu.build import COMPILE_CACHE  # noqa: E402
-from stewart_fmu.model.compiled import compile_function, load_compiled  # noqa: E402
-from stewart_fmu.model.plant import SUBSTEPS, Plant, rk4_step_function  # noqa: E402
-from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, StewartPlatformModel  # noqa: E402
 
 
 def per_call(

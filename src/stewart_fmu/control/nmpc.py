@@ -220,14 +220,21 @@ class Nmpc:
         states = np.vstack([x0[None, :], self._states[2:], self._states[-1:]])
         return plan, states
 
-    def _riccati(self, pose: np.ndarray, rate: np.ndarray, force: np.ndarray) -> np.ndarray | None:
-        """Terminal weight ``P`` from the discrete Riccati equation at the reference (None: off)."""
+    def _riccati(self, pose: np.ndarray, rate: np.ndarray, force: np.ndarray) -> np.ndarray:
+        """Terminal weight ``P`` from the discrete Riccati equation at the reference.
+
+        Falls back to the stage weight on the pose where the equation has no stabilising
+        solution (for example a prediction model that no force can control).
+        """
         s = self.settings
-        if not s.terminal_cost:
-            return np.zeros((12, 12))
-        _, a, b = self.functions.stage(np.concatenate([pose, rate]), force, self.p, s.sample_time)
         state_weight = np.diag(np.concatenate([s.Q, np.zeros(6)]))
-        return scipy.linalg.solve_discrete_are(np.asarray(a), np.asarray(b), state_weight, np.diag(s.R))
+        if not s.terminal_cost:
+            return state_weight
+        _, a, b = self.functions.stage(np.concatenate([pose, rate]), force, self.p, s.sample_time)
+        try:
+            return scipy.linalg.solve_discrete_are(np.asarray(a), np.asarray(b), state_weight, np.diag(s.R))
+        except (np.linalg.LinAlgError, ValueError):
+            return state_weight
 
     def _solve(
         self,
@@ -264,17 +271,17 @@ class Nmpc:
         free = states[1:] + offset - sensitivity @ plan.ravel()  # (n, 12): X = free + G U
 
         target = np.hstack([pose_preview - self.bias, rate_preview])
-        terminal = self._terminal_weight if s.terminal_cost else None
-        tracked = n - 1 if terminal is not None else n
+        # Nodes 1..N-1 carry the stage cost, node N the terminal weight (the stage weight when off).
+        terminal = self._terminal_weight
+        tracked = n - 1
         g_pose = sensitivity[:tracked, :6, :].reshape(-1, nu)
         q_weight = np.tile(s.Q, tracked)
         residual = (target[:tracked, :6] - free[:tracked, :6]).ravel()
         hessian = g_pose.T @ (q_weight[:, None] * g_pose)
         gradient = -g_pose.T @ (q_weight * residual)
-        if terminal is not None:
-            g_last = sensitivity[-1]
-            hessian += g_last.T @ terminal @ g_last
-            gradient -= g_last.T @ terminal @ (target[-1] - free[-1])
+        g_last = sensitivity[-1]
+        hessian += g_last.T @ terminal @ g_last
+        gradient -= g_last.T @ terminal @ (target[-1] - free[-1])
         r_weight = np.tile(s.R, n)
         hessian += np.diag(r_weight)
         gradient -= r_weight * hold.ravel()

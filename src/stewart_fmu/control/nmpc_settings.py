@@ -46,7 +46,7 @@ def _bound(default: float, unit: str, what: str) -> float:
 class NmpcSettings:
     """Weights, bounds and horizon of the NMPC, in SI units."""
 
-    horizon: int = declare(20, "", "Number of prediction intervals N", 2, 200)
+    horizon: int = declare(15, "", "Number of prediction intervals N", 2, 200)
     sample_time: float = declare(0.01, "s", "Length of each prediction interval", 1e-4, 1.0)
     Q_x: float = _q("x", 1e5, "m")
     Q_y: float = _q("y", 1e5, "m")
@@ -86,7 +86,9 @@ class NmpcSettings:
     yaw_min: float = _bound(-0.5, "rad", "Soft lower bound on yaw")
     yaw_max: float = _bound(0.5, "rad", "Soft upper bound on yaw")
     bias_correction: bool = declare(True, "", "Add the bias of eqs. 13-14 (measured minus predicted pose)")
-    terminal_cost: bool = declare(True, "", "Terminal cost from the discrete Riccati equation at the reference")
+    terminal_cost: bool = declare(
+        True, "", "Terminal weight from the discrete Riccati equation at the reference (false: the stage weight)"
+    )
 
     def __post_init__(self) -> None:
         self.validate()
