@@ -148,8 +148,10 @@ def load_scenario(folder: Path | str) -> Scenario:
     try:
         ssd = read_ssd(archive, validate=True)
     except Exception as error:  # noqa: BLE001 - lxml schema errors come in several types
-        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise ScenarioError(f"{path}: not a valid SSP 1.0 system structure ({first})") from None
+        # fmpy: "Failed to validate SystemStructure.ssd:" then one line per schema error.
+        lines = str(error).strip().splitlines() or [type(error).__name__]
+        detail = lines[1] if len(lines) > 1 and lines[0].startswith("Failed to validate") else lines[0]
+        raise ScenarioError(f"{path}: not a valid SSP 1.0 system structure ({detail.strip()})") from None
     start, stop, step = _experiment(root, str(path))
 
     components = []
