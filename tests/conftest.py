@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -40,3 +41,13 @@ def nmpc_functions():
     functions = NmpcFunctions.build()
     library, message = compile_function(functions.all(), COMPILE_CACHE, LIBRARY_NAME)
     return NmpcFunctions.load(str(library)) if library is not None else functions
+
+
+def without_member(fmu: Path, member: str, folder: Path) -> Path:
+    """A copy of ``fmu`` in ``folder`` without the archive member ``member`` (a compiled library)."""
+    stripped = folder / fmu.name
+    with zipfile.ZipFile(fmu) as source, zipfile.ZipFile(stripped, "w") as target:
+        for item in source.infolist():
+            if item.filename != member:
+                target.writestr(item, source.read(item))
+    return stripped

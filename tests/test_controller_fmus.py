@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import without_member
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -110,11 +110,7 @@ def test_nmpc_fmu_equals_the_core_controller(fmu_dir: Path, nmpc_functions: Nmpc
 
 
 def test_nmpc_fmu_without_compiled_library_warns_and_gives_the_same_forces(fmu_dir: Path, tmp_path: Path) -> None:
-    stripped = tmp_path / "NMPC.fmu"
-    with zipfile.ZipFile(fmu_dir / "NMPC.fmu") as source, zipfile.ZipFile(stripped, "w") as target:
-        for item in source.infolist():
-            if item.filename != f"resources/{LIBRARY_FILE}":
-                target.writestr(item, source.read(item))
+    stripped = without_member(fmu_dir / "NMPC.fmu", f"resources/{LIBRARY_FILE}", tmp_path)
     forces = []
     for path in (fmu_dir / "NMPC.fmu", stripped):
         host = FmuHost(path, "nmpc_fallback")
@@ -124,7 +120,7 @@ def test_nmpc_fmu_without_compiled_library_warns_and_gives_the_same_forces(fmu_d
                 host.set(**_nmpc_inputs(k))
                 host.slave.doStep(k * 0.01, 0.01)
             forces.append(host.get(*FORCE_NAMES))
-            warnings = [text for status, text in host.messages if status == 1]
+            warnings = host.warnings()
         finally:
             host.close()
     assert any("running uncompiled" in text for text in warnings), warnings

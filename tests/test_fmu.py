@@ -10,6 +10,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import without_member
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -198,13 +199,7 @@ def test_fmpy_command_line_runs_the_sample_input(plant_fmu: Path, tmp_path: Path
 
 
 def test_fmu_without_compiled_step_warns_and_runs_uncompiled(plant_fmu: Path, tmp_path: Path) -> None:
-    import zipfile
-
-    stripped = tmp_path / "StewartPlatform.fmu"
-    with zipfile.ZipFile(plant_fmu) as source, zipfile.ZipFile(stripped, "w") as target:
-        for item in source.infolist():
-            if item.filename != "resources/plant_step.so":
-                target.writestr(item, source.read(item))
+    stripped = without_member(plant_fmu, "resources/plant_step.so", tmp_path)
     results = []
     for path in (plant_fmu, stripped):
         host = FmuHost(path, "fallback")
@@ -214,7 +209,7 @@ def test_fmu_without_compiled_step_warns_and_runs_uncompiled(plant_fmu: Path, tm
                 host.set(**dict(zip(FORCE_NAMES, _sample_forces(10)[k], strict=True)))
                 host.slave.doStep(k * 0.01, 0.01)
             results.append(host.get(*POSE_NAMES))
-            warnings = [text for status, text in host.messages if status == 1]
+            warnings = host.warnings()
         finally:
             host.close()
     assert any("running uncompiled" in text for text in warnings), warnings

@@ -66,6 +66,10 @@ class FmuHost:
         """Messages logged with status fmi2Error or worse."""
         return [text for status, text in self.messages if status >= 3]
 
+    def warnings(self) -> list[str]:
+        """Messages logged with status fmi2Warning."""
+        return [text for status, text in self.messages if status == 1]
+
     def set(self, **values: Any) -> None:
         """Set variables by name (Real, Integer, Boolean or String, as the FMU declares them)."""
         for name, value in values.items():
