@@ -162,3 +162,34 @@ def test_nan_input_to_the_nmpc_is_fmi2_error_naming_it(fmu_dir: Path) -> None:
         host.slave.doStep(0.0, 0.01)  # the instance goes on
     finally:
         host.close()
+
+
+@pytest.mark.parametrize(
+    ("changes", "step", "words"),
+    [
+        ({"z_ref": 0.9}, 0.01, "is outside the workspace: leg 1 would be 0.9"),
+        ({"vy_ref": 1e154}, 0.01, "vy_ref = 1e+154 m/s is out of range; allowed range [-10, 10] m/s"),
+        ({}, 0.02, "step size = 0.02 s differs from the NMPC's sample_time = 0.01 s"),
+        ({}, -0.01, "step size = -0.01 s is out of range"),
+    ],
+)
+def test_nmpc_rejects_a_reference_outside_the_workspace_and_a_wrong_step(
+    fmu_dir: Path, changes: dict, step: float, words: str
+) -> None:
+    from fmpy.fmi1 import FMICallException
+
+    host = FmuHost(fmu_dir / "NMPC.fmu", "nmpc_bad_step")
+    try:
+        host.initialize(horizon=5)
+        host.set(**{**_nmpc_inputs(0), **changes})
+        with pytest.raises(FMICallException):
+            host.slave.doStep(0.0, step)
+        assert any(words in message for message in host.errors()), host.errors()
+    finally:
+        host.close()
+
+
+def test_every_fmu_declares_that_it_can_save_and_serialize_its_state(fmu_dir: Path) -> None:
+    for name in ("StewartPlatform", *CONTRACT):
+        co_simulation = read_model_description(str(fmu_dir / f"{name}.fmu")).coSimulation
+        assert co_simulation.canGetAndSetFMUstate and co_simulation.canSerializeFMUstate, name

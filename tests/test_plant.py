@@ -20,7 +20,7 @@ def test_nan_force_names_the_input_and_keeps_the_state(model: StewartPlatformMod
 
 @pytest.mark.parametrize("dt", [0.0, -0.01, np.inf, np.nan])
 def test_bad_step_size_is_rejected(model: StewartPlatformModel, dt: float) -> None:
-    with pytest.raises(ParameterError, match="step size dt"):
+    with pytest.raises(ParameterError, match="step size = .* allowed: a finite number > 0 s"):
         Plant(model).step(np.zeros(6), dt)
 
 

@@ -58,3 +58,11 @@ def check_finite(names: str | Sequence[str], values: object) -> np.ndarray:
             label = names[index]
         raise ParameterError(f"{label} = {array[index]} is not finite; allowed: a finite real number")
     return array.ravel()
+
+
+def check_step_size(step_size: float) -> float:
+    """Raise :class:`ParameterError` unless ``step_size`` (s) is a finite number > 0; return it."""
+    value = float(step_size)
+    if not (np.isfinite(value) and value > 0):
+        raise ParameterError(f"step size = {value} s is out of range; allowed: a finite number > 0 s")
+    return value

@@ -38,15 +38,17 @@ import scipy.linalg
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
-from stewart_fmu.errors import check_finite
+from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.platform import POSE_NAMES, RATE_NAMES
+from stewart_fmu.model.platform import POSE_NAMES, RATE_NAMES, RATE_UNITS
 
 STATUS_SOLVED = 0
 STATUS_FALLBACK = 1
 """The QP failed: the shifted previous plan was applied."""
 
 _REFERENCE_NAMES = tuple(f"{name}_ref" for name in (*POSE_NAMES, *RATE_NAMES))
+MAX_REFERENCE_RATE = 10.0
+"""Largest reference rate accepted (m/s, rad/s): far above any reachable motion of the platform."""
 _THREADS = 2
 
 
@@ -151,8 +153,34 @@ class Nmpc:
         self._predicted_pose: np.ndarray | None = None
         self.bias = np.zeros(6)
 
+    # -- state -----------------------------------------------------------------------------
+    _SNAPSHOT = (
+        "_plan",
+        "_states",
+        "_previous_force",
+        "_previous_rate_ref",
+        "_predicted_pose",
+        "bias",
+        "_terminal_weight",
+    )
+
+    def snapshot(self) -> dict:
+        """The whole internal state as plain data: plan, predicted states, bias, warm start."""
+        return {name: None if (v := getattr(self, name)) is None else v.tolist() for name in self._SNAPSHOT}
+
+    def restore(self, snapshot: dict) -> None:
+        """Go back to a :meth:`snapshot` (taken with the same horizon)."""
+        plan = snapshot["_plan"]
+        if plan is not None and len(plan) != self.settings.horizon:
+            raise ParameterError(
+                f"the saved NMPC state has horizon {len(plan)}, the controller {self.settings.horizon}"
+            )
+        for name in self._SNAPSHOT:
+            value = snapshot[name]
+            setattr(self, name, None if value is None else np.asarray(value, dtype=float))
+
     # -- the control step --------------------------------------------------------------
-    def step(self, state: object, pose_ref: object, rate_ref: object) -> NmpcStep:
+    def step(self, state: object, pose_ref: object, rate_ref: object, step_size: float | None = None) -> NmpcStep:
         """Compute the forces for the next sample.
 
         Parameters
@@ -161,11 +189,14 @@ class Nmpc:
             Measured ``[q; q']`` (m, rad, m/s, rad/s).
         pose_ref, rate_ref : array_like
             Reference pose (m, rad) and its rate (m/s, rad/s) at the first predicted node.
+        step_size : float, optional
+            The host's step (s); it must be the prediction's ``sample_time``.
 
         Raises
         ------
         ParameterError
-            When an input is NaN or infinite.
+            An input is NaN or infinite, the reference pose is outside the workspace bounds,
+            or the step is not the sample time.
 
         """
         start = time.perf_counter()
@@ -173,6 +204,12 @@ class Nmpc:
         reference = check_finite(_REFERENCE_NAMES, np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]))
         s = self.settings
         n, h = s.horizon, s.sample_time
+        if step_size is not None and abs(check_step_size(step_size) - h) > 1e-9 * h:
+            raise ParameterError(
+                f"step size = {step_size:g} s differs from the NMPC's sample_time = {h:g} s; "
+                "step it at its sample time (or set sample_time)"
+            )
+        self._check_reference(reference)
 
         pose_preview, rate_preview, acceleration = self._preview(reference[:6], reference[6:], n, h)
         if s.bias_correction and self._predicted_pose is not None:
@@ -193,6 +230,26 @@ class Nmpc:
         force, status, message = self._solve(x0, plan, states, pose_preview, rate_preview, hold)
         self._previous_force = force
         return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
+
+    def _check_reference(self, reference: np.ndarray) -> None:
+        """Reject reference rates beyond :data:`MAX_REFERENCE_RATE` and unreachable reference poses."""
+        fast = np.flatnonzero(np.abs(reference[6:]) > MAX_REFERENCE_RATE)
+        if fast.size:
+            i = int(fast[0])
+            unit = RATE_UNITS[i]
+            raise ParameterError(
+                f"{_REFERENCE_NAMES[6 + i]} = {reference[6 + i]:g} {unit} is out of range; "
+                f"allowed range [-{MAX_REFERENCE_RATE:g}, {MAX_REFERENCE_RATE:g}] {unit}"
+            )
+        lengths = np.asarray(self.functions.legs(np.concatenate([reference[:6], np.zeros(6)]), self.p)[0]).ravel()
+        low, high = self.params.L_min, self.params.L_max
+        outside = np.flatnonzero(~((lengths >= low) & (lengths <= high)))
+        if outside.size:
+            i = int(outside[0])
+            raise ParameterError(
+                f"the reference pose (x_ref .. yaw_ref = {np.round(reference[:6], 4).tolist()}) is outside the "
+                f"workspace: leg {i + 1} would be {lengths[i]:.4g} m long; allowed stroke [{low:g}, {high:g}] m"
+            )
 
     def _preview(
         self, pose: np.ndarray, rate: np.ndarray, n: int, h: float
@@ -344,9 +401,15 @@ class Nmpc:
         return self._plan[0].copy(), STATUS_SOLVED, ""
 
     def _fallback(self, plan: np.ndarray, states: np.ndarray, why: str) -> tuple[np.ndarray, int, str]:
-        """Apply the shifted previous plan (clipped to the bounds) and keep it as the plan."""
+        """Apply the shifted previous plan (clipped to the bounds) and keep it as the plan.
+
+        Where that plan is not finite (no plan yet and unusable data), hold the previous force
+        (zero before the first one): the output is always a finite force within the bounds.
+        """
         s = self.settings
-        force = np.clip(plan[0], s.F_min, s.F_max)
+        previous = self._previous_force if self._previous_force is not None else np.zeros(6)
+        force = plan[0] if np.all(np.isfinite(plan[0])) else previous
+        force = np.clip(force, s.F_min, s.F_max)
         if self._previous_force is not None:
             force = np.clip(force, self._previous_force - s.dF_max, self._previous_force + s.dF_max)
         self._plan, self._states = plan, states

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stewart_fmu.errors import ParameterError, check_finite
+from stewart_fmu.errors import check_finite, check_step_size
 from stewart_fmu.model.parameters import declare, validate_declared
 from stewart_fmu.model.platform import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, StewartPlatformModel
 
@@ -64,6 +64,17 @@ class Pid:
         self.integral = np.zeros(6)
         self._previous_reference: np.ndarray | None = None
 
+    def snapshot(self) -> dict:
+        """The internal state as plain data: integrators and the previous reference lengths."""
+        previous = None if self._previous_reference is None else self._previous_reference.tolist()
+        return {"integral": self.integral.tolist(), "previous_reference": previous}
+
+    def restore(self, snapshot: dict) -> None:
+        """Go back to a :meth:`snapshot`."""
+        self.integral = np.asarray(snapshot["integral"], dtype=float).reshape(6)
+        previous = snapshot["previous_reference"]
+        self._previous_reference = None if previous is None else np.asarray(previous, dtype=float).reshape(6)
+
     def step(self, pose_ref: object, lengths: object, rates: object, dt: float) -> np.ndarray:
         """Forces (N) for the next sample of ``dt`` (s).
 
@@ -77,8 +88,7 @@ class Pid:
             Sample time (s), positive.
 
         """
-        if not dt > 0:
-            raise ParameterError(f"step size = {dt} s is not positive; allowed range (0, inf) s")
+        dt = check_step_size(dt)
         pose = check_finite(_REFERENCE_NAMES, pose_ref)
         measured = check_finite(LEG_NAMES, lengths)
         measured_rate = check_finite(LEG_RATE_NAMES, rates)

@@ -157,6 +157,8 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
             dest=temp_dir / f"{recipe.model_identifier}.fmu",
             project_files=[PACKAGE_DIR, RUNTIME_REQUIREMENTS],
             needsExecutionTool="true",
+            canGetAndSetFMUstate="true",
+            canSerializeFMUstate="true",
         )
         target = destination / f"{recipe.model_identifier}.fmu"
         library = f"binaries/linux64/{recipe.model_identifier}.so"

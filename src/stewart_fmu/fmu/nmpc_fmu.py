@@ -19,6 +19,7 @@ from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.fmu.guard import run_guarded
 from stewart_fmu.fmu.resources import load_resource_library
+from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import (
     DeclaredGroup,
     Variable,
@@ -70,7 +71,7 @@ class NMPC(Fmi2Slave):
         functions = load_resource_library(self, LIBRARY_FILE, NmpcFunctions.load)
         self.controller = Nmpc(settings, parameters, functions)
 
-    def _step(self) -> None:
+    def _step(self, step_size: float) -> None:
         controller = self.controller
         if controller is None:
             raise ParameterError("the NMPC is not initialized (fmi2ExitInitializationMode failed)")
@@ -83,6 +84,7 @@ class NMPC(Fmi2Slave):
             [values[name] for name in (*POSE_NAMES, *RATE_NAMES)],
             [values[name] for name in REFERENCE_POSE_NAMES],
             [values[name] for name in REFERENCE_RATE_NAMES],
+            step_size,
         )
         values.update(zip(FORCE_NAMES, (float(f) for f in result.force), strict=True))
         values[_SOLVE_TIME] = result.solve_time
@@ -90,13 +92,32 @@ class NMPC(Fmi2Slave):
         if result.status:
             self.log(result.message, Fmi2Status.warning)
 
+    def _get_fmu_state(self) -> dict:
+        """Every variable and the controller's plan, predicted states, bias and warm start."""
+        return capture(self, self.values, lambda: None if self.controller is None else self.controller.snapshot())
+
+    def _set_fmu_state(self, state: dict) -> None:
+        restore(self, self.values, state, self._restore_core)
+
+    def _restore_core(self, core: dict | None) -> None:
+        controller = self.controller
+        if core is None:
+            return
+        if controller is None:
+            raise ParameterError("fmi2SetFMUstate: restore a running NMPC's state into an initialized instance")
+        if self.settings.changed():
+            controller.set_settings(self.settings.read())
+        if self.model_parameters.changed():
+            controller.set_parameters(self.model_parameters.read())
+        controller.restore(core)
+
     def exit_initialization_mode(self) -> None:
         """Check the settings and the prediction model's parameters; load the compiled functions."""
         run_guarded(self, "fmi2ExitInitializationMode", self._initialize)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         """One control step from the inputs set now (its forces are for the next step)."""
-        return run_guarded(self, "fmi2DoStep", self._step)
+        return run_guarded(self, "fmi2DoStep", lambda: self._step(step_size))
 
     def terminate(self) -> None:
         """Release the CasADi objects."""

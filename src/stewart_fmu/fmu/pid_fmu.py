@@ -13,6 +13,7 @@ from pythonfmu import DefaultExperiment, Fmi2Slave
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import (
     DeclaredGroup,
     Variable,
@@ -72,6 +73,22 @@ class PID(Fmi2Slave):
             step_size,
         )
         values.update(zip(FORCE_NAMES, (float(f) for f in force), strict=True))
+
+    def _get_fmu_state(self) -> dict:
+        """Every variable, the integrators and the previous reference lengths."""
+        return capture(self, self.values, lambda: None if self.pid is None else self.pid.snapshot())
+
+    def _set_fmu_state(self, state: dict) -> None:
+        restore(self, self.values, state, self._restore_core)
+
+    def _restore_core(self, core: dict | None) -> None:
+        if core is None:
+            return
+        if self.pid is None:
+            raise ParameterError("fmi2SetFMUstate: restore a running PID's state into an initialized instance")
+        self.pid.settings = self.gains.read()
+        self.pid.model.set_parameters(self.geometry.read())
+        self.pid.restore(core)
 
     def exit_initialization_mode(self) -> None:
         """Check the gains and the geometry; zero the integrators."""

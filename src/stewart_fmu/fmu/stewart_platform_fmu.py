@@ -15,6 +15,7 @@ from pythonfmu.enums import Fmi2Status
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.fmu.guard import run_guarded
 from stewart_fmu.fmu.resources import load_resource_library
+from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import (
     DeclaredGroup,
     Variable,
@@ -113,6 +114,22 @@ class StewartPlatform(Fmi2Slave):
         self.plant.time = current_time
         self.plant.step([self.values[name] for name in FORCE_NAMES], step_size)
         self._publish()
+
+    def _get_fmu_state(self) -> dict:
+        """Every variable and the plant's state vector and time."""
+        return capture(self, self.values, lambda: None if self.plant is None else self.plant.snapshot())
+
+    def _set_fmu_state(self, state: dict) -> None:
+        restore(self, self.values, state, self._restore_core)
+
+    def _restore_core(self, core: dict | None) -> None:
+        if core is None:
+            return  # saved before initialization: the variables are all there is
+        if self.plant is None:
+            raise ParameterError("fmi2SetFMUstate: restore a running plant's state into an initialized instance")
+        if self.platform_parameters.changed():
+            self.plant.model.set_parameters(self.platform_parameters.read())
+        self.plant.restore(core)
 
     def exit_initialization_mode(self) -> None:
         """Build the model (CasADi functions) and set the initial state from the parameters."""

@@ -10,8 +10,9 @@ from typing import Any
 
 from pythonfmu import DefaultExperiment, Fmi2Slave
 
-from stewart_fmu.errors import ParameterError, check_finite
+from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import Variable, group, register_variables
 from stewart_fmu.model.platform import POSE_UNITS, RATE_UNITS
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
@@ -61,13 +62,20 @@ class Trajectory(Fmi2Slave):
     def _step(self, current_time: float, step_size: float) -> None:
         if self.trajectory is None:
             raise ParameterError("the trajectory is not initialized (fmi2ExitInitializationMode failed)")
-        self._publish(current_time + step_size)
+        self._publish(current_time + check_step_size(step_size))
 
     def setup_experiment(
         self, start_time: float, stop_time: float | None = None, tolerance: float | None = None
     ) -> None:
         """Remember the start time (s): the outputs after initialization are the reference there."""
         self._start_time = float(start_time)
+
+    def _get_fmu_state(self) -> dict:
+        """Every variable (the reference is a function of time: nothing else to keep)."""
+        return capture(self, self.values, lambda: None)
+
+    def _set_fmu_state(self, state: dict) -> None:
+        restore(self, self.values, state, lambda core: None)
 
     def exit_initialization_mode(self) -> None:
         """Select the trajectory by name (an unknown name is fmi2Error, naming the allowed ones)."""

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-from stewart_fmu.errors import IntegrationError, ParameterError, StrokeError, check_finite
+from stewart_fmu.errors import IntegrationError, StrokeError, check_finite, check_step_size
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, MAX_ABS_PITCH_RAD, StewartPlatformModel
 
 NOMINAL_STEP_S = 0.01
@@ -102,6 +102,18 @@ class Plant:
         self._leg_lengths = lengths
         self.time = float(time)
 
+    def snapshot(self) -> dict:
+        """The whole internal state as plain data (JSON-ready): state vector and time."""
+        return {"state": self.state.tolist(), "time": self.time}
+
+    def restore(self, snapshot: dict) -> None:
+        """Go back to a :meth:`snapshot` (no stroke check: a warning-mode plant may be outside it)."""
+        state = np.asarray(snapshot["state"], dtype=float).reshape(12)
+        check_finite("state", state)
+        self.state = state
+        self._leg_lengths = self.model.leg_lengths(state[:6], check_stroke=False)
+        self.time = float(snapshot["time"])
+
     @property
     def pose(self) -> np.ndarray:
         """Pose ``q`` (m, rad)."""
@@ -137,8 +149,7 @@ class Plant:
         """
         force = np.asarray(forces, dtype=float).reshape(6)
         check_finite(FORCE_NAMES, force)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ParameterError(f"step size dt = {dt} s is out of range; allowed: a finite number > 0")
+        dt = check_step_size(dt)
         pieces = max(1, math.ceil(dt / NOMINAL_STEP_S - 1e-9))
         h = dt / pieces
         state = self.state
