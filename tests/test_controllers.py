@@ -37,7 +37,7 @@ def test_paper_pid_gains_break_the_routh_criterion_of_the_heaviest_leg_mode(mode
     leg_masses = np.linalg.eigvalsh(jacobian_inverse.T @ model.mass_matrix(HOME) @ jacobian_inverse)
     paper = PidSettings()
     critical_kd = leg_masses.max() * paper.ki / paper.kp
-    assert paper.kd < critical_kd < PID_SCENARIO_KD / 2
+    assert paper.kd < critical_kd < PID_SCENARIO_KD
     # ... and the simulation agrees: the paper's gains let a 1 cm offset grow, the scenario's damp it.
     paper_errors = _hold_home_with_pid(paper, model, 400)
     scenario_errors = _hold_home_with_pid(PidSettings(kd=PID_SCENARIO_KD), model, 400)

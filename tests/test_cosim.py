@@ -87,7 +87,7 @@ def test_master_equals_an_in_process_loop_of_the_same_cores(short_runs: dict[str
 
 
 def test_jacobi_order_delays_the_loop_by_one_step(tmp_path: Path, fmu_dir: Path) -> None:
-    # (NMPC: the scenario's PID, kd = 40 N s/m, is unstable with the extra step of delay.)
+
     scenario = load_scenario(_scenario(tmp_path, fmu_dir, "circle_nmpc"))
     seidel = Master(scenario, "gauss-seidel", progress=False).run(0.3)
     jacobi = Master(scenario, "jacobi", progress=False).run(0.3)
@@ -139,3 +139,18 @@ def test_missing_scenario_folder_fails_with_one_clear_line(tmp_path: Path, capsy
     assert main(["run", str(tmp_path / "nothing"), "--no-progress"]) == 1
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "SystemStructure.ssd: not found" in error[0]
+
+
+@pytest.mark.parametrize(("name", "seconds"), [("circle_osc_pid", 3.0), ("eight_nmpc", 1.0)])
+def test_libcosim_agrees_with_the_master_in_jacobi_order(
+    tmp_path: Path, fmu_dir: Path, name: str, seconds: float
+) -> None:
+    from stewart_fmu.cosim.libcosim_engine import run_libcosim
+
+    folder = _scenario(tmp_path, fmu_dir, name)
+    ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
+    theirs = run_libcosim(folder, seconds, progress=False)
+    assert list(theirs.columns) == list(ours.columns) and len(theirs) == round(seconds / H)
+    compared = [c for c in ours.columns if c != "controller.solve_time"]  # wall time, not a result
+    assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-9
+    assert np.ptp(ours["platform.x"]) > 0.01  # the platform moved

@@ -84,7 +84,9 @@ def _run(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
 
     out = args.out or Path("results") / args.scenario.resolve().name
-    _, metrics = run_scenario_folder(args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn)
+    _, metrics = run_scenario_folder(
+        args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn, args.engine
+    )
     summary = (
         f"RMS position error after 1 s {metrics['rms_position_error_after_1s_m'] * 1e3:.3g} mm, "
         f"max |F| {metrics['max_abs_force_N']:.3g} N"
@@ -113,7 +115,9 @@ def _add_run_options(command: argparse.ArgumentParser) -> None:
     from stewart_fmu.cosim.master import ALGORITHMS
 
     command.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's, 20 s)")
-    command.add_argument("--algorithm", choices=ALGORITHMS, default="gauss-seidel", help="step order")
+    command.add_argument(
+        "--algorithm", choices=ALGORITHMS, help="step order of the master (default gauss-seidel; libcosim: jacobi)"
+    )
     command.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -150,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="run a scenario with the project's master: results.csv, metrics.json, PNGs")
     run.add_argument("scenario", type=Path, help="scenario folder, for example scenarios/circle_osc_nmpc")
     run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
+    run.add_argument("--engine", choices=("master", "libcosim"), default="master", help="co-simulation engine")
     _add_run_options(run)
     run.set_defaults(run=_run)
 

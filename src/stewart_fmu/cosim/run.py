@@ -8,9 +8,10 @@ from pathlib import Path
 
 import pandas as pd
 
+from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics
-from stewart_fmu.cosim.scenario import CONTROLLERS, load_scenario
+from stewart_fmu.cosim.scenario import CONTROLLERS, ScenarioError, load_scenario
 from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
 from stewart_fmu.trajectories import TRAJECTORIES
 
@@ -32,17 +33,32 @@ def write_run(frame: pd.DataFrame, out: Path, title: str, label: str) -> dict:
     return metrics
 
 
+ENGINES = ("master", "libcosim")
+
+
 def run_scenario_folder(
     folder: Path,
     out: Path,
     stop_time: float | None = None,
-    algorithm: str = "gauss-seidel",
+    algorithm: str | None = None,
     progress: bool = True,
     warn: Callable[[str], None] | None = None,
+    engine: str = "master",
 ) -> tuple[pd.DataFrame, dict]:
-    """Run the scenario in ``folder`` with the project's master and write its results into ``out``."""
+    """Run the scenario in ``folder`` and write its results into ``out``.
+
+    ``engine`` is ``"master"`` (the project's, ``algorithm`` gauss-seidel by default or jacobi)
+    or ``"libcosim"`` (which steps in Jacobi order only).
+    """
     scenario = load_scenario(folder)
-    frame = Master(scenario, algorithm, progress, warn).run(stop_time)
+    if engine == "libcosim":
+        if algorithm not in (None, "jacobi"):
+            raise ScenarioError(f"--algorithm {algorithm}: libcosim steps in Jacobi order only")
+        frame = run_libcosim(folder, stop_time, progress)
+    elif engine == "master":
+        frame = Master(scenario, algorithm or "gauss-seidel", progress, warn).run(stop_time)
+    else:
+        raise ScenarioError(f"engine = {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
     controller = scenario.name.rsplit("_", 1)[-1].upper()
     metrics = write_run(frame, out, scenario.name, controller)
     return frame, metrics
@@ -91,7 +107,7 @@ def compare(
     scenarios: Path,
     out: Path,
     stop_time: float | None = None,
-    algorithm: str = "gauss-seidel",
+    algorithm: str | None = None,
     progress: bool = True,
     warn: Callable[[str], None] | None = None,
 ) -> pd.DataFrame:

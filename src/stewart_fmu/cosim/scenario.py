@@ -24,7 +24,7 @@ from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, P
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, TRAJECTORIES
 
 SSD_FILE = "SystemStructure.ssd"
-PID_SCENARIO_KD = 40.0
+PID_SCENARIO_KD = 25.0
 """Derivative gain (N s/m) that the PID scenarios bind (see :func:`scenario_xml`)."""
 CONTROLLERS = ("nmpc", "pid")
 TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
@@ -221,7 +221,9 @@ def scenario_xml(trajectory: str, controller: str, fmu_folder: str = "../../fmus
     if controller == "pid":
         # The paper's kd = 10 N s/m leaves the PID unstable on this plant: with kp = 200 and
         # ki = 800, the Routh criterion kd kp > m ki needs kd > 14.3 N s/m for the heaviest
-        # leg-space mode (3.57 kg, tilt). kd = 40 tracked best of 15, 20, 30 and 40.
+        # leg-space mode (3.57 kg, tilt). Jacobi order's extra step of delay destabilises large
+        # kd: of 22, 25 and 27 N s/m only 25 keeps all four trajectories inside the stroke for
+        # 20 s in both orders (kd = 40 tracked better in Gauss-Seidel order only).
         parameters[CONTROLLER] = [("kd", "Real", PID_SCENARIO_KD)]
     sources = {TRAJECTORY: "Trajectory", CONTROLLER: controller.upper(), PLATFORM: "StewartPlatform"}
     for component in (TRAJECTORY, CONTROLLER, PLATFORM):  # the Gauss-Seidel order
@@ -264,7 +266,9 @@ def scenario_xml(trajectory: str, controller: str, fmu_folder: str = "../../fmus
     annotation = ElementTree.SubElement(
         ElementTree.SubElement(experiment, f"{ssd}Annotations"), f"{ssc}Annotation", type="com.opensimulationplatform"
     )
-    ElementTree.SubElement(annotation, f"{{{_NS['osp']}}}FixedStepAlgorithm", baseStepSize="0.01")
+    # libcosim reads the step from osp:Algorithm/osp:FixedStepAlgorithm in this annotation.
+    algorithm = ElementTree.SubElement(annotation, f"{{{_NS['osp']}}}Algorithm")
+    ElementTree.SubElement(algorithm, f"{{{_NS['osp']}}}FixedStepAlgorithm", baseStepSize="0.01")
     ElementTree.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="unicode") + "\n"
 
