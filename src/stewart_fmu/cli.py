@@ -7,6 +7,7 @@ value and what is allowed, and exits 1.
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -111,6 +112,13 @@ def _write_scenarios(args: argparse.Namespace) -> None:
         print(f"wrote {path}")
 
 
+def _env(args: argparse.Namespace) -> None:
+    from stewart_fmu.fmu.python_env import embedding_environment
+
+    for name, value in embedding_environment().items():
+        print(f"export {name}={shlex.quote(value)}")
+
+
 def _add_run_options(command: argparse.ArgumentParser) -> None:
     from stewart_fmu.cosim.master import ALGORITHMS
 
@@ -167,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios = commands.add_parser("write-scenarios", help="(re)write the eight reference scenarios' SSD files")
     scenarios.add_argument("--out", type=Path, default=Path("scenarios"))
     scenarios.set_defaults(run=_write_scenarios)
+
+    env = commands.add_parser("env", help="print the environment a non-Python host needs to run the FMUs")
+    env.set_defaults(run=_env)
     return parser
 
 

@@ -30,6 +30,7 @@ from xml.etree import ElementTree
 import fmpy
 from pythonfmu.builder import FmuBuilder
 
+from stewart_fmu.fmu.python_env import embedding_environment
 from stewart_fmu.fmu.variables import Variable
 from stewart_fmu.model.compiled import c_compiler
 
@@ -130,12 +131,16 @@ def compile_shim(inner_library: str, output: Path) -> str | None:
     if compiler is None:
         return "no C compiler (gcc) found"
     headers = Path(fmpy.__file__).parent / "c-code"
+    environment = embedding_environment()
     command = [
         compiler,
         "-O2",
         "-shared",
         "-fPIC",
         f'-DINNER_LIBRARY="{inner_library}"',
+        f'-DPYTHON_LIBRARY="{environment["STEWART_FMU_LIBPYTHON"]}"',
+        f'-DPYTHON_HOME="{environment["PYTHONHOME"]}"',
+        f'-DPYTHON_PATH="{environment["PYTHONPATH"]}"',
         f"-I{headers}",
         f"-I{FMU_DIR}",
         str(SHIM_SOURCE),

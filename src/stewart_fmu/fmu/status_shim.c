@@ -9,6 +9,12 @@
  * messages the call emits, and returns fmi2Error when one of them had status fmi2Error,
  * so that the host sees the status the FMI standard asks for, with the message.
  *
+ * Non-Python hosts: PythonFMU's library leaves the Python symbols unresolved. Before loading
+ * it, the shim loads libpython globally (so that C extensions such as CasADi's find the symbols)
+ * when the host has not, and sets PYTHONHOME and PYTHONPATH where the host set none. The
+ * defaults (PYTHON_LIBRARY, PYTHON_HOME, PYTHON_PATH) are the build environment's;
+ * STEWART_FMU_LIBPYTHON, PYTHONHOME and PYTHONPATH in the host's environment override them.
+ *
  * Built by `make fmus` (stewart_fmu.fmu.build) with gcc; compiled as the FMU's
  * binaries/linux64/<modelIdentifier>.so.
  */
@@ -49,6 +55,25 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
     if (shim->host.logger) shim->host.logger(shim->host.componentEnvironment, name, status, category, "%s", buffer);
 }
 
+static int ensure_python(const fmi2CallbackFunctions* functions, fmi2String instanceName)
+{
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) return 1; /* a Python host, or loaded already */
+#ifdef PYTHON_LIBRARY
+    const char* library = getenv("STEWART_FMU_LIBPYTHON");
+    if (!library || !*library) library = PYTHON_LIBRARY;
+    setenv("PYTHONHOME", PYTHON_HOME, 0); /* 0: only where the host set none */
+    setenv("PYTHONPATH", PYTHON_PATH, 0);
+    if (*library && dlopen(library, RTLD_NOW | RTLD_GLOBAL)) return 1;
+    if (functions && functions->logger)
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal, "logStatusFatal",
+                          "cannot load libpython '%s': %s (set STEWART_FMU_LIBPYTHON; `stewart-fmu env` prints it)",
+                          library, *library ? dlerror() : "not known at build time");
+    return 0;
+#else
+    return 1; /* built without the defaults: the host must provide libpython */
+#endif
+}
+
 static void* open_inner(const fmi2CallbackFunctions* functions, fmi2String instanceName)
 {
     Dl_info info;
@@ -79,6 +104,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions* functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
+    if (!ensure_python(functions, instanceName)) return NULL;
     void* library = open_inner(functions, instanceName);
     if (!library) return NULL;
     Shim* shim = (Shim*)calloc(1, sizeof(Shim));

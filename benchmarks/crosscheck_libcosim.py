@@ -1,0 +1,49 @@
+"""Every scenario in libcosim and in the project's master (Jacobi order): the largest difference.
+
+Run: ``python benchmarks/crosscheck_libcosim.py [--stop-time 20]`` after ``make fmus``. Prints,
+per scenario, the largest absolute difference over every output and step (the NMPC's
+``solve_time`` is wall time and left out) and both engines' wall times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from stewart_fmu.cosim.libcosim_engine import run_libcosim
+from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.scenario import load_scenario, scenario_names
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    """Run the cross-check and print one line per scenario."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--stop-time", type=float, default=20.0)
+    args = parser.parse_args()
+    worst = 0.0
+    for name in scenario_names():
+        folder = REPO / "scenarios" / name
+        start = time.perf_counter()
+        ours = Master(load_scenario(folder), "jacobi", progress=False).run(args.stop_time)
+        master_wall = time.perf_counter() - start
+        start = time.perf_counter()
+        theirs = run_libcosim(folder, args.stop_time, progress=False)
+        libcosim_wall = time.perf_counter() - start
+        ours = ours.iloc[1:].reset_index(drop=True)
+        columns = [c for c in ours.columns if c != "controller.solve_time"]
+        difference = float(np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max())
+        worst = max(worst, difference)
+        print(
+            f"{name:18s} max |libcosim - master| = {difference:.3g} over {len(columns)} columns x {len(ours)} steps; "
+            f"wall {libcosim_wall:.1f} s (libcosim), {master_wall:.1f} s (master)"
+        )
+    print(f"largest difference over all scenarios: {worst:.3g}")
+
+
+if __name__ == "__main__":
+    main()
