@@ -154,3 +154,37 @@ def test_libcosim_agrees_with_the_master_in_jacobi_order(
     compared = [c for c in ours.columns if c != "controller.solve_time"]  # wall time, not a result
     assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-9
     assert np.ptp(ours["platform.x"]) > 0.01  # the platform moved
+
+
+@pytest.mark.parametrize(("name", "seconds"), [("eight_osc_pid", 2.0), ("circle_nmpc", 0.5)])
+def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
+    tmp_path: Path, fmu_dir: Path, name: str, seconds: float
+) -> None:
+    import subprocess
+    import sys
+
+    folder = _scenario(tmp_path, fmu_dir, name)
+    container = tmp_path / f"{name}.fmu"
+    assert main(["export-fmu", str(folder), "--out", str(container)]) == 0
+    output = tmp_path / "container.csv"
+    fmpy = [sys.executable, "-m", "fmpy.cli"]  # the `fmpy` command
+    subprocess.run(
+        [
+            *fmpy,
+            "simulate",
+            str(container),
+            "--stop-time",
+            str(seconds),
+            "--output-interval",
+            "0.01",
+            "--output-file",
+            str(output),
+        ],
+        check=True,
+        cwd=tmp_path,
+    )
+    theirs = pd.read_csv(output)
+    ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds)
+    columns = [c for c in theirs.columns if c not in ("time", "controller.solve_time")]
+    assert len(theirs) == len(ours) == round(seconds / H) + 1
+    assert np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max() < 1e-12

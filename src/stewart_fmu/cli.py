@@ -112,6 +112,13 @@ def _write_scenarios(args: argparse.Namespace) -> None:
         print(f"wrote {path}")
 
 
+def _export_fmu(args: argparse.Namespace) -> None:
+    from stewart_fmu.cosim.container import export_container
+
+    out = args.out or Path("fmus") / f"{args.scenario.resolve().name}.fmu"
+    print(f"wrote {export_container(args.scenario, out)} (run it with: fmpy simulate {out} --stop-time 20)")
+
+
 def _env(args: argparse.Namespace) -> None:
     from stewart_fmu.fmu.python_env import embedding_environment
 
@@ -175,6 +182,11 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios = commands.add_parser("write-scenarios", help="(re)write the eight reference scenarios' SSD files")
     scenarios.add_argument("--out", type=Path, default=Path("scenarios"))
     scenarios.set_defaults(run=_write_scenarios)
+
+    export = commands.add_parser("export-fmu", help="write a whole scenario as one FMU (fmpy's container FMU)")
+    export.add_argument("scenario", type=Path, help="scenario folder")
+    export.add_argument("--out", type=Path, help="FMU to write (default: fmus/<scenario>.fmu)")
+    export.set_defaults(run=_export_fmu)
 
     env = commands.add_parser("env", help="print the environment a non-Python host needs to run the FMUs")
     env.set_defaults(run=_env)

@@ -24,6 +24,7 @@ from stewart_fmu.fmu.variables import (
     register_variables,
 )
 from stewart_fmu.model.compiled import load_compiled
+from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import (
@@ -76,9 +77,13 @@ class StewartPlatform(Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.values: dict[str, Any] = {}
-        register_variables(self, self.VARIABLES, self.values)
+        register_variables(self, self.VARIABLES, self.values, self._initial_outputs)
         self.plant: Plant | None = None
         self.platform_parameters = DeclaredGroup(PlatformParameters, self.values)
+        self._functions: StewartModel | None = None  # built once: about 1 s
+        self._step_function: Any = None
+        self._initializing = False
+        self._initial_key: tuple[Any, ...] | None = None
 
     def _publish(self) -> None:
         plant = self.plant
@@ -94,16 +99,40 @@ class StewartPlatform(Fmi2Slave):
         """The compiled plant step shipped in the FMU's resources, or None (then uncompiled)."""
         return load_resource_library(self, COMPILED_STEP_LIBRARY, lambda path: load_compiled("rk4_step", Path(path)))
 
-    def _initialize(self) -> None:
+    def _initial_outputs(self) -> None:
+        """In initialization mode, outputs are the initial state for the parameters set so far.
+
+        Hosts such as fmpy's container FMU read them there, before fmi2ExitInitializationMode;
+        a bad parameter is reported by fmi2ExitInitializationMode, not here.
+        """
+        if not self._initializing:
+            return
+        key = tuple(self.values[v.name] for v in self.VARIABLES if v.causality == "parameter")
+        if key == self._initial_key:
+            return
+        try:
+            self._build_plant()
+            self._initial_key = key
+        except Exception:  # noqa: BLE001, S110 - reported with fmi2Error by fmi2ExitInitializationMode
+            pass
+
+    def _build_plant(self) -> None:
+        if self._functions is None:
+            self._functions = StewartModel()
+            self._step_function = self._compiled_step()
         self.plant = Plant(
-            StewartPlatformModel(self.platform_parameters.read()),
+            StewartPlatformModel(self.platform_parameters.read(), functions=self._functions),
             q0=[self.values[name] for name in _INITIAL_POSE],
             qd0=[self.values[name] for name in _INITIAL_RATES],
             stroke_is_error=bool(self.values[_STROKE_POLICY]),
             warn=lambda message: self.log(message, Fmi2Status.warning),
-            step_function=self._compiled_step(),
+            step_function=self._step_function,
         )
         self._publish()
+
+    def _initialize(self) -> None:
+        self._initializing = False
+        self._build_plant()
 
     def _step(self, current_time: float, step_size: float) -> None:
         if self.plant is None:
@@ -130,6 +159,10 @@ class StewartPlatform(Fmi2Slave):
         if self.platform_parameters.changed():
             self.plant.model.set_parameters(self.platform_parameters.read())
         self.plant.restore(core)
+
+    def enter_initialization_mode(self) -> None:
+        """From here until fmi2ExitInitializationMode, outputs follow the parameters as they are set."""
+        self._initializing = True
 
     def exit_initialization_mode(self) -> None:
         """Build the model (CasADi functions) and set the initial state from the parameters."""

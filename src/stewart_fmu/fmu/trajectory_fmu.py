@@ -43,21 +43,42 @@ class Trajectory(Fmi2Slave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.values: dict[str, Any] = {}
-        register_variables(self, self.VARIABLES, self.values)
+        register_variables(self, self.VARIABLES, self.values, self._initial_outputs)
         self.trajectory: Any = None
         self._start_time = 0.0
+        self._initializing = False
 
     def _publish(self, time: float) -> None:
         pose, rate, _ = self.trajectory.evaluate(time)
         self.values.update(zip(REFERENCE_POSE_NAMES, (float(v) for v in pose[0]), strict=True))
         self.values.update(zip(REFERENCE_RATE_NAMES, (float(v) for v in rate[0]), strict=True))
 
-    def _initialize(self) -> None:
+    def _select(self) -> None:
         scale = float(check_finite(_SCALE, self.values[_SCALE])[0])
         if not 0.0 <= scale <= 2.0:
             raise ParameterError(f"{_SCALE} = {scale:g} is out of range; allowed range [0, 2]")
         self.trajectory = get_trajectory(str(self.values[_NAME])).scaled(scale)
         self._publish(self._start_time)
+
+    def _initial_outputs(self) -> None:
+        """In initialization mode, outputs are the reference at the start for the parameters set so far.
+
+        Hosts such as fmpy's container FMU read them there, before fmi2ExitInitializationMode;
+        a bad parameter is reported by fmi2ExitInitializationMode, not here.
+        """
+        if self._initializing:
+            try:
+                self._select()
+            except Exception:  # noqa: BLE001, S110 - reported with fmi2Error by fmi2ExitInitializationMode
+                pass
+
+    def _initialize(self) -> None:
+        self._initializing = False
+        self._select()
+
+    def enter_initialization_mode(self) -> None:
+        """From here until fmi2ExitInitializationMode, outputs follow the parameters as they are set."""
+        self._initializing = True
 
     def _step(self, current_time: float, step_size: float) -> None:
         if self.trajectory is None:

@@ -7,7 +7,7 @@ to add units to ``modelDescription.xml`` (PythonFMU 0.7.0 writes none).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,12 +46,18 @@ class Variable:
     tunable: bool = False
 
 
-def register_variables(slave: Fmi2Slave, variables: Iterable[Variable], values: dict[str, Any]) -> None:
+def register_variables(
+    slave: Fmi2Slave,
+    variables: Iterable[Variable],
+    values: dict[str, Any],
+    before_output: Callable[[], None] | None = None,
+) -> None:
     """Register every variable on ``slave``, stored in ``values`` under its name.
 
     ``values`` receives each start value; getters and setters read and write it there, so a
     setter never raises (PythonFMU would turn an exception into fmi2Fatal): values are checked
-    where they are used.
+    where they are used. ``before_output``, when given, runs before an output is read (an
+    adapter computes its initial outputs there while in initialization mode).
     """
     for variable in variables:
         values[variable.name] = variable.start
@@ -66,7 +72,11 @@ def register_variables(slave: Fmi2Slave, variables: Iterable[Variable], values: 
                 variable.name,
                 causality=getattr(Fmi2Causality, variable.causality),
                 description=variable.description,
-                getter=lambda name=variable.name: values[name],
+                getter=(
+                    (lambda name=variable.name: (before_output(), values[name])[1])
+                    if before_output is not None and variable.causality == "output"
+                    else (lambda name=variable.name: values[name])
+                ),
                 setter=lambda value, name=variable.name: values.__setitem__(name, value),
                 **extra,
             )

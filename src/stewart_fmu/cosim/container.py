@@ -1,0 +1,111 @@
+"""A whole scenario as one FMU: fmpy's container FMU, so that any FMI host (and ``fmpy simulate``) runs it.
+
+fmpy 0.3.32's container writer needs two corrections, both measured: it writes
+``"variableType": "Real"`` for connections, which its own runtime rejects (it wants
+``Float64``), and its runtime reserves value reference 0 for time, so the container's first
+variable is a placeholder called ``time``. Every output that the scenario records becomes a
+container output ``<component>.<variable>``; the scenario's parameter bindings become the
+container's parameters, with the bound values as their start values.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+
+from fmpy import read_model_description
+from fmpy.container_fmu.cli import create_container_fmu
+from fmpy.container_fmu.config import Component, Configuration, Connection
+from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
+
+from stewart_fmu.cosim.scenario import ScenarioError, load_scenario
+
+_CONFIG = "resources/container.json"
+
+
+def _container_variable(name: str, source: ModelVariable, causality: str, start: object = None) -> ModelVariable:
+    variable = ModelVariable(name=name, type=source.type, causality=causality, description=source.description)
+    variable.variability = "fixed" if causality == "parameter" else source.variability
+    variable.initial = "exact" if causality == "parameter" else None
+    variable.unit = source.unit
+    if start is not None:
+        variable.start = str(start).lower() if isinstance(start, bool) else str(start)
+    return variable
+
+
+def export_container(folder: Path, output: Path) -> Path:
+    """Write the scenario in ``folder`` as one co-simulation FMU at ``output``."""
+    scenario = load_scenario(folder)
+    components, variables = {}, {}
+    for spec in scenario.components:
+        if not spec.source.is_file():
+            raise ScenarioError(f"scenario {scenario.name}: component {spec.name!r}: FMU not found: {spec.source}")
+        description = read_model_description(str(spec.source))
+        components[spec.name] = Component(name=spec.name, filename=spec.source, modelDescription=description)
+        variables[spec.name] = {v.name: v for v in description.modelVariables}
+
+    placeholder = ModelVariable(name="time", type="Real", causality="local", description="Reserved by fmpy's runtime")
+    placeholder.variability = "continuous"
+    # The placeholder takes value reference 0; the runtime maps reference k to the k-th mapping.
+    model_variables, mappings = [placeholder], {}
+    for spec in scenario.components:
+        for name, value in spec.parameters.items():
+            source = variables[spec.name][name]
+            exposed = _container_variable(f"{spec.name}.{name}", source, "parameter", value)
+            model_variables.append(exposed)
+            mappings[exposed] = [(components[spec.name], source)]
+        for connector in spec.connectors:
+            if connector.kind == "output":
+                source = variables[spec.name][connector.name]
+                exposed = _container_variable(f"{spec.name}.{connector.name}", source, "output")
+                model_variables.append(exposed)
+                mappings[exposed] = [(components[spec.name], source)]
+
+    grouped: dict[tuple[str, str], Connection] = {}
+    for c in scenario.connections:
+        key = (c.start_element, c.end_element)
+        if key not in grouped:
+            grouped[key] = Connection(components[c.start_element], [], components[c.end_element], [])
+        grouped[key].startConnectors.append(variables[c.start_element][c.start_connector])
+        grouped[key].endConnectors.append(variables[c.end_element][c.end_connector])
+
+    description = ModelDescription(
+        fmiVersion="2.0",
+        modelName=scenario.name,
+        instantiationToken=f"{{{uuid.uuid4()}}}",
+        description=f"Scenario {scenario.name} (stewart-fmu) as one FMU",
+        coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=scenario.step_size),
+        defaultExperiment=DefaultExperiment(
+            startTime=str(scenario.start_time), stopTime=str(scenario.stop_time), stepSize=str(scenario.step_size)
+        ),
+        modelVariables=model_variables,
+    )
+    configuration = Configuration(
+        parallelDoStep=False,
+        modelDescription=description,
+        components=list(components.values()),
+        connections=list(grouped.values()),
+        variableMappings=mappings,
+    )
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="stewart_fmu_container_") as temp:
+        raw = Path(temp) / "raw.fmu"
+        unzipped = Path(temp) / "unzipped"
+        unzipped.mkdir()  # fmpy removes and re-creates it
+        create_container_fmu(configuration, unzipped, raw)
+        with zipfile.ZipFile(raw) as source, zipfile.ZipFile(output, "w", zipfile.ZIP_DEFLATED) as target:
+            for item in source.infolist():
+                data = source.read(item)
+                if item.filename == _CONFIG:
+                    config = json.loads(data)
+                    for connection in config["connections"]:  # fmpy writes "Real"; its runtime wants Float64
+                        connection["variableType"] = {"Real": "Float64", "Integer": "Int32"}.get(
+                            connection["variableType"], connection["variableType"]
+                        )
+                    data = json.dumps(config, indent=2).encode()
+                target.writestr(item, data)
+    return output
