@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo fmus compare test bench lint clean
+.PHONY: all demo fmus compare crosscheck test bench lint clean
 
 all: demo
 
@@ -38,6 +38,11 @@ test: $(STAMP)
 bench: fmus
 	$(BIN)/python benchmarks/bench_plant.py
 	$(BIN)/python benchmarks/bench_nmpc.py
+	$(BIN)/python benchmarks/long_run.py
+
+# Every scenario in libcosim and in the project's master (Jacobi order), 20 s each.
+crosscheck: fmus
+	$(BIN)/python benchmarks/crosscheck_libcosim.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

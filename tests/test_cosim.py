@@ -188,3 +188,25 @@ def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
     columns = [c for c in theirs.columns if c not in ("time", "controller.solve_time")]
     assert len(theirs) == len(ours) == round(seconds / H) + 1
     assert np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max() < 1e-12
+
+
+def test_two_plants_with_different_masses_in_one_run_stay_independent(tmp_path: Path, fmu_dir: Path) -> None:
+    from stewart_fmu.cosim.scenario import LoopSpec, system_xml
+
+    def write(name: str, loops: list[LoopSpec]) -> Path:
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / SSD_FILE).write_text(system_xml(name, loops, fmu_folder=str(fmu_dir)))
+        return folder
+
+    heavy = {"platform": {"m_platform": 3.0}, "controller": {}}
+    both = write("two_plants", [LoopSpec("circle", "pid", "a_"), LoopSpec("circle", "pid", "b_", heavy)])
+    together = Master(load_scenario(both), progress=False).run(1.0)
+    alone = {
+        "a_": Master(load_scenario(write("light", [LoopSpec("circle", "pid")])), progress=False).run(1.0),
+        "b_": Master(load_scenario(write("heavy", [LoopSpec("circle", "pid", "", heavy)])), progress=False).run(1.0),
+    }
+    for prefix, frame in alone.items():
+        for name in POSE_NAMES:
+            assert np.array_equal(together[f"{prefix}platform.{name}"], frame[f"platform.{name}"]), (prefix, name)
+    assert np.abs(together["a_platform.z"] - together["b_platform.z"]).max() > 1e-3  # the masses tell

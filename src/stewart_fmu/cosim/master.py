@@ -159,8 +159,19 @@ class Master:
             link.target_references.append(target_variable.valueReference)
         return {target: list(by_source.values()) for target, by_source in links.items()}
 
-    def run(self, stop_time: float | None = None) -> pd.DataFrame:
+    def run(
+        self, stop_time: float | None = None, keep: bool = True, after_step: Callable[[int], None] | None = None
+    ) -> pd.DataFrame:
         """Run from the start to ``stop_time`` (s; the scenario's by default).
+
+        Parameters
+        ----------
+        stop_time : float, optional
+            End of the run (s).
+        keep : bool
+            Keep every row (default); false keeps only the last one (for very long runs).
+        after_step : callable, optional
+            Called with the step number after each step (for example to sample memory).
 
         Returns
         -------
@@ -181,7 +192,7 @@ class Master:
         running = [_Running(spec, s) for spec in s.components]
         links = self._links(running)
         columns = ["time"] + [f"{r.spec.name}.{name}" for r in running for name in r.recorded]
-        table = np.empty((n_steps + 1, len(columns)))
+        table = np.empty((n_steps + 1 if keep else 1, len(columns)))
         try:
             for component in running:
                 component.start()
@@ -207,8 +218,10 @@ class Master:
                         self._call(component, "fmi2DoStep", time, lambda c=component, t=time: c.host.slave.doStep(t, h))
                         # Read after its step: its inputs do not change again before the next one.
                         outputs[i] = component.read()
-                    table[k + 1] = np.concatenate([[s.start_time + (k + 1) * h], *outputs])
+                    table[k + 1 if keep else 0] = np.concatenate([[s.start_time + (k + 1) * h], *outputs])
                     bar.update()
+                    if after_step is not None:
+                        after_step(k + 1)
         finally:
             for component in running:
                 if component.host is not None:

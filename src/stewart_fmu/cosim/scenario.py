@@ -199,38 +199,50 @@ def _connector(parent: ElementTree.Element, name: str, kind: str, kind_type: str
     ElementTree.SubElement(connector, f"{{{_NS['ssc']}}}{kind_type}")
 
 
-def scenario_xml(trajectory: str, controller: str, fmu_folder: str = "../../fmus", stop_time: float = 20.0) -> str:
-    """The ``SystemStructure.ssd`` text of scenario ``<trajectory>_<controller>``."""
-    if trajectory not in TRAJECTORIES or controller not in CONTROLLERS:
-        raise ScenarioError(f"no scenario {trajectory}_{controller}; trajectories {list(TRAJECTORIES)}, {CONTROLLERS}")
-    for prefix, uri in _NS.items():
-        ElementTree.register_namespace(prefix, uri)
-    ssd, ssc, ssv = (f"{{{_NS[k]}}}" for k in ("ssd", "ssc", "ssv"))
-    name = f"{trajectory}_{controller}"
-    root = ElementTree.Element(f"{ssd}SystemStructureDescription", version="1.0", name=name)
-    system = ElementTree.SubElement(root, f"{ssd}System", name=name)
-    elements = ElementTree.SubElement(system, f"{ssd}Elements")
-    wiring = _wiring(controller)
+@dataclass(frozen=True)
+class LoopSpec:
+    """One closed loop of a system: trajectory, controller, plant, their names prefixed.
+
+    ``parameters`` adds parameter bindings: component (``"platform"``, ...) -> ``{name: value}``.
+    """
+
+    trajectory: str
+    controller: str
+    prefix: str = ""
+    parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def _kind_of(value: Any) -> str:
+    return {bool: "Boolean", int: "Integer", str: "String"}.get(type(value), "Real")
+
+
+def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_folder: str) -> None:
+    ssd, ssv = (f"{{{_NS[k]}}}" for k in ("ssd", "ssv"))
+    if loop.trajectory not in TRAJECTORIES or loop.controller not in CONTROLLERS:
+        raise ScenarioError(f"no loop {loop.trajectory}_{loop.controller}; {list(TRAJECTORIES)} x {CONTROLLERS}")
+    wiring = _wiring(loop.controller)
     # Outputs recorded although not wired: the whole plant state and reference, the NMPC's timing.
     recorded = {
         TRAJECTORY: [(name, "Real") for name in REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES],
-        CONTROLLER: [("solve_time", "Real"), ("status", "Integer")] if controller == "nmpc" else [],
+        CONTROLLER: [("solve_time", "Real"), ("status", "Integer")] if loop.controller == "nmpc" else [],
         PLATFORM: [(name, "Real") for name in POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES],
     }
-    parameters = {TRAJECTORY: [("trajectory", "String", trajectory)]}
-    if controller == "pid":
+    parameters = {TRAJECTORY: [("trajectory", "String", loop.trajectory)]}
+    if loop.controller == "pid":
         # The paper's kd = 10 N s/m leaves the PID unstable on this plant: with kp = 200 and
         # ki = 800, the Routh criterion kd kp > m ki needs kd > 14.3 N s/m for the heaviest
         # leg-space mode (3.57 kg, tilt). Jacobi order's extra step of delay destabilises large
         # kd: of 22, 25 and 27 N s/m only 25 keeps all four trajectories inside the stroke for
         # 20 s in both orders (kd = 40 tracked better in Gauss-Seidel order only).
         parameters[CONTROLLER] = [("kd", "Real", PID_SCENARIO_KD)]
-    sources = {TRAJECTORY: "Trajectory", CONTROLLER: controller.upper(), PLATFORM: "StewartPlatform"}
+    for component, values in loop.parameters.items():
+        parameters.setdefault(component, []).extend((n, _kind_of(v), v) for n, v in values.items())
+    sources = {TRAJECTORY: "Trajectory", CONTROLLER: loop.controller.upper(), PLATFORM: "StewartPlatform"}
     for component in (TRAJECTORY, CONTROLLER, PLATFORM):  # the Gauss-Seidel order
         element = ElementTree.SubElement(
             elements,
             f"{ssd}Component",
-            name=component,
+            name=loop.prefix + component,
             source=f"{fmu_folder}/{sources[component]}.fmu",
             type="application/x-fmu-sharedlibrary",
         )
@@ -251,9 +263,24 @@ def scenario_xml(trajectory: str, controller: str, fmu_folder: str = "../../fmus
             listing = ElementTree.SubElement(parameter_set, f"{ssv}Parameters")
             for parameter, kind_type, value in parameters[component]:
                 entry = ElementTree.SubElement(listing, f"{ssv}Parameter", name=parameter)
-                ElementTree.SubElement(entry, f"{ssv}{kind_type}", value=str(value))
+                text = str(value).lower() if isinstance(value, bool) else str(value)
+                ElementTree.SubElement(entry, f"{ssv}{kind_type}", value=text)
+    wires.extend((loop.prefix + a, b, loop.prefix + c, d) for a, b, c, d in wiring)
+
+
+def system_xml(name: str, loops: list[LoopSpec], fmu_folder: str = "../../fmus", stop_time: float = 20.0) -> str:
+    """A ``SystemStructure.ssd`` of one or several closed loops (components in loop order)."""
+    for prefix, uri in _NS.items():
+        ElementTree.register_namespace(prefix, uri)
+    ssd, ssc = (f"{{{_NS[k]}}}" for k in ("ssd", "ssc"))
+    root = ElementTree.Element(f"{ssd}SystemStructureDescription", version="1.0", name=name)
+    system = ElementTree.SubElement(root, f"{ssd}System", name=name)
+    elements = ElementTree.SubElement(system, f"{ssd}Elements")
+    wires: list[tuple[str, str, str, str]] = []
+    for loop in loops:
+        _add_loop(elements, wires, loop, fmu_folder)
     connections = ElementTree.SubElement(system, f"{ssd}Connections")
-    for start, start_name, end, end_name in wiring:
+    for start, start_name, end, end_name in wires:
         ElementTree.SubElement(
             connections,
             f"{ssd}Connection",
@@ -271,6 +298,11 @@ def scenario_xml(trajectory: str, controller: str, fmu_folder: str = "../../fmus
     ElementTree.SubElement(algorithm, f"{{{_NS['osp']}}}FixedStepAlgorithm", baseStepSize="0.01")
     ElementTree.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="unicode") + "\n"
+
+
+def scenario_xml(trajectory: str, controller: str, fmu_folder: str = "../../fmus", stop_time: float = 20.0) -> str:
+    """The ``SystemStructure.ssd`` text of scenario ``<trajectory>_<controller>``."""
+    return system_xml(f"{trajectory}_{controller}", [LoopSpec(trajectory, controller)], fmu_folder, stop_time)
 
 
 def scenario_names() -> list[str]:
