@@ -6,6 +6,8 @@ Python interpreter serves every FMU instance in a process.
 
 from __future__ import annotations
 
+import weakref
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +66,18 @@ def _variables() -> list[Variable]:
             "A step that takes a leg out of [L_min, L_max] fails with fmi2Error (true) or logs a warning (false)",
         ),
     ]
+
+
+def _weak_warning(slave: Fmi2Slave) -> Callable[[str], None]:
+    """Log a warning on ``slave`` without keeping it alive (no reference cycle through the plant)."""
+    reference = weakref.ref(slave)
+
+    def warn(message: str) -> None:
+        instance = reference()
+        if instance is not None:
+            instance.log(message, Fmi2Status.warning)
+
+    return warn
 
 
 class StewartPlatform(Fmi2Slave):
@@ -125,7 +139,7 @@ class StewartPlatform(Fmi2Slave):
             q0=[self.values[name] for name in _INITIAL_POSE],
             qd0=[self.values[name] for name in _INITIAL_RATES],
             stroke_is_error=bool(self.values[_STROKE_POLICY]),
-            warn=lambda message: self.log(message, Fmi2Status.warning),
+            warn=_weak_warning(self),
             step_function=self._step_function,
         )
         self._publish()
@@ -175,3 +189,5 @@ class StewartPlatform(Fmi2Slave):
     def terminate(self) -> None:
         """Release the CasADi objects (hosts that are not Python can crash at exit otherwise)."""
         self.plant = None
+        self._functions = None
+        self._step_function = None

@@ -7,6 +7,7 @@ to add units to ``modelDescription.xml`` (PythonFMU 0.7.0 writes none).
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -57,8 +58,23 @@ def register_variables(
     ``values`` receives each start value; getters and setters read and write it there, so a
     setter never raises (PythonFMU would turn an exception into fmi2Fatal): values are checked
     where they are used. ``before_output``, when given, runs before an output is read (an
-    adapter computes its initial outputs there while in initialization mode).
+    adapter computes its initial outputs there while in initialization mode). A bound method is
+    held weakly: a getter that kept its FMU instance alive would make a reference cycle, freed
+    only by the garbage collector in ``Py_Finalize``, where freeing CasADi objects crashes.
     """
+    hook = None
+    if before_output is not None:
+        hook = weakref.WeakMethod(before_output) if hasattr(before_output, "__self__") else lambda: before_output
+
+    def output_getter(name: str) -> Callable[[], Any]:
+        def get() -> Any:
+            method = hook()
+            if method is not None:
+                method()
+            return values[name]
+
+        return get
+
     for variable in variables:
         values[variable.name] = variable.start
         kind = {bool: Boolean, int: Integer, str: String}.get(type(variable.start), Real)
@@ -73,8 +89,8 @@ def register_variables(
                 causality=getattr(Fmi2Causality, variable.causality),
                 description=variable.description,
                 getter=(
-                    (lambda name=variable.name: (before_output(), values[name])[1])
-                    if before_output is not None and variable.causality == "output"
+                    output_getter(variable.name)
+                    if hook is not None and variable.causality == "output"
                     else (lambda name=variable.name: values[name])
                 ),
                 setter=lambda value, name=variable.name: values.__setitem__(name, value),
