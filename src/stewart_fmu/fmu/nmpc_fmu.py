@@ -71,14 +71,18 @@ class NMPC(Fmi2Slave):
         functions = load_resource_library(self, LIBRARY_FILE, NmpcFunctions.load)
         self.controller = Nmpc(settings, parameters, functions)
 
-    def _step(self, step_size: float) -> None:
-        controller = self.controller
-        if controller is None:
-            raise ParameterError("the NMPC is not initialized (fmi2ExitInitializationMode failed)")
+    def _apply_parameter_changes(self, controller: Nmpc) -> None:
+        """Tunable settings and model parameters: validated and applied only when they changed."""
         if self.settings.changed():
             controller.set_settings(self.settings.read())
         if self.model_parameters.changed():
             controller.set_parameters(self.model_parameters.read())
+
+    def _step(self, step_size: float) -> None:
+        controller = self.controller
+        if controller is None:
+            raise ParameterError("the NMPC is not initialized (fmi2ExitInitializationMode failed)")
+        self._apply_parameter_changes(controller)
         values = self.values
         result = controller.step(
             [values[name] for name in (*POSE_NAMES, *RATE_NAMES)],
@@ -105,10 +109,7 @@ class NMPC(Fmi2Slave):
             return
         if controller is None:
             raise ParameterError("fmi2SetFMUstate: restore a running NMPC's state into an initialized instance")
-        if self.settings.changed():
-            controller.set_settings(self.settings.read())
-        if self.model_parameters.changed():
-            controller.set_parameters(self.model_parameters.read())
+        self._apply_parameter_changes(controller)
         controller.restore(core)
 
     def exit_initialization_mode(self) -> None:

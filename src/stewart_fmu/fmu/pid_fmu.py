@@ -57,14 +57,18 @@ class PID(Fmi2Slave):
     def _initialize(self) -> None:
         self.pid = Pid(self.gains.read(), StewartPlatformModel(self.geometry.read()))
 
-    def _step(self, step_size: float) -> None:
-        pid = self.pid
-        if pid is None:
-            raise ParameterError("the PID is not initialized (fmi2ExitInitializationMode failed)")
+    def _apply_parameter_changes(self, pid: Pid) -> None:
+        """Tunable gains and geometry: validated and applied only when they changed."""
         if self.gains.changed():
             pid.settings = self.gains.read()
         if self.geometry.changed():
             pid.model.set_parameters(self.geometry.read())
+
+    def _step(self, step_size: float) -> None:
+        pid = self.pid
+        if pid is None:
+            raise ParameterError("the PID is not initialized (fmi2ExitInitializationMode failed)")
+        self._apply_parameter_changes(pid)
         values = self.values
         force = pid.step(
             [values[name] for name in REFERENCE_POSE_NAMES],
@@ -86,8 +90,7 @@ class PID(Fmi2Slave):
             return
         if self.pid is None:
             raise ParameterError("fmi2SetFMUstate: restore a running PID's state into an initialized instance")
-        self.pid.settings = self.gains.read()
-        self.pid.model.set_parameters(self.geometry.read())
+        self._apply_parameter_changes(self.pid)
         self.pid.restore(core)
 
     def exit_initialization_mode(self) -> None:

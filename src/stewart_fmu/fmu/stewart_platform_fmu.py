@@ -148,12 +148,15 @@ class StewartPlatform(Fmi2Slave):
         self._initializing = False
         self._build_plant()
 
+    def _apply_parameter_changes(self) -> None:
+        """Tunable parameters: compare the raw values (cheap); validate and apply only changes."""
+        if self.platform_parameters.changed():
+            self.plant.model.set_parameters(self.platform_parameters.read())
+
     def _step(self, current_time: float, step_size: float) -> None:
         if self.plant is None:
             raise ParameterError("the plant is not initialized (fmi2ExitInitializationMode failed or was not called)")
-        # Tunable parameters: compare the raw values (cheap) and validate only when they changed.
-        if self.platform_parameters.changed():
-            self.plant.model.set_parameters(self.platform_parameters.read())
+        self._apply_parameter_changes()
         self.plant.time = current_time
         self.plant.step([self.values[name] for name in FORCE_NAMES], step_size)
         self._publish()
@@ -170,8 +173,7 @@ class StewartPlatform(Fmi2Slave):
             return  # saved before initialization: the variables are all there is
         if self.plant is None:
             raise ParameterError("fmi2SetFMUstate: restore a running plant's state into an initialized instance")
-        if self.platform_parameters.changed():
-            self.plant.model.set_parameters(self.platform_parameters.read())
+        self._apply_parameter_changes()
         self.plant.restore(core)
 
     def enter_initialization_mode(self) -> None:
