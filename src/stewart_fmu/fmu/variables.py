@@ -99,8 +99,8 @@ def register_variables(
         )
 
 
-def declared_variables(declared: type, names: Iterable[str] | None = None, tunable: bool = True) -> list[Variable]:
-    """Parameters from a dataclass declared with :func:`~stewart_fmu.model.parameters.declare`.
+def declared_variables(declared: type, names: Iterable[str] | None = None) -> list[Variable]:
+    """Tunable parameters from a dataclass declared with :func:`~stewart_fmu.model.parameters.declare`.
 
     Parameters
     ----------
@@ -108,8 +108,8 @@ def declared_variables(declared: type, names: Iterable[str] | None = None, tunab
         The dataclass (for example :class:`PlatformParameters`); its defaults are the starts.
     names : iterable of str, optional
         Only these fields (all by default).
-    tunable : bool
-        Declare them ``tunable`` (changes are validated and take effect at the next step).
+
+    Changes are validated, and take effect, at the next step.
 
     """
     defaults = declared()
@@ -121,7 +121,7 @@ def declared_variables(declared: type, names: Iterable[str] | None = None, tunab
             getattr(defaults, spec.name),
             spec.metadata["unit"],
             spec.metadata["description"],
-            tunable=tunable,
+            tunable=True,
         )
         for spec in dataclasses.fields(declared)
         if wanted is None or spec.name in wanted
@@ -140,11 +140,10 @@ class DeclaredGroup:
     when they changed; a rejected change stays rejected (it is checked again next step).
     """
 
-    def __init__(self, declared: type, values: dict[str, Any], defaults: dict[str, Any] | None = None) -> None:
+    def __init__(self, declared: type, values: dict[str, Any]) -> None:
         self.declared = declared
         self.values = values
         self.names = [spec.name for spec in dataclasses.fields(declared) if spec.name in values]
-        self.defaults = defaults or {}
         self._accepted: tuple[Any, ...] | None = None
 
     def _raw(self) -> tuple[Any, ...]:
@@ -157,7 +156,7 @@ class DeclaredGroup:
     def read(self) -> Any:
         """The dataclass built from the current values (raises ParameterError if invalid)."""
         raw = self._raw()
-        instance = self.declared(**self.defaults, **dict(zip(self.names, raw, strict=True)))
+        instance = self.declared(**dict(zip(self.names, raw, strict=True)))
         self._accepted = raw
         return instance
 

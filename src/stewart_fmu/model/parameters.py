@@ -144,13 +144,7 @@ class PlatformParameters:
         inequality of a rigid body; ``I_pod_axial <= 2 I_pod_transverse`` (SPEC.md section 2:
         the largest axial inertia a rigid body with these transverse inertias can have).
         """
-        for spec in dataclasses.fields(self):
-            value = getattr(self, spec.name)
-            if spec.name == "friction":
-                if not isinstance(value, (bool, np.bool_)):
-                    raise ParameterError(f"friction = {value!r} is not a Boolean; allowed: true or false")
-                continue
-            check_range(spec.name, value, spec.metadata)
+        validate_declared(self)
         if not self.L_min < self.L_max:
             raise ParameterError(f"L_max = {self.L_max} m must be greater than L_min = {self.L_min} m")
         for name in ("d_lower_pod", "d_upper_pod"):
