@@ -114,7 +114,6 @@ class Nmpc:
         horizon_changed = settings.horizon != self.settings.horizon
         self.settings = settings
         self._build()
-        self._terminal_weight = None
         if horizon_changed:
             self.reset()
 
@@ -142,6 +141,11 @@ class Nmpc:
         for block, slack in enumerate((slack_pose, -slack_pose, slack_legs, -slack_legs)):
             rows = slice(nu * (block + 1), nu * (block + 2))
             constraints[rows, nu:] = slack
+        # ... the slack's weight T, and the bounds on the forces (hard) and the slack (s >= 0).
+        s = self.settings
+        self._qp.input("h")[nu:, nu:] = np.diag(np.r_[np.full(6, s.T_pose), np.full(6, s.T_leg)])
+        self._qp.input("lbx")[:, 0] = np.r_[np.full(nu, s.F_min), np.zeros(12)]
+        self._qp.input("ubx")[:, 0] = np.r_[np.full(nu, s.F_max), np.full(12, np.inf)]
         self._terminal_weight: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -195,8 +199,8 @@ class Nmpc:
         Raises
         ------
         ParameterError
-            An input is NaN or infinite, the reference pose is outside the workspace bounds,
-            or the step is not the sample time.
+            An input is NaN or infinite, the reference is unreachable (a leg outside its stroke)
+            or too fast, or the step is not the sample time.
 
         """
         start = time.perf_counter()
@@ -378,13 +382,10 @@ class Nmpc:
         lower = np.concatenate([change_offset - change_bound, pose_low, -inf, legs_low, -inf])
         upper = np.concatenate([change_offset + change_bound, inf, pose_high, inf, legs_high])
 
-        slack_weight = np.concatenate([np.full(6, s.T_pose), np.full(6, s.T_leg)])
-        qp.input("h")[:] = scipy.linalg.block_diag(hessian, np.diag(slack_weight))
-        qp.input("g")[:, 0] = np.concatenate([gradient, np.zeros(12)])
+        qp.input("h")[:nu, :nu] = hessian  # the slack block and the variable bounds are fixed in _build
+        qp.input("g")[:nu, 0] = gradient
         qp.input("lba")[:, 0] = lower
         qp.input("uba")[:, 0] = upper
-        qp.input("lbx")[:, 0] = np.concatenate([np.full(nu, s.F_min), np.zeros(12)])
-        qp.input("ubx")[:, 0] = np.concatenate([np.full(nu, s.F_max), np.full(12, np.inf)])
         try:
             qp()
         except RuntimeError as error:  # CasADi refuses an ill-posed QP (for example NaN data)
