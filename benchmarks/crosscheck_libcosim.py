@@ -29,10 +29,11 @@ def main() -> None:
     for name in scenario_names():
         folder = REPO / "scenarios" / name
         start = time.perf_counter()
-        ours = Master(load_scenario(folder), "jacobi", progress=False).run(args.stop_time)
+        scenario = load_scenario(folder)
+        ours = Master(scenario, "jacobi", progress=False).run(args.stop_time)
         master_wall = time.perf_counter() - start
         start = time.perf_counter()
-        theirs = run_libcosim(folder, args.stop_time, progress=False)
+        theirs = run_libcosim(scenario, args.stop_time, progress=False)
         libcosim_wall = time.perf_counter() - start
         ours = ours.iloc[1:].reset_index(drop=True)
         columns = [c for c in ours.columns if c != "controller.solve_time"]

@@ -149,7 +149,7 @@ def test_libcosim_agrees_with_the_master_in_jacobi_order(
 
     folder = _scenario(tmp_path, fmu_dir, name)
     ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
-    theirs = run_libcosim(folder, seconds, progress=False)
+    theirs = run_libcosim(load_scenario(folder), seconds, progress=False)
     assert list(theirs.columns) == list(ours.columns) and len(theirs) == round(seconds / H)
     compared = [c for c in ours.columns if c != "controller.solve_time"]  # wall time, not a result
     assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-9

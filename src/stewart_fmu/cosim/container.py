@@ -21,7 +21,7 @@ from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
-from stewart_fmu.cosim.scenario import ScenarioError, load_scenario
+from stewart_fmu.cosim.scenario import load_scenario
 
 _CONFIG = "resources/container.json"
 
@@ -39,10 +39,9 @@ def _container_variable(name: str, source: ModelVariable, causality: str, start:
 def export_container(folder: Path, output: Path) -> Path:
     """Write the scenario in ``folder`` as one co-simulation FMU at ``output``."""
     scenario = load_scenario(folder)
+    scenario.require_fmus()
     components, variables = {}, {}
     for spec in scenario.components:
-        if not spec.source.is_file():
-            raise ScenarioError(f"scenario {scenario.name}: component {spec.name!r}: FMU not found: {spec.source}")
         description = read_model_description(str(spec.source))
         components[spec.name] = Component(name=spec.name, filename=spec.source, modelDescription=description)
         variables[spec.name] = {v.name: v for v in description.modelVariables}

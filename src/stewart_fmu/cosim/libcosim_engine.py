@@ -10,13 +10,12 @@ so the table starts at the first communication point after the start.
 from __future__ import annotations
 
 import ctypes
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from stewart_fmu.cosim.scenario import ScenarioError, load_scenario
+from stewart_fmu.cosim.scenario import Scenario, ScenarioError
 
 _NANOSECONDS = 1_000_000_000
 
@@ -29,8 +28,8 @@ def _libcosim_error() -> str:
     return (message() or b"").decode("utf-8", "replace")
 
 
-def run_libcosim(folder: Path, stop_time: float | None = None, progress: bool = True) -> pd.DataFrame:
-    """Run the scenario in ``folder`` with libcosim; the results as :class:`Master` writes them.
+def run_libcosim(scenario: Scenario, stop_time: float | None = None, progress: bool = True) -> pd.DataFrame:
+    """Run ``scenario`` (see :func:`load_scenario`) with libcosim; the results as :class:`Master` writes them.
 
     Raises
     ------
@@ -46,13 +45,12 @@ def run_libcosim(folder: Path, stop_time: float | None = None, progress: bool = 
     except ImportError:
         raise ScenarioError("the libcosim engine needs libcosimpy (pip install libcosimpy==0.0.6)") from None
 
-    scenario = load_scenario(folder)  # the same checks, and the recorded variables
-    stop = scenario.stop_time if stop_time is None else float(stop_time)
-    steps = round((stop - scenario.start_time) / scenario.step_size)
+    steps = scenario.steps_until(stop_time)
+    scenario.require_fmus()
     log_output_level(CosimLogLevel.ERROR)
     step_ns = round(scenario.step_size * _NANOSECONDS)
     try:
-        execution = CosimExecution.from_ssp_file(str(Path(folder).resolve()), step_size=step_ns)
+        execution = CosimExecution.from_ssp_file(str(scenario.folder.resolve()), step_size=step_ns)
     except AssertionError:
         raise ScenarioError(f"scenario {scenario.name}: libcosim cannot load it: {_libcosim_error()}") from None
     observer = CosimObserver.create_last_value()

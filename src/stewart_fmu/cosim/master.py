@@ -52,11 +52,6 @@ class _Running:
 
     def __init__(self, spec: ComponentSpec, scenario: Scenario) -> None:
         self.spec = spec
-        if not spec.source.is_file():
-            raise ScenarioError(
-                f"scenario {scenario.name}: component {spec.name!r}: FMU not found: {spec.source} "
-                "(build the FMUs with `make fmus`)"
-            )
         try:
             description = read_model_description(str(spec.source))
         except Exception as error:  # noqa: BLE001 - fmpy raises several types for a broken archive
@@ -128,16 +123,6 @@ class Master:
         self.progress = progress
         self.warn = warn or (lambda message: None)
 
-    def _steps(self, stop_time: float) -> int:
-        s = self.scenario
-        count = (stop_time - s.start_time) / s.step_size
-        if not count >= 1 or abs(count - round(count)) > 1e-9 * max(1.0, count):
-            raise ScenarioError(
-                f"stop time = {stop_time:g} s is not a whole number (>= 1) of steps of {s.step_size:g} s "
-                f"after the start time {s.start_time:g} s"
-            )
-        return round(count)
-
     def _links(self, running: list[_Running]) -> dict[int, list[_Link]]:
         """For each component, the values to copy into its inputs, grouped by source component."""
         index = {r.spec.name: i for i, r in enumerate(running)}
@@ -187,7 +172,8 @@ class Master:
         """
         s = self.scenario
         stop = s.stop_time if stop_time is None else float(stop_time)
-        n_steps = self._steps(stop)
+        n_steps = s.steps_until(stop)
+        s.require_fmus()
         h = s.step_size
         running = [_Running(spec, s) for spec in s.components]
         links = self._links(running)

@@ -54,7 +54,7 @@ def run_scenario_folder(
     if engine == "libcosim":
         if algorithm not in (None, "jacobi"):
             raise ScenarioError(f"--algorithm {algorithm}: libcosim steps in Jacobi order only")
-        frame = run_libcosim(folder, stop_time, progress)
+        frame = run_libcosim(scenario, stop_time, progress)
     elif engine == "master":
         frame = Master(scenario, algorithm or "gauss-seidel", progress, warn).run(stop_time)
     else:

@@ -82,12 +82,32 @@ class Scenario:
     stop_time: float
     step_size: float
 
-    def component(self, name: str) -> ComponentSpec:
-        """The component called ``name``."""
+    def steps_until(self, stop_time: float | None = None) -> int:
+        """Number of steps from the start to ``stop_time`` (s; the scenario's by default).
+
+        Raises
+        ------
+        ScenarioError
+            The stop time is not a whole number (at least one) of steps after the start.
+
+        """
+        stop = self.stop_time if stop_time is None else float(stop_time)
+        count = (stop - self.start_time) / self.step_size
+        if not count >= 1 or abs(count - round(count)) > 1e-9 * max(1.0, count):
+            raise ScenarioError(
+                f"stop time = {stop:g} s is not a whole number (>= 1) of steps of {self.step_size:g} s "
+                f"after the start time {self.start_time:g} s"
+            )
+        return round(count)
+
+    def require_fmus(self) -> None:
+        """Raise :class:`ScenarioError` naming the first component whose FMU file is missing."""
         for component in self.components:
-            if component.name == name:
-                return component
-        raise ScenarioError(f"scenario {self.name}: no component called {name!r}")
+            if not component.source.is_file():
+                raise ScenarioError(
+                    f"scenario {self.name}: component {component.name!r}: FMU not found: {component.source} "
+                    "(build the FMUs with `make fmus`)"
+                )
 
 
 def _typed(kind: str | None, value: str | None, where: str) -> Any:
