@@ -61,6 +61,11 @@ def test_pid_bad_input_names_the_variable(model: StewartPlatformModel) -> None:
         Pid(model=model).step(HOME, [0.56, 0.56, np.nan, 0.56, 0.56, 0.56], np.zeros(6), H)
     with pytest.raises(ParameterError, match="kd = -1"):
         PidSettings(kd=-1.0)
+    # Found by the property test: a huge finite length made the force -inf.
+    with pytest.raises(ParameterError, match=r"L1 = 8.6\d*e\+305 m is out of range; allowed range \[0, 1.5\] m"):
+        Pid(model=model).step(HOME, [8.64e305, 0.56, 0.56, 0.56, 0.56, 0.56], np.zeros(6), H)
+    with pytest.raises(ParameterError, match="dL2 = 1000 m/s is out of range"):
+        Pid(model=model).step(HOME, np.full(6, 0.56), [0, 1000, 0, 0, 0, 0], H)
 
 
 def test_nmpc_settings_name_the_bad_value() -> None:

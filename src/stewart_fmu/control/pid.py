@@ -16,11 +16,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stewart_fmu.errors import check_finite, check_step_size
+from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import declare, validate_declared
 from stewart_fmu.model.platform import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, StewartPlatformModel
 
 _REFERENCE_NAMES = tuple(f"{name}_ref" for name in POSE_NAMES)
+MEASUREMENT_MARGIN = 2.0
+"""Measured leg lengths are accepted up to this many times ``L_max`` (beyond: not this machine)."""
+MAX_LEG_RATE = 100.0
+"""Largest measured leg rate accepted (m/s)."""
+
+
+def _check_within(names: tuple[str, ...], values: np.ndarray, low: float, high: float, unit: str) -> None:
+    """Raise :class:`ParameterError` naming the first of ``values`` outside ``[low, high]``."""
+    outside = np.flatnonzero((values < low) | (values > high))
+    if outside.size:
+        i = int(outside[0])
+        raise ParameterError(
+            f"{names[i]} = {values[i]:g} {unit} is out of range; allowed range [{low:g}, {high:g}] {unit}"
+        )
 
 
 @dataclass(frozen=True)
@@ -92,6 +106,9 @@ class Pid:
         pose = check_finite(_REFERENCE_NAMES, pose_ref)
         measured = check_finite(LEG_NAMES, lengths)
         measured_rate = check_finite(LEG_RATE_NAMES, rates)
+        longest = MEASUREMENT_MARGIN * self.model.params.L_max
+        _check_within(LEG_NAMES, measured, 0.0, longest, "m")
+        _check_within(LEG_RATE_NAMES, measured_rate, -MAX_LEG_RATE, MAX_LEG_RATE, "m/s")
         reference = self.model.leg_lengths(pose)  # StrokeError names the leg of an unreachable reference
         if self._previous_reference is None:
             reference_rate = np.zeros(6)
@@ -108,5 +125,8 @@ class Pid:
             winding = (clipped != force) & (np.sign(error) == np.sign(force))
             integral = np.where(winding, self.integral, integral)
             force = clipped
+        if not np.all(np.isfinite(force)):  # gains and step at the top of their ranges can still overflow
+            i = int(np.flatnonzero(~np.isfinite(force))[0])
+            raise ParameterError(f"F{i + 1} = {force[i]} is not finite: the gains and the step {dt:g} s overflow it")
         self.integral = integral
         return force
