@@ -102,7 +102,10 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
     mass_matrix = ca.jacobian(momentum, qd)
     mass_matrix = 0.5 * (mass_matrix + mass_matrix.T)  # exact already; this makes it symmetric to the bit
     # Eq. 10: N = sum_jn q'_j q'_n dM_kj/dq_n - 1/2 sum_jn q'_j q'_n dM_nj/dq_k = (dM/dt) q' - dK/dq.
-    coriolis = ca.jtimes(mass_matrix @ qd, q, qd) - ca.gradient(kinetic, q)
+    # K is quadratic in q', so the momentum dK/dq' is M q' and (dM/dt) q' is its derivative
+    # along q' with q' held: the same numbers as differentiating M, for a quarter of the
+    # operations (43 000 -> 10 000; the ODE 61 000 -> 38 000).
+    coriolis = ca.jtimes(momentum, q, qd) - ca.gradient(kinetic, q)
     gravity = ca.gradient(potential, q)
     lengths = ca.vertcat(*[leg.length for leg in legs])
     jacobian = ca.jacobian(lengths, q)
