@@ -35,6 +35,8 @@ class NmpcFunctions:
     stage : casadi.Function
         ``(x, u, p, h) -> (x_next, A, B)``: one RK4 interval of length ``h`` (s) with the
         forces ``u`` (N) held, and its transition matrices ``A`` (12x12) and ``B`` (12x6).
+    interval : casadi.Function
+        ``(x, u, p, h) -> x_next``: the same RK4 interval alone (a third of the cost).
     legs : casadi.Function
         ``(x, p) -> (L, J)``: leg lengths (m) and their Jacobian ``dL/dq`` (6x6).
     hold : casadi.Function
@@ -43,16 +45,17 @@ class NmpcFunctions:
     """
 
     stage: ca.Function
+    interval: ca.Function
     legs: ca.Function
     hold: ca.Function
 
     def all(self) -> list[ca.Function]:
-        """The three functions (what goes into the compiled library)."""
-        return [self.stage, self.legs, self.hold]
+        """The four functions (what goes into the compiled library)."""
+        return [self.stage, self.interval, self.legs, self.hold]
 
     @classmethod
     def build(cls, model: StewartModel | None = None) -> NmpcFunctions:
-        """Build the SX functions from the model's expressions."""
+        """Build the functions from the model's expressions (SX, and MX where they call the ODE)."""
         model = model or StewartModel()
         x = ca.SX.sym("x", 12)
         u = ca.SX.sym("u", 6)
@@ -60,21 +63,14 @@ class NmpcFunctions:
         h = ca.SX.sym("h")
         q, qd = x[:6], x[6:]
 
-        k1 = model.ode(x, u, p)
-        k2 = model.ode(x + h / 2 * k1, u, p)
-        k3 = model.ode(x + h / 2 * k2, u, p)
-        k4 = model.ode(x + h * k3, u, p)
-        x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
         held = ca.SX.sym("a", 6)
         terms = dynamics_expressions(q, qd, p)
-        residual = terms.leg_jacobian.T @ u - terms.coriolis - terms.gravity - terms.friction
-        residual = residual - terms.mass_matrix @ held
-        sensitivity = ca.Function(
-            "sensitivity", [x, u, held, p], [terms.mass_matrix, ca.jacobian(residual, ca.vertcat(x, u))]
-        )
-        mass, d_residual = sensitivity(x, u, k1[6:], p)
-        d_acceleration = ca.horzcat(*[_solve_spd(mass, d_residual[:, j]) for j in range(18)])
+        # M a as the momentum's (M q') derivative along a: M itself costs 14 000 operations to
+        # build and its derivatives more; the Jacobian of the residual 250 000 -> 162 000.
+        inertial = ca.jtimes(ca.gradient(terms.kinetic, qd), qd, held)
+        residual = terms.leg_jacobian.T @ u - terms.coriolis - terms.gravity - terms.friction - inertial
+        d_residual = ca.jacobian(residual, ca.vertcat(x, u))
+        d_acceleration = ca.horzcat(*[_solve_spd(terms.mass_matrix, d_residual[:, j]) for j in range(18)])
         continuous = ca.vertcat(ca.horzcat(ca.SX.zeros(6, 6), ca.SX.eye(6), ca.SX.zeros(6, 6)), d_acceleration)
         a_c, b_c = continuous[:, :12], continuous[:, 12:]
         # RK4's transition for the frozen linearisation: with S = sum_{k=1..4} h^k A^(k-1) / k!,
@@ -87,27 +83,46 @@ class NmpcFunctions:
             series = series + h**order / factor * power
             power = power @ a_c
             factor *= order + 1
-        transition = eye + series @ a_c
-        input_matrix = series @ b_c
-        # Common subexpression elimination: 763 000 -> 559 000 instructions (the same numbers).
+        # Common subexpression elimination: the same numbers, a third fewer instructions.
+        linearise = ca.Function(
+            "nmpc_linearise",
+            [x, u, held, p, h],
+            ca.cse([eye + series @ a_c, series @ b_c]),
+            ["x", "u", "a", "p", "h"],
+            ["A", "B"],
+        )
+
+        # The RK4 step calls the ODE four times rather than inlining it: its compiled code is
+        # then a quarter as long and stays in the cache (an interval 0.57 -> 0.41 ms cold).
+        xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("p", model.n_params), ca.MX.sym("h")
+        k1 = model.ode(xm, um, pm)
+        k2 = model.ode(xm + hm / 2 * k1, um, pm)
+        k3 = model.ode(xm + hm / 2 * k2, um, pm)
+        k4 = model.ode(xm + hm * k3, um, pm)
+        x_next = xm + hm / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        names = ["x", "u", "p", "h"]
+        interval = ca.Function("nmpc_interval", [xm, um, pm, hm], [x_next], names, ["x_next"])
+        transition, input_matrix = linearise(xm, um, k1[6:], pm, hm)
         stage = ca.Function(
-            "nmpc_stage",
-            [x, u, p, h],
-            ca.cse([x_next, transition, input_matrix]),
-            ["x", "u", "p", "h"],
-            ["x_next", "A", "B"],
+            "nmpc_stage", [xm, um, pm, hm], [x_next, transition, input_matrix], names, ["x_next", "A", "B"]
         )
 
         legs = ca.Function("nmpc_legs", [x, p], [terms.leg_lengths, terms.leg_jacobian], ["x", "p"], ["L", "J"])
 
         qdd = ca.SX.sym("qdd", 6)
-        needed = terms.mass_matrix @ qdd + terms.coriolis + terms.gravity + terms.friction
+        inertial = ca.jtimes(ca.gradient(terms.kinetic, qd), qd, qdd)  # M q'', as above
+        needed = inertial + terms.coriolis + terms.gravity + terms.friction
         hold = ca.Function(
-            "nmpc_hold", [q, qd, qdd, p], [ca.solve(terms.leg_jacobian.T, needed)], ["q", "qd", "qdd", "p"], ["F"]
+            "nmpc_hold",
+            [q, qd, qdd, p],
+            [ca.cse(ca.solve(terms.leg_jacobian.T, needed))],
+            ["q", "qd", "qdd", "p"],
+            ["F"],
         )
-        return cls(stage=stage, legs=legs, hold=hold)
+        return cls(stage=stage, interval=interval, legs=legs, hold=hold)
 
     @classmethod
     def load(cls, library: str) -> NmpcFunctions:
-        """Load the three functions from a compiled library (RuntimeError if it cannot)."""
-        return cls(*(ca.external(name, library) for name in ("nmpc_stage", "nmpc_legs", "nmpc_hold")))
+        """Load the four functions from a compiled library (RuntimeError if it cannot)."""
+        names = ("nmpc_stage", "nmpc_interval", "nmpc_legs", "nmpc_hold")
+        return cls(*(ca.external(name, library) for name in names))
