@@ -129,7 +129,8 @@ def test_nmpc_nan_measurement_names_the_input(nmpc_functions: NmpcFunctions) -> 
 
 
 def test_nmpc_qp_failure_applies_the_shifted_plan_and_reports_it(nmpc_functions: NmpcFunctions) -> None:
-    controller = Nmpc(functions=nmpc_functions)
+    # A small force-change bound makes the unbounded minimiser infeasible, so the QPs are needed.
+    controller = Nmpc(NmpcSettings(dF_max=0.5), functions=nmpc_functions)
     state = np.r_[HOME, np.zeros(6)]
     first = controller.step(state, HOME + [0.01, 0, 0, 0, 0, 0], np.zeros(6))
     plan = controller._plan.copy()
@@ -137,11 +138,39 @@ def test_nmpc_qp_failure_applies_the_shifted_plan_and_reports_it(nmpc_functions:
     def broken() -> int:
         raise RuntimeError("Ill-posed problem detected")
 
-    controller._qp.__class__ = type("Broken", (type(controller._qp),), {"__call__": lambda self: broken()})
+    for qp in (controller._qp_tracking, controller._qp):
+        qp.__class__ = type("Broken", (type(qp),), {"__call__": lambda self: broken()})
     second = controller.step(state, HOME + [0.01, 0, 0, 0, 0, 0], np.zeros(6))
     assert first.status == STATUS_SOLVED and second.status == STATUS_FALLBACK
     assert "shifted previous plan" in second.message
-    assert np.allclose(second.force, np.clip(plan[1], first.force - 10, first.force + 10))
+    assert np.allclose(second.force, np.clip(plan[1], first.force - 0.5, first.force + 0.5))
+
+
+def test_nmpc_keeps_the_force_change_bound_while_catching_up(nmpc_functions: NmpcFunctions) -> None:
+    # The circle starts 7 cm off: the bound on the change per step is active for many steps.
+    run = _closed_loop(Nmpc(NmpcSettings(dF_max=1.0), functions=nmpc_functions), "circle", 100)
+    changes = np.abs(np.diff(run["forces"], axis=0))
+    assert np.all(run["status"] == STATUS_SOLVED)
+    assert changes.max() <= 1.0 + 1e-9
+    assert np.sum(changes > 0.999) > 50  # it was active, not merely respected
+    assert np.all(np.abs(run["forces"]) <= 20.0)
+
+
+def test_reusing_interval_sensitivities_tracks_like_relinearising_every_interval(
+    nmpc_functions: NmpcFunctions,
+) -> None:
+    reused = _closed_loop(Nmpc(NmpcSettings(relinearise=2), functions=nmpc_functions), "circle_osc", 150)
+    every = _closed_loop(Nmpc(NmpcSettings(relinearise=15), functions=nmpc_functions), "circle_osc", 150)
+    rms_reused, rms_every = (np.sqrt(np.mean(run["errors"][100:] ** 2)) for run in (reused, every))
+    assert abs(rms_reused / rms_every - 1) < 0.05  # measured +1.4 %
+    # Different Gauss-Newton steps, the same solution: apart in the transient, together after it.
+    assert np.abs(reused["forces"][100:] - every["forces"][100:]).max() < 1e-2  # N
+
+
+def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcFunctions) -> None:
+    compiled = _closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 20)
+    uncompiled = _closed_loop(Nmpc(functions=NmpcFunctions.build()), "eight_osc", 20)
+    assert np.abs(compiled["forces"] - uncompiled["forces"]).max() < 1e-9
 
 
 def test_compiled_and_uncompiled_nmpc_functions_agree(nmpc_functions: NmpcFunctions) -> None:

@@ -3,12 +3,16 @@
 One real-time iteration per sample (a Gauss-Newton SQP step, warm started from the shifted
 previous plan):
 
-1. the prediction model's intervals are linearised along the shifted plan, all ``N`` at once
-   (:class:`NmpcFunctions`, compiled C when available, on two threads);
+1. every interval's end state is computed exactly (one RK4 step from the shifted plan); the
+   transition matrices of the first interval (from the measurement) and of ``relinearise - 1``
+   others in turn are computed afresh, the rest are reused from earlier samples (compiled C,
+   :class:`NmpcFunctions`);
 2. the states are eliminated (condensing), leaving a dense QP in the ``6 N`` forces and the
    slack ``s`` of the soft output bounds;
-3. the QP, with the objective of eq. 15, the hard bounds on ``u`` and ``du`` and the soft
-   bounds of eq. 16, is solved by DAQP (a dual active-set solver for dense QPs, in CasADi).
+3. that QP, with the objective of eq. 15, the hard bounds on ``u`` and ``du`` and the soft
+   bounds of eq. 16, is solved in stages: the minimiser without bounds (one Cholesky solve)
+   when it keeps every bound, else DAQP (a dual active-set solver for dense QPs, in CasADi)
+   with the hard bounds, else with all of them. Each stage's answer is the full QP's.
 
 Objective (eq. 15), over nodes ``j = 1..N`` and intervals ``j = 0..N-1``::
 
@@ -49,7 +53,6 @@ STATUS_FALLBACK = 1
 _REFERENCE_NAMES = tuple(f"{name}_ref" for name in (*POSE_NAMES, *RATE_NAMES))
 MAX_REFERENCE_RATE = 10.0
 """Largest reference rate accepted (m/s, rad/s): far above any reachable motion of the platform."""
-_THREADS = 2
 
 
 @dataclass(frozen=True)
@@ -73,6 +76,43 @@ class NmpcStep:
     status: int
     solve_time: float
     message: str = ""
+
+
+@dataclass(frozen=True)
+class _QpWeights:
+    """The parts of the condensed QP that only the settings change (built once per setting)."""
+
+    q: np.ndarray
+    """Q at nodes 1..N-1, flattened (1/m^2, 1/rad^2)."""
+    r: np.ndarray
+    """R at every interval, flattened (1/N^2)."""
+    fixed: np.ndarray
+    """The Hessian's force terms: R + D^T S D (1/N^2)."""
+    fixed_first: np.ndarray
+    """The same without the weight on the first change (no previous force yet)."""
+    change_bound: np.ndarray
+    """Bound on every force change (N)."""
+    change_bound_first: np.ndarray
+    """The same with the first change unbounded."""
+
+    @classmethod
+    def of(cls, s: NmpcSettings, difference: np.ndarray) -> _QpWeights:
+        n = s.horizon
+        r = np.tile(s.R, n)
+        s_weight = np.tile(s.S, n)
+        first_free = s_weight.copy()
+        first_free[:6] = 0.0
+        bound = np.full(6 * n, s.dF_max)
+        bound_first = bound.copy()
+        bound_first[:6] = np.inf
+        return cls(
+            q=np.tile(s.Q, n - 1),
+            r=r,
+            fixed=np.diag(r) + difference.T @ (s_weight[:, None] * difference),
+            fixed_first=np.diag(r) + difference.T @ (first_free[:, None] * difference),
+            change_bound=bound,
+            change_bound_first=bound_first,
+        )
 
 
 class Nmpc:
@@ -108,6 +148,7 @@ class Nmpc:
         self.params = params
         self.p = params.to_vector()
         self._terminal_weight = None
+        self._forget_models()
 
     def set_settings(self, settings: NmpcSettings) -> None:
         """Change weights, bounds or horizon (a new horizon restarts from a cold plan)."""
@@ -118,11 +159,34 @@ class Nmpc:
             self.reset()
 
     def _build(self) -> None:
-        n = self.settings.horizon
+        s = self.settings
+        n = s.horizon
         nu = 6 * n
-        self._stage_map = BufferedFunction(self.functions.stage.map(n, "thread", _THREADS))
+        self._fresh = min(s.relinearise, n)
+        self._stage_all = BufferedFunction(self.functions.stage.map(n))
+        self._stage_some = (
+            BufferedFunction(self.functions.stage.map(self._fresh)) if self._fresh < n else self._stage_all
+        )
+        self._interval_map = BufferedFunction(self.functions.interval.map(n - self._fresh)) if self._fresh < n else None
         self._legs_map = BufferedFunction(self.functions.legs.map(n))
+        self._legs_one = BufferedFunction(self.functions.legs)
         self._hold_map = BufferedFunction(self.functions.hold.map(n))
+        # du_j = u_j - u_{j-1}: D U - e, with e = [u_prev, 0, ...]
+        self._difference = np.eye(nu) - np.eye(nu, k=-6)
+        self._weights = _QpWeights.of(s, self._difference)
+        # Two QPs with the same objective: the tracking QP (forces, their bounds and the du rows)
+        # and the full QP, which adds the soft bounds' 24 N rows and the slack. Solved first, the
+        # small one is the answer whenever it keeps every soft bound (see _solve).
+        tracking = ca.conic(
+            "nmpc_qp_tracking",
+            "daqp",
+            {"h": ca.Sparsity.dense(nu, nu), "a": ca.Sparsity.dense(nu, nu)},
+            {"error_on_fail": False},
+        )
+        self._qp_tracking = BufferedFunction(tracking, densify=False)
+        self._qp_tracking.input("a")[:] = self._difference
+        self._qp_tracking.input("lbx")[:, 0] = s.F_min
+        self._qp_tracking.input("ubx")[:, 0] = s.F_max
         n_var, n_con = nu + 12, 30 * n
         qp = ca.conic(
             "nmpc_qp",
@@ -131,9 +195,7 @@ class Nmpc:
             {"error_on_fail": False},
         )
         self._qp = BufferedFunction(qp, densify=False)
-        # du_j = u_j - u_{j-1}: D U - e, with e = [u_prev, 0, ...]
-        self._difference = np.eye(nu) - np.eye(nu, k=-6)
-        # Fixed parts of the QP: the du rows and the slack columns of the soft bounds.
+        # Fixed parts of the full QP: the du rows and the slack columns of the soft bounds.
         constraints = self._qp.input("a")
         constraints[:nu, :nu] = self._difference
         slack_pose = np.tile(np.hstack([np.eye(6), np.zeros((6, 6))]), (n, 1))
@@ -142,7 +204,6 @@ class Nmpc:
             rows = slice(nu * (block + 1), nu * (block + 2))
             constraints[rows, nu:] = slack
         # ... the slack's weight T, and the bounds on the forces (hard) and the slack (s >= 0).
-        s = self.settings
         self._qp.input("h")[nu:, nu:] = np.diag(np.r_[np.full(6, s.T_pose), np.full(6, s.T_leg)])
         self._qp.input("lbx")[:, 0] = np.r_[np.full(nu, s.F_min), np.zeros(12)]
         self._qp.input("ubx")[:, 0] = np.r_[np.full(nu, s.F_max), np.full(12, np.inf)]
@@ -156,6 +217,13 @@ class Nmpc:
         self._previous_rate_ref: np.ndarray | None = None
         self._predicted_pose: np.ndarray | None = None
         self.bias = np.zeros(6)
+        self._forget_models()
+
+    def _forget_models(self) -> None:
+        """Drop the intervals' transition matrices (all are linearised afresh at the next step)."""
+        self._model_a: np.ndarray | None = None  # (N, 12, 12)
+        self._model_b: np.ndarray | None = None  # (N, 12, 6)
+        self._cursor = np.array(0)  # the next interval to relinearise in turn (1 .. N-1)
 
     # -- state -----------------------------------------------------------------------------
     _SNAPSHOT = (
@@ -166,6 +234,9 @@ class Nmpc:
         "_predicted_pose",
         "bias",
         "_terminal_weight",
+        "_model_a",
+        "_model_b",
+        "_cursor",
     )
 
     def snapshot(self) -> dict:
@@ -245,7 +316,11 @@ class Nmpc:
                 f"{_REFERENCE_NAMES[6 + i]} = {reference[6 + i]:g} {unit} is out of range; "
                 f"allowed range [-{MAX_REFERENCE_RATE:g}, {MAX_REFERENCE_RATE:g}] {unit}"
             )
-        lengths = np.asarray(self.functions.legs(np.concatenate([reference[:6], np.zeros(6)]), self.p)[0]).ravel()
+        legs = self._legs_one
+        legs.inputs[0][:6, 0] = reference[:6]
+        legs.inputs[1][:, 0] = self.p
+        legs()
+        lengths = legs.outputs[0][:, 0]
         low, high = self.params.L_min, self.params.L_max
         outside = np.flatnonzero(~((lengths >= low) & (lengths <= high)))
         if outside.size:
@@ -297,6 +372,52 @@ class Nmpc:
         except (np.linalg.LinAlgError, ValueError):
             return state_weight
 
+    def _interval_models(self, plan: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each interval's end state (N, 12) and transition matrices A (N, 12, 12), B (N, 12, 6).
+
+        The end states are always exact (the nonlinear RK4 step from each linearisation
+        point). The transition matrices of the first interval (from the measured state) and of
+        ``relinearise - 1`` others in turn are computed afresh; the rest keep the ones they got
+        at an earlier step, shifted along with the plan (interval ``j + 1`` of the last step
+        covers the time of interval ``j`` of this one). Like the frozen Jacobian within an
+        interval, that changes the Gauss-Newton step, not the point it converges to, and costs
+        a third of linearising every interval.
+        """
+        n = self.settings.horizon
+        points_x, points_u = states[:-1], plan
+        if self._model_a is None or self._fresh >= n:
+            stage = self._stage_all
+            fresh = np.arange(n)
+            self._model_a, self._model_b = np.empty((n, 12, 12)), np.empty((n, 12, 6))
+        else:
+            for model in (self._model_a, self._model_b):
+                model[:-1] = model[1:]  # the new last interval starts from a copy of the old last
+            others = (int(self._cursor) + np.arange(self._fresh - 1)) % (n - 1) + 1
+            self._cursor = np.array(int(others[-1]) if others.size else int(self._cursor))
+            fresh = np.r_[0, others]
+            stage = self._stage_some
+        count = fresh.size
+        stage.inputs[0][:] = points_x[fresh].T
+        stage.inputs[1][:] = points_u[fresh].T
+        stage.inputs[2][:] = self.p[:, None]
+        stage.inputs[3][:] = self.settings.sample_time
+        stage()
+        x_fresh, a_fresh, b_fresh = stage.outputs
+        self._model_a[fresh] = a_fresh.reshape(12, count, 12).transpose(1, 0, 2)
+        self._model_b[fresh] = b_fresh.reshape(12, count, 6).transpose(1, 0, 2)
+        ends = np.empty((n, 12))
+        ends[fresh] = x_fresh.T
+        if count < n:  # the other intervals' end states, without their sensitivities
+            kept = np.setdiff1d(np.arange(n), fresh, assume_unique=True)
+            interval = self._interval_map
+            interval.inputs[0][:] = points_x[kept].T
+            interval.inputs[1][:] = points_u[kept].T
+            interval.inputs[2][:] = self.p[:, None]
+            interval.inputs[3][:] = self.settings.sample_time
+            interval()
+            ends[kept] = interval.outputs[0].T
+        return ends, self._model_a, self._model_b
+
     def _solve(
         self,
         x0: np.ndarray,
@@ -307,18 +428,10 @@ class Nmpc:
         hold: np.ndarray,
     ) -> tuple[np.ndarray, int, str]:
         s = self.settings
-        n, h = s.horizon, s.sample_time
+        n = s.horizon
         nu = 6 * n
-        stage = self._stage_map
-        stage.inputs[0][:] = states[:-1].T
-        stage.inputs[1][:] = plan.T
-        stage.inputs[2][:] = self.p[:, None]
-        stage.inputs[3][:] = h
-        stage()
-        x_next, a_all, b_all = stage.outputs
-        a_all = a_all.reshape(12, n, 12).transpose(1, 0, 2)
-        b_all = b_all.reshape(12, n, 6).transpose(1, 0, 2)
-        defects = x_next.T - states[1:]
+        x_next, a_all, b_all = self._interval_models(plan, states)
+        defects = x_next - states[1:]
 
         # Condensing: X_{j+1} = X0_j + G_j U, from dx_{j+1} = A_j dx_j + B_j du_j + d_j, dx_0 = 0.
         sensitivity = np.zeros((n, 12, nu))
@@ -336,35 +449,72 @@ class Nmpc:
         terminal = self._terminal_weight
         tracked = n - 1
         g_pose = sensitivity[:tracked, :6, :].reshape(-1, nu)
-        q_weight = np.tile(s.Q, tracked)
+        q_weight = self._weights.q
         residual = (target[:tracked, :6] - free[:tracked, :6]).ravel()
         hessian = g_pose.T @ (q_weight[:, None] * g_pose)
         gradient = -g_pose.T @ (q_weight * residual)
         g_last = sensitivity[-1]
         hessian += g_last.T @ terminal @ g_last
         gradient -= g_last.T @ terminal @ (target[-1] - free[-1])
-        r_weight = np.tile(s.R, n)
-        hessian += np.diag(r_weight)
-        gradient -= r_weight * hold.ravel()
-        s_weight = np.tile(s.S, n)
+        gradient -= self._weights.r * hold.ravel()
         change_offset = np.zeros(nu)
-        change_bound = np.full(nu, s.dF_max)
-        if self._previous_force is None:
-            s_weight[:6] = 0.0  # no previous force to change from
-            change_bound[:6] = np.inf
+        if self._previous_force is None:  # no previous force to change from: the first change is free
+            hessian += self._weights.fixed_first
+            change_bound = self._weights.change_bound_first
         else:
+            hessian += self._weights.fixed
+            change_bound = self._weights.change_bound
             change_offset[:6] = self._previous_force
+            gradient[:6] -= s.S * self._previous_force  # D^T S (e = [u_prev, 0, ...]) = [S u_prev, 0, ...]
         d = self._difference
-        hessian += d.T @ (s_weight[:, None] * d)
-        gradient -= d.T @ (s_weight * change_offset)
 
-        # Soft output bounds (eq. 16): pose and leg lengths at nodes 1..N, one slack vector s.
+        # Soft output bounds (eq. 16) on the pose and the leg lengths at nodes 1..N.
         legs = self._legs_map
         legs.inputs[0][:] = states[1:].T
         legs.inputs[1][:] = self.p[:, None]
         legs()
         lengths = legs.outputs[0].T
         leg_jacobians = legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2)
+
+        # The cheapest problem first, each answer checked against the rows it left out: the
+        # minimiser without any bound (one Cholesky solve), the tracking QP (hard bounds on u
+        # and du), the full QP (the soft bounds and their slack as well). An answer that keeps
+        # every left-out bound is the full QP's answer too (a left-out row can only raise the
+        # optimal cost, and a kept soft bound has zero slack). While the platform tracks, no
+        # bound is active and the first is enough.
+        def soft_bounds_kept(forces: np.ndarray) -> bool:
+            pose = free[:, :6] + self.bias + sensitivity[:, :6, :] @ forces
+            lengths_then = lengths + (leg_jacobians @ (pose - self.bias - states[1:, :6])[:, :, None])[:, :, 0]
+            return bool(
+                np.all(pose >= s.pose_lower)
+                and np.all(pose <= s.pose_upper)
+                and np.all(lengths_then >= self.params.L_min)
+                and np.all(lengths_then <= self.params.L_max)
+            )
+
+        # LAPACK's Cholesky directly: half the time of scipy.linalg.cho_factor's checks and copies.
+        factor, info = scipy.linalg.lapack.dpotrf(hessian, lower=True)
+        if info == 0:
+            unbounded = -scipy.linalg.lapack.dpotrs(factor, gradient, lower=True)[0]
+        else:  # not positive definite (or not finite): the QP reports it
+            unbounded = np.full(nu, np.nan)
+        if (
+            np.all(unbounded >= s.F_min)
+            and np.all(unbounded <= s.F_max)
+            and np.all(np.abs(d @ unbounded - change_offset) <= change_bound)
+            and soft_bounds_kept(unbounded)
+        ):
+            return self._accept(x0, unbounded, free + sensitivity @ unbounded)
+
+        tracking = self._qp_tracking
+        tracking.input("h")[:] = hessian
+        tracking.input("g")[:, 0] = gradient
+        tracking.input("lba")[:, 0] = change_offset - change_bound
+        tracking.input("uba")[:, 0] = change_offset + change_bound
+        forces, _ = self._run_qp(tracking, nu)
+        if forces is not None and soft_bounds_kept(forces):
+            return self._accept(x0, forces, free + sensitivity @ forces)
+
         g_all_pose = sensitivity[:, :6, :]
         g_legs = (leg_jacobians @ g_all_pose).reshape(-1, nu)
         legs_free = lengths + np.einsum("nij,nj->ni", leg_jacobians, free[:, :6] - states[1:, :6])
@@ -386,17 +536,27 @@ class Nmpc:
         qp.input("g")[:nu, 0] = gradient
         qp.input("lba")[:, 0] = lower
         qp.input("uba")[:, 0] = upper
+        forces, why = self._run_qp(qp, nu)
+        if forces is None:
+            return self._fallback(plan, states, why)
+        return self._accept(x0, forces, free + sensitivity @ forces)
+
+    def _run_qp(self, qp: BufferedFunction, nu: int) -> tuple[np.ndarray | None, str]:
+        """Solve a QP whose data is set: its forces (clipped to their bounds), or None and why not."""
         try:
             qp()
         except RuntimeError as error:  # CasADi refuses an ill-posed QP (for example NaN data)
-            return self._fallback(plan, states, f"QP rejected: {str(error).splitlines()[-1]}")
+            return None, f"QP rejected: {str(error).splitlines()[-1]}"
         # The QP meets the bounds to its tolerance (1e-14 N); the applied forces meet them exactly.
-        forces = np.clip(qp.output("x")[:nu, 0], s.F_min, s.F_max)
+        forces = np.clip(qp.output("x")[:nu, 0], self.settings.F_min, self.settings.F_max)
         stats = qp.stats()
         if not stats.get("success", False) or not np.all(np.isfinite(forces)):
-            return self._fallback(plan, states, f"QP failed ({stats.get('return_status', 'unknown')})")
-        self._plan = forces.reshape(n, 6)
-        predicted = free + sensitivity @ forces
+            return None, f"QP failed ({stats.get('return_status', 'unknown')})"
+        return forces, ""
+
+    def _accept(self, x0: np.ndarray, forces: np.ndarray, predicted: np.ndarray) -> tuple[np.ndarray, int, str]:
+        """Keep the solved plan and its predicted states; the first force is the output."""
+        self._plan = forces.reshape(self.settings.horizon, 6)
         self._states = np.vstack([x0[None, :], predicted])
         self._predicted_pose = predicted[0, :6]
         return self._plan[0].copy(), STATUS_SOLVED, ""

@@ -48,6 +48,15 @@ class NmpcSettings:
 
     horizon: int = declare(15, "", "Number of prediction intervals N", 2, 200)
     sample_time: float = declare(0.01, "s", "Length of each prediction interval", 1e-4, 1.0)
+    relinearise: int = declare(
+        2,
+        "",
+        "Intervals linearised afresh per step: the first (from the measurement) and, in turn, "
+        "relinearise - 1 others; the rest keep their sensitivities from an earlier step "
+        "(horizon or more: every interval, the classic real-time iteration)",
+        2,
+        200,
+    )
     Q_x: float = _q("x", 1e5, "m")
     Q_y: float = _q("y", 1e5, "m")
     Q_z: float = _q("z", 1e5, "m")
