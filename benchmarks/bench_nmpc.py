@@ -1,13 +1,17 @@
-"""NMPC benchmark (`make bench`): time per 0.01 s control step, and a whole scenario's wall time.
+"""NMPC benchmark (`make bench`): the real-time iteration against IPOPT solving the same problem.
 
-In one process and on the same closed loop (trajectory II from rest at home, 300 steps):
-- the NMPC with its prediction functions compiled (as shipped in NMPC.fmu) against the same
-  NMPC in CasADi's SX virtual machine (the baseline);
-- where the compiled step's time goes: the interval linearisation (all N at once), the QP,
-  and the rest (reference preview, inverse dynamics, condensing in numpy);
-- both against the 10 ms real-time budget of a 100 Hz loop.
-Then one whole reference scenario (circle_osc_nmpc, 20 s, the three FMUs and the master).
-Absolute times on shared machines drift; the ratios are the figures to compare.
+In one process, on the same closed loop (the plant from rest at home, the same 300 steps of
+each reference trajectory):
+- (a) the project's NMPC as shipped in NMPC.fmu (one real-time iteration per step, compiled);
+- (b) the textbook baseline: the same model, horizon, weights and bounds written with CasADi's
+  ``Opti`` and solved to convergence by IPOPT at every step, warm started
+  (:class:`~stewart_fmu.control.nmpc_baseline.IpoptNmpc`, its derivatives compiled);
+- for reference, (a) with every interval linearised afresh at every step (the classic
+  real-time iteration) and (a) uncompiled.
+It prints the time per step (median, 95th percentile, maximum) of each, their ratio (the
+figure of merit: absolute times on shared machines drift), the RMS position errors after
+1 s on each trajectory, where (a)'s step goes, and the wall time of one whole NMPC scenario
+(three FMUs and the master, 20 s simulated).
 """
 
 from __future__ import annotations
@@ -18,93 +22,171 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from stewart_fmu.control.nmpc import Nmpc
+from stewart_fmu.control.nmpc_baseline import LIBRARY_NAME as BASELINE_LIBRARY
+from stewart_fmu.control.nmpc_baseline import IpoptNmpc, ResidualFunctions
 from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
+from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.scenario import load_scenario
 from stewart_fmu.fmu.build import COMPILE_CACHE
 from stewart_fmu.model.compiled import compile_function
+from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.trajectories import get_trajectory
+from stewart_fmu.trajectories import TRAJECTORIES, get_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
 STEP = 0.01
 
 
-def closed_loop(controller: Nmpc, steps: int) -> tuple[np.ndarray, float]:
-    """Step times (s) of ``controller`` on trajectory II, and the RMS position error after 1 s (m)."""
-    plant, reference = Plant(), get_trajectory("circle_osc")
-    times, errors = [], []
-    for k in range(steps):
+def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str) -> dict:
+    """Run ``controller`` on the plant for ``steps`` steps of ``trajectory``.
+
+    Returns
+    -------
+    dict
+        ``times`` (s per step), ``rms`` (RMS position error after 1 s, or over the whole run
+        when it is shorter, m), ``max_force`` (N).
+
+    """
+    plant, reference = Plant(), get_trajectory(trajectory)
+    times, errors, forces = [], [], []
+    for k in tqdm(range(steps), desc=f"{label:>12} {trajectory}", leave=False, unit="step"):
         pose, rate, _ = reference.evaluate((k + 1) * STEP)
         result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
         times.append(result.solve_time)
+        forces.append(result.force)
         plant.step(result.force, STEP)
         errors.append(np.linalg.norm(plant.pose[:3] - pose[0][:3]))
-    after = np.array(errors[int(1 / STEP) :]) if steps > 1 / STEP else np.array(errors)
-    return np.array(times), float(np.sqrt(np.mean(after**2)))
-
-
-def part_time(call: object, repeats: int = 50) -> float:
-    """Mean time of a bound CasADi buffer call (s)."""
-    call()
-    start = time.perf_counter()
-    for _ in range(repeats):
-        call()
-    return (time.perf_counter() - start) / repeats
+    after = np.array(errors[int(1 / STEP) :] if steps > 1 / STEP else errors)
+    return {
+        "times": np.array(times),
+        "rms": float(np.sqrt(np.mean(after**2))),
+        "max_force": float(np.abs(forces).max()),
+    }
 
 
 def summary(times: np.ndarray) -> str:
+    """Median, 95th percentile and maximum of the step times, in ms."""
     return (
-        f"median {np.median(times) * 1e3:7.2f} ms   p95 {np.percentile(times, 95) * 1e3:7.2f} ms   "
-        f"max {times.max() * 1e3:7.2f} ms"
+        f"median {np.median(times) * 1e3:8.3f} ms  p95 {np.percentile(times, 95) * 1e3:8.3f} ms  "
+        f"max {times.max() * 1e3:8.2f} ms"
     )
 
 
+def part_times(controller: Nmpc, repeats: int = 200) -> dict[str, float]:
+    """Mean time (s) of each compiled part of a step, called again on its last data."""
+    parts = {
+        "end states of the reused intervals (RK4)": controller._interval_map,
+        "fresh interval linearisations": controller._stage_some,
+        "u_s: inverse dynamics along the preview": controller._hold_map,
+        "tracking QP (DAQP), when a bound is active": controller._qp_tracking,
+    }
+    means = {}
+    for name, call in parts.items():
+        if call is None:
+            continue
+        call()
+        start = time.perf_counter()
+        for _ in range(repeats):
+            call()
+        means[name] = (time.perf_counter() - start) / repeats
+    return means
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Run the benchmark and print the table."""
+    """Run the benchmark and print its tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=300, help="closed-loop steps (default 300)")
-    parser.add_argument("--baseline-steps", type=int, default=60, help="steps of the uncompiled baseline")
+    parser.add_argument("--steps", type=int, default=300, help="closed-loop steps per trajectory (default 300)")
+    parser.add_argument("--horizon", type=int, default=None, help="NMPC horizon (default: the NMPC's default)")
+    parser.add_argument("--trajectory", default="circle_osc", help="trajectory of the timing run")
+    parser.add_argument(
+        "--quality", nargs="*", default=list(TRAJECTORIES), help="trajectories of the tracking comparison"
+    )
+    parser.add_argument("--uncompiled-steps", type=int, default=60, help="steps of the uncompiled NMPC (0: skip)")
+    parser.add_argument("--interpreted-baseline", action="store_true", help="IPOPT's functions uncompiled")
     parser.add_argument("--no-scenario", action="store_true", help="skip the 20 s scenario")
     args = parser.parse_args(argv)
 
+    settings = NmpcSettings() if args.horizon is None else NmpcSettings(horizon=args.horizon)
+    n = settings.horizon
     uncompiled = NmpcFunctions.build()
     library, message = compile_function(uncompiled.all(), COMPILE_CACHE, LIBRARY_NAME)
     if library is None:
         raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
     compiled = NmpcFunctions.load(str(library))
 
-    controller = Nmpc(functions=compiled)
-    fast, fast_rms = closed_loop(controller, args.steps)
-    stage, qp = part_time(controller._stage_map), part_time(controller._qp)
-    slow, slow_rms = closed_loop(Nmpc(functions=uncompiled), args.baseline_steps)
-    fast_same = fast[: args.baseline_steps]
+    def ours() -> Nmpc:
+        return Nmpc(settings, functions=compiled)
 
-    n = controller.settings.horizon
-    print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")
-    print(f"NMPC per 0.01 s step, N = {n}, trajectory II from rest")
-    print(f"  compiled ({args.steps} steps)           {summary(fast)}")
-    print(f"  uncompiled baseline ({args.baseline_steps} steps)  {summary(slow)}")
-    print(
-        f"  ratio uncompiled / compiled (same {args.baseline_steps} steps): "
-        f"{np.median(slow) / np.median(fast_same):.1f} x (median)"
+    start = time.perf_counter()
+    derivatives = ResidualFunctions.build(PlatformParameters())
+    if not args.interpreted_baseline:
+        print("compiling the IPOPT baseline's derivatives (gcc, about 5 minutes the first time)...", flush=True)
+        baseline_library, message = compile_function(derivatives.all(), COMPILE_CACHE, BASELINE_LIBRARY)
+        if baseline_library is None:
+            raise SystemExit(f"error: cannot compile the baseline's functions: {message}")
+        derivatives = ResidualFunctions.load(str(baseline_library), PlatformParameters())
+    ipopt = IpoptNmpc(settings, functions=compiled, derivatives=derivatives)
+    print(f"  IPOPT baseline ready in {time.perf_counter() - start:.0f} s", flush=True)
+
+    print(f"machine: {platform.machine()}, {platform.system()}, Python {platform.python_version()}")
+    print(f"NMPC per 0.01 s step, N = {n}, trajectory {args.trajectory} from rest at home, {args.steps} steps")
+    fast_controller = ours()
+    fast = closed_loop(fast_controller, args.trajectory, args.steps, "RTI")
+    slow = closed_loop(ipopt, args.trajectory, args.steps, "IPOPT")
+    classic = closed_loop(
+        Nmpc(settings.replace(relinearise=n), functions=compiled), args.trajectory, args.steps, "classic RTI"
     )
-    print(f"  compiled median / real-time budget: {np.median(fast) / STEP:.2f}")
-    print("where the compiled step goes (mean)")
-    print(f"  linearise {n} intervals (2 threads)  {stage * 1e3:7.2f} ms   {stage / np.median(fast):.2f} of the step")
-    print(f"  dense QP (DAQP)                   {qp * 1e3:7.2f} ms   {qp / np.median(fast):.2f} of the step")
-    print(f"tracking: RMS position error after 1 s {fast_rms * 1e3:.4f} mm (compiled, {args.steps} steps)")
-    if args.baseline_steps > 1 / STEP:
-        print(f"          uncompiled baseline {slow_rms * 1e3:.4f} mm")
+    print(f"  (a) real-time iteration, compiled   {summary(fast['times'])}   RMS {fast['rms'] * 1e6:9.3f} um")
+    print(f"  (b) Opti + IPOPT to convergence     {summary(slow['times'])}   RMS {slow['rms'] * 1e6:9.3f} um")
+    print(f"      every interval relinearised     {summary(classic['times'])}   RMS {classic['rms'] * 1e6:9.3f} um")
+    ratio = np.median(slow["times"]) / np.median(fast["times"])
+    print(
+        f"  ratio (b) / (a), median: {ratio:.0f} x   (a) median / 10 ms budget: {np.median(fast['times']) / STEP:.3f}"
+    )
+    print(f"  IPOPT iterations per step: median {np.median(ipopt.iterations):.0f}, max {max(ipopt.iterations)}")
+    if args.uncompiled_steps:
+        interpreted = closed_loop(
+            Nmpc(settings, functions=uncompiled), args.trajectory, args.uncompiled_steps, "uncompiled"
+        )
+        same = np.median(fast["times"][: args.uncompiled_steps])
+        print(
+            f"      (a) uncompiled, {args.uncompiled_steps} steps        {summary(interpreted['times'])}   "
+            f"{np.median(interpreted['times']) / same:.1f} x (a) over the same steps"
+        )
+
+    print("where (a)'s step goes (mean of each compiled part, called again on its last data)")
+    for name, seconds in part_times(fast_controller).items():
+        print(f"  {name:45s} {seconds * 1e3:7.3f} ms")
+
+    print("tracking: RMS position error after 1 s (a) against (b), and the largest |F|")
+    results = {args.trajectory: (fast, slow)}
+    for trajectory in args.quality:
+        if trajectory not in results:
+            fresh = IpoptNmpc(settings, functions=compiled, derivatives=derivatives)
+            results[trajectory] = (
+                closed_loop(ours(), trajectory, args.steps, "RTI"),
+                closed_loop(fresh, trajectory, args.steps, "IPOPT"),
+            )
+        a, b = results[trajectory]
+        print(
+            f"  {trajectory:11s} (a) {a['rms'] * 1e6:9.3f} um  (b) {b['rms'] * 1e6:9.3f} um  "
+            f"(a)/(b) - 1 = {a['rms'] / b['rms'] - 1:+6.1%}   "
+            f"max |F| (a) {a['max_force']:5.2f} N (b) {b['max_force']:5.2f} N"
+        )
 
     if not args.no_scenario:
         folder = REPO / "scenarios" / "circle_osc_nmpc"
         start = time.perf_counter()
         Master(load_scenario(folder), progress=False).run()
         wall = time.perf_counter() - start
-        print(f"whole scenario circle_osc_nmpc (20 s, 2000 steps): {wall:.1f} s wall, {20 / wall:.2f} x real time")
+        print(
+            f"whole scenario circle_osc_nmpc (20 s, 2000 steps, three FMUs): {wall:.2f} s wall, "
+            f"{20 / wall:.1f} x real time"
+        )
 
 
 if __name__ == "__main__":
