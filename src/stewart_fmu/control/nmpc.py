@@ -94,6 +94,12 @@ class _QpWeights:
     """Bound on every force change (N)."""
     change_bound_first: np.ndarray
     """The same with the first change unbounded."""
+    s: np.ndarray
+    """S on one step's force change (1/N^2)."""
+    pose_lower: np.ndarray
+    """Soft lower bounds of the pose (m, rad); the settings compute theirs on every access."""
+    pose_upper: np.ndarray
+    """Soft upper bounds of the pose (m, rad)."""
 
     @classmethod
     def of(cls, s: NmpcSettings, difference: np.ndarray) -> _QpWeights:
@@ -112,6 +118,9 @@ class _QpWeights:
             fixed_first=np.diag(r) + difference.T @ (first_free[:, None] * difference),
             change_bound=bound,
             change_bound_first=bound_first,
+            s=s.S,
+            pose_lower=s.pose_lower,
+            pose_upper=s.pose_upper,
         )
 
 
@@ -207,6 +216,7 @@ class Nmpc:
         self._qp.input("h")[nu:, nu:] = np.diag(np.r_[np.full(6, s.T_pose), np.full(6, s.T_leg)])
         self._qp.input("lbx")[:, 0] = np.r_[np.full(nu, s.F_min), np.zeros(12)]
         self._qp.input("ubx")[:, 0] = np.r_[np.full(nu, s.F_max), np.full(12, np.inf)]
+        self._rollout = BufferedFunction(self.functions.interval.mapaccum(n))
         self._terminal_weight: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -299,7 +309,7 @@ class Nmpc:
         hold_map()
         hold = hold_map.outputs[0].T.copy()
         plan, states = self._linearisation_points(x0, hold)
-        if self._terminal_weight is None:
+        if self._terminal_weight is None:  # 2 ms, once per run (the linearisation at rest tracks worse)
             self._terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
 
         force, status, message = self._solve(x0, plan, states, pose_preview, rate_preview, hold)
@@ -347,11 +357,13 @@ class Nmpc:
         s = self.settings
         if self._plan is None:
             plan = np.clip(hold, s.F_min, s.F_max)
-            states = np.empty((s.horizon + 1, 12))
-            states[0] = x0
-            for j in range(s.horizon):
-                states[j + 1] = np.asarray(self.functions.stage(states[j], plan[j], self.p, s.sample_time)[0]).ravel()
-            return plan, states
+            rollout = self._rollout
+            rollout.inputs[0][:, 0] = x0
+            rollout.inputs[1][:] = plan.T
+            rollout.inputs[2][:] = self.p[:, None]
+            rollout.inputs[3][:] = s.sample_time
+            rollout()
+            return plan, np.vstack([x0[None, :], rollout.outputs[0].T])
         plan = np.vstack([self._plan[1:], self._plan[-1:]])
         states = np.vstack([x0[None, :], self._states[2:], self._states[-1:]])
         return plan, states
@@ -385,6 +397,8 @@ class Nmpc:
         """
         n = self.settings.horizon
         points_x, points_u = states[:-1], plan
+        # A cold start linearises every interval (copying the first's sensitivities to the rest
+        # instead drove a leg out of its stroke with a 1 N per step force-change bound).
         if self._model_a is None or self._fresh >= n:
             stage = self._stage_all
             fresh = np.arange(n)
@@ -394,7 +408,7 @@ class Nmpc:
                 model[:-1] = model[1:]  # the new last interval starts from a copy of the old last
             others = (int(self._cursor) + np.arange(self._fresh - 1)) % (n - 1) + 1
             self._cursor = np.array(int(others[-1]) if others.size else int(self._cursor))
-            fresh = np.r_[0, others]
+            fresh = np.concatenate(([0], others))
             stage = self._stage_some
         count = fresh.size
         stage.inputs[0][:] = points_x[fresh].T
@@ -408,7 +422,9 @@ class Nmpc:
         ends = np.empty((n, 12))
         ends[fresh] = x_fresh.T
         if count < n:  # the other intervals' end states, without their sensitivities
-            kept = np.setdiff1d(np.arange(n), fresh, assume_unique=True)
+            kept_mask = np.ones(n, dtype=bool)
+            kept_mask[fresh] = False
+            kept = np.flatnonzero(kept_mask)
             interval = self._interval_map
             interval.inputs[0][:] = points_x[kept].T
             interval.inputs[1][:] = points_u[kept].T
@@ -465,7 +481,7 @@ class Nmpc:
             hessian += self._weights.fixed
             change_bound = self._weights.change_bound
             change_offset[:6] = self._previous_force
-            gradient[:6] -= s.S * self._previous_force  # D^T S (e = [u_prev, 0, ...]) = [S u_prev, 0, ...]
+            gradient[:6] -= self._weights.s * self._previous_force  # D^T S (e = [u_prev, 0, ...]) = [S u_prev, 0, ...]
         d = self._difference
 
         # Soft output bounds (eq. 16) on the pose and the leg lengths at nodes 1..N.
@@ -486,8 +502,8 @@ class Nmpc:
             pose = free[:, :6] + self.bias + sensitivity[:, :6, :] @ forces
             lengths_then = lengths + (leg_jacobians @ (pose - self.bias - states[1:, :6])[:, :, None])[:, :, 0]
             return bool(
-                np.all(pose >= s.pose_lower)
-                and np.all(pose <= s.pose_upper)
+                np.all(pose >= self._weights.pose_lower)
+                and np.all(pose <= self._weights.pose_upper)
                 and np.all(lengths_then >= self.params.L_min)
                 and np.all(lengths_then <= self.params.L_max)
             )
@@ -525,8 +541,8 @@ class Nmpc:
         for block, rows in enumerate((g_all_pose, g_all_pose, g_legs, g_legs)):
             constraints[nu * (block + 1) : nu * (block + 2), :nu] = rows
         inf = np.full(6 * n, np.inf)
-        pose_low = (np.tile(s.pose_lower, (n, 1)) - pose_free).ravel()
-        pose_high = (np.tile(s.pose_upper, (n, 1)) - pose_free).ravel()
+        pose_low = (self._weights.pose_lower - pose_free).ravel()
+        pose_high = (self._weights.pose_upper - pose_free).ravel()
         legs_low = (self.params.L_min - legs_free).ravel()
         legs_high = (self.params.L_max - legs_free).ravel()
         lower = np.concatenate([change_offset - change_bound, pose_low, -inf, legs_low, -inf])
