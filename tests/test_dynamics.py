@@ -26,6 +26,21 @@ def test_mass_matrix_symmetric_positive_definite(functions: StewartModel, axial:
         assert np.linalg.eigvalsh(mass).min() > 0.05
 
 
+def test_mass_matrix_is_the_hessian_of_the_kinetic_energy() -> None:
+    # M is assembled from the bodies' velocity Jacobians; eq. 9 defines it as d2K/dq'2.
+    import casadi as ca
+
+    from stewart_fmu.model.dynamics import dynamics_expressions
+
+    q, qd, p = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", StewartModel.n_params)
+    terms = dynamics_expressions(q, qd, p)
+    both = ca.Function("both", [q, qd, p], [terms.mass_matrix, ca.hessian(terms.kinetic, qd)[0]])
+    params = PlatformParameters(I_pod_axial=0.0125).to_vector()
+    for pose, rates in random_states(20, seed=11):
+        assembled, hessian = (np.asarray(m) for m in both(pose, rates, params))
+        assert np.abs(assembled - hessian).max() < 1e-12 * np.abs(hessian).max()
+
+
 def test_inverse_then_forward_dynamics_returns_the_acceleration(model: StewartPlatformModel) -> None:
     rng = np.random.default_rng(6)
     worst = 0.0

@@ -3,12 +3,14 @@
 ``M(q) q'' + N(q, q') + G(q) + Q_f(q, q') = J(q)^T F``
 
 The kinetic energy ``K`` of the platform and of all twelve pods, pod spin included, and the
-potential energy ``U`` are CasADi expressions in ``(q, q')``; ``M``, ``N`` and ``G`` follow by
-automatic differentiation, exactly as eqs. 8-11 state them.
+potential energy ``U`` are CasADi expressions in ``(q, q')``; ``N`` and ``G`` follow by
+automatic differentiation, exactly as eqs. 10-11 state them, and ``M = d2K/dq'2`` (eq. 9) is
+assembled from the bodies' velocity Jacobians, which is the same matrix for ``K`` quadratic in ``q'``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -60,28 +62,78 @@ class DynamicsExpressions:
     leg_rates: ca.SX
 
 
-def _pod_rotational_energy(omega: ca.SX, axis: ca.SX, p: ParameterView) -> ca.SX:
-    """Rotational energy of one pod: ``I_world = I_t (1 - n n^T) + I_a n n^T``."""
-    spin = ca.dot(omega, axis)
-    return 0.5 * (p.I_pod_transverse * (ca.dot(omega, omega) - spin**2) + p.I_pod_axial * spin**2)
+@dataclass(frozen=True)
+class Body:
+    """One rigid body of the platform model: the platform or one of the twelve pods.
+
+    Attributes
+    ----------
+    mass : casadi.SX
+        Mass (kg).
+    centre : casadi.SX
+        Centre of mass in {B} (m), a function of ``q``.
+    angular_velocity : casadi.SX
+        Angular velocity (rad/s), linear in ``q'``, in the frame of the inertia.
+    inertia_times : callable
+        ``w -> I w``: the inertia tensor about the centre of mass (kg m^2) times a vector or
+        the columns of a matrix, without forming ``I`` (cheaper for the pods' axisymmetric one).
+
+    """
+
+    mass: ca.SX
+    centre: ca.SX
+    angular_velocity: ca.SX
+    inertia_times: Callable[[ca.SX], ca.SX]
+
+
+def bodies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> list[Body]:
+    """The platform (in its body frame) and the twelve pods (in {B}, pod spin included)."""
+    rotation = rotation_matrix(q[3], q[4], q[5])
+    principal = ca.vertcat(p.I_platform_xx, p.I_platform_yy, p.I_platform_zz)
+    platform = Body(
+        p.m_platform,
+        q[0:3],
+        rotation.T @ platform_angular_velocity(q, qd),
+        lambda w: ca.repmat(principal, 1, w.shape[1]) * w,
+    )
+    pods = []
+    for leg in legs:
+        n = leg.direction
+
+        def pod_inertia_times(w: ca.SX, n: ca.SX = n) -> ca.SX:
+            # I = I_t (1 - n n^T) + I_a n n^T: transverse about any axis across the leg, axial along it.
+            return p.I_pod_transverse * w + (p.I_pod_axial - p.I_pod_transverse) * n @ (n.T @ w)
+
+        lower = leg.base_joint + p.d_lower_pod * n
+        upper = leg.platform_joint - p.d_upper_pod * n
+        pods += [Body(p.m_lower_pod, lower, leg.pod_angular_velocity, pod_inertia_times)]
+        pods += [Body(p.m_upper_pod, upper, leg.pod_angular_velocity, pod_inertia_times)]
+    return [platform, *pods]
 
 
 def energies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> tuple[ca.SX, ca.SX]:
     """Kinetic and potential energy ``(K, U)`` (J) of the platform and the twelve pods."""
-    rotation = rotation_matrix(q[3], q[4], q[5])
-    omega_body = rotation.T @ platform_angular_velocity(q, qd)
-    inertia = ca.diag(ca.vertcat(p.I_platform_xx, p.I_platform_yy, p.I_platform_zz))
-    velocity = qd[0:3]
-    kinetic = 0.5 * p.m_platform * ca.dot(velocity, velocity) + 0.5 * ca.dot(omega_body, inertia @ omega_body)
-    potential = p.m_platform * p.gravity * q[2]
-    for leg in legs:
-        lower = leg.base_joint + p.d_lower_pod * leg.direction
-        upper = leg.platform_joint - p.d_upper_pod * leg.direction
-        for mass, centre in ((p.m_lower_pod, lower), (p.m_upper_pod, upper)):
-            v = ca.jtimes(centre, q, qd)
-            kinetic += 0.5 * mass * ca.dot(v, v) + _pod_rotational_energy(leg.pod_angular_velocity, leg.direction, p)
-            potential += mass * p.gravity * centre[2]
+    kinetic, potential = 0, 0
+    for body in bodies(q, qd, p, legs):
+        v = ca.jtimes(body.centre, q, qd)
+        omega = body.angular_velocity
+        kinetic += 0.5 * body.mass * ca.dot(v, v) + 0.5 * ca.dot(omega, body.inertia_times(omega))
+        potential += body.mass * p.gravity * body.centre[2]
     return kinetic, potential
+
+
+def mass_matrix(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> ca.SX:
+    """``M = d2K/dq'2`` (6x6), assembled as ``sum m J^T J + W^T I W`` over the bodies.
+
+    ``K`` is quadratic in ``q'``, so this is its Hessian exactly (tested), for about half the
+    operations of differentiating ``K`` twice.
+    """
+    mass = ca.SX.zeros(6, 6)
+    for body in bodies(q, qd, p, legs):
+        translation = ca.jacobian(body.centre, q)  # the centre's velocity is this times q'
+        rotation = ca.jacobian(body.angular_velocity, qd)
+        mass += body.mass * (translation.T @ translation) + rotation.T @ body.inertia_times(rotation)
+    return 0.5 * (mass + mass.T)  # symmetric to the bit
 
 
 def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpressions:
@@ -99,8 +151,7 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
     legs = leg_kinematics(q, qd, p)
     kinetic, potential = energies(q, qd, p, legs)
     momentum = ca.gradient(kinetic, qd)
-    mass_matrix = ca.jacobian(momentum, qd)
-    mass_matrix = 0.5 * (mass_matrix + mass_matrix.T)  # exact already; this makes it symmetric to the bit
+    mass = mass_matrix(q, qd, p, legs)
     # Eq. 10: N = sum_jn q'_j q'_n dM_kj/dq_n - 1/2 sum_jn q'_j q'_n dM_nj/dq_k = (dM/dt) q' - dK/dq.
     # K is quadratic in q', so the momentum dK/dq' is M q' and (dM/dt) q' is its derivative
     # along q' with q' held: the same numbers as differentiating M, for a quarter of the
@@ -114,7 +165,7 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
     return DynamicsExpressions(
         kinetic=kinetic,
         potential=potential,
-        mass_matrix=mass_matrix,
+        mass_matrix=mass,
         coriolis=coriolis,
         gravity=gravity,
         friction=friction,
