@@ -1,7 +1,7 @@
 """NMPC benchmark (`make bench`): the real-time iteration against IPOPT solving the same problem.
 
-In one process, on the same closed loop (the plant from rest at home, the same 300 steps of
-each reference trajectory):
+In one process, on the same closed loop (the plant, its RK4 step compiled as in the plant FMU,
+from rest at home, the same 300 steps of each reference trajectory):
 - (a) the project's NMPC as shipped in NMPC.fmu (one real-time iteration per step, compiled);
 - (b) the textbook baseline: the same model, horizon, weights and bounds written with CasADi's
   ``Opti`` and solved to convergence by IPOPT at every step, warm started
@@ -32,17 +32,28 @@ from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.scenario import load_scenario
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function
+from stewart_fmu.model.compiled import compile_function, load_compiled
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.plant import Plant, rk4_step_function
+from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.trajectories import TRAJECTORIES, get_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
 STEP = 0.01
 
 
-def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str) -> dict:
+def compiled_plant_step() -> object:
+    """The plant's compiled RK4 step, as the plant FMU runs it (None where gcc is missing)."""
+    functions = StewartPlatformModel().functions
+    library, _ = compile_function(rk4_step_function(functions.ode, functions.n_params), COMPILE_CACHE)
+    return None if library is None else load_compiled("rk4_step", library)
+
+
+def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str, plant_step: object = None) -> dict:
     """Run ``controller`` on the plant for ``steps`` steps of ``trajectory``.
+
+    ``plant_step`` is the plant's compiled step (:func:`compiled_plant_step`): an uncompiled
+    plant would evict the NMPC's code from the cache between steps far more than the plant FMU.
 
     Returns
     -------
@@ -51,7 +62,7 @@ def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str) -> di
         when it is shorter, m), ``max_force`` (N).
 
     """
-    plant, reference = Plant(), get_trajectory(trajectory)
+    plant, reference = Plant(step_function=plant_step), get_trajectory(trajectory)
     times, errors, forces = [], [], []
     for k in tqdm(range(steps), desc=f"{label:>12} {trajectory}", leave=False, unit="step"):
         pose, rate, _ = reference.evaluate((k + 1) * STEP)
@@ -110,6 +121,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-scenario", action="store_true", help="skip the 20 s scenario")
     args = parser.parse_args(argv)
 
+    plant_step = compiled_plant_step()
     settings = NmpcSettings() if args.horizon is None else NmpcSettings(horizon=args.horizon)
     n = settings.horizon
     uncompiled = NmpcFunctions.build()
@@ -135,11 +147,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"machine: {platform.machine()}, {platform.system()}, Python {platform.python_version()}")
     print(f"NMPC per 0.01 s step, N = {n}, trajectory {args.trajectory} from rest at home, {args.steps} steps")
     fast_controller = ours()
-    fast = closed_loop(fast_controller, args.trajectory, args.steps, "RTI")
-    slow = closed_loop(ipopt, args.trajectory, args.steps, "IPOPT")
-    classic = closed_loop(
-        Nmpc(settings.replace(relinearise=n), functions=compiled), args.trajectory, args.steps, "classic RTI"
-    )
+    fast = closed_loop(fast_controller, args.trajectory, args.steps, "RTI", plant_step)
+    slow = closed_loop(ipopt, args.trajectory, args.steps, "IPOPT", plant_step)
+    every = Nmpc(settings.replace(relinearise=n), functions=compiled)
+    classic = closed_loop(every, args.trajectory, args.steps, "classic RTI", plant_step)
     print(f"  (a) real-time iteration, compiled   {summary(fast['times'])}   RMS {fast['rms'] * 1e6:9.3f} um")
     print(f"  (b) Opti + IPOPT to convergence     {summary(slow['times'])}   RMS {slow['rms'] * 1e6:9.3f} um")
     print(f"      every interval relinearised     {summary(classic['times'])}   RMS {classic['rms'] * 1e6:9.3f} um")
@@ -150,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  IPOPT iterations per step: median {np.median(ipopt.iterations):.0f}, max {max(ipopt.iterations)}")
     if args.uncompiled_steps:
         interpreted = closed_loop(
-            Nmpc(settings, functions=uncompiled), args.trajectory, args.uncompiled_steps, "uncompiled"
+            Nmpc(settings, functions=uncompiled), args.trajectory, args.uncompiled_steps, "uncompiled", plant_step
         )
         same = np.median(fast["times"][: args.uncompiled_steps])
         print(
@@ -168,8 +179,8 @@ def main(argv: list[str] | None = None) -> None:
         if trajectory not in results:
             fresh = IpoptNmpc(settings, functions=compiled, derivatives=derivatives)
             results[trajectory] = (
-                closed_loop(ours(), trajectory, args.steps, "RTI"),
-                closed_loop(fresh, trajectory, args.steps, "IPOPT"),
+                closed_loop(ours(), trajectory, args.steps, "RTI", plant_step),
+                closed_loop(fresh, trajectory, args.steps, "IPOPT", plant_step),
             )
         a, b = results[trajectory]
         print(

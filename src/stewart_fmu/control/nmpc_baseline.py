@@ -202,8 +202,9 @@ class IpoptNmpc(Nmpc):
                 "print_level": 0,
                 "sb": "yes",
                 "tol": self._tolerance,
-                # Warm start: the shifted previous primal-dual solution, barely pushed from its
-                # bounds and with a small barrier parameter (20 -> 8 iterations per step).
+                # Warm start: the shifted previous solution and its (unshifted) multipliers,
+                # barely pushed from the bounds, with a small barrier parameter (20 -> 8
+                # iterations per step, the same solutions).
                 "warm_start_init_point": "yes",
                 "mu_init": 1e-5,
                 "warm_start_bound_push": 1e-6,
