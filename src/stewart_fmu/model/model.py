@@ -94,6 +94,6 @@ class StewartModel:
             "generalised_force", [q, qd, qdd, p], [needed], ["q", "qd", "qdd", "p"], ["tau"]
         )
         x = ca.vertcat(q, qd)
-        # Common subexpression elimination: 38 000 -> 26 000 instructions, the same numbers.
+        # Common subexpression elimination: a third fewer instructions, the same numbers.
         xdot = ca.cse(ca.vertcat(qd, acceleration))
         self.ode = ca.Function("ode", [x, force, p], [xdot], ["x", "F", "p"], ["xdot"])
