@@ -124,6 +124,15 @@ class _QpWeights:
         )
 
 
+def _dense_qp(name: str, n_var: int, n_con: int) -> BufferedFunction:
+    """DAQP for a dense QP with ``n_var`` variables and ``n_con`` general constraints, bound to numpy.
+
+    Its own failures are reported by its stats (``error_on_fail`` off), not raised.
+    """
+    sparsity = {"h": ca.Sparsity.dense(n_var, n_var), "a": ca.Sparsity.dense(n_con, n_var)}
+    return BufferedFunction(ca.conic(name, "daqp", sparsity, {"error_on_fail": False}), densify=False)
+
+
 class Nmpc:
     """The NMPC controller: measured state and reference in, leg forces out.
 
@@ -186,24 +195,12 @@ class Nmpc:
         # Two QPs with the same objective: the tracking QP (forces, their bounds and the du rows)
         # and the full QP, which adds the soft bounds' 24 N rows and the slack. Solved first, the
         # small one is the answer whenever it keeps every soft bound (see _solve).
-        tracking = ca.conic(
-            "nmpc_qp_tracking",
-            "daqp",
-            {"h": ca.Sparsity.dense(nu, nu), "a": ca.Sparsity.dense(nu, nu)},
-            {"error_on_fail": False},
-        )
-        self._qp_tracking = BufferedFunction(tracking, densify=False)
+        self._qp_tracking = _dense_qp("nmpc_qp_tracking", nu, nu)
         self._qp_tracking.input("a")[:] = self._difference
         self._qp_tracking.input("lbx")[:, 0] = s.F_min
         self._qp_tracking.input("ubx")[:, 0] = s.F_max
         n_var, n_con = nu + 12, 30 * n
-        qp = ca.conic(
-            "nmpc_qp",
-            "daqp",
-            {"h": ca.Sparsity.dense(n_var, n_var), "a": ca.Sparsity.dense(n_con, n_var)},
-            {"error_on_fail": False},
-        )
-        self._qp = BufferedFunction(qp, densify=False)
+        self._qp = _dense_qp("nmpc_qp", n_var, n_con)
         # Fixed parts of the full QP: the du rows and the slack columns of the soft bounds.
         constraints = self._qp.input("a")
         constraints[:nu, :nu] = self._difference
@@ -357,13 +354,8 @@ class Nmpc:
         s = self.settings
         if self._plan is None:
             plan = np.clip(hold, s.F_min, s.F_max)
-            rollout = self._rollout
-            rollout.inputs[0][:, 0] = x0
-            rollout.inputs[1][:] = plan.T
-            rollout.inputs[2][:] = self.p[:, None]
-            rollout.inputs[3][:] = s.sample_time
-            rollout()
-            return plan, np.vstack([x0[None, :], rollout.outputs[0].T])
+            rolled = self._run_interval(self._rollout, x0[None, :], plan)[0]
+            return plan, np.vstack([x0[None, :], rolled.T])
         plan = np.vstack([self._plan[1:], self._plan[-1:]])
         states = np.vstack([x0[None, :], self._states[2:], self._states[-1:]])
         return plan, states
@@ -383,6 +375,19 @@ class Nmpc:
             return scipy.linalg.solve_discrete_are(np.asarray(a), np.asarray(b), state_weight, np.diag(s.R))
         except (np.linalg.LinAlgError, ValueError):
             return state_weight
+
+    def _run_interval(self, function: BufferedFunction, states: np.ndarray, forces: np.ndarray) -> list[np.ndarray]:
+        """Call an interval-shaped function ``(x, u, p, h)`` (a map, or the rollout's mapaccum).
+
+        ``states`` (k, 12) and ``forces`` (k, 6) are one row per interval (the rollout takes
+        one start state); the outputs are the function's arrays, one column per interval.
+        """
+        function.inputs[0][:] = states.T
+        function.inputs[1][:] = forces.T
+        function.inputs[2][:] = self.p[:, None]
+        function.inputs[3][:] = self.settings.sample_time
+        function()
+        return function.outputs
 
     def _interval_models(self, plan: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Each interval's end state (N, 12) and transition matrices A (N, 12, 12), B (N, 12, 6).
@@ -411,12 +416,7 @@ class Nmpc:
             fresh = np.concatenate(([0], others))
             stage = self._stage_some
         count = fresh.size
-        stage.inputs[0][:] = points_x[fresh].T
-        stage.inputs[1][:] = points_u[fresh].T
-        stage.inputs[2][:] = self.p[:, None]
-        stage.inputs[3][:] = self.settings.sample_time
-        stage()
-        x_fresh, a_fresh, b_fresh = stage.outputs
+        x_fresh, a_fresh, b_fresh = self._run_interval(stage, points_x[fresh], points_u[fresh])
         self._model_a[fresh] = a_fresh.reshape(12, count, 12).transpose(1, 0, 2)
         self._model_b[fresh] = b_fresh.reshape(12, count, 6).transpose(1, 0, 2)
         ends = np.empty((n, 12))
@@ -425,13 +425,7 @@ class Nmpc:
             kept_mask = np.ones(n, dtype=bool)
             kept_mask[fresh] = False
             kept = np.flatnonzero(kept_mask)
-            interval = self._interval_map
-            interval.inputs[0][:] = points_x[kept].T
-            interval.inputs[1][:] = points_u[kept].T
-            interval.inputs[2][:] = self.p[:, None]
-            interval.inputs[3][:] = self.settings.sample_time
-            interval()
-            ends[kept] = interval.outputs[0].T
+            ends[kept] = self._run_interval(self._interval_map, points_x[kept], points_u[kept])[0].T
         return ends, self._model_a, self._model_b
 
     def _solve(
