@@ -94,12 +94,6 @@ class _QpWeights:
     """Bound on every force change (N)."""
     change_bound_first: np.ndarray
     """The same with the first change unbounded."""
-    s: np.ndarray
-    """S on one step's force change (1/N^2)."""
-    pose_lower: np.ndarray
-    """Soft lower bounds of the pose (m, rad); the settings compute theirs on every access."""
-    pose_upper: np.ndarray
-    """Soft upper bounds of the pose (m, rad)."""
 
     @classmethod
     def of(cls, s: NmpcSettings, difference: np.ndarray) -> _QpWeights:
@@ -118,9 +112,6 @@ class _QpWeights:
             fixed_first=np.diag(r) + difference.T @ (first_free[:, None] * difference),
             change_bound=bound,
             change_bound_first=bound_first,
-            s=s.S,
-            pose_lower=s.pose_lower,
-            pose_upper=s.pose_upper,
         )
 
 
@@ -475,7 +466,7 @@ class Nmpc:
             hessian += self._weights.fixed
             change_bound = self._weights.change_bound
             change_offset[:6] = self._previous_force
-            gradient[:6] -= self._weights.s * self._previous_force  # D^T S (e = [u_prev, 0, ...]) = [S u_prev, 0, ...]
+            gradient[:6] -= s.S * self._previous_force  # D^T S (e = [u_prev, 0, ...]) = [S u_prev, 0, ...]
         d = self._difference
 
         # Soft output bounds (eq. 16) on the pose and the leg lengths at nodes 1..N.
@@ -496,8 +487,8 @@ class Nmpc:
             pose = free[:, :6] + self.bias + sensitivity[:, :6, :] @ forces
             lengths_then = lengths + (leg_jacobians @ (pose - self.bias - states[1:, :6])[:, :, None])[:, :, 0]
             return bool(
-                np.all(pose >= self._weights.pose_lower)
-                and np.all(pose <= self._weights.pose_upper)
+                np.all(pose >= s.pose_lower)
+                and np.all(pose <= s.pose_upper)
                 and np.all(lengths_then >= self.params.L_min)
                 and np.all(lengths_then <= self.params.L_max)
             )
@@ -535,8 +526,8 @@ class Nmpc:
         for block, rows in enumerate((g_all_pose, g_all_pose, g_legs, g_legs)):
             constraints[nu * (block + 1) : nu * (block + 2), :nu] = rows
         inf = np.full(6 * n, np.inf)
-        pose_low = (self._weights.pose_lower - pose_free).ravel()
-        pose_high = (self._weights.pose_upper - pose_free).ravel()
+        pose_low = (s.pose_lower - pose_free).ravel()
+        pose_high = (s.pose_upper - pose_free).ravel()
         legs_low = (self.params.L_min - legs_free).ravel()
         legs_high = (self.params.L_max - legs_free).ravel()
         lower = np.concatenate([change_offset - change_bound, pose_low, -inf, legs_low, -inf])

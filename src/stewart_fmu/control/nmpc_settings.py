@@ -9,6 +9,7 @@ stored here in SI: ``Q = 10 / (0.01 m)^2 = 1e5 1/m^2`` on positions and
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -121,31 +122,33 @@ class NmpcSettings:
             if not low < high:
                 raise ParameterError(f"{name}_max = {high} must be greater than {name}_min = {low}")
 
-    # -- as arrays ------------------------------------------------------------------------
+    # -- as arrays (built once per settings object, which is frozen; read-only) -------------
     def _array(self, template: str, keys: tuple[object, ...]) -> np.ndarray:
-        return np.array([float(getattr(self, template.format(k))) for k in keys])
+        array = np.array([float(getattr(self, template.format(k))) for k in keys])
+        array.flags.writeable = False
+        return array
 
-    @property
+    @functools.cached_property
     def Q(self) -> np.ndarray:
         """Diagonal of Q (1/m^2, 1/rad^2)."""
         return self._array("Q_{}", _POSE)
 
-    @property
+    @functools.cached_property
     def R(self) -> np.ndarray:
         """Diagonal of R (1/N^2)."""
         return self._array("R_{}", tuple(range(1, 7)))
 
-    @property
+    @functools.cached_property
     def S(self) -> np.ndarray:
         """Diagonal of S (1/N^2)."""
         return self._array("S_{}", tuple(range(1, 7)))
 
-    @property
+    @functools.cached_property
     def pose_lower(self) -> np.ndarray:
         """Soft lower bounds of the pose (m, rad)."""
         return self._array("{}_min", _POSE)
 
-    @property
+    @functools.cached_property
     def pose_upper(self) -> np.ndarray:
         """Soft upper bounds of the pose (m, rad)."""
         return self._array("{}_max", _POSE)
