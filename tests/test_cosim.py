@@ -160,24 +160,29 @@ def test_libcosim_agrees_with_the_master_in_jacobi_order(
 def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
     tmp_path: Path, fmu_dir: Path, name: str, seconds: float
 ) -> None:
-    import signal
     import subprocess
     import sys
-    import warnings
 
     folder = _scenario(tmp_path, fmu_dir, name)
     container = tmp_path / f"{name}.fmu"
     assert main(["export-fmu", str(folder), "--out", str(container)]) == 0
     output = tmp_path / "container.csv"
     fmpy = [sys.executable, "-m", "fmpy.cli"]  # the `fmpy` command
-    command = [*fmpy, "simulate", str(container), "--stop-time", str(seconds), "--output-interval", "0.01"]
-    run = subprocess.run([*command, "--output-file", str(output)], cwd=tmp_path, capture_output=True, text=True)
-    if run.returncode != 0:
-        # The open defect (README, "Known defects"): after an NMPC run, the interpreter sometimes
-        # aborts at exit with heap corruption, after the results are written. Anything else fails.
-        known = run.returncode == -signal.SIGABRT and "corrupted" in run.stderr and "NMPC" in name.upper()
-        assert known, f"fmpy simulate failed ({run.returncode}): {run.stderr[-2000:]}"
-        warnings.warn(f"known exit-time abort of fmpy after an NMPC run: {run.stderr.strip()[-200:]}", stacklevel=1)
+    subprocess.run(
+        [
+            *fmpy,
+            "simulate",
+            str(container),
+            "--stop-time",
+            str(seconds),
+            "--output-interval",
+            "0.01",
+            "--output-file",
+            str(output),
+        ],
+        check=True,
+        cwd=tmp_path,
+    )
     theirs = pd.read_csv(output)
     ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds)
     columns = [c for c in theirs.columns if c not in ("time", "controller.solve_time")]

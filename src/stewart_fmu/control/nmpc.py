@@ -37,11 +37,11 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.control.riccati import solve_dare
 from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.platform import POSE_NAMES, RATE_NAMES, RATE_UNITS
@@ -363,8 +363,8 @@ class Nmpc:
             return state_weight
         _, a, b = self.functions.stage(np.concatenate([pose, rate]), force, self.p, s.sample_time)
         try:
-            return scipy.linalg.solve_discrete_are(np.asarray(a), np.asarray(b), state_weight, np.diag(s.R))
-        except (np.linalg.LinAlgError, ValueError):
+            return solve_dare(np.asarray(a), np.asarray(b), state_weight, np.diag(s.R))
+        except np.linalg.LinAlgError:
             return state_weight
 
     def _run_interval(self, function: BufferedFunction, states: np.ndarray, forces: np.ndarray) -> list[np.ndarray]:
@@ -493,11 +493,10 @@ class Nmpc:
                 and np.all(lengths_then <= self.params.L_max)
             )
 
-        # LAPACK's Cholesky directly: half the time of scipy.linalg.cho_factor's checks and copies.
-        factor, info = scipy.linalg.lapack.dpotrf(hessian, lower=True)
-        if info == 0:
-            unbounded = -scipy.linalg.lapack.dpotrs(factor, gradient, lower=True)[0]
-        else:  # not positive definite (or not finite): the QP reports it
+        try:  # Cholesky: the Hessian is positive definite unless its data is not finite
+            factor = np.linalg.cholesky(hessian)
+            unbounded = -np.linalg.solve(factor.T, np.linalg.solve(factor, gradient))
+        except np.linalg.LinAlgError:  # the QP reports it
             unbounded = np.full(nu, np.nan)
         if (
             np.all(unbounded >= s.F_min)
