@@ -7,6 +7,8 @@ prediction model with other parameters, or a tunable parameter changed mid-run.
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 
 from stewart_fmu.model.dynamics import dynamics_expressions
@@ -58,7 +60,7 @@ class StewartModel:
     inverse_dynamics : casadi.Function
         ``(q, q', q'', p) -> F`` (N).
     ode : casadi.Function
-        ``(x, F, p) -> x'`` with ``x = [q; q']``.
+        ``(x, F, p) -> x'`` with ``x = [q; q']`` (built at first use).
 
     """
 
@@ -93,7 +95,14 @@ class StewartModel:
         self.generalised_force = ca.Function(
             "generalised_force", [q, qd, qdd, p], [needed], ["q", "qd", "qdd", "p"], ["tau"]
         )
-        x = ca.vertcat(q, qd)
-        # Common subexpression elimination: a third fewer instructions, the same numbers.
-        xdot = ca.cse(ca.vertcat(qd, acceleration))
-        self.ode = ca.Function("ode", [x, force, p], [xdot], ["x", "F", "p"], ["xdot"])
+        self._ode_expressions = (ca.vertcat(q, qd), force, p, ca.vertcat(qd, acceleration))
+
+    @functools.cached_property
+    def ode(self) -> ca.Function:
+        """``(x, F, p) -> x'`` with ``x = [q; q']``, built at first use.
+
+        Its common subexpression elimination (a third fewer instructions, the same numbers) takes
+        0.2 s, which the users that run a compiled step or only the kinematics need not pay.
+        """
+        x, force, p, xdot = self._ode_expressions
+        return ca.Function("ode", [x, force, p], [ca.cse(xdot)], ["x", "F", "p"], ["xdot"])
