@@ -166,10 +166,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--out", type=Path, help="PNG to write (default: beside the CSV)")
     plot.set_defaults(run=_plot_plant)
 
+    from stewart_fmu.cosim.master import ENGINES
+
     run = commands.add_parser("run", help="run a scenario with the project's master: results.csv, metrics.json, PNGs")
     run.add_argument("scenario", type=Path, help="scenario folder, for example scenarios/circle_osc_nmpc")
     run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
-    run.add_argument("--engine", choices=("master", "libcosim"), default="master", help="co-simulation engine")
+    run.add_argument("--engine", choices=ENGINES, default="master", help="co-simulation engine")
     _add_run_options(run)
     run.set_defaults(run=_run)
 

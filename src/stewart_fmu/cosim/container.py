@@ -21,7 +21,7 @@ from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
-from stewart_fmu.cosim.scenario import load_scenario
+from stewart_fmu.cosim.scenario import load_scenario, value_text
 
 _CONFIG = "resources/container.json"
 
@@ -32,7 +32,7 @@ def _container_variable(name: str, source: ModelVariable, causality: str, start:
     variable.initial = "exact" if causality == "parameter" else None
     variable.unit = source.unit
     if start is not None:
-        variable.start = str(start).lower() if isinstance(start, bool) else str(start)
+        variable.start = value_text(start)
     return variable
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
-from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.master import ENGINES, Master
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics
 from stewart_fmu.cosim.scenario import CONTROLLERS, ScenarioError, load_scenario
 from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
@@ -31,9 +31,6 @@ def write_run(frame: pd.DataFrame, out: Path, title: str, label: str) -> dict:
     plot_errors(runs, out / "errors.png", f"{title}: tracking errors")
     plot_forces(frame, out / "forces.png", f"{title}: leg forces")
     return metrics
-
-
-ENGINES = ("master", "libcosim")
 
 
 def run_scenario_folder(

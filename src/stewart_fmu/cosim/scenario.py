@@ -232,6 +232,11 @@ class LoopSpec:
     parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
+def value_text(value: Any) -> str:
+    """A parameter value as SSP and FMI XML write it (``true``/``false`` for booleans)."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
 def _kind_of(value: Any) -> str:
     return {bool: "Boolean", int: "Integer", str: "String"}.get(type(value), "Real")
 
@@ -283,8 +288,7 @@ def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_fo
             listing = ElementTree.SubElement(parameter_set, f"{ssv}Parameters")
             for parameter, kind_type, value in parameters[component]:
                 entry = ElementTree.SubElement(listing, f"{ssv}Parameter", name=parameter)
-                text = str(value).lower() if isinstance(value, bool) else str(value)
-                ElementTree.SubElement(entry, f"{ssv}{kind_type}", value=text)
+                ElementTree.SubElement(entry, f"{ssv}{kind_type}", value=value_text(value))
     wires.extend((loop.prefix + a, b, loop.prefix + c, d) for a, b, c, d in wiring)
 
 
