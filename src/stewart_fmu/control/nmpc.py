@@ -493,10 +493,11 @@ class Nmpc:
                 and np.all(lengths_then <= self.params.L_max)
             )
 
-        try:  # Cholesky: the Hessian is positive definite unless its data is not finite
-            factor = np.linalg.cholesky(hessian)
-            unbounded = -np.linalg.solve(factor.T, np.linalg.solve(factor, gradient))
-        except np.linalg.LinAlgError:  # the QP reports it
+        # The Hessian is positive definite (R > 0) wherever its data is finite: one LU solve
+        # (numpy has no Cholesky solve; its factor and two general solves cost 2.5 times more).
+        try:
+            unbounded = -np.linalg.solve(hessian, gradient)
+        except np.linalg.LinAlgError:  # singular: the QP reports it
             unbounded = np.full(nu, np.nan)
         if (
             np.all(unbounded >= s.F_min)
