@@ -10,7 +10,7 @@ previous plan):
 2. the states are eliminated (condensing), leaving a dense QP in the ``6 N`` forces and the
    slack ``s`` of the soft output bounds;
 3. that QP, with the objective of eq. 15, the hard bounds on ``u`` and ``du`` and the soft
-   bounds of eq. 16, is solved in stages: the minimiser without bounds (one Cholesky solve)
+   bounds of eq. 16, is solved in stages: the minimiser without bounds (one linear solve)
    when it keeps every bound, else DAQP (a dual active-set solver for dense QPs, in CasADi)
    with the hard bounds, else with all of them. Each stage's answer is the full QP's.
 
@@ -478,7 +478,7 @@ class Nmpc:
         leg_jacobians = legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2)
 
         # The cheapest problem first, each answer checked against the rows it left out: the
-        # minimiser without any bound (one Cholesky solve), the tracking QP (hard bounds on u
+        # minimiser without any bound (one linear solve), the tracking QP (hard bounds on u
         # and du), the full QP (the soft bounds and their slack as well). An answer that keeps
         # every left-out bound is the full QP's answer too (a left-out row can only raise the
         # optimal cost, and a kept soft bound has zero slack). While the platform tracks, no
