@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -196,6 +199,27 @@ def test_fmpy_command_line_runs_the_sample_input(plant_fmu: Path, tmp_path: Path
     assert len(frame) == 201
     legs = frame[list(LEG_NAMES)].to_numpy()
     assert np.all((legs >= 0.40) & (legs <= 0.75))
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_fmu_libraries_touch_no_freed_memory_when_the_host_exits(fmu_dir: Path) -> None:
+    # PythonFMU 0.7.0's library resets a freed std::shared_ptr at process exit (status_shim.c
+    # says how the shim prevents it); glibc aborts only some of the runs that do it, with
+    # "corrupted double-linked list", but valgrind reports every one.
+    script = "import sys; from fmpy import simulate_fmu; print(len(simulate_fmu(sys.argv[1], stop_time=0.05)))"
+    result = subprocess.run(
+        ["valgrind", "--error-limit=no", sys.executable, "-c", script, str(fmu_dir / "Trajectory.fmu")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONMALLOC": "malloc"},  # so that valgrind sees Python's allocations
+        timeout=600,
+        check=False,
+    )
+    assert result.returncode == 0 and result.stdout.split() == ["6"], result.stderr[-3000:]
+    assert "ERROR SUMMARY" in result.stderr
+    reports = re.split(r"^==\d+== $", result.stderr, flags=re.MULTILINE)
+    in_the_fmu = [r for r in reports if "Invalid" in r and "binaries/linux64" in r]
+    assert in_the_fmu == [], in_the_fmu[0]
 
 
 def test_fmu_without_compiled_step_warns_and_runs_uncompiled(plant_fmu: Path, tmp_path: Path) -> None:

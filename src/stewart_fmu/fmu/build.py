@@ -147,6 +147,7 @@ def compile_shim(inner_library: str, output: Path) -> str | None:
         "-o",
         str(output),
         "-ldl",
+        "-Wl,-z,nodelete",  # the exit handler must stay loaded until exit (see status_shim.c)
     ]
     result = subprocess.run(command, capture_output=True, text=True, check=False)
     return None if result.returncode == 0 else f"gcc failed: {result.stderr.strip()}"

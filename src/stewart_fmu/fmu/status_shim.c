@@ -15,6 +15,16 @@
  * defaults (PYTHON_LIBRARY, PYTHON_HOME, PYTHON_PATH) are the build environment's;
  * STEWART_FMU_LIBPYTHON, PYTHONHOME and PYTHONPATH in the host's environment override them.
  *
+ * Process exit: PythonFMU 0.7.0's library keeps its Python state in a global std::shared_ptr
+ * and resets it again in an __attribute__((destructor)). At exit the C++ static destructors
+ * (exit handlers) run before the libraries' destructors, so that reset writes into the
+ * shared_ptr's freed control block; glibc then sometimes aborts the finished process with
+ * "corrupted double-linked list" (exit status 134, in any host that instantiated the FMU).
+ * The shim registers an exit handler that calls the library's own reset first (exit handlers
+ * run last registered first), which leaves the later destructors an empty pointer. The shim
+ * is linked with -z nodelete, so that the handler stays loaded until exit (and runs then,
+ * not when a host unloads the FMU, where a C host's Python would be finalized too early).
+ *
  * Built by `make fmus` (stewart_fmu.fmu.build) with gcc; compiled as the FMU's
  * binaries/linux64/<modelIdentifier>.so.
  */
@@ -91,6 +101,21 @@ static void* open_inner(const fmi2CallbackFunctions* functions, fmi2String insta
     return library;
 }
 
+/* PythonFMU's reset of its Python state (finalizePythonInterpreter), once the library is loaded. */
+static void (*reset_inner_python_state)(void);
+
+static void reset_before_static_destructors(void)
+{
+    if (reset_inner_python_state) reset_inner_python_state();
+}
+
+static void guard_process_exit(void* library)
+{
+    if (reset_inner_python_state) return; /* registered already */
+    reset_inner_python_state = (void (*)(void))dlsym(library, "finalizePythonInterpreter");
+    if (reset_inner_python_state) atexit(reset_before_static_destructors);
+}
+
 static fmi2Status shim_status(Shim* shim, fmi2Status status)
 {
     if (shim->error_logged && status < fmi2Error) return fmi2Error;
@@ -107,6 +132,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!ensure_python(functions, instanceName)) return NULL;
     void* library = open_inner(functions, instanceName);
     if (!library) return NULL;
+    guard_process_exit(library);
     Shim* shim = (Shim*)calloc(1, sizeof(Shim));
     if (!shim) return NULL;
     shim->freeInstance = (fmi2FreeInstanceTYPE*)dlsym(library, "fmi2FreeInstance");
