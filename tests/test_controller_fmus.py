@@ -91,11 +91,19 @@ def _nmpc_inputs(k: int) -> dict[str, float]:
     return dict(zip(names, np.r_[pose[0], rate[0], state], strict=True))
 
 
-def test_nmpc_fmu_equals_the_core_controller(fmu_dir: Path, nmpc_functions: NmpcFunctions) -> None:
+@pytest.mark.parametrize("initial_inputs", [False, True])
+def test_nmpc_fmu_equals_the_core_controller(
+    fmu_dir: Path, nmpc_functions: NmpcFunctions, initial_inputs: bool
+) -> None:
     core = Nmpc(NmpcSettings(horizon=10), functions=nmpc_functions)
     host = FmuHost(fmu_dir / "NMPC.fmu", "nmpc")
     try:
-        host.initialize(horizon=10)
+        host.enter_initialization(horizon=10)
+        if initial_inputs:  # set in initialization mode: the FMU prepares its first step from them
+            host.set(**_nmpc_inputs(0))
+            values = list(_nmpc_inputs(0).values())
+            core.prepare(values[12:], values[:6], values[6:12])
+        host.slave.exitInitializationMode()
         for k in range(5):
             inputs = _nmpc_inputs(k)
             host.set(**inputs)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.nmpc import STATUS_FALLBACK, STATUS_SOLVED, Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
@@ -77,9 +78,12 @@ def test_nmpc_settings_name_the_bad_value() -> None:
         NmpcSettings(x_min=0.1, x_max=0.05)
 
 
-def _closed_loop(controller: Nmpc, trajectory: str, steps: int) -> dict:
+def _closed_loop(controller: Nmpc, trajectory: str, steps: int, prepare: bool = False) -> dict:
     plant = Plant()
     reference = get_trajectory(trajectory)
+    if prepare:  # as the NMPC FMU does when it leaves initialization
+        pose, rate, _ = reference.evaluate(0.0)
+        controller.prepare(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
     forces, errors, statuses, poses = [], [], [], []
     for k in range(steps):
         pose, rate, _ = reference.evaluate((k + 1) * H)
@@ -165,6 +169,48 @@ def test_reusing_interval_sensitivities_tracks_like_relinearising_every_interval
     assert abs(rms_reused / rms_every - 1) < 0.05  # measured +1.4 %
     # Different Gauss-Newton steps, the same solution: apart in the transient, together after it.
     assert np.abs(reused["forces"][100:] - every["forces"][100:]).max() < 1e-2  # N
+
+
+def _count_linearised_intervals(controller: Nmpc) -> list[int]:
+    """Record how many intervals each call of the controller's stage maps linearises."""
+    counts: list[int] = []
+    for stage in {id(f): f for f in (controller._stage_all, controller._stage_some)}.values():
+        stage.__class__ = type(
+            "Counted",
+            (BufferedFunction,),
+            {"__call__": lambda self: counts.append(self.inputs[0].shape[1]) or BufferedFunction.__call__(self)},
+        )
+    return counts
+
+
+def test_prepared_first_step_linearises_like_an_ordinary_step(nmpc_functions: NmpcFunctions) -> None:
+    state, (pose, rate, _) = np.r_[HOME, np.zeros(6)], get_trajectory("circle").evaluate(0.01)
+    cold, prepared = Nmpc(functions=nmpc_functions), Nmpc(functions=nmpc_functions)
+    prepared.prepare(state, pose[0], rate[0])
+    cold_counts, prepared_counts = _count_linearised_intervals(cold), _count_linearised_intervals(prepared)
+    for controller in (cold, prepared):
+        assert controller.step(state, pose[0], rate[0]).status == STATUS_SOLVED
+    assert sum(cold_counts) == cold.settings.horizon  # a cold step linearises every interval
+    assert sum(prepared_counts) == prepared.settings.relinearise  # the prepared one: an ordinary step
+
+
+def test_prepared_first_step_tracks_like_a_cold_start(nmpc_functions: NmpcFunctions) -> None:
+    cold = _closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150)
+    prepared = _closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150, prepare=True)
+    assert np.all(prepared["status"] == STATUS_SOLVED) and np.all(np.abs(prepared["forces"]) <= 20.0)
+    rms_cold, rms_prepared = (np.sqrt(np.mean(run["errors"][100:] ** 2)) for run in (cold, prepared))
+    assert abs(rms_prepared / rms_cold - 1) < 0.02  # measured -0.5 %
+    # A better first guess (the prepared step's solution), then the same solution.
+    assert np.abs(cold["forces"][0] - prepared["forces"][0]).max() > 0.1  # measured 1.1 N
+    assert np.abs(cold["forces"][100:] - prepared["forces"][100:]).max() < 1e-2  # measured 2.7e-3 N
+
+
+def test_preparation_for_another_state_is_dropped(nmpc_functions: NmpcFunctions) -> None:
+    state, (pose, rate, _) = np.r_[HOME, np.zeros(6)], get_trajectory("circle").evaluate(0.01)
+    prepared = Nmpc(functions=nmpc_functions)
+    prepared.prepare(state + 1e-3, pose[0], rate[0])
+    first = prepared.step(state, pose[0], rate[0])
+    assert np.array_equal(first.force, Nmpc(functions=nmpc_functions).step(state, pose[0], rate[0]).force)
 
 
 def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcFunctions) -> None:

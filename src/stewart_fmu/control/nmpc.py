@@ -28,6 +28,11 @@ Riccati equation of the model linearised at the reference.
 Timing convention: the reference given to :meth:`Nmpc.step` is the target of the first
 predicted node, one sample after the measured state (what a Gauss-Seidel master delivers when
 the trajectory steps before the controller).
+
+Preparation: a cold first step costs several ordinary ones (every interval linearised and the
+Riccati equation solved). :meth:`Nmpc.prepare`, given the initial state and reference before
+the first measurement is due (the NMPC FMU calls it when it leaves initialization mode), does
+that work ahead, so that the first step is an ordinary real-time iteration.
 """
 
 from __future__ import annotations
@@ -53,6 +58,9 @@ STATUS_FALLBACK = 1
 _REFERENCE_NAMES = tuple(f"{name}_ref" for name in (*POSE_NAMES, *RATE_NAMES))
 MAX_REFERENCE_RATE = 10.0
 """Largest reference rate accepted (m/s, rad/s): far above any reachable motion of the platform."""
+PREPARED_STATE_TOLERANCE = 1e-6
+"""How far (m, rad, m/s, rad/s) the first measured state may lie from the prepared one for the
+preparation to be used; beyond it the first step starts cold."""
 
 
 @dataclass(frozen=True)
@@ -219,9 +227,13 @@ class Nmpc:
 
     def _forget_models(self) -> None:
         """Drop the intervals' transition matrices (all are linearised afresh at the next step)."""
+        if getattr(self, "_prepared_for", None) is not None:  # a prepared plan goes with its models
+            self._plan = self._states = None
         self._model_a: np.ndarray | None = None  # (N, 12, 12)
         self._model_b: np.ndarray | None = None  # (N, 12, 6)
         self._cursor = np.array(0)  # the next interval to relinearise in turn (1 .. N-1)
+        # The state that prepare() linearised from; None once a step has used (or dropped) it.
+        self._prepared_for: np.ndarray | None = None
 
     # -- state -----------------------------------------------------------------------------
     _SNAPSHOT = (
@@ -235,6 +247,7 @@ class Nmpc:
         "_model_a",
         "_model_b",
         "_cursor",
+        "_prepared_for",
     )
 
     def snapshot(self) -> dict:
@@ -276,33 +289,70 @@ class Nmpc:
         x0 = check_finite((*POSE_NAMES, *RATE_NAMES), state)
         reference = check_finite(_REFERENCE_NAMES, np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]))
         s = self.settings
-        n, h = s.horizon, s.sample_time
+        h = s.sample_time
         if step_size is not None and abs(check_step_size(step_size) - h) > 1e-9 * h:
             raise ParameterError(
                 f"step size = {step_size:g} s differs from the NMPC's sample_time = {h:g} s; "
                 "step it at its sample time (or set sample_time)"
             )
         self._check_reference(reference)
+        if self._prepared_for is not None and np.max(np.abs(x0 - self._prepared_for)) > PREPARED_STATE_TOLERANCE:
+            self.reset()  # prepared for another state: start cold
+            self._terminal_weight = None
 
-        pose_preview, rate_preview, acceleration = self._preview(reference[:6], reference[6:], n, h)
+        rate = reference[6:]
+        acceleration = np.zeros(6) if self._previous_rate_ref is None else (rate - self._previous_rate_ref) / h
+        self._previous_rate_ref = rate
+        pose_preview, rate_preview = self._preview(reference[:6], rate, acceleration)
         if s.bias_correction and self._predicted_pose is not None:
             self.bias = x0[:6] - self._predicted_pose
         else:
             self.bias = np.zeros(6)
-        hold_map = self._hold_map
-        hold_map.inputs[0][:] = pose_preview.T
-        hold_map.inputs[1][:] = rate_preview.T
-        hold_map.inputs[2][:] = acceleration[:, None]
-        hold_map.inputs[3][:] = self.p[:, None]
-        hold_map()
-        hold = hold_map.outputs[0].T.copy()
+        hold = self._hold(pose_preview, rate_preview, acceleration)
         plan, states = self._linearisation_points(x0, hold)
         if self._terminal_weight is None:  # 2 ms, once per run (the linearisation at rest tracks worse)
             self._terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
 
         force, status, message = self._solve(x0, plan, states, pose_preview, rate_preview, hold)
+        self._prepared_for = None
         self._previous_force = force
         return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
+
+    def prepare(self, state: object, pose_ref: object, rate_ref: object) -> None:
+        """Do a cold first step ahead, from the state and reference expected at the first step.
+
+        A cold step costs several ordinary ones: every interval is linearised, the Riccati
+        equation solved, and code and memory touched for the first time. This one runs it on
+        ``state`` and the reference and keeps what it made (sensitivities, terminal weight, the
+        solved plan as the first step's starting guess) but none of its history (previous
+        force, reference rate, predicted pose). Call it before the first :meth:`step`, for
+        example with the initial values when leaving initialization; once the controller has
+        stepped it does nothing. The first step uses the preparation when its measured state
+        is within :data:`PREPARED_STATE_TOLERANCE` of ``state``, as an ordinary real-time
+        iteration (only its first interval and one other linearised afresh); otherwise it
+        starts cold.
+
+        Parameters
+        ----------
+        state : array_like
+            Expected ``[q; q']`` at the first step (m, rad, m/s, rad/s).
+        pose_ref, rate_ref : array_like
+            Expected reference pose (m, rad) and rate (m/s, rad/s).
+
+        Raises
+        ------
+        ParameterError
+            An input is NaN or infinite, or the reference is unreachable or too fast.
+
+        """
+        if self._plan is not None and self._prepared_for is None:
+            return
+        self.reset()
+        self._terminal_weight = None
+        self.step(state, pose_ref, rate_ref)
+        self._previous_force = self._previous_rate_ref = self._predicted_pose = None
+        self.bias = np.zeros(6)
+        self._prepared_for = self._states[0].copy()
 
     def _check_reference(self, reference: np.ndarray) -> None:
         """Reject reference rates beyond :data:`MAX_REFERENCE_RATE` and unreachable reference poses."""
@@ -328,25 +378,34 @@ class Nmpc:
                 f"workspace: leg {i + 1} would be {lengths[i]:.4g} m long; allowed stroke [{low:g}, {high:g}] m"
             )
 
-    def _preview(
-        self, pose: np.ndarray, rate: np.ndarray, n: int, h: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Reference at nodes 1..N from its value, rate and the rate's change since the last sample."""
-        if self._previous_rate_ref is None:
-            acceleration = np.zeros(6)
-        else:
-            acceleration = (rate - self._previous_rate_ref) / h
-        self._previous_rate_ref = rate
-        ahead = h * np.arange(n)[:, None]
-        return pose + ahead * rate + 0.5 * ahead**2 * acceleration, rate + ahead * acceleration, acceleration
+    def _preview(self, pose: np.ndarray, rate: np.ndarray, acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reference pose and rate (N, 6) at nodes 1..N, from its value, rate and acceleration."""
+        s = self.settings
+        ahead = s.sample_time * np.arange(s.horizon)[:, None]
+        return pose + ahead * rate + 0.5 * ahead**2 * acceleration, rate + ahead * acceleration
+
+    def _hold(self, pose_preview: np.ndarray, rate_preview: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
+        """Forces (N, 6) along the preview from the prediction model's inverse dynamics (``u_s``)."""
+        hold_map = self._hold_map
+        hold_map.inputs[0][:] = pose_preview.T
+        hold_map.inputs[1][:] = rate_preview.T
+        hold_map.inputs[2][:] = acceleration[:, None]
+        hold_map.inputs[3][:] = self.p[:, None]
+        hold_map()
+        return hold_map.outputs[0].T.copy()
 
     def _linearisation_points(self, x0: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Forces (N, 6) and states (N + 1, 12) to linearise at: the shifted plan, or a cold rollout."""
+        """Forces (N, 6) and states (N + 1, 12) to linearise at: the shifted plan, or a cold rollout.
+
+        A prepared plan (:meth:`prepare`) is that rollout, made ahead for this step: used as it is.
+        """
         s = self.settings
         if self._plan is None:
             plan = np.clip(hold, s.F_min, s.F_max)
             rolled = self._run_interval(self._rollout, x0[None, :], plan)[0]
             return plan, np.vstack([x0[None, :], rolled.T])
+        if self._prepared_for is not None:
+            return self._plan, np.vstack([x0[None, :], self._states[1:]])
         plan = np.vstack([self._plan[1:], self._plan[-1:]])
         states = np.vstack([x0[None, :], self._states[2:], self._states[-1:]])
         return plan, states
@@ -400,8 +459,9 @@ class Nmpc:
             fresh = np.arange(n)
             self._model_a, self._model_b = np.empty((n, 12, 12)), np.empty((n, 12, 6))
         else:
-            for model in (self._model_a, self._model_b):
-                model[:-1] = model[1:]  # the new last interval starts from a copy of the old last
+            if self._prepared_for is None:  # prepared models already cover this step's intervals
+                for model in (self._model_a, self._model_b):
+                    model[:-1] = model[1:]  # the new last interval starts from a copy of the old last
             others = (int(self._cursor) + np.arange(self._fresh - 1)) % (n - 1) + 1
             self._cursor = np.array(int(others[-1]) if others.size else int(self._cursor))
             fresh = np.concatenate(([0], others))

@@ -70,6 +70,23 @@ class NMPC(Fmi2Slave):
         settings, parameters = self.settings.read(), self.model_parameters.read()
         functions = load_resource_library(self, LIBRARY_FILE, NmpcFunctions.load)
         self.controller = Nmpc(settings, parameters, functions)
+        self._prepare(self.controller)
+
+    def _prepare(self, controller: Nmpc) -> None:
+        """The first step's preparation, from the inputs set in initialization mode.
+
+        A host that sets none leaves the start values (no reachable reference): the first step
+        then starts cold, which only makes it slower.
+        """
+        values = self.values
+        try:
+            controller.prepare(
+                [values[name] for name in (*POSE_NAMES, *RATE_NAMES)],
+                [values[name] for name in REFERENCE_POSE_NAMES],
+                [values[name] for name in REFERENCE_RATE_NAMES],
+            )
+        except ParameterError as error:
+            self.log(f"first step not prepared from the initial inputs ({error}): it starts cold", debug=True)
 
     def _apply_parameter_changes(self, controller: Nmpc) -> None:
         """Tunable settings and model parameters: validated and applied only when they changed."""
@@ -113,7 +130,7 @@ class NMPC(Fmi2Slave):
         controller.restore(core)
 
     def exit_initialization_mode(self) -> None:
-        """Check the settings and the prediction model's parameters; load the compiled functions."""
+        """Check the settings and model parameters, load the compiled functions, prepare the first step."""
         run_guarded(self, "fmi2ExitInitializationMode", self._initialize)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
