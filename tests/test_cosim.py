@@ -10,6 +10,8 @@ import pandas as pd
 import pytest
 
 from stewart_fmu.cli import main
+from stewart_fmu.control.nmpc import Nmpc
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import compute_metrics
@@ -84,6 +86,30 @@ def test_master_equals_an_in_process_loop_of_the_same_cores(short_runs: dict[str
     master = frame[[f"platform.{name}" for name in POSE_NAMES]].to_numpy()
     # The FMU runs the compiled plant step, the loop CasADi's virtual machine: 1e-13 apart per step.
     assert np.abs(master - np.array(poses)).max() < 1e-9
+
+
+def test_master_sets_the_initial_inputs_in_initialization_mode(
+    short_runs: dict[str, pd.DataFrame], nmpc_functions: NmpcFunctions
+) -> None:
+    # The NMPC FMU prepares its first step from the inputs it holds when it leaves
+    # initialization: the master's forces are those of a core loop prepared from the initial
+    # values, not those of a cold one.
+    master = short_runs["nmpc"][[f"controller.{name}" for name in FORCE_NAMES]].to_numpy()[1:]
+    trajectory = get_trajectory("circle_osc")
+    loops = {}
+    for prepared in (True, False):
+        plant, nmpc = Plant(), Nmpc(functions=nmpc_functions)
+        if prepared:
+            pose, rate, _ = trajectory.evaluate(0.0)
+            nmpc.prepare(np.r_[plant.pose, plant.rates], pose[0], rate[0])
+        forces = []
+        for k in range(20):
+            pose, rate, _ = trajectory.evaluate((k + 1) * H)
+            forces.append(nmpc.step(np.r_[plant.pose, plant.rates], pose[0], rate[0]).force)
+            plant.step(forces[-1], H)
+        loops[prepared] = np.array(forces)
+    assert np.abs(master[:20] - loops[True]).max() < 1e-6  # compiled against uncompiled plant step
+    assert np.abs(master[:20] - loops[False]).max() > 0.1
 
 
 def test_jacobi_order_delays_the_loop_by_one_step(tmp_path: Path, fmu_dir: Path) -> None:

@@ -90,10 +90,14 @@ class FmuHost:
 
     def initialize(self, start_time: float = 0.0, stop_time: float | None = None, **parameters: Any) -> None:
         """Set up the experiment, set ``parameters`` in initialization mode, leave it."""
+        self.enter_initialization(start_time, stop_time, **parameters)
+        self.slave.exitInitializationMode()
+
+    def enter_initialization(self, start_time: float = 0.0, stop_time: float | None = None, **parameters: Any) -> None:
+        """Set up the experiment, enter initialization mode and set ``parameters`` there."""
         self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
         self.slave.enterInitializationMode()
         self.set(**parameters)
-        self.slave.exitInitializationMode()
 
     def close(self) -> None:
         """Terminate (errors ignored) and free the instance."""

@@ -186,11 +186,15 @@ class Master:
                 component.start()
             for component in running:
                 self._call(component, "initialization", s.start_time, lambda c=component: self._initialize(c, stop))
-            outputs = [component.read() for component in running]
-            # Exchange the initial values in order, so that every input holds its source's output.
-            for i, component in enumerate(running):
-                self._set_inputs(i, running, links, outputs)
-                outputs[i] = component.read()
+            # The initial values, exchanged in order in initialization mode (FMI 2.0 lets a master
+            # read outputs and set inputs there), so that each FMU leaves it with the initial
+            # outputs of its sources: the NMPC prepares its first step from them.
+            self._exchange_in_order(running, links)
+            for component in running:
+                self._call(
+                    component, "initialization", s.start_time, lambda c=component: c.host.slave.exitInitializationMode()
+                )
+            outputs = self._exchange_in_order(running, links)  # what leaving initialization changed
             table[0] = np.concatenate([[s.start_time], *outputs])
             bar = tqdm(total=n_steps, desc=s.name, unit="step", disable=not self.progress, leave=False)
             with bar:
@@ -219,7 +223,15 @@ class Master:
         return pd.DataFrame(table, columns=columns)
 
     def _initialize(self, component: _Running, stop: float) -> None:
-        component.host.initialize(start_time=self.scenario.start_time, stop_time=stop, **component.spec.parameters)
+        component.host.enter_initialization(self.scenario.start_time, stop, **component.spec.parameters)
+
+    def _exchange_in_order(self, running: list[_Running], links: dict[int, list[_Link]]) -> list[np.ndarray]:
+        """Set every component's inputs from its sources' outputs, in order; the outputs after it."""
+        outputs = [component.read() for component in running]
+        for i, component in enumerate(running):
+            self._set_inputs(i, running, links, outputs)
+            outputs[i] = component.read()
+        return outputs
 
     @staticmethod
     def _set_inputs(target: int, running: list[_Running], links: dict[int, list[_Link]], outputs: list) -> None:
