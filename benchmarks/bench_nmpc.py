@@ -55,15 +55,22 @@ def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str, plant
     ``plant_step`` is the plant's compiled step (:func:`compiled_plant_step`): an uncompiled
     plant would evict the NMPC's code from the cache between steps far more than the plant FMU.
 
+    Like the NMPC FMU, the controller first prepares its first step from the initial state
+    and reference (:meth:`Nmpc.prepare`); that time is reported apart from the steps'.
+
     Returns
     -------
     dict
-        ``times`` (s per step), ``rms`` (RMS position error after 1 s, or over the whole run
-        when it is shorter, m), ``max_force`` (N).
+        ``times`` (s per step), ``prepare`` (s), ``rms`` (RMS position error after 1 s, or
+        over the whole run when it is shorter, m), ``max_force`` (N).
 
     """
     plant, reference = Plant(step_function=plant_step), get_trajectory(trajectory)
     times, errors, forces = [], [], []
+    pose, rate, _ = reference.evaluate(0.0)
+    start = time.perf_counter()
+    controller.prepare(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
+    prepare = time.perf_counter() - start
     for k in tqdm(range(steps), desc=f"{label:>12} {trajectory}", leave=False, unit="step"):
         pose, rate, _ = reference.evaluate((k + 1) * STEP)
         result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
@@ -74,6 +81,7 @@ def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str, plant
     after = np.array(errors[int(1 / STEP) :] if steps > 1 / STEP else errors)
     return {
         "times": np.array(times),
+        "prepare": prepare,
         "rms": float(np.sqrt(np.mean(after**2))),
         "max_force": float(np.abs(forces).max()),
     }
@@ -159,6 +167,10 @@ def main(argv: list[str] | None = None) -> None:
         f"  ratio (b) / (a), median: {ratio:.0f} x   (a) median / 10 ms budget: {np.median(fast['times']) / STEP:.3f}"
     )
     print(f"  IPOPT iterations per step: median {np.median(ipopt.iterations):.0f}, max {max(ipopt.iterations)}")
+    print(
+        f"  preparation of the first step (when the FMU leaves initialization; not in the steps above): "
+        f"(a) {fast['prepare'] * 1e3:.1f} ms, (b) {slow['prepare'] * 1e3:.0f} ms"
+    )
     if args.uncompiled_steps:
         interpreted = closed_loop(
             Nmpc(settings, functions=uncompiled), args.trajectory, args.uncompiled_steps, "uncompiled", plant_step
