@@ -213,6 +213,46 @@ def test_preparation_for_another_state_is_dropped(nmpc_functions: NmpcFunctions)
     assert np.array_equal(first.force, Nmpc(functions=nmpc_functions).step(state, pose[0], rate[0]).force)
 
 
+def test_riccati_recursion_gives_the_least_squares_minimiser(nmpc_functions: NmpcFunctions) -> None:
+    # The unbounded QP as one stacked least-squares problem, its states simulated input by input.
+    controller = Nmpc(NmpcSettings(horizon=6), functions=nmpc_functions)
+    run = _closed_loop(controller, "circle_osc", 30)  # a moving state, a previous force
+    s, n, rng = controller.settings, 6, np.random.default_rng(1)
+    a = controller._model_a + 0.01 * rng.standard_normal((n, 12, 12))
+    b, affine = controller._model_b, 1e-3 * rng.standard_normal((n, 12))
+    x0, target, hold = controller._states[1], rng.standard_normal((n, 12)) * 0.01, rng.standard_normal((n, 6))
+    controller._terminal_weight = np.diag(rng.uniform(1.0, 1e4, 12))
+    previous = run["forces"][-1]
+
+    def simulate(forces: np.ndarray, start: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        states, x = [], start
+        for j in range(n):
+            x = a[j] @ x + b[j] @ forces[6 * j : 6 * j + 6] + offsets[j]
+            states.append(x)
+        return np.array(states)
+
+    free = simulate(np.zeros(6 * n), x0, affine)
+    response = np.stack([simulate(e, np.zeros(12), np.zeros((n, 12))) for e in np.eye(6 * n)], axis=-1)
+    rows, values = [], []
+    for j in range(n - 1):  # pose at nodes 1..N-1
+        (
+            rows.append(np.sqrt(s.Q)[:, None] * response[j, :6]),
+            values.append(np.sqrt(s.Q) * (target[j, :6] - free[j, :6])),
+        )
+    root = np.linalg.cholesky(controller._terminal_weight).T  # node N: the whole state
+    rows.append(root @ response[-1]), values.append(root @ (target[-1] - free[-1]))
+    rows.append(np.diag(np.sqrt(np.tile(s.R, n)))), values.append(np.sqrt(np.tile(s.R, n)) * hold.ravel())
+    change = np.eye(6 * n) - np.eye(6 * n, k=-6)
+    rows.append(np.sqrt(np.tile(s.S, n))[:, None] * change)
+    values.append(np.sqrt(np.tile(s.S, n)) * np.r_[previous, np.zeros(6 * n - 6)])
+    expected = np.linalg.lstsq(np.vstack(rows), np.concatenate(values), rcond=None)[0]
+
+    controller._previous_force = previous
+    forces, predicted = controller._minimise_unbounded(x0, a, b, affine, target, hold)
+    assert np.abs(forces - expected).max() < 1e-8 * max(1.0, np.abs(expected).max())
+    assert np.abs(predicted - simulate(forces, x0, affine)).max() < 1e-12
+
+
 def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcFunctions) -> None:
     compiled = _closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 20)
     uncompiled = _closed_loop(Nmpc(functions=NmpcFunctions.build()), "eight_osc", 20)

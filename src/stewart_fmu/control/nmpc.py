@@ -7,12 +7,13 @@ previous plan):
    transition matrices of the first interval (from the measurement) and of ``relinearise - 1``
    others in turn are computed afresh, the rest are reused from earlier samples (compiled C,
    :class:`NmpcFunctions`);
-2. the states are eliminated (condensing), leaving a dense QP in the ``6 N`` forces and the
-   slack ``s`` of the soft output bounds;
-3. that QP, with the objective of eq. 15, the hard bounds on ``u`` and ``du`` and the soft
-   bounds of eq. 16, is solved in stages: the minimiser without bounds (one linear solve)
-   when it keeps every bound, else DAQP (a dual active-set solver for dense QPs, in CasADi)
-   with the hard bounds, else with all of them. Each stage's answer is the full QP's.
+2. the QP, with the objective of eq. 15, the hard bounds on ``u`` and ``du`` and the soft
+   bounds of eq. 16, is solved in stages: its minimiser without bounds (a Riccati recursion
+   over the horizon, compiled: :mod:`lq_steps`) when that keeps every bound; else the states
+   are eliminated (condensing, numpy), leaving a dense QP in the ``6 N`` forces and the
+   slack ``s`` of the soft bounds, which DAQP (a dual active-set solver for dense QPs, in
+   CasADi) solves with the hard bounds, else with all of them. Each stage's answer is the
+   full QP's.
 
 Objective (eq. 15), over nodes ``j = 1..N`` and intervals ``j = 0..N-1``::
 
@@ -123,6 +124,31 @@ class _QpWeights:
         )
 
 
+def _lq_pass(functions: NmpcFunctions, n: int) -> ca.Function:
+    """Both passes of the Riccati recursion over ``n`` stages, as one function (see :mod:`lq_steps`).
+
+    Inputs in stage order: the terminal value ``W``, ``w``; the start ``z0 = [x0; u_prev]``;
+    ``A``, ``B``, ``c`` side by side; the pose target ``t``, ``u_s`` and the change weight
+    ``s`` per stage; ``on``, ``q`` and ``r``. Outputs: the forces ``u`` (6 x n) and the
+    predicted ``z`` at stages 1..n (18 x n). The backward pass takes the stages last first.
+    """
+    names = ["W", "w", "z0", "A", "B", "c", "t", "u_s", "s", "on", "q", "r"]
+    shapes = [(18, 18), (18, 1), (18, 1), (12, 12 * n), (12, 6 * n), (12, n), (6, n), (6, n), (6, n), (1, n)]
+    shapes += [(6, n), (6, n)]
+    symbols = [ca.MX.sym(name, *shape) for name, shape in zip(names, shapes, strict=True)]
+    value, linear, start, a, b, c, target, hold, change, on, q, r = symbols
+
+    def reverse(matrix: ca.MX, width: int) -> ca.MX:
+        return ca.horzcat(*reversed(ca.horzsplit(matrix, width)))
+
+    backward = functions.lq_backward.mapaccum("nmpc_lq_backward_pass", n, 2)
+    forward = functions.lq_forward.mapaccum("nmpc_lq_forward_pass", n, 1)
+    stages = [reverse(m, w) for m, w in ((a, 12), (b, 6), (c, 1), (target, 1), (on, 1), (hold, 1))]
+    _, _, gain, feedforward = backward(value, linear, *stages, reverse(q, 1), reverse(r, 1), reverse(change, 1))
+    states, forces = forward(start, reverse(gain, 18), reverse(feedforward, 1), a, b, c)
+    return ca.Function("nmpc_lq_pass", symbols, [forces, states], names, ["u", "z"])
+
+
 def _dense_qp(name: str, n_var: int, n_con: int) -> BufferedFunction:
     """DAQP for a dense QP with ``n_var`` variables and ``n_con`` general constraints, bound to numpy.
 
@@ -188,6 +214,12 @@ class Nmpc:
         self._legs_map = BufferedFunction(self.functions.legs.map(n))
         self._legs_one = BufferedFunction(self.functions.legs)
         self._hold_map = BufferedFunction(self.functions.hold.map(n))
+        # The Riccati recursion for the unbounded minimiser; the weights are fixed per setting.
+        self._lq = BufferedFunction(_lq_pass(self.functions, n), densify=False)
+        self._lq.input("on")[:] = np.r_[0.0, np.ones(n - 1)]  # node 0 is measured: no pose cost
+        self._lq.input("q")[:] = s.Q[:, None]
+        self._lq.input("r")[:] = s.R[:, None]
+        self._lq.input("s")[:] = s.S[:, None]
         # du_j = u_j - u_{j-1}: D U - e, with e = [u_prev, 0, ...]
         self._difference = np.eye(nu) - np.eye(nu, k=-6)
         self._weights = _QpWeights.of(s, self._difference)
@@ -492,9 +524,52 @@ class Nmpc:
         n = s.horizon
         nu = 6 * n
         x_next, a_all, b_all = self._interval_models(plan, states)
-        defects = x_next - states[1:]
+        target = np.hstack([pose_preview - self.bias, rate_preview])
+        change_offset = np.zeros(nu)
+        if self._previous_force is None:  # no previous force to change from: the first change is free
+            change_bound = self._weights.change_bound_first
+        else:
+            change_bound = self._weights.change_bound
+            change_offset[:6] = self._previous_force
+
+        # Soft output bounds (eq. 16) on the pose and the leg lengths at nodes 1..N.
+        legs = self._legs_map
+        legs.inputs[0][:] = states[1:].T
+        legs.inputs[1][:] = self.p[:, None]
+        legs()
+        lengths = legs.outputs[0].T
+        leg_jacobians = legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2)
+
+        def bounds_kept(forces: np.ndarray, pose: np.ndarray, hard: bool) -> bool:
+            """Whether ``forces`` (6N) and the poses they give at nodes 1..N keep the bounds left out."""
+            if hard and not (
+                s.F_min <= forces.min()
+                and forces.max() <= s.F_max
+                and np.all(np.abs(self._difference @ forces - change_offset) <= change_bound)
+            ):
+                return False
+            lengths_then = lengths + np.einsum("nij,nj->ni", leg_jacobians, pose - states[1:, :6])
+            biased = pose + self.bias
+            return bool(
+                np.all(biased >= s.pose_lower)
+                and np.all(biased <= s.pose_upper)
+                and self.params.L_min <= lengths_then.min()
+                and lengths_then.max() <= self.params.L_max
+            )
+
+        # The cheapest problem first, each answer checked against the rows it left out: the
+        # minimiser without any bound (a Riccati recursion, compiled), the tracking QP (hard
+        # bounds on u and du), the full QP (the soft bounds and their slack as well). An answer
+        # that keeps every left-out bound is the full QP's answer too (a left-out row can only
+        # raise the optimal cost, and a kept soft bound has zero slack). While the platform
+        # tracks, no bound is active and the first is enough.
+        affine = x_next - (a_all @ states[:-1, :, None] + b_all @ plan[:, :, None])[:, :, 0]
+        unbounded, predicted = self._minimise_unbounded(x0, a_all, b_all, affine, target, hold)
+        if bounds_kept(unbounded, predicted[:, :6], hard=True):
+            return self._accept(x0, unbounded, predicted)
 
         # Condensing: X_{j+1} = X0_j + G_j U, from dx_{j+1} = A_j dx_j + B_j du_j + d_j, dx_0 = 0.
+        defects = x_next - states[1:]
         sensitivity = np.zeros((n, 12, nu))
         offset = np.zeros((n, 12))
         previous_g, previous_c = np.zeros((12, nu)), np.zeros(12)
@@ -505,7 +580,6 @@ class Nmpc:
             sensitivity[j], offset[j] = previous_g, previous_c
         free = states[1:] + offset - sensitivity @ plan.ravel()  # (n, 12): X = free + G U
 
-        target = np.hstack([pose_preview - self.bias, rate_preview])
         # Nodes 1..N-1 carry the stage cost, node N the terminal weight (the stage weight when off).
         terminal = self._terminal_weight
         tracked = n - 1
@@ -518,54 +592,11 @@ class Nmpc:
         hessian += g_last.T @ terminal @ g_last
         gradient -= g_last.T @ terminal @ (target[-1] - free[-1])
         gradient -= self._weights.r * hold.ravel()
-        change_offset = np.zeros(nu)
-        if self._previous_force is None:  # no previous force to change from: the first change is free
+        if self._previous_force is None:
             hessian += self._weights.fixed_first
-            change_bound = self._weights.change_bound_first
         else:
             hessian += self._weights.fixed
-            change_bound = self._weights.change_bound
-            change_offset[:6] = self._previous_force
             gradient[:6] -= s.S * self._previous_force  # D^T S (e = [u_prev, 0, ...]) = [S u_prev, 0, ...]
-        d = self._difference
-
-        # Soft output bounds (eq. 16) on the pose and the leg lengths at nodes 1..N.
-        legs = self._legs_map
-        legs.inputs[0][:] = states[1:].T
-        legs.inputs[1][:] = self.p[:, None]
-        legs()
-        lengths = legs.outputs[0].T
-        leg_jacobians = legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2)
-
-        # The cheapest problem first, each answer checked against the rows it left out: the
-        # minimiser without any bound (one linear solve), the tracking QP (hard bounds on u
-        # and du), the full QP (the soft bounds and their slack as well). An answer that keeps
-        # every left-out bound is the full QP's answer too (a left-out row can only raise the
-        # optimal cost, and a kept soft bound has zero slack). While the platform tracks, no
-        # bound is active and the first is enough.
-        def soft_bounds_kept(forces: np.ndarray) -> bool:
-            pose = free[:, :6] + self.bias + sensitivity[:, :6, :] @ forces
-            lengths_then = lengths + (leg_jacobians @ (pose - self.bias - states[1:, :6])[:, :, None])[:, :, 0]
-            return bool(
-                np.all(pose >= s.pose_lower)
-                and np.all(pose <= s.pose_upper)
-                and np.all(lengths_then >= self.params.L_min)
-                and np.all(lengths_then <= self.params.L_max)
-            )
-
-        # The Hessian is positive definite (R > 0) wherever its data is finite: one LU solve
-        # (numpy has no Cholesky solve; its factor and two general solves cost 2.5 times more).
-        try:
-            unbounded = -np.linalg.solve(hessian, gradient)
-        except np.linalg.LinAlgError:  # singular: the QP reports it
-            unbounded = np.full(nu, np.nan)
-        if (
-            np.all(unbounded >= s.F_min)
-            and np.all(unbounded <= s.F_max)
-            and np.all(np.abs(d @ unbounded - change_offset) <= change_bound)
-            and soft_bounds_kept(unbounded)
-        ):
-            return self._accept(x0, unbounded, free + sensitivity @ unbounded)
 
         tracking = self._qp_tracking
         tracking.input("h")[:] = hessian
@@ -573,7 +604,7 @@ class Nmpc:
         tracking.input("lba")[:, 0] = change_offset - change_bound
         tracking.input("uba")[:, 0] = change_offset + change_bound
         forces, _ = self._run_qp(tracking, nu)
-        if forces is not None and soft_bounds_kept(forces):
+        if forces is not None and bounds_kept(forces, free[:, :6] + sensitivity[:, :6, :] @ forces, hard=False):
             return self._accept(x0, forces, free + sensitivity @ forces)
 
         g_all_pose = sensitivity[:, :6, :]
@@ -601,6 +632,39 @@ class Nmpc:
         if forces is None:
             return self._fallback(plan, states, why)
         return self._accept(x0, forces, free + sensitivity @ forces)
+
+    def _minimise_unbounded(
+        self,
+        x0: np.ndarray,
+        a_all: np.ndarray,
+        b_all: np.ndarray,
+        affine: np.ndarray,
+        target: np.ndarray,
+        hold: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The QP's minimiser without bounds, by the Riccati recursion (:func:`_lq_pass`).
+
+        The dynamics are ``x_{j+1} = A_j x_j + B_j u_j + affine_j``; ``target`` (N, 12) is the
+        reference at nodes 1..N (pose with the bias taken off). Returns the forces (6N) and
+        the predicted states at nodes 1..N (N, 12).
+        """
+        n = self.settings.horizon
+        terminal = self._terminal_weight
+        lq = self._lq
+        value, linear, start, a, b, c, pose_target, hold_in, change = lq.inputs[:9]
+        value[:12, :12] = terminal
+        linear[:12, 0] = -terminal @ target[-1]
+        start[:12, 0] = x0
+        start[12:, 0] = 0.0 if self._previous_force is None else self._previous_force
+        a[:] = a_all.transpose(1, 0, 2).reshape(12, 12 * n)
+        b[:] = b_all.transpose(1, 0, 2).reshape(12, 6 * n)
+        c[:] = affine.T
+        pose_target[:, 1:] = target[:-1, :6].T  # stage j carries node j's pose cost (none at node 0)
+        hold_in[:] = hold.T
+        change[:, 0] = 0.0 if self._previous_force is None else self.settings.S
+        lq()
+        forces, states = lq.outputs
+        return forces.T.ravel(), states[:12].T.copy()
 
     def _run_qp(self, qp: BufferedFunction, nu: int) -> tuple[np.ndarray | None, str]:
         """Solve a QP whose data is set: its forces (clipped to their bounds), or None and why not."""

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from stewart_fmu.control import lq_steps
 from stewart_fmu.model.dynamics import dynamics_expressions
 from stewart_fmu.model.model import StewartModel, _solve_spd
 
@@ -41,6 +42,9 @@ class NmpcFunctions:
         ``(x, p) -> (L, J)``: leg lengths (m) and their Jacobian ``dL/dq`` (6x6).
     hold : casadi.Function
         ``(q, qd, qdd, p) -> F``: inverse dynamics, the forces (N) that give ``q''``.
+    lq_backward, lq_forward : casadi.Function
+        One stage of the Riccati recursion that minimises the QP when no bound is active
+        (:mod:`stewart_fmu.control.lq_steps`).
 
     """
 
@@ -48,10 +52,12 @@ class NmpcFunctions:
     interval: ca.Function
     legs: ca.Function
     hold: ca.Function
+    lq_backward: ca.Function
+    lq_forward: ca.Function
 
     def all(self) -> list[ca.Function]:
-        """The four functions (what goes into the compiled library)."""
-        return [self.stage, self.interval, self.legs, self.hold]
+        """The functions (what goes into the compiled library)."""
+        return [self.stage, self.interval, self.legs, self.hold, self.lq_backward, self.lq_forward]
 
     @classmethod
     def build(cls, model: StewartModel | None = None) -> NmpcFunctions:
@@ -119,10 +125,17 @@ class NmpcFunctions:
             ["q", "qd", "qdd", "p"],
             ["F"],
         )
-        return cls(stage=stage, interval=interval, legs=legs, hold=hold)
+        return cls(
+            stage=stage,
+            interval=interval,
+            legs=legs,
+            hold=hold,
+            lq_backward=lq_steps.backward_stage(),
+            lq_forward=lq_steps.forward_stage(),
+        )
 
     @classmethod
     def load(cls, library: str) -> NmpcFunctions:
-        """Load the four functions from a compiled library (RuntimeError if it cannot)."""
-        names = ("nmpc_stage", "nmpc_interval", "nmpc_legs", "nmpc_hold")
+        """Load the functions from a compiled library (RuntimeError if it cannot)."""
+        names = ("nmpc_stage", "nmpc_interval", "nmpc_legs", "nmpc_hold", "nmpc_lq_backward", "nmpc_lq_forward")
         return cls(*(ca.external(name, library) for name in names))
