@@ -101,6 +101,7 @@ def part_times(controller: Nmpc, repeats: int = 200) -> dict[str, float]:
         "end states of the reused intervals (RK4)": controller._interval_map,
         "fresh interval linearisations": controller._stage_some,
         "u_s: inverse dynamics along the preview": controller._hold_map,
+        "unbounded minimiser (Riccati recursion)": controller._lq,
         "tracking QP (DAQP), when a bound is active": controller._qp_tracking,
     }
     means = {}
