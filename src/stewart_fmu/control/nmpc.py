@@ -345,7 +345,10 @@ class Nmpc:
         if self._terminal_weight is None:  # 2 ms, once per run (the linearisation at rest tracks worse)
             self._terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
 
-        force, status, message = self._solve(x0, plan, states, pose_preview, rate_preview, hold)
+        # Non-finite intermediate numbers (a diverging prediction) fail the bound checks and then
+        # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
+        with np.errstate(invalid="ignore", over="ignore"):
+            force, status, message = self._solve(x0, plan, states, pose_preview, rate_preview, hold)
         self._prepared_for = None
         self._previous_force = force
         return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
