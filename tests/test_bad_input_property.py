@@ -64,7 +64,7 @@ def _value(variable: object, draw: st.DrawFn) -> object:
 
 
 @st.composite
-def _case(draw: st.DrawFn, variables: dict) -> tuple[dict, dict, float]:
+def _case(draw: st.DrawFn, variables: dict) -> tuple[dict, dict, float, bool]:
     parameters = sorted(n for n, v in variables.items() if v.causality == "parameter")
     inputs = sorted(n for n, v in variables.items() if v.causality == "input")
     chosen = draw(st.lists(st.sampled_from(parameters), max_size=3, unique=True))
@@ -73,18 +73,24 @@ def _case(draw: st.DrawFn, variables: dict) -> tuple[dict, dict, float]:
     if inputs:
         for name in draw(st.lists(st.sampled_from(inputs), max_size=4, unique=True)):
             input_values[name] = draw(_REALS)
-    return parameter_values, input_values, draw(_STEPS)
+    # Inputs set in initialization mode reach the NMPC's preparation of its first step.
+    return parameter_values, input_values, draw(_STEPS), draw(st.booleans())
 
 
 def _check(fmu: str, unzipped: dict, case: tuple[dict, dict, float]) -> None:
     path, folder, variables = unzipped[fmu]
-    parameters, inputs, step = case
+    parameters, inputs, step, inputs_first = case
     TRIED[fmu] = TRIED.get(fmu, 0) + 1
     host = FmuHost(Path(path), f"fuzz_{fmu}", unzip_dir=folder)
+    values = {**_sensible_inputs(variables), **inputs}
     try:
         try:
-            host.initialize(**parameters)
-            host.set(**{**_sensible_inputs(variables), **inputs})
+            host.enter_initialization(**parameters)
+            if inputs_first:
+                host.set(**values)
+            host.slave.exitInitializationMode()
+            if not inputs_first:
+                host.set(**values)
             host.slave.doStep(0.0, step)
         except FMICallException as error:
             assert error.status == FMI2_ERROR, (error.status, host.messages)
@@ -100,7 +106,7 @@ def _check(fmu: str, unzipped: dict, case: tuple[dict, dict, float]) -> None:
 def test_random_bad_input_gives_finite_outputs_or_a_clean_fmi2_error(fmu: str, unzipped: dict) -> None:
     @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
     @given(case=_case(unzipped[fmu][2]))
-    def run(case: tuple[dict, dict, float]) -> None:
+    def run(case: tuple[dict, dict, float, bool]) -> None:
         _check(fmu, unzipped, case)
 
     run()
