@@ -248,7 +248,8 @@ class Nmpc:
         self._terminal_weight: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forget the plan, the bias and the previous sample (a cold start at the next step)."""
+        """Forget the plan, the bias, the previous sample and the terminal weight (a cold start next)."""
+        self._terminal_weight: np.ndarray | None = None
         self._plan: np.ndarray | None = None  # (N, 6) forces
         self._states: np.ndarray | None = None  # (N + 1, 12) predicted states
         self._previous_force: np.ndarray | None = None
@@ -330,7 +331,6 @@ class Nmpc:
         self._check_reference(reference)
         if self._prepared_for is not None and np.max(np.abs(x0 - self._prepared_for)) > PREPARED_STATE_TOLERANCE:
             self.reset()  # prepared for another state: start cold
-            self._terminal_weight = None
 
         rate = reference[6:]
         acceleration = np.zeros(6) if self._previous_rate_ref is None else (rate - self._previous_rate_ref) / h
@@ -344,11 +344,12 @@ class Nmpc:
         plan, states = self._linearisation_points(x0, hold)
         if self._terminal_weight is None:  # 2 ms, once per run (the linearisation at rest tracks worse)
             self._terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
+        target = np.hstack([pose_preview - self.bias, rate_preview])  # the pose less the bias
 
         # Non-finite intermediate numbers (a diverging prediction) fail the bound checks and then
         # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
         with np.errstate(invalid="ignore", over="ignore"):
-            force, status, message = self._solve(x0, plan, states, pose_preview, rate_preview, hold)
+            force, status, message = self._solve(x0, plan, states, target, hold)
         self._prepared_for = None
         self._previous_force = force
         return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
@@ -383,7 +384,6 @@ class Nmpc:
         if self._plan is not None and self._prepared_for is None:
             return
         self.reset()
-        self._terminal_weight = None
         self.step(state, pose_ref, rate_ref)
         self._previous_force = self._previous_rate_ref = self._predicted_pose = None
         self.bias = np.zeros(6)
@@ -515,19 +515,17 @@ class Nmpc:
         return ends, self._model_a, self._model_b
 
     def _solve(
-        self,
-        x0: np.ndarray,
-        plan: np.ndarray,
-        states: np.ndarray,
-        pose_preview: np.ndarray,
-        rate_preview: np.ndarray,
-        hold: np.ndarray,
+        self, x0: np.ndarray, plan: np.ndarray, states: np.ndarray, target: np.ndarray, hold: np.ndarray
     ) -> tuple[np.ndarray, int, str]:
+        """One iteration from the linearisation points ``plan`` and ``states``.
+
+        ``target`` (N, 12) is the reference at nodes 1..N, its pose less the bias; ``hold``
+        (N, 6) the forces ``u_s`` that hold it (N). Returns the force, the status and why.
+        """
         s = self.settings
         n = s.horizon
         nu = 6 * n
         x_next, a_all, b_all = self._interval_models(plan, states)
-        target = np.hstack([pose_preview - self.bias, rate_preview])
         change_offset = np.zeros(nu)
         if self._previous_force is None:  # no previous force to change from: the first change is free
             change_bound = self._weights.change_bound_first

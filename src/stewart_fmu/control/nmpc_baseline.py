@@ -233,17 +233,11 @@ class IpoptNmpc(Nmpc):
         self._accelerations = None
 
     def _solve(
-        self,
-        x0: np.ndarray,
-        plan: np.ndarray,
-        states: np.ndarray,
-        pose_preview: np.ndarray,
-        rate_preview: np.ndarray,
-        hold: np.ndarray,
+        self, x0: np.ndarray, plan: np.ndarray, states: np.ndarray, target: np.ndarray, hold: np.ndarray
     ) -> tuple[np.ndarray, int, str]:
         opti, v = self._opti, self._symbols
         opti.set_value(v["x0"], x0)
-        opti.set_value(v["target"], np.hstack([pose_preview - self.bias, rate_preview]).T)
+        opti.set_value(v["target"], target.T)
         opti.set_value(v["hold"], hold.T)
         has_previous = self._previous_force is not None
         opti.set_value(v["previous"], self._previous_force if has_previous else np.zeros(6))
