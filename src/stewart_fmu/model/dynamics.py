@@ -111,10 +111,10 @@ def bodies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> 
     return [platform, *pods]
 
 
-def energies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> tuple[ca.SX, ca.SX]:
-    """Kinetic and potential energy ``(K, U)`` (J) of the platform and the twelve pods."""
+def energies(q: ca.SX, qd: ca.SX, p: ParameterView, parts: list[Body]) -> tuple[ca.SX, ca.SX]:
+    """Kinetic and potential energy ``(K, U)`` (J) of the bodies (:func:`bodies`)."""
     kinetic, potential = 0, 0
-    for body in bodies(q, qd, p, legs):
+    for body in parts:
         v = ca.jtimes(body.centre, q, qd)
         omega = body.angular_velocity
         kinetic += 0.5 * body.mass * ca.dot(v, v) + 0.5 * ca.dot(omega, body.inertia_times(omega))
@@ -122,14 +122,14 @@ def energies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -
     return kinetic, potential
 
 
-def mass_matrix(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> ca.SX:
-    """``M = d2K/dq'2`` (6x6), assembled as ``sum m J^T J + W^T I W`` over the bodies.
+def mass_matrix(q: ca.SX, qd: ca.SX, parts: list[Body]) -> ca.SX:
+    """``M = d2K/dq'2`` (6x6), assembled as ``sum m J^T J + W^T I W`` over the bodies (:func:`bodies`).
 
     ``K`` is quadratic in ``q'``, so this is its Hessian exactly (tested), for about half the
     operations of differentiating ``K`` twice.
     """
     mass = ca.SX.zeros(6, 6)
-    for body in bodies(q, qd, p, legs):
+    for body in parts:
         translation = ca.jacobian(body.centre, q)  # the centre's velocity is this times q'
         rotation = ca.jacobian(body.angular_velocity, qd)
         mass += body.mass * (translation.T @ translation) + rotation.T @ body.inertia_times(rotation)
@@ -149,9 +149,10 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
     """
     p = ParameterView(pvec)
     legs = leg_kinematics(q, qd, p)
-    kinetic, potential = energies(q, qd, p, legs)
+    parts = bodies(q, qd, p, legs)
+    kinetic, potential = energies(q, qd, p, parts)
     momentum = ca.gradient(kinetic, qd)
-    mass = mass_matrix(q, qd, p, legs)
+    mass = mass_matrix(q, qd, parts)
     # Eq. 10: N = sum_jn q'_j q'_n dM_kj/dq_n - 1/2 sum_jn q'_j q'_n dM_nj/dq_k = (dM/dt) q' - dK/dq.
     # K is quadratic in q', so the momentum dK/dq' is M q' and (dM/dt) q' is its derivative
     # along q' with q' held: the same numbers as differentiating M, for a quarter of the
