@@ -77,7 +77,7 @@ def _case(draw: st.DrawFn, variables: dict) -> tuple[dict, dict, float, bool]:
     return parameter_values, input_values, draw(_STEPS), draw(st.booleans())
 
 
-def _check(fmu: str, unzipped: dict, case: tuple[dict, dict, float]) -> None:
+def _check(fmu: str, unzipped: dict, case: tuple[dict, dict, float, bool]) -> None:
     path, folder, variables = unzipped[fmu]
     parameters, inputs, step, inputs_first = case
     TRIED[fmu] = TRIED.get(fmu, 0) + 1

@@ -234,17 +234,18 @@ def test_riccati_recursion_gives_the_least_squares_minimiser(nmpc_functions: Nmp
     free = simulate(np.zeros(6 * n), x0, affine)
     response = np.stack([simulate(e, np.zeros(12), np.zeros((n, 12))) for e in np.eye(6 * n)], axis=-1)
     rows, values = [], []
-    for j in range(n - 1):  # pose at nodes 1..N-1
-        (
-            rows.append(np.sqrt(s.Q)[:, None] * response[j, :6]),
-            values.append(np.sqrt(s.Q) * (target[j, :6] - free[j, :6])),
-        )
+    # (weighted rows, weighted right-hand side) of each residual block
+    blocks = [
+        (np.sqrt(s.Q)[:, None] * response[j, :6], np.sqrt(s.Q) * (target[j, :6] - free[j, :6])) for j in range(n - 1)
+    ]
     root = np.linalg.cholesky(controller._terminal_weight).T  # node N: the whole state
-    rows.append(root @ response[-1]), values.append(root @ (target[-1] - free[-1]))
-    rows.append(np.diag(np.sqrt(np.tile(s.R, n)))), values.append(np.sqrt(np.tile(s.R, n)) * hold.ravel())
+    blocks.append((root @ response[-1], root @ (target[-1] - free[-1])))
+    blocks.append((np.diag(np.sqrt(np.tile(s.R, n))), np.sqrt(np.tile(s.R, n)) * hold.ravel()))
     change = np.eye(6 * n) - np.eye(6 * n, k=-6)
-    rows.append(np.sqrt(np.tile(s.S, n))[:, None] * change)
-    values.append(np.sqrt(np.tile(s.S, n)) * np.r_[previous, np.zeros(6 * n - 6)])
+    blocks.append(
+        (np.sqrt(np.tile(s.S, n))[:, None] * change, np.sqrt(np.tile(s.S, n)) * np.r_[previous, np.zeros(6 * n - 6)])
+    )
+    rows, values = zip(*blocks, strict=True)
     expected = np.linalg.lstsq(np.vstack(rows), np.concatenate(values), rcond=None)[0]
 
     controller._previous_force = previous

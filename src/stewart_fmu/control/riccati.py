@@ -5,10 +5,10 @@ algorithm (E. K.-W. Chu, H.-Y. Fan, W.-W. Lin, "A structure-preserving doubling 
 discrete-time algebraic Riccati equations", Linear Algebra Appl. 396, 2005), which converges
 quadratically to the stabilising solution.
 
-Why not ``scipy.linalg.solve_discrete_are``: importing SciPy loads its own OpenBLAS beside
-NumPy's, and with both thread pools in the process the interpreter aborted at exit with heap
-corruption after an NMPC FMU had run (15 to 17 of 60 ``fmpy simulate`` runs, none once SciPy
-was no longer imported). The terminal weight was SciPy's only use.
+Why not ``scipy.linalg.solve_discrete_are``: the terminal weight was SciPy's only use, and
+numpy alone keeps a second OpenBLAS out of every process that loads the NMPC FMU. SciPy was
+dropped while chasing an abort at process exit; that abort's cause was PythonFMU's library
+(fixed in ``fmu/status_shim.c``), and SciPy had only made it more frequent.
 """
 
 from __future__ import annotations
