@@ -182,6 +182,8 @@ class Nmpc:
         self.params = params or PlatformParameters()
         self.p = self.params.to_vector()
         self.settings = settings or NmpcSettings()
+        # The state that prepare() ran the first step from; None once a step has used (or dropped) it.
+        self._prepared_for: np.ndarray | None = None
         self._build()
         self.reset()
 
@@ -260,13 +262,12 @@ class Nmpc:
 
     def _forget_models(self) -> None:
         """Drop the intervals' transition matrices (all are linearised afresh at the next step)."""
-        if getattr(self, "_prepared_for", None) is not None:  # a prepared plan goes with its models
+        if self._prepared_for is not None:  # a prepared plan goes with its models
             self._plan = self._states = None
         self._model_a: np.ndarray | None = None  # (N, 12, 12)
         self._model_b: np.ndarray | None = None  # (N, 12, 6)
         self._cursor = np.array(0)  # the next interval to relinearise in turn (1 .. N-1)
-        # The state that prepare() linearised from; None once a step has used (or dropped) it.
-        self._prepared_for: np.ndarray | None = None
+        self._prepared_for = None
 
     # -- state -----------------------------------------------------------------------------
     _SNAPSHOT = (
