@@ -11,7 +11,9 @@ from rest at home, the same 300 steps of each reference trajectory):
 It prints the time per step (median, 95th percentile, maximum) of each, their ratio (the
 figure of merit: absolute times on shared machines drift), the RMS position errors after
 1 s on each trajectory, where (a)'s step goes, and the wall time of one whole NMPC scenario
-(three FMUs and the master, 20 s simulated).
+(three FMUs and the master, 20 s simulated). (a)'s step is its feedback phase (measurement to
+forces, the FMU's ``solve_time``) and the preparation of the next step that follows it
+(``preparation_time``): both are timed, and their sum is the work per step.
 """
 
 from __future__ import annotations
@@ -56,17 +58,19 @@ def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str, plant
     plant would evict the NMPC's code from the cache between steps far more than the plant FMU.
 
     Like the NMPC FMU, the controller first prepares its first step from the initial state
-    and reference (:meth:`Nmpc.prepare`); that time is reported apart from the steps'.
+    and reference (:meth:`Nmpc.prepare`); that time is reported apart from the steps'. After
+    each step it prepares the next (:meth:`Nmpc.prepare_next`).
 
     Returns
     -------
     dict
-        ``times`` (s per step), ``prepare`` (s), ``rms`` (RMS position error after 1 s, or
-        over the whole run when it is shorter, m), ``max_force`` (N).
+        ``feedback`` and ``times`` (s per step: the feedback phase, and with the preparation
+        that followed it), ``prepare`` (s), ``rms`` (RMS position error after 1 s, or over the
+        whole run when it is shorter, m), ``max_force`` (N).
 
     """
     plant, reference = Plant(step_function=plant_step), get_trajectory(trajectory)
-    times, errors, forces = [], [], []
+    feedback, times, errors, forces = [], [], [], []
     pose, rate, _ = reference.evaluate(0.0)
     start = time.perf_counter()
     controller.prepare(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
@@ -74,12 +78,14 @@ def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str, plant
     for k in tqdm(range(steps), desc=f"{label:>12} {trajectory}", leave=False, unit="step"):
         pose, rate, _ = reference.evaluate((k + 1) * STEP)
         result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
-        times.append(result.solve_time)
+        feedback.append(result.solve_time)
+        times.append(result.solve_time + controller.prepare_next())
         forces.append(result.force)
         plant.step(result.force, STEP)
         errors.append(np.linalg.norm(plant.pose[:3] - pose[0][:3]))
     after = np.array(errors[int(1 / STEP) :] if steps > 1 / STEP else errors)
     return {
+        "feedback": np.array(feedback),
         "times": np.array(times),
         "prepare": prepare,
         "rms": float(np.sqrt(np.mean(after**2))),
@@ -98,11 +104,12 @@ def summary(times: np.ndarray) -> str:
 def part_times(controller: Nmpc, repeats: int = 200) -> dict[str, float]:
     """Mean time (s) of each compiled part of a step, called again on its last data."""
     parts = {
-        "end states of the reused intervals (RK4)": controller._interval_map,
-        "fresh interval linearisations": controller._stage_some,
-        "u_s: inverse dynamics along the preview": controller._hold_map,
-        "unbounded minimiser (Riccati recursion)": controller._lq,
-        "tracking QP (DAQP), when a bound is active": controller._qp_tracking,
+        "preparation: end states of the reused intervals": controller._interval_map,
+        "preparation: intervals linearised in turn": controller._stage_others,
+        "feedback: first interval linearised": controller._stage_first,
+        "feedback: u_s, inverse dynamics along the preview": controller._hold_map,
+        "feedback: unbounded minimiser (Riccati recursion)": controller._lq,
+        "feedback: tracking QP (DAQP), when a bound is active": controller._qp_tracking,
     }
     means = {}
     for name, call in parts.items():
@@ -161,11 +168,14 @@ def main(argv: list[str] | None = None) -> None:
     every = Nmpc(settings.replace(relinearise=n), functions=compiled)
     classic = closed_loop(every, args.trajectory, args.steps, "classic RTI", plant_step)
     print(f"  (a) real-time iteration, compiled   {summary(fast['times'])}   RMS {fast['rms'] * 1e6:9.3f} um")
+    print(f"      (a)'s feedback phase alone      {summary(fast['feedback'])}   (the FMU's solve_time)")
     print(f"  (b) Opti + IPOPT to convergence     {summary(slow['times'])}   RMS {slow['rms'] * 1e6:9.3f} um")
     print(f"      every interval relinearised     {summary(classic['times'])}   RMS {classic['rms'] * 1e6:9.3f} um")
     ratio = np.median(slow["times"]) / np.median(fast["times"])
+    ratio_feedback = np.median(slow["times"]) / np.median(fast["feedback"])
     print(
-        f"  ratio (b) / (a), median: {ratio:.0f} x   (a) median / 10 ms budget: {np.median(fast['times']) / STEP:.3f}"
+        f"  ratio (b) / (a), median: {ratio:.0f} x (with the preparation; {ratio_feedback:.0f} x the feedback alone)"
+        f"   (a) median / 10 ms budget: {np.median(fast['times']) / STEP:.3f}"
     )
     print(f"  IPOPT iterations per step: median {np.median(ipopt.iterations):.0f}, max {max(ipopt.iterations)}")
     print(

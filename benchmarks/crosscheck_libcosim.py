@@ -2,7 +2,7 @@
 
 Run: ``python benchmarks/crosscheck_libcosim.py [--stop-time 20]`` after ``make fmus``. Prints,
 per scenario, the largest absolute difference over every output and step (the NMPC's
-``solve_time`` is wall time and left out) and both engines' wall times.
+the NMPC's wall times are left out) and both engines' wall times.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.scenario import load_scenario, scenario_names
+from stewart_fmu.cosim.scenario import WALL_TIME_COLUMNS, load_scenario, scenario_names
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -36,7 +36,7 @@ def main() -> None:
         theirs = run_libcosim(scenario, args.stop_time, progress=False)
         libcosim_wall = time.perf_counter() - start
         ours = ours.iloc[1:].reset_index(drop=True)
-        columns = [c for c in ours.columns if c != "controller.solve_time"]
+        columns = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
         difference = float(np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max())
         worst = max(worst, difference)
         print(

@@ -25,7 +25,7 @@ CONTRACT = {
     "PID": (REFERENCE_POSE_NAMES + LEG_NAMES + LEG_RATE_NAMES, FORCE_NAMES),
     "NMPC": (
         REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES + POSE_NAMES + RATE_NAMES,
-        FORCE_NAMES + ("solve_time", "status"),
+        FORCE_NAMES + ("solve_time", "preparation_time", "status"),
     ),
 }
 
@@ -112,7 +112,7 @@ def test_nmpc_fmu_equals_the_core_controller(
             expected = core.step(values[12:], values[:6], values[6:12])
             assert np.allclose(host.get(*FORCE_NAMES), expected.force, rtol=0, atol=1e-9)
             assert host.slave.getInteger([host.variables["status"].valueReference]) == [0]
-            assert host.get("solve_time")[0] > 0
+            assert host.get("solve_time")[0] > 0 and host.get("preparation_time")[0] > 0
     finally:
         host.close()
 

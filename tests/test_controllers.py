@@ -78,7 +78,9 @@ def test_nmpc_settings_name_the_bad_value() -> None:
         NmpcSettings(x_min=0.1, x_max=0.05)
 
 
-def _closed_loop(controller: Nmpc, trajectory: str, steps: int, prepare: bool = False) -> dict:
+def _closed_loop(
+    controller: Nmpc, trajectory: str, steps: int, prepare: bool = False, prepare_next: bool = False
+) -> dict:
     plant = Plant()
     reference = get_trajectory(trajectory)
     if prepare:  # as the NMPC FMU does when it leaves initialization
@@ -89,6 +91,8 @@ def _closed_loop(controller: Nmpc, trajectory: str, steps: int, prepare: bool = 
         pose, rate, _ = reference.evaluate((k + 1) * H)
         result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
         plant.step(result.force, H)
+        if prepare_next:
+            controller.prepare_next()
         forces.append(result.force)
         statuses.append(result.status)
         poses.append(plant.pose)
@@ -174,7 +178,7 @@ def test_reusing_interval_sensitivities_tracks_like_relinearising_every_interval
 def _count_linearised_intervals(controller: Nmpc) -> list[int]:
     """Record how many intervals each call of the controller's stage maps linearises."""
     counts: list[int] = []
-    for stage in {id(f): f for f in (controller._stage_all, controller._stage_some)}.values():
+    for stage in (controller._stage_all, controller._stage_first, controller._stage_others):
         stage.__class__ = type(
             "Counted",
             (BufferedFunction,),
@@ -191,7 +195,24 @@ def test_prepared_first_step_linearises_like_an_ordinary_step(nmpc_functions: Nm
     for controller in (cold, prepared):
         assert controller.step(state, pose[0], rate[0]).status == STATUS_SOLVED
     assert sum(cold_counts) == cold.settings.horizon  # a cold step linearises every interval
-    assert sum(prepared_counts) == prepared.settings.relinearise  # the prepared one: an ordinary step
+    assert sum(prepared_counts) == 1  # the prepared one only the first, from the measurement
+    prepared.prepare_next()
+    assert sum(prepared_counts) == prepared.settings.relinearise  # and the preparation the others in turn
+
+
+def test_preparing_the_next_step_ahead_gives_the_same_forces(nmpc_functions: NmpcFunctions) -> None:
+    # The preparation phase needs no measurement: done after each step or left to the next one
+    # (which then does it first), the same numbers; the step that had it prepared does less.
+    ahead = _closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 60, prepare=True, prepare_next=True)
+    lazily = _closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 60, prepare=True)
+    assert np.array_equal(ahead["forces"], lazily["forces"])
+    assert np.all(ahead["status"] == STATUS_SOLVED)
+    counted = Nmpc(functions=nmpc_functions)
+    counts = _count_linearised_intervals(counted)
+    _closed_loop(counted, "eight_osc", 3, prepare_next=True)
+    others = counted.settings.relinearise - 1
+    # a cold step, then by turns a preparation and a step that linearises the first interval alone
+    assert counts == [counted.settings.horizon, others, 1, others, 1, others]
 
 
 def test_prepared_first_step_tracks_like_a_cold_start(nmpc_functions: NmpcFunctions) -> None:

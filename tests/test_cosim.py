@@ -15,7 +15,14 @@ from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import compute_metrics
-from stewart_fmu.cosim.scenario import PID_SCENARIO_KD, SSD_FILE, load_scenario, scenario_names, scenario_xml
+from stewart_fmu.cosim.scenario import (
+    PID_SCENARIO_KD,
+    SSD_FILE,
+    WALL_TIME_COLUMNS,
+    load_scenario,
+    scenario_names,
+    scenario_xml,
+)
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES
 from stewart_fmu.trajectories import get_trajectory
@@ -177,7 +184,7 @@ def test_libcosim_agrees_with_the_master_in_jacobi_order(
     ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
     theirs = run_libcosim(load_scenario(folder), seconds, progress=False)
     assert list(theirs.columns) == list(ours.columns) and len(theirs) == round(seconds / H)
-    compared = [c for c in ours.columns if c != "controller.solve_time"]  # wall time, not a result
+    compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
     assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-9
     assert np.ptp(ours["platform.x"]) > 0.01  # the platform moved
 
@@ -211,7 +218,7 @@ def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
     )
     theirs = pd.read_csv(output)
     ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds)
-    columns = [c for c in theirs.columns if c not in ("time", "controller.solve_time")]
+    columns = [c for c in theirs.columns if c not in ("time", *WALL_TIME_COLUMNS)]
     assert len(theirs) == len(ours) == round(seconds / H) + 1
     assert np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max() < 1e-12
 

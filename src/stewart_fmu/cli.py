@@ -93,7 +93,9 @@ def _run(args: argparse.Namespace) -> None:
         f"max |F| {metrics['max_abs_force_N']:.3g} N"
     )
     if "solve_time_median_s" in metrics:
-        summary += f", NMPC step median {metrics['solve_time_median_s'] * 1e3:.3g} ms"
+        summary += f", NMPC feedback median {metrics['solve_time_median_s'] * 1e3:.3g} ms"
+    if "step_time_median_s" in metrics:
+        summary += f" (with the preparation {metrics['step_time_median_s'] * 1e3:.3g} ms)"
     print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE} and plots: {summary}")
 
 

@@ -139,7 +139,7 @@ def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
 
 
 def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
-    """Leg forces (N) applied to the plant, and the NMPC's solve time per step when present."""
+    """Leg forces (N) applied to the plant, and the NMPC's time per step (feedback, and with the preparation)."""
     solve = "controller.solve_time" in frame
     fig, axes = plt.subplots(2 if solve else 1, 1, figsize=(9, 7 if solve else 4.5), sharex=True, squeeze=False)
     ax = axes[0, 0]
@@ -150,8 +150,14 @@ def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
     ax.grid(alpha=0.3)
     if solve:
         ax_time = axes[1, 0]
-        ax_time.plot(frame["time"][1:], 1e3 * frame["controller.solve_time"][1:], lw=0.8, color="tab:gray")
-        ax_time.set_ylabel("NMPC step time (ms)")
+        times = frame["time"][1:]
+        feedback = 1e3 * frame["controller.solve_time"][1:]
+        if "controller.preparation_time" in frame:
+            whole = feedback + 1e3 * frame["controller.preparation_time"][1:]
+            ax_time.plot(times, whole, lw=0.8, color="tab:orange", label="feedback + preparation")
+        ax_time.plot(times, feedback, lw=0.8, color="tab:gray", label="feedback (solve_time)")
+        ax_time.set_ylabel("NMPC time per step (ms)")
+        ax_time.legend(fontsize=8, loc="upper right")
         ax_time.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)")
     return _save(fig, path, title)

@@ -75,7 +75,8 @@ class NmpcStep:
     status : int
         ``STATUS_SOLVED`` (0) or ``STATUS_FALLBACK`` (1).
     solve_time : float
-        Wall time of the whole step (s).
+        Wall time of the feedback phase, from the call to the force (s); it includes the
+        preparation when the caller left that to the step (see :meth:`Nmpc.prepare_next`).
     message : str
         Why the QP failed (empty when solved).
 
@@ -122,6 +123,25 @@ class _QpWeights:
             change_bound=bound,
             change_bound_first=bound_first,
         )
+
+
+@dataclass
+class ShootingIntervals:
+    """One step's shooting intervals at their linearisation points (what the preparation makes).
+
+    Their transition matrices are the controller's ``_model_a`` and ``_model_b``.
+    """
+
+    plan: np.ndarray
+    """Forces (N, 6) to linearise at (N)."""
+    states: np.ndarray
+    """States (N + 1, 12) to linearise at; row 0 is the measured state once the step has it."""
+    ends: np.ndarray
+    """Each interval's end state (N, 12), the nonlinear RK4 step; row 0 once the step has it."""
+    lengths: np.ndarray
+    """Leg lengths (N, 6) at nodes 1..N (m)."""
+    leg_jacobians: np.ndarray
+    """Their Jacobians ``dL/dq`` (N, 6, 6)."""
 
 
 def _lq_pass(functions: NmpcFunctions, n: int) -> ca.Function:
@@ -196,22 +216,28 @@ class Nmpc:
         self._forget_models()
 
     def set_settings(self, settings: NmpcSettings) -> None:
-        """Change weights, bounds or horizon (a new horizon restarts from a cold plan)."""
+        """Change weights, bounds or horizon (a new horizon restarts from a cold plan).
+
+        A new sample time relinearises every interval at the next step.
+        """
         horizon_changed = settings.horizon != self.settings.horizon
+        sample_time_changed = settings.sample_time != self.settings.sample_time
         self.settings = settings
         self._build()
         if horizon_changed:
             self.reset()
+        elif sample_time_changed:
+            self._forget_models()
 
     def _build(self) -> None:
         s = self.settings
         n = s.horizon
         nu = 6 * n
         self._fresh = min(s.relinearise, n)
+        # Linearised intervals: all of them (cold), the first (feedback), the others in turn (preparation).
         self._stage_all = BufferedFunction(self.functions.stage.map(n))
-        self._stage_some = (
-            BufferedFunction(self.functions.stage.map(self._fresh)) if self._fresh < n else self._stage_all
-        )
+        self._stage_first = BufferedFunction(self.functions.stage)
+        self._stage_others = BufferedFunction(self.functions.stage.map(self._fresh - 1))
         self._interval_map = BufferedFunction(self.functions.interval.map(n - self._fresh)) if self._fresh < n else None
         self._legs_map = BufferedFunction(self.functions.legs.map(n))
         self._legs_one = BufferedFunction(self.functions.legs)
@@ -261,13 +287,16 @@ class Nmpc:
         self._forget_models()
 
     def _forget_models(self) -> None:
-        """Drop the intervals' transition matrices (all are linearised afresh at the next step)."""
+        """Drop the intervals' transition matrices and the preparation (all are linearised at the next step)."""
         if self._prepared_for is not None:  # a prepared plan goes with its models
             self._plan = self._states = None
         self._model_a: np.ndarray | None = None  # (N, 12, 12)
         self._model_b: np.ndarray | None = None  # (N, 12, 6)
         self._cursor = np.array(0)  # the next interval to relinearise in turn (1 .. N-1)
         self._prepared_for = None
+        # The next step's intervals, prepared (prepare_next); they go with the models, which the
+        # preparation has already shifted, and are dropped only together with them.
+        self._next: ShootingIntervals | None = None
 
     # -- state -----------------------------------------------------------------------------
     _SNAPSHOT = (
@@ -285,8 +314,11 @@ class Nmpc:
     )
 
     def snapshot(self) -> dict:
-        """The whole internal state as plain data: plan, predicted states, bias, warm start."""
-        return {name: None if (v := getattr(self, name)) is None else v.tolist() for name in self._SNAPSHOT}
+        """The whole internal state as plain data: plan, predicted states, bias, warm start, preparation."""
+        state = {name: None if (v := getattr(self, name)) is None else v.tolist() for name in self._SNAPSHOT}
+        prepared = self._next
+        state["_next"] = None if prepared is None else {k: v.tolist() for k, v in vars(prepared).items()}
+        return state
 
     def restore(self, snapshot: dict) -> None:
         """Go back to a :meth:`snapshot` (taken with the same horizon)."""
@@ -298,10 +330,15 @@ class Nmpc:
         for name in self._SNAPSHOT:
             value = snapshot[name]
             setattr(self, name, None if value is None else np.asarray(value, dtype=float))
+        prepared = snapshot["_next"]
+        self._next = None if prepared is None else ShootingIntervals(**{k: np.asarray(v) for k, v in prepared.items()})
 
     # -- the control step --------------------------------------------------------------
     def step(self, state: object, pose_ref: object, rate_ref: object, step_size: float | None = None) -> NmpcStep:
-        """Compute the forces for the next sample.
+        """The feedback phase: the forces for the next sample, from the measurement.
+
+        Call :meth:`prepare_next` after it (once the forces are applied) to do the next step's
+        work that needs no measurement; a step that finds it not done does it first.
 
         Parameters
         ----------
@@ -332,6 +369,7 @@ class Nmpc:
         self._check_reference(reference)
         if self._prepared_for is not None and np.max(np.abs(x0 - self._prepared_for)) > PREPARED_STATE_TOLERANCE:
             self.reset()  # prepared for another state: start cold
+        self._prepare_next()  # when the caller did not
 
         rate = reference[6:]
         acceleration = np.zeros(6) if self._previous_rate_ref is None else (rate - self._previous_rate_ref) / h
@@ -342,7 +380,7 @@ class Nmpc:
         else:
             self.bias = np.zeros(6)
         hold = self._hold(pose_preview, rate_preview, acceleration)
-        plan, states = self._linearisation_points(x0, hold)
+        intervals = self._linearised(x0, hold)
         if self._terminal_weight is None:  # 2 ms, once per run (the linearisation at rest tracks worse)
             self._terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
         target = np.hstack([pose_preview - self.bias, rate_preview])  # the pose less the bias
@@ -350,10 +388,42 @@ class Nmpc:
         # Non-finite intermediate numbers (a diverging prediction) fail the bound checks and then
         # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
         with np.errstate(invalid="ignore", over="ignore"):
-            force, status, message = self._solve(x0, plan, states, target, hold)
+            force, status, message = self._solve(x0, intervals, target, hold)
         self._prepared_for = None
         self._previous_force = force
         return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
+
+    def prepare_next(self) -> float:
+        """The preparation phase: the next step's work that needs no measurement.
+
+        The plan is shifted by one sample; every interval but the first gets its end state
+        (RK4) and ``relinearise - 1`` of them, in turn, fresh transition matrices; the leg
+        lengths and their Jacobians at the predicted nodes are evaluated. The next
+        :meth:`step` then only linearises the first interval, from its measured state, and
+        solves. Calling it again, or before any step, does nothing.
+
+        Returns
+        -------
+        float
+            Its wall time (s).
+
+        """
+        start = time.perf_counter()
+        self._prepare_next()
+        return time.perf_counter() - start
+
+    def _prepare_next(self, shift: bool = True) -> None:
+        """Prepare the intervals of the next sample (``shift``) or of the same one again."""
+        if self._next is not None or self._plan is None or self._model_a is None:
+            return  # prepared already, or nothing to start from (the next step linearises every interval)
+        if shift:
+            for model in (self._model_a, self._model_b):
+                model[:-1] = model[1:]  # interval j + 1 of this step is interval j of the next
+            plan = np.vstack([self._plan[1:], self._plan[-1:]])  # the new last interval: a copy of the old
+            states = np.vstack([self._states[1:], self._states[-1:]])  # row 0: replaced by the measurement
+        else:
+            plan, states = self._plan, self._states.copy()
+        self._next = self._linearise_others(plan, states)
 
     def prepare(self, state: object, pose_ref: object, rate_ref: object) -> None:
         """Do a cold first step ahead, from the state and reference expected at the first step.
@@ -361,13 +431,13 @@ class Nmpc:
         A cold step costs several ordinary ones: every interval is linearised, the Riccati
         equation solved, and code and memory touched for the first time. This one runs it on
         ``state`` and the reference and keeps what it made (sensitivities, terminal weight, the
-        solved plan as the first step's starting guess) but none of its history (previous
-        force, reference rate, predicted pose). Call it before the first :meth:`step`, for
-        example with the initial values when leaving initialization; once the controller has
-        stepped it does nothing. The first step uses the preparation when its measured state
-        is within :data:`PREPARED_STATE_TOLERANCE` of ``state``, as an ordinary real-time
-        iteration (only its first interval and one other linearised afresh); otherwise it
-        starts cold.
+        solved plan as the first step's starting guess, prepared as by :meth:`prepare_next`
+        but not shifted) and none of its history (previous force, reference rate, predicted
+        pose). Call it before the first :meth:`step`, for example with the initial values when
+        leaving initialization; once the controller has stepped it does nothing. The first
+        step uses the preparation when its measured state is within
+        :data:`PREPARED_STATE_TOLERANCE` of ``state``, as an ordinary real-time iteration;
+        otherwise it starts cold.
 
         Parameters
         ----------
@@ -389,6 +459,7 @@ class Nmpc:
         self._previous_force = self._previous_rate_ref = self._predicted_pose = None
         self.bias = np.zeros(6)
         self._prepared_for = self._states[0].copy()
+        self._prepare_next(shift=False)  # the first step is for the same sample
 
     def _check_reference(self, reference: np.ndarray) -> None:
         """Reject reference rates beyond :data:`MAX_REFERENCE_RATE` and unreachable reference poses."""
@@ -430,22 +501,6 @@ class Nmpc:
         hold_map()
         return hold_map.outputs[0].T.copy()
 
-    def _linearisation_points(self, x0: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Forces (N, 6) and states (N + 1, 12) to linearise at: the shifted plan, or a cold rollout.
-
-        A prepared plan (:meth:`prepare`) is that rollout, made ahead for this step: used as it is.
-        """
-        s = self.settings
-        if self._plan is None:
-            plan = np.clip(hold, s.F_min, s.F_max)
-            rolled = self._run_interval(self._rollout, x0[None, :], plan)[0]
-            return plan, np.vstack([x0[None, :], rolled.T])
-        if self._prepared_for is not None:
-            return self._plan, np.vstack([x0[None, :], self._states[1:]])
-        plan = np.vstack([self._plan[1:], self._plan[-1:]])
-        states = np.vstack([x0[None, :], self._states[2:], self._states[-1:]])
-        return plan, states
-
     def _riccati(self, pose: np.ndarray, rate: np.ndarray, force: np.ndarray) -> np.ndarray:
         """Terminal weight ``P`` from the discrete Riccati equation at the reference.
 
@@ -475,50 +530,87 @@ class Nmpc:
         function()
         return function.outputs
 
-    def _interval_models(self, plan: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Each interval's end state (N, 12) and transition matrices A (N, 12, 12), B (N, 12, 6).
+    def _linearised(self, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
+        """The step's intervals: as prepared, with the first linearised now from ``x0``, else all now."""
+        intervals, self._next = self._next, None
+        if intervals is not None:
+            intervals.states[0] = x0
+            self._linearise(intervals, np.array([0]), self._stage_first)
+            return intervals
+        # No models to start from: every interval (copying the first's sensitivities to the rest
+        # instead drove a leg out of its stroke with a 1 N per step force-change bound).
+        n = self.settings.horizon
+        self._model_a, self._model_b = np.empty((n, 12, 12)), np.empty((n, 12, 6))
+        intervals = self._at_points(*self._points(x0, hold))
+        self._linearise(intervals, np.arange(n), self._stage_all)
+        return intervals
+
+    def _points(self, x0: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Forces (N, 6) and states (N + 1, 12) to linearise at, from ``x0``, when none were prepared.
+
+        The plan as :meth:`prepare` left it, the shifted plan, or without a plan a rollout of
+        ``hold`` (clipped to the bounds).
+        """
+        if self._plan is None:
+            plan = np.clip(hold, self.settings.F_min, self.settings.F_max)
+            rolled = self._run_interval(self._rollout, x0[None, :], plan)[0]
+            return plan, np.vstack([x0[None, :], rolled.T])
+        if self._prepared_for is not None:
+            return self._plan, np.vstack([x0[None, :], self._states[1:]])
+        plan = np.vstack([self._plan[1:], self._plan[-1:]])
+        return plan, np.vstack([x0[None, :], self._states[2:], self._states[-1:]])
+
+    def _linearise_others(self, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """Intervals 1..N-1 at ``plan`` and ``states``: exact end states, ``relinearise - 1`` linearised.
 
         The end states are always exact (the nonlinear RK4 step from each linearisation
-        point). The transition matrices of the first interval (from the measured state) and of
-        ``relinearise - 1`` others in turn are computed afresh; the rest keep the ones they got
-        at an earlier step, shifted along with the plan (interval ``j + 1`` of the last step
-        covers the time of interval ``j`` of this one). Like the frozen Jacobian within an
-        interval, that changes the Gauss-Newton step, not the point it converges to, and costs
-        a third of linearising every interval.
+        point). The transition matrices of ``relinearise - 1`` intervals in turn are computed
+        afresh (and the first interval's by the step, from the measured state); the rest keep
+        the ones they got at an earlier step, shifted along with the plan (interval ``j + 1``
+        of the last step covers the time of interval ``j`` of this one). Like the frozen
+        Jacobian within an interval, that changes the Gauss-Newton step, not the point it
+        converges to, and costs a fraction of linearising every interval.
         """
         n = self.settings.horizon
-        points_x, points_u = states[:-1], plan
-        # A cold start linearises every interval (copying the first's sensitivities to the rest
-        # instead drove a leg out of its stroke with a 1 N per step force-change bound).
-        if self._model_a is None or self._fresh >= n:
-            stage = self._stage_all
-            fresh = np.arange(n)
-            self._model_a, self._model_b = np.empty((n, 12, 12)), np.empty((n, 12, 6))
-        else:
-            if self._prepared_for is None:  # prepared models already cover this step's intervals
-                for model in (self._model_a, self._model_b):
-                    model[:-1] = model[1:]  # the new last interval starts from a copy of the old last
-            others = (int(self._cursor) + np.arange(self._fresh - 1)) % (n - 1) + 1
-            self._cursor = np.array(int(others[-1]) if others.size else int(self._cursor))
-            fresh = np.concatenate(([0], others))
-            stage = self._stage_some
-        count = fresh.size
-        x_fresh, a_fresh, b_fresh = self._run_interval(stage, points_x[fresh], points_u[fresh])
-        self._model_a[fresh] = a_fresh.reshape(12, count, 12).transpose(1, 0, 2)
-        self._model_b[fresh] = b_fresh.reshape(12, count, 6).transpose(1, 0, 2)
-        ends = np.empty((n, 12))
-        ends[fresh] = x_fresh.T
-        if count < n:  # the other intervals' end states, without their sensitivities
-            kept_mask = np.ones(n, dtype=bool)
-            kept_mask[fresh] = False
+        intervals = self._at_points(plan, states)
+        others = (int(self._cursor) + np.arange(self._fresh - 1)) % (n - 1) + 1
+        self._cursor = np.array(int(others[-1]))
+        self._linearise(intervals, others, self._stage_others)
+        kept_mask = np.ones(n, dtype=bool)
+        kept_mask[0] = False
+        kept_mask[others] = False
+        if kept_mask.any():  # the other intervals' end states, without their sensitivities
             kept = np.flatnonzero(kept_mask)
-            ends[kept] = self._run_interval(self._interval_map, points_x[kept], points_u[kept])[0].T
-        return ends, self._model_a, self._model_b
+            intervals.ends[kept] = self._run_interval(self._interval_map, states[kept], plan[kept])[0].T
+        return intervals
+
+    def _at_points(self, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """The intervals at ``plan`` and ``states`` with the leg lengths at nodes 1..N; no end state yet."""
+        n = self.settings.horizon
+        legs = self._legs_map
+        legs.inputs[0][:] = states[1:].T
+        legs.inputs[1][:] = self.p[:, None]
+        legs()
+        return ShootingIntervals(
+            plan=plan,
+            states=states,
+            ends=np.full((n, 12), np.nan),
+            lengths=legs.outputs[0].T.copy(),
+            leg_jacobians=legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2).copy(),
+        )
+
+    def _linearise(self, intervals: ShootingIntervals, which: np.ndarray, stage: BufferedFunction) -> None:
+        """End states and fresh transition matrices of the intervals ``which`` (``stage`` maps that many)."""
+        count = which.size
+        x_next, a, b = self._run_interval(stage, intervals.states[which], intervals.plan[which])
+        self._model_a[which] = a.reshape(12, count, 12).transpose(1, 0, 2)
+        self._model_b[which] = b.reshape(12, count, 6).transpose(1, 0, 2)
+        intervals.ends[which] = x_next.T
 
     def _solve(
-        self, x0: np.ndarray, plan: np.ndarray, states: np.ndarray, target: np.ndarray, hold: np.ndarray
+        self, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
     ) -> tuple[np.ndarray, int, str]:
-        """One iteration from the linearisation points ``plan`` and ``states``.
+        """One iteration from the linearisation points of ``intervals`` (every end state known).
 
         ``target`` (N, 12) is the reference at nodes 1..N, its pose less the bias; ``hold``
         (N, 6) the forces ``u_s`` that hold it (N). Returns the force, the status and why.
@@ -526,21 +618,16 @@ class Nmpc:
         s = self.settings
         n = s.horizon
         nu = 6 * n
-        x_next, a_all, b_all = self._interval_models(plan, states)
+        plan, states, x_next = intervals.plan, intervals.states, intervals.ends
+        a_all, b_all = self._model_a, self._model_b
         change_offset = np.zeros(nu)
         if self._previous_force is None:  # no previous force to change from: the first change is free
             change_bound = self._weights.change_bound_first
         else:
             change_bound = self._weights.change_bound
             change_offset[:6] = self._previous_force
-
         # Soft output bounds (eq. 16) on the pose and the leg lengths at nodes 1..N.
-        legs = self._legs_map
-        legs.inputs[0][:] = states[1:].T
-        legs.inputs[1][:] = self.p[:, None]
-        legs()
-        lengths = legs.outputs[0].T
-        leg_jacobians = legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2)
+        lengths, leg_jacobians = intervals.lengths, intervals.leg_jacobians
 
         def bounds_kept(forces: np.ndarray, pose: np.ndarray, hard: bool) -> bool:
             """Whether ``forces`` (6N) and the poses they give at nodes 1..N keep the bounds left out."""

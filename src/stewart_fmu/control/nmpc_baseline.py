@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from stewart_fmu.control.nmpc import Nmpc
+from stewart_fmu.control.nmpc import Nmpc, ShootingIntervals
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.model.dynamics import dynamics_expressions
@@ -232,9 +232,17 @@ class IpoptNmpc(Nmpc):
         self._multipliers = None
         self._accelerations = None
 
+    def _prepare_next(self, shift: bool = True) -> None:
+        """Nothing to prepare: IPOPT solves the whole problem at each step."""
+
+    def _linearised(self, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
+        """The points to start IPOPT from; it needs no linearisation."""
+        return self._at_points(*self._points(x0, hold))
+
     def _solve(
-        self, x0: np.ndarray, plan: np.ndarray, states: np.ndarray, target: np.ndarray, hold: np.ndarray
+        self, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
     ) -> tuple[np.ndarray, int, str]:
+        plan, states = intervals.plan, intervals.states
         opti, v = self._opti, self._symbols
         opti.set_value(v["x0"], x0)
         opti.set_value(v["target"], target.T)

@@ -58,10 +58,15 @@ def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
         "duration_s": float(times[-1] - times[0]),
         "steps": len(times) - 1,
     }
-    solve = f"{CONTROLLER}.solve_time"
+    solve, preparation = f"{CONTROLLER}.solve_time", f"{CONTROLLER}.preparation_time"
     if solve in frame:
         solve_times = frame[solve].to_numpy()[1:]  # row 0: after initialization, nothing solved yet
         metrics["solve_time_median_s"] = float(np.median(solve_times))
         metrics["solve_time_max_s"] = float(solve_times.max())
         metrics["solver_fallbacks"] = int(np.count_nonzero(frame[f"{CONTROLLER}.status"].to_numpy()[1:]))
+        if preparation in frame:  # the whole work of each step: its feedback and the next one's preparation
+            step_times = solve_times + frame[preparation].to_numpy()[1:]
+            metrics["preparation_time_median_s"] = float(np.median(frame[preparation].to_numpy()[1:]))
+            metrics["step_time_median_s"] = float(np.median(step_times))
+            metrics["step_time_max_s"] = float(step_times.max())
     return metrics

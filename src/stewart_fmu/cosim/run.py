@@ -67,8 +67,10 @@ _TABLE_METRICS = (
     ("rms_orientation_error_rad", "RMS orientation error (mrad)", 1e3),
     ("max_abs_force_N", "max abs F (N)", 1.0),
     ("settling_time_s", "settling time (s)", 1.0),
-    ("solve_time_median_s", "median step time (ms)", 1e3),
-    ("solve_time_max_s", "max step time (ms)", 1e3),
+    ("solve_time_median_s", "median feedback time (ms)", 1e3),
+    ("solve_time_max_s", "max feedback time (ms)", 1e3),
+    ("step_time_median_s", "median feedback + preparation (ms)", 1e3),
+    ("step_time_max_s", "max feedback + preparation (ms)", 1e3),
 )
 
 

@@ -28,6 +28,8 @@ PID_SCENARIO_KD = 25.0
 """Derivative gain (N s/m) that the PID scenarios bind (see :func:`scenario_xml`)."""
 CONTROLLERS = ("nmpc", "pid")
 TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
+WALL_TIME_COLUMNS = (f"{CONTROLLER}.solve_time", f"{CONTROLLER}.preparation_time")
+"""Recorded NMPC outputs that are wall times, not results (no two runs agree on them)."""
 """Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
 
 _NS = {
@@ -249,7 +251,9 @@ def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_fo
     # Outputs recorded although not wired: the whole plant state and reference, the NMPC's timing.
     recorded = {
         TRAJECTORY: [(name, "Real") for name in REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES],
-        CONTROLLER: [("solve_time", "Real"), ("status", "Integer")] if loop.controller == "nmpc" else [],
+        CONTROLLER: [("solve_time", "Real"), ("preparation_time", "Real"), ("status", "Integer")]
+        if loop.controller == "nmpc"
+        else [],
         PLATFORM: [(name, "Real") for name in POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES],
     }
     parameters = {TRAJECTORY: [("trajectory", "String", loop.trajectory)]}

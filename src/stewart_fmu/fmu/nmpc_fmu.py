@@ -33,6 +33,7 @@ from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, POSE_UNITS, RATE
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
 
 _SOLVE_TIME = "solve_time"
+_PREPARATION_TIME = "preparation_time"
 _STATUS = "status"
 
 
@@ -43,7 +44,14 @@ def _variables() -> list[Variable]:
         *group(POSE_NAMES, "input", POSE_UNITS, "Measured pose coordinate {name}"),
         *group(RATE_NAMES, "input", RATE_UNITS, "Measured rate {name}"),
         *group(FORCE_NAMES, "output", "N", "Force command for actuator {index}"),
-        Variable(_SOLVE_TIME, "output", 0.0, "s", "Wall time of the last control step"),
+        Variable(_SOLVE_TIME, "output", 0.0, "s", "Wall time of the last step's feedback phase, inputs to forces"),
+        Variable(
+            _PREPARATION_TIME,
+            "output",
+            0.0,
+            "s",
+            "Wall time of the preparation phase that followed it (the next step's work that needs no measurement)",
+        ),
         Variable(_STATUS, "output", 0, "", "0: QP solved; 1: QP failed, the shifted previous plan was applied"),
         *declared_variables(NmpcSettings),
         *platform_parameter_variables(),
@@ -51,7 +59,11 @@ def _variables() -> list[Variable]:
 
 
 class NMPC(Fmi2Slave):
-    """Nonlinear MPC of the Stewart platform (eqs. 12-17 of the paper), one real-time iteration per step."""
+    """Nonlinear MPC of the Stewart platform (eqs. 12-17 of the paper), one real-time iteration per step.
+
+    Each step is the iteration's feedback phase (the forces from the inputs, ``solve_time``)
+    followed by the preparation phase of the next step (``preparation_time``).
+    """
 
     author = "stewart-fmu"
     description = "NMPC of the Stewart platform: improved dynamic model, soft output and hard force bounds"
@@ -112,6 +124,8 @@ class NMPC(Fmi2Slave):
         values[_STATUS] = int(result.status)
         if result.status:
             self.log(result.message, Fmi2Status.warning)
+        # The forces are set: what is left of this step is the next one's preparation.
+        values[_PREPARATION_TIME] = controller.prepare_next()
 
     def _get_fmu_state(self) -> dict:
         """Every variable and the controller's plan, predicted states, bias and warm start."""
