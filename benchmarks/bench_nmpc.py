@@ -108,7 +108,9 @@ def part_times(controller: Nmpc, repeats: int = 200) -> dict[str, float]:
         "preparation: intervals linearised in turn": controller._stage_others,
         "feedback: first interval linearised": controller._stage_first,
         "feedback: u_s, inverse dynamics along the preview": controller._hold_map,
-        "feedback: unbounded minimiser (Riccati recursion)": controller._lq,
+        "preparation: Riccati equation, stages 1..N-1": controller._lq_matrices,
+        "feedback: Riccati equation, stage 0": controller._lq_first,
+        "feedback: Riccati vectors and forward pass": controller._lq,
         "feedback: tracking QP (DAQP), when a bound is active": controller._qp_tracking,
     }
     means = {}

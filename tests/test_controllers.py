@@ -215,6 +215,34 @@ def test_preparing_the_next_step_ahead_gives_the_same_forces(nmpc_functions: Nmp
     assert counts == [counted.settings.horizon, others, 1, others, 1, others]
 
 
+def test_new_weights_after_the_preparation_take_effect_at_the_next_step(nmpc_functions: NmpcFunctions) -> None:
+    # The preparation solves the Riccati equation with the weights of its time; new weights set
+    # after it must not meet that stale solution. (Its answer would be the wrong minimiser, which
+    # only a broken bound would send to the QP: so both steps must find their answer unbounded.)
+    heavier = NmpcSettings(Q_x=1.2e5, Q_y=1.2e5, Q_z=1.2e5)
+    pose, rate, _ = get_trajectory("circle_osc").evaluate(1.51)
+    forces, qp_calls = [], []
+    for weights_first in (True, False):
+        controller = Nmpc(functions=nmpc_functions)
+        _closed_loop(controller, "circle_osc", 150, prepare=True)  # the last step not prepared yet
+        state = controller._states[1].copy()  # the predicted state
+        if weights_first:
+            controller.set_settings(heavier)
+            controller.prepare_next()
+        else:
+            controller.prepare_next()
+            controller.set_settings(heavier)
+        solve_qp = controller._run_qp
+        controller._run_qp = lambda qp, nu, solve_qp=solve_qp: qp_calls.append(1) or solve_qp(qp, nu)
+        forces.append(controller.step(state, pose[0], rate[0]).force)
+    unchanged = Nmpc(functions=nmpc_functions)
+    _closed_loop(unchanged, "circle_osc", 150, prepare=True)
+    kept = unchanged.step(unchanged._states[1].copy(), pose[0], rate[0]).force
+    assert not qp_calls
+    assert np.abs(forces[0] - forces[1]).max() < 1e-9
+    assert np.abs(forces[0] - kept).max() > 1e-4  # the new weights changed the forces (by 3.6e-4 N)
+
+
 def test_prepared_first_step_tracks_like_a_cold_start(nmpc_functions: NmpcFunctions) -> None:
     cold = _closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150)
     prepared = _closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150, prepare=True)

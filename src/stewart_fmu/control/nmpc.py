@@ -142,31 +142,61 @@ class ShootingIntervals:
     """Leg lengths (N, 6) at nodes 1..N (m)."""
     leg_jacobians: np.ndarray
     """Their Jacobians ``dL/dq`` (N, 6, 6)."""
+    values: np.ndarray | None = None
+    """The Riccati equation at nodes 1..N-1 (:func:`_lq_matrix_pass`): the value ``W`` (18 x 18 (N - 1)),"""
+    gains: np.ndarray | None = None
+    """... the gains ``K`` (6 x 18 (N - 1)) ..."""
+    inverses: np.ndarray | None = None
+    """... and ``H_inv`` (6 x 6 (N - 1)); None until prepared (and after new weights)."""
+
+    @property
+    def riccati(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(values, gains, inverses)``, or None when not prepared."""
+        return None if self.values is None else (self.values, self.gains, self.inverses)
 
 
-def _lq_pass(functions: NmpcFunctions, n: int) -> ca.Function:
-    """Both passes of the Riccati recursion over ``n`` stages, as one function (see :mod:`lq_steps`).
+def _reverse(matrix: ca.MX, width: int) -> ca.MX:
+    """The blocks of ``width`` columns of ``matrix`` in reverse order."""
+    return ca.horzcat(*reversed(ca.horzsplit(matrix, width)))
 
-    Inputs in stage order: the terminal value ``W``, ``w``; the start ``z0 = [x0; u_prev]``;
-    ``A``, ``B``, ``c`` side by side; the pose target ``t``, ``u_s`` and the change weight
-    ``s`` per stage; ``on``, ``q`` and ``r``. Outputs: the forces ``u`` (6 x n) and the
-    predicted ``z`` at stages 1..n (18 x n). The backward pass takes the stages last first.
+
+def _lq_matrix_pass(functions: NmpcFunctions, stages: int) -> ca.Function:
+    """The Riccati equation backward over ``stages`` stages, as one function (see :mod:`lq_steps`).
+
+    Inputs in stage order: the value ``W_after`` after the last stage; ``A``, ``B`` side by side;
+    ``on``, ``q``, ``r`` and ``s`` per stage. Outputs in stage order: the value ``W`` at each
+    stage's node (18 x 18 stages), the gains ``K`` (6 x 18 stages) and ``H_inv`` (6 x 6 stages).
     """
-    names = ["W", "w", "z0", "A", "B", "c", "t", "u_s", "s", "on", "q", "r"]
-    shapes = [(18, 18), (18, 1), (18, 1), (12, 12 * n), (12, 6 * n), (12, n), (6, n), (6, n), (6, n), (1, n)]
-    shapes += [(6, n), (6, n)]
+    names = ["W_after", "A", "B", "on", "q", "r", "s"]
+    rows, widths = (12, 12, 1, 6, 6, 6), (12, 6, 1, 1, 1, 1)
+    shapes = [(18, 18)] + [(r, w * stages) for r, w in zip(rows, widths, strict=True)]
     symbols = [ca.MX.sym(name, *shape) for name, shape in zip(names, shapes, strict=True)]
-    value, linear, start, a, b, c, target, hold, change, on, q, r = symbols
+    value, *per_stage = symbols
+    backward = functions.lq_matrix.mapaccum("nmpc_lq_matrix_pass", stages, 1)
+    outputs = backward(value, *(_reverse(m, w) for m, w in zip(per_stage, widths, strict=True)))
+    in_order = [_reverse(m, w) for m, w in zip(outputs, (18, 18, 6), strict=True)]
+    return ca.Function("nmpc_lq_matrices", symbols, in_order, names, ["W", "K", "H_inv"])
 
-    def reverse(matrix: ca.MX, width: int) -> ca.MX:
-        return ca.horzcat(*reversed(ca.horzsplit(matrix, width)))
 
-    backward = functions.lq_backward.mapaccum("nmpc_lq_backward_pass", n, 2)
+def _lq_solve(functions: NmpcFunctions, n: int) -> ca.Function:
+    """The Riccati recursion's vectors backward, then the forward pass, over ``n`` stages, as one function.
+
+    Inputs in stage order: the terminal ``w``; the start ``z0 = [x0; u_prev]``; per stage the
+    value ``W`` after it, its ``K`` and ``H_inv`` (:func:`_lq_matrix_pass`), ``A``, ``B``,
+    ``c``, the pose target ``t``, ``on``, ``u_s``, ``q`` and ``r``, side by side. Outputs: the
+    forces ``u`` (6 x n) and the predicted ``z`` at stages 1..n (18 x n).
+    """
+    names = ["w", "z0", "W", "K", "H_inv", "A", "B", "c", "t", "on", "u_s", "q", "r"]
+    rows, widths = (18, 6, 6, 12, 12, 12, 6, 1, 6, 6, 6), (18, 18, 6, 12, 6, 1, 1, 1, 1, 1, 1)
+    shapes = [(18, 1), (18, 1)] + [(r, w * n) for r, w in zip(rows, widths, strict=True)]
+    symbols = [ca.MX.sym(name, *shape) for name, shape in zip(names, shapes, strict=True)]
+    linear, start, *per_stage = symbols
+    _, gains, _, a, b, c = per_stage[:6]
+    vector = functions.lq_vector.mapaccum("nmpc_lq_vector_pass", n, 1)
+    _, feedforward = vector(linear, *(_reverse(m, w) for m, w in zip(per_stage, widths, strict=True)))
     forward = functions.lq_forward.mapaccum("nmpc_lq_forward_pass", n, 1)
-    stages = [reverse(m, w) for m, w in ((a, 12), (b, 6), (c, 1), (target, 1), (on, 1), (hold, 1))]
-    _, _, gain, feedforward = backward(value, linear, *stages, reverse(q, 1), reverse(r, 1), reverse(change, 1))
-    states, forces = forward(start, reverse(gain, 18), reverse(feedforward, 1), a, b, c)
-    return ca.Function("nmpc_lq_pass", symbols, [forces, states], names, ["u", "z"])
+    states, forces = forward(start, gains, _reverse(feedforward, 1), a, b, c)
+    return ca.Function("nmpc_lq_solve", symbols, [forces, states], names, ["u", "z"])
 
 
 def _dense_qp(name: str, n_var: int, n_con: int) -> BufferedFunction:
@@ -228,6 +258,8 @@ class Nmpc:
             self.reset()
         elif sample_time_changed:
             self._forget_models()
+        elif self._next is not None:  # the prepared Riccati matrices used the old weights
+            self._next.values = self._next.gains = self._next.inverses = None
 
     def _build(self) -> None:
         s = self.settings
@@ -242,12 +274,18 @@ class Nmpc:
         self._legs_map = BufferedFunction(self.functions.legs.map(n))
         self._legs_one = BufferedFunction(self.functions.legs)
         self._hold_map = BufferedFunction(self.functions.hold.map(n))
-        # The Riccati recursion for the unbounded minimiser; the weights are fixed per setting.
-        self._lq = BufferedFunction(_lq_pass(self.functions, n), densify=False)
-        self._lq.input("on")[:] = np.r_[0.0, np.ones(n - 1)]  # node 0 is measured: no pose cost
-        self._lq.input("q")[:] = s.Q[:, None]
-        self._lq.input("r")[:] = s.R[:, None]
-        self._lq.input("s")[:] = s.S[:, None]
+        # The Riccati recursion for the unbounded minimiser: its matrices over stages 1..N-1
+        # (prepared), over stage 0, then its vectors and the forward pass. Weights fixed per setting.
+        self._lq_matrices = BufferedFunction(_lq_matrix_pass(self.functions, n - 1))
+        self._lq_first = BufferedFunction(self.functions.lq_matrix)
+        self._lq = BufferedFunction(_lq_solve(self.functions, n))
+        self._lq_matrices.input("on")[:] = 1.0
+        self._lq_first.input("on")[:] = 0.0  # node 0 is measured: no pose cost
+        self._lq.input("on")[:] = np.r_[0.0, np.ones(n - 1)]
+        self._lq_matrices.input("s")[:] = s.S[:, None]  # stage 0's depends on the previous force
+        for function in (self._lq_matrices, self._lq_first, self._lq):
+            function.input("q")[:] = s.Q[:, None]
+            function.input("r")[:] = s.R[:, None]
         # du_j = u_j - u_{j-1}: D U - e, with e = [u_prev, 0, ...]
         self._difference = np.eye(nu) - np.eye(nu, k=-6)
         self._weights = _QpWeights.of(s, self._difference)
@@ -398,9 +436,10 @@ class Nmpc:
 
         The plan is shifted by one sample; every interval but the first gets its end state
         (RK4) and ``relinearise - 1`` of them, in turn, fresh transition matrices; the leg
-        lengths and their Jacobians at the predicted nodes are evaluated. The next
-        :meth:`step` then only linearises the first interval, from its measured state, and
-        solves. Calling it again, or before any step, does nothing.
+        lengths and their Jacobians at the predicted nodes are evaluated, and the Riccati
+        equation solved over every stage but the first. The next :meth:`step` then only
+        linearises the first interval, from its measured state, and solves. Calling it again,
+        or before any step, does nothing.
 
         Returns
         -------
@@ -423,7 +462,11 @@ class Nmpc:
             states = np.vstack([self._states[1:], self._states[-1:]])  # row 0: replaced by the measurement
         else:
             plan, states = self._plan, self._states.copy()
-        self._next = self._linearise_others(plan, states)
+        self._next = intervals = self._linearise_others(plan, states)
+        if self._terminal_weight is not None:
+            intervals.values, intervals.gains, intervals.inverses = self._riccati_matrices(
+                self._model_a[1:], self._model_b[1:]
+            )
 
     def prepare(self, state: object, pose_ref: object, rate_ref: object) -> None:
         """Do a cold first step ahead, from the state and reference expected at the first step.
@@ -653,7 +696,7 @@ class Nmpc:
         # raise the optimal cost, and a kept soft bound has zero slack). While the platform
         # tracks, no bound is active and the first is enough.
         affine = x_next - (a_all @ states[:-1, :, None] + b_all @ plan[:, :, None])[:, :, 0]
-        unbounded, predicted = self._minimise_unbounded(x0, a_all, b_all, affine, target, hold)
+        unbounded, predicted = self._minimise_unbounded(x0, a_all, b_all, affine, target, hold, intervals.riccati)
         if bounds_kept(unbounded, predicted[:, :6], hard=True):
             return self._accept(x0, unbounded, predicted)
 
@@ -722,6 +765,18 @@ class Nmpc:
             return self._fallback(plan, states, why)
         return self._accept(x0, forces, free + sensitivity @ forces)
 
+    def _riccati_matrices(self, a_rest: np.ndarray, b_rest: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The Riccati equation over stages 1..N-1 with their models ``a_rest``, ``b_rest``: ``W``, ``K``, ``H_inv``."""
+        matrices = self._lq_matrices
+        value = matrices.input("W_after")
+        value[:] = 0.0
+        value[:12, :12] = self._terminal_weight
+        matrices.input("A")[:] = a_rest.transpose(1, 0, 2).reshape(12, -1)
+        matrices.input("B")[:] = b_rest.transpose(1, 0, 2).reshape(12, -1)
+        matrices()
+        values, gains, inverses = matrices.outputs
+        return values.copy(), gains.copy(), inverses.copy()
+
     def _minimise_unbounded(
         self,
         x0: np.ndarray,
@@ -730,30 +785,42 @@ class Nmpc:
         affine: np.ndarray,
         target: np.ndarray,
         hold: np.ndarray,
+        riccati: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The QP's minimiser without bounds, by the Riccati recursion (:func:`_lq_pass`).
+        """The QP's minimiser without bounds, by the Riccati recursion (:mod:`lq_steps`).
 
         The dynamics are ``x_{j+1} = A_j x_j + B_j u_j + affine_j``; ``target`` (N, 12) is the
-        reference at nodes 1..N (pose with the bias taken off). Returns the forces (6N) and
-        the predicted states at nodes 1..N (N, 12).
+        reference at nodes 1..N (pose with the bias taken off); ``riccati`` the prepared
+        Riccati equation over stages 1..N-1 (:meth:`_riccati_matrices`), solved here when
+        None. Returns the forces (6N) and the predicted states at nodes 1..N (N, 12).
         """
         n = self.settings.horizon
         terminal = self._terminal_weight
+        values, gains, inverses = riccati or self._riccati_matrices(a_all[1:], b_all[1:])
+        first = self._lq_first
+        first.input("W")[:] = values[:, :18]
+        first.input("A")[:] = a_all[0]
+        first.input("B")[:] = b_all[0]
+        first.input("s")[:, 0] = 0.0 if self._previous_force is None else self.settings.S
+        first()
         lq = self._lq
-        value, linear, start, a, b, c, pose_target, hold_in, change = lq.inputs[:9]
-        value[:12, :12] = terminal
+        linear, start, value_after, gain, inverse, a, b, c, pose_target, _, hold_in = lq.inputs[:11]
         linear[:12, 0] = -terminal @ target[-1]
         start[:12, 0] = x0
         start[12:, 0] = 0.0 if self._previous_force is None else self._previous_force
+        value_after[:, : 18 * (n - 1)] = values  # stage j's value after it is node j + 1's
+        value_after[:, 18 * (n - 1) :] = 0.0
+        value_after[:12, 18 * (n - 1) : 18 * (n - 1) + 12] = terminal
+        gain[:, :18], gain[:, 18:] = first.output("K"), gains
+        inverse[:, :6], inverse[:, 6:] = first.output("H_inv"), inverses
         a[:] = a_all.transpose(1, 0, 2).reshape(12, 12 * n)
         b[:] = b_all.transpose(1, 0, 2).reshape(12, 6 * n)
         c[:] = affine.T
         pose_target[:, 1:] = target[:-1, :6].T  # stage j carries node j's pose cost (none at node 0)
         hold_in[:] = hold.T
-        change[:, 0] = 0.0 if self._previous_force is None else self.settings.S
         lq()
         forces, states = lq.outputs
-        return forces.T.ravel(), states[:12].T.copy()
+        return forces.T.flatten(), states[:12].T.copy()  # copies: the buffers are overwritten by the next call
 
     def _run_qp(self, qp: BufferedFunction, nu: int) -> tuple[np.ndarray | None, str]:
         """Solve a QP whose data is set: its forces (clipped to their bounds), or None and why not."""

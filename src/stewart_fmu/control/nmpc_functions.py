@@ -42,8 +42,9 @@ class NmpcFunctions:
         ``(x, p) -> (L, J)``: leg lengths (m) and their Jacobian ``dL/dq`` (6x6).
     hold : casadi.Function
         ``(q, qd, qdd, p) -> F``: inverse dynamics, the forces (N) that give ``q''``.
-    lq_backward, lq_forward : casadi.Function
-        One stage of the Riccati recursion that minimises the QP when no bound is active
+    lq_matrix, lq_vector, lq_forward : casadi.Function
+        One stage of the Riccati recursion that minimises the QP when no bound is active: the
+        backward pass's matrices and vectors, and the forward pass
         (:mod:`stewart_fmu.control.lq_steps`).
 
     """
@@ -52,12 +53,13 @@ class NmpcFunctions:
     interval: ca.Function
     legs: ca.Function
     hold: ca.Function
-    lq_backward: ca.Function
+    lq_matrix: ca.Function
+    lq_vector: ca.Function
     lq_forward: ca.Function
 
     def all(self) -> list[ca.Function]:
         """The functions (what goes into the compiled library)."""
-        return [self.stage, self.interval, self.legs, self.hold, self.lq_backward, self.lq_forward]
+        return [self.stage, self.interval, self.legs, self.hold, self.lq_matrix, self.lq_vector, self.lq_forward]
 
     @classmethod
     def build(cls, model: StewartModel | None = None) -> NmpcFunctions:
@@ -130,12 +132,14 @@ class NmpcFunctions:
             interval=interval,
             legs=legs,
             hold=hold,
-            lq_backward=lq_steps.backward_stage(),
+            lq_matrix=lq_steps.backward_matrix_stage(),
+            lq_vector=lq_steps.backward_vector_stage(),
             lq_forward=lq_steps.forward_stage(),
         )
 
     @classmethod
     def load(cls, library: str) -> NmpcFunctions:
         """Load the functions from a compiled library (RuntimeError if it cannot)."""
-        names = ("nmpc_stage", "nmpc_interval", "nmpc_legs", "nmpc_hold", "nmpc_lq_backward", "nmpc_lq_forward")
+        names = ("nmpc_stage", "nmpc_interval", "nmpc_legs", "nmpc_hold")
+        names += ("nmpc_lq_matrix", "nmpc_lq_vector", "nmpc_lq_forward")
         return cls(*(ca.external(name, library) for name in names))
