@@ -41,6 +41,24 @@ def test_mass_matrix_is_the_hessian_of_the_kinetic_energy() -> None:
         assert np.abs(assembled - hessian).max() < 1e-12 * np.abs(hessian).max()
 
 
+def test_coriolis_term_is_eq_10_by_differentiating_the_kinetic_energy() -> None:
+    # N is evaluated body by body (Kane's velocity terms); eq. 10 defines it from K:
+    # N = (dM/dt) q' - dK/dq, with (dM/dt) q' the derivative of the momentum dK/dq' along q'.
+    import casadi as ca
+
+    from stewart_fmu.model.dynamics import dynamics_expressions
+
+    q, qd, p = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", StewartModel.n_params)
+    terms = dynamics_expressions(q, qd, p)
+    eq_10 = ca.jtimes(ca.gradient(terms.kinetic, qd), q, qd) - ca.gradient(terms.kinetic, q)
+    both = ca.Function("both", [q, qd, p], [terms.coriolis, eq_10])
+    for params in (PlatformParameters(I_pod_axial=0.0125), PlatformParameters(m_platform=3.0, I_pod_transverse=0.02)):
+        for pose, rates in random_states(20, seed=12):
+            kane, lagrange = (np.asarray(n).ravel() for n in both(pose, rates * 5.0, params.to_vector()))
+            assert np.abs(kane - lagrange).max() < 1e-12 * np.abs(lagrange).max()
+            assert np.abs(lagrange).max() > 1e-3  # a state that moves: the term is not zero
+
+
 def test_inverse_then_forward_dynamics_returns_the_acceleration(model: StewartPlatformModel) -> None:
     rng = np.random.default_rng(6)
     worst = 0.0
