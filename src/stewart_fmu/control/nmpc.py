@@ -155,6 +155,16 @@ class ShootingIntervals:
         return None if self.values is None else (self.values, self.gains, self.inverses)
 
 
+def _plain(array: np.ndarray | None) -> list | None:
+    """An array as nested lists (a snapshot's plain data), None kept."""
+    return None if array is None else array.tolist()
+
+
+def _array(data: list | None) -> np.ndarray | None:
+    """The array of :func:`_plain`'s lists, None kept."""
+    return None if data is None else np.asarray(data, dtype=float)
+
+
 def _reverse(matrix: ca.MX, width: int) -> ca.MX:
     """The blocks of ``width`` columns of ``matrix`` in reverse order."""
     return ca.horzcat(*reversed(ca.horzsplit(matrix, width)))
@@ -353,9 +363,9 @@ class Nmpc:
 
     def snapshot(self) -> dict:
         """The whole internal state as plain data: plan, predicted states, bias, warm start, preparation."""
-        state = {name: None if (v := getattr(self, name)) is None else v.tolist() for name in self._SNAPSHOT}
+        state = {name: _plain(getattr(self, name)) for name in self._SNAPSHOT}
         prepared = self._next
-        state["_next"] = None if prepared is None else {k: v.tolist() for k, v in vars(prepared).items()}
+        state["_next"] = None if prepared is None else {k: _plain(v) for k, v in vars(prepared).items()}
         return state
 
     def restore(self, snapshot: dict) -> None:
@@ -366,10 +376,9 @@ class Nmpc:
                 f"the saved NMPC state has horizon {len(plan)}, the controller {self.settings.horizon}"
             )
         for name in self._SNAPSHOT:
-            value = snapshot[name]
-            setattr(self, name, None if value is None else np.asarray(value, dtype=float))
+            setattr(self, name, _array(snapshot[name]))
         prepared = snapshot["_next"]
-        self._next = None if prepared is None else ShootingIntervals(**{k: np.asarray(v) for k, v in prepared.items()})
+        self._next = None if prepared is None else ShootingIntervals(**{k: _array(v) for k, v in prepared.items()})
 
     # -- the control step --------------------------------------------------------------
     def step(self, state: object, pose_ref: object, rate_ref: object, step_size: float | None = None) -> NmpcStep:
