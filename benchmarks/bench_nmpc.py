@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> None:
     start = time.perf_counter()
     derivatives = ResidualFunctions.build(PlatformParameters())
     if not args.interpreted_baseline:
-        print("compiling the IPOPT baseline's derivatives (gcc, about 5 minutes the first time)...", flush=True)
+        print("compiling the IPOPT baseline's derivatives (gcc, about 3.5 minutes the first time)...", flush=True)
         baseline_library, message = compile_function(derivatives.all(), COMPILE_CACHE, BASELINE_LIBRARY)
         if baseline_library is None:
             raise SystemExit(f"error: cannot compile the baseline's functions: {message}")
