@@ -30,10 +30,18 @@ Timing convention: the reference given to :meth:`Nmpc.step` is the target of the
 predicted node, one sample after the measured state (what a Gauss-Seidel master delivers when
 the trajectory steps before the controller).
 
-Preparation: a cold first step costs several ordinary ones (every interval linearised and the
-Riccati equation solved). :meth:`Nmpc.prepare`, given the initial state and reference before
-the first measurement is due (the NMPC FMU calls it when it leaves initialization mode), does
-that work ahead, so that the first step is an ordinary real-time iteration.
+Phases: :meth:`Nmpc.step` is the feedback phase, from the measurement to the forces (the first
+interval linearised from the measured state, ``u_s``, the Riccati equation's first stage and
+the recursion's vectors, the bound checks). :meth:`Nmpc.prepare_next`, called once the forces
+are out, is the preparation phase: the next step's work that needs no measurement (the shifted
+plan, the other intervals' end states and sensitivities, the leg lengths at the predicted
+nodes, the Riccati equation over the other stages). A step that finds it not done does it
+first, with the same numbers.
+
+First step: a cold step costs several ordinary ones (every interval linearised and the terminal
+weight's Riccati equation solved). :meth:`Nmpc.prepare`, given the initial state and reference
+before the first measurement is due (the NMPC FMU calls it when it leaves initialization mode),
+does that work ahead, so that the first step is an ordinary feedback phase.
 """
 
 from __future__ import annotations
@@ -532,8 +540,9 @@ class Nmpc:
         outside = np.flatnonzero(~((lengths >= low) & (lengths <= high)))
         if outside.size:
             i = int(outside[0])
+            pose = ", ".join(f"{v:.4g}" for v in reference[:6])
             raise ParameterError(
-                f"the reference pose (x_ref .. yaw_ref = {np.round(reference[:6], 4).tolist()}) is outside the "
+                f"the reference pose (x_ref .. yaw_ref = [{pose}]) is outside the "
                 f"workspace: leg {i + 1} would be {lengths[i]:.4g} m long; allowed stroke [{low:g}, {high:g}] m"
             )
 

@@ -159,7 +159,8 @@ class Plant:
         if not np.all(np.isfinite(state)) or abs(state[4]) > MAX_ABS_PITCH_RAD:
             raise IntegrationError(
                 f"the plant state left the valid region at t = {end:.4f} s (pitch = {state[4]:.4g} rad, "
-                f"finite = {bool(np.all(np.isfinite(state)))}); the forces {np.round(force, 3)} N drove it away"
+                f"finite = {bool(np.all(np.isfinite(state)))}); the forces [{', '.join(f'{f:.4g}' for f in force)}] N "
+                "drove it away"
             )
         lengths = self.model.leg_lengths(state[:6], check_stroke=False)
         try:
