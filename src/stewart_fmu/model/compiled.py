@@ -1,10 +1,9 @@
 """Compiled CasADi functions: C generated once, compiled with gcc, cached by content.
 
-The plant's step runs 12 to 16 times faster compiled than in CasADi's SX virtual machine
-(`make bench`).
-gcc -O1 builds code as fast as -O3 in far less time (about 30 s for the plant step), so the
-library is built once per content hash and reused; when it cannot be built or loaded, the
-caller falls back to the uncompiled function.
+The plant's step runs about 6 times faster compiled than in CasADi's SX virtual machine
+(`make bench`). gcc -O1 builds code as fast as -O3 in far less time (about 2 s for the plant
+step, 30 s for the NMPC's functions), so the library is built once per content hash and
+reused; when it cannot be built or loaded, the caller falls back to the uncompiled function.
 """
 
 from __future__ import annotations
