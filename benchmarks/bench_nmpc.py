@@ -34,9 +34,9 @@ from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.scenario import load_scenario
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function, load_compiled
+from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.plant import Plant, rk4_step_function
+from stewart_fmu.model.plant import Plant, compile_step, load_step
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.trajectories import TRAJECTORIES, get_trajectory
 
@@ -46,9 +46,8 @@ STEP = 0.01
 
 def compiled_plant_step() -> object:
     """The plant's compiled RK4 step, as the plant FMU runs it (None where gcc is missing)."""
-    functions = StewartPlatformModel().functions
-    library, _ = compile_function(rk4_step_function(functions.ode, functions.n_params), COMPILE_CACHE)
-    return None if library is None else load_compiled("rk4_step", library)
+    library, _ = compile_step(StewartPlatformModel().functions, COMPILE_CACHE)
+    return None if library is None else load_step(library)
 
 
 def closed_loop(controller: Nmpc, trajectory: str, steps: int, label: str, plant_step: object = None) -> dict:

@@ -22,8 +22,7 @@ import numpy as np
 
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function, load_compiled
-from stewart_fmu.model.plant import SUBSTEPS, Plant, rk4_step_function
+from stewart_fmu.model.plant import SUBSTEPS, Plant, compile_step, load_step
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, StewartPlatformModel
 
 REPO = Path(__file__).resolve().parents[1]
@@ -73,10 +72,10 @@ def main() -> None:
 
     core = per_call(None, 150, rounds=3, setup=core_run)
 
-    library, message = compile_function(rk4_step_function(f.ode, f.n_params), COMPILE_CACHE)
+    library, message = compile_step(f, COMPILE_CACHE)
     compiled = None
     if library is not None:
-        step_function = load_compiled("rk4_step", library)
+        step_function = load_step(library)
 
         def compiled_run() -> Callable[[int], None]:
             plant = Plant(model, step_function=step_function)

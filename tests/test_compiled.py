@@ -8,17 +8,16 @@ import numpy as np
 import pytest
 
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function, load_compiled
-from stewart_fmu.model.plant import Plant, rk4_step_function
+from stewart_fmu.model.plant import Plant, compile_step, load_step
 from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
 
 
 def test_compiled_and_uncompiled_steps_agree(model: StewartPlatformModel, fmu_dir: Path) -> None:
     # fmu_dir first: the FMU build has compiled (and cached) the same library already.
-    library, message = compile_function(rk4_step_function(model.functions.ode, model.functions.n_params), COMPILE_CACHE)
+    library, message = compile_step(model.functions, COMPILE_CACHE)
     if library is None:
         pytest.skip(f"no compiled step on this machine: {message}")
-    compiled = Plant(model, step_function=load_compiled("rk4_step", library))
+    compiled = Plant(model, step_function=load_step(library))
     uncompiled = Plant(model)
     rng = np.random.default_rng(12)
     hold = model.static_forces(HOME_POSE)

@@ -56,12 +56,10 @@ class FmuRecipe:
 
 def _compiled_plant_step() -> dict[str, Path]:
     from stewart_fmu.fmu.stewart_platform_fmu import COMPILED_STEP_LIBRARY
-    from stewart_fmu.model.compiled import compile_function
     from stewart_fmu.model.model import StewartModel
-    from stewart_fmu.model.plant import rk4_step_function
+    from stewart_fmu.model.plant import compile_step
 
-    functions = StewartModel()
-    library, message = compile_function(rk4_step_function(functions.ode, functions.n_params), COMPILE_CACHE)
+    library, message = compile_step(StewartModel(), COMPILE_CACHE)
     if library is None:
         print(f"warning: StewartPlatform: plant step not compiled ({message}); it will run uncompiled", file=sys.stderr)
         return {}

@@ -25,10 +25,9 @@ from stewart_fmu.fmu.variables import (
     platform_parameter_variables,
     register_variables,
 )
-from stewart_fmu.model.compiled import load_compiled
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.plant import Plant, load_step
 from stewart_fmu.model.platform import (
     FORCE_NAMES,
     HOME_POSE,
@@ -111,7 +110,7 @@ class StewartPlatform(Fmi2Slave):
 
     def _compiled_step(self) -> Any:
         """The compiled plant step shipped in the FMU's resources, or None (then uncompiled)."""
-        return load_resource_library(self, COMPILED_STEP_LIBRARY, lambda path: load_compiled("rk4_step", Path(path)))
+        return load_resource_library(self, COMPILED_STEP_LIBRARY, lambda path: load_step(Path(path)))
 
     def _initial_outputs(self) -> None:
         """In initialization mode, outputs are the initial state for the parameters set so far.

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from stewart_fmu.errors import IntegrationError, StrokeError, check_finite, check_step_size
+from stewart_fmu.model.compiled import compile_function, load_compiled
+from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, MAX_ABS_PITCH_RAD, StewartPlatformModel
 
 NOMINAL_STEP_S = 0.01
@@ -23,6 +26,8 @@ NOMINAL_STEP_S = 0.01
 
 SUBSTEPS = 4
 """RK4 substeps per nominal step (so at most 2.5 ms each)."""
+STEP_FUNCTION = "rk4_step"
+"""Name of the step function (:func:`rk4_step_function`), also in its compiled library."""
 
 
 def rk4_step_function(ode: ca.Function, n_params: int, substeps: int = SUBSTEPS) -> ca.Function:
@@ -50,7 +55,20 @@ def rk4_step_function(ode: ca.Function, n_params: int, substeps: int = SUBSTEPS)
         k3 = ode(state + dt / 2 * k2, force, p)
         k4 = ode(state + dt * k3, force, p)
         state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("rk4_step", [x, force, p, h], [state], ["x", "F", "p", "h"], ["x_next"])
+    return ca.Function(STEP_FUNCTION, [x, force, p, h], [state], ["x", "F", "p", "h"], ["x_next"])
+
+
+def compile_step(functions: StewartModel, cache_dir: Path) -> tuple[Path | None, str]:
+    """Compile the plant's step (:func:`rk4_step_function`) into ``cache_dir``: the library, or None and why.
+
+    What the plant FMU ships; :func:`load_step` loads it (see :func:`compile_function`).
+    """
+    return compile_function(rk4_step_function(functions.ode, functions.n_params), cache_dir)
+
+
+def load_step(library: Path) -> ca.Function:
+    """The compiled step from a library of :func:`compile_step` (RuntimeError if it cannot be loaded)."""
+    return load_compiled(STEP_FUNCTION, library)
 
 
 class Plant:
