@@ -28,9 +28,9 @@ PID_SCENARIO_KD = 25.0
 """Derivative gain (N s/m) that the PID scenarios bind (see :func:`scenario_xml`)."""
 CONTROLLERS = ("nmpc", "pid")
 TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
+"""Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
 WALL_TIME_COLUMNS = (f"{CONTROLLER}.solve_time", f"{CONTROLLER}.preparation_time")
 """Recorded NMPC outputs that are wall times, not results (no two runs agree on them)."""
-"""Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
 
 _NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

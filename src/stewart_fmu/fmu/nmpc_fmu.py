@@ -128,7 +128,7 @@ class NMPC(Fmi2Slave):
         values[_PREPARATION_TIME] = controller.prepare_next()
 
     def _get_fmu_state(self) -> dict:
-        """Every variable and the controller's plan, predicted states, bias and warm start."""
+        """Every variable and the controller's plan, predicted states, bias, warm start and preparation."""
         return capture(self, self.values, lambda: None if self.controller is None else self.controller.snapshot())
 
     def _set_fmu_state(self, state: dict) -> None:
