@@ -234,8 +234,8 @@ def test_new_weights_after_the_preparation_take_effect_at_the_next_step(nmpc_fun
         else:
             controller.prepare_next()
             controller.set_settings(heavier)
-        if not weights_first:  # a snapshot of the preparation without its Riccati matrices
             assert controller._next.riccati is None
+            # and a snapshot keeps the preparation without its Riccati matrices
             controller.restore(json.loads(json.dumps(controller.snapshot())))
         solve_qp = controller._run_qp
         controller._run_qp = lambda qp, nu, solve_qp=solve_qp: qp_calls.append(1) or solve_qp(qp, nu)
