@@ -80,6 +80,9 @@ class Body:
     inertia_times : callable
         ``w -> I w``: the inertia tensor about the centre of mass (kg m^2) times a vector or
         the columns of a matrix, without forming ``I`` (cheaper for the pods' axisymmetric one).
+    translation, rotation : casadi.SX
+        The velocity Jacobians ``J = d centre/dq`` and ``W = d angular_velocity/dq'`` (3x6): the
+        centre's velocity is ``J q'``, the angular velocity ``W q'``.
 
     """
 
@@ -87,13 +90,26 @@ class Body:
     centre: ca.SX
     angular_velocity: ca.SX
     inertia_times: Callable[[ca.SX], ca.SX]
+    translation: ca.SX
+    rotation: ca.SX
+
+
+def _body(
+    q: ca.SX, qd: ca.SX, mass: ca.SX, centre: ca.SX, angular_velocity: ca.SX, inertia_times: Callable[[ca.SX], ca.SX]
+) -> Body:
+    """A :class:`Body` with its velocity Jacobians, built once for the mass matrix and ``N``."""
+    return Body(
+        mass, centre, angular_velocity, inertia_times, ca.jacobian(centre, q), ca.jacobian(angular_velocity, qd)
+    )
 
 
 def bodies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> list[Body]:
     """The platform (in its body frame) and the twelve pods (in {B}, pod spin included)."""
     rotation = rotation_matrix(q[3], q[4], q[5])
     principal = ca.vertcat(p.I_platform_xx, p.I_platform_yy, p.I_platform_zz)
-    platform = Body(
+    platform = _body(
+        q,
+        qd,
         p.m_platform,
         q[0:3],
         rotation.T @ platform_angular_velocity(q, qd),
@@ -109,8 +125,8 @@ def bodies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> 
 
         lower = leg.base_joint + p.d_lower_pod * n
         upper = leg.platform_joint - p.d_upper_pod * n
-        pods += [Body(p.m_lower_pod, lower, leg.pod_angular_velocity, pod_inertia_times)]
-        pods += [Body(p.m_upper_pod, upper, leg.pod_angular_velocity, pod_inertia_times)]
+        pods += [_body(q, qd, p.m_lower_pod, lower, leg.pod_angular_velocity, pod_inertia_times)]
+        pods += [_body(q, qd, p.m_upper_pod, upper, leg.pod_angular_velocity, pod_inertia_times)]
     return [platform, *pods]
 
 
@@ -125,7 +141,7 @@ def energies(q: ca.SX, qd: ca.SX, p: ParameterView, parts: list[Body]) -> tuple[
     return kinetic, potential
 
 
-def mass_matrix(q: ca.SX, qd: ca.SX, parts: list[Body]) -> ca.SX:
+def mass_matrix(parts: list[Body]) -> ca.SX:
     """``M = d2K/dq'2`` (6x6), assembled as ``sum m J^T J + W^T I W`` over the bodies (:func:`bodies`).
 
     ``K`` is quadratic in ``q'``, so this is its Hessian exactly (tested), for about half the
@@ -133,8 +149,7 @@ def mass_matrix(q: ca.SX, qd: ca.SX, parts: list[Body]) -> ca.SX:
     """
     mass = ca.SX.zeros(6, 6)
     for body in parts:
-        translation = ca.jacobian(body.centre, q)  # the centre's velocity is this times q'
-        rotation = ca.jacobian(body.angular_velocity, qd)
+        translation, rotation = body.translation, body.rotation
         mass += body.mass * (translation.T @ translation) + rotation.T @ body.inertia_times(rotation)
     return 0.5 * (mass + mass.T)  # symmetric to the bit
 
@@ -152,13 +167,11 @@ def coriolis_terms(q: ca.SX, qd: ca.SX, parts: list[Body]) -> ca.SX:
     """
     velocity_terms = ca.SX.zeros(6)
     for body in parts:
-        translation = ca.jacobian(body.centre, q)
         acceleration = ca.jtimes(ca.jtimes(body.centre, q, qd), q, qd)
         omega = body.angular_velocity
-        rotation = ca.jacobian(omega, qd)
         angular_acceleration = ca.jtimes(omega, q, qd)
         torque = body.inertia_times(angular_acceleration) + ca.cross(omega, body.inertia_times(omega))
-        velocity_terms += body.mass * (translation.T @ acceleration) + rotation.T @ torque
+        velocity_terms += body.mass * (body.translation.T @ acceleration) + body.rotation.T @ torque
     return velocity_terms
 
 
@@ -177,7 +190,7 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
     legs = leg_kinematics(q, qd, p)
     parts = bodies(q, qd, p, legs)
     kinetic, potential = energies(q, qd, p, parts)
-    mass = mass_matrix(q, qd, parts)
+    mass = mass_matrix(parts)
     coriolis = coriolis_terms(q, qd, parts)
     gravity = ca.gradient(potential, q)
     lengths = ca.vertcat(*[leg.length for leg in legs])
