@@ -13,6 +13,7 @@ not the solution it converges to.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
@@ -58,8 +59,8 @@ class NmpcFunctions:
     lq_forward: ca.Function
 
     def all(self) -> list[ca.Function]:
-        """The functions (what goes into the compiled library)."""
-        return [self.stage, self.interval, self.legs, self.hold, self.lq_matrix, self.lq_vector, self.lq_forward]
+        """The functions (what goes into the compiled library), each named ``nmpc_<field>``."""
+        return [getattr(self, field.name) for field in dataclasses.fields(self)]
 
     @classmethod
     def build(cls, model: StewartModel | None = None) -> NmpcFunctions:
@@ -140,6 +141,4 @@ class NmpcFunctions:
     @classmethod
     def load(cls, library: str) -> NmpcFunctions:
         """Load the functions from a compiled library (RuntimeError if it cannot)."""
-        names = ("nmpc_stage", "nmpc_interval", "nmpc_legs", "nmpc_hold")
-        names += ("nmpc_lq_matrix", "nmpc_lq_vector", "nmpc_lq_forward")
-        return cls(*(ca.external(name, library) for name in names))
+        return cls(*(ca.external(f"nmpc_{field.name}", library) for field in dataclasses.fields(cls)))
