@@ -65,8 +65,9 @@ def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
         metrics["solve_time_max_s"] = float(solve_times.max())
         metrics["solver_fallbacks"] = int(np.count_nonzero(frame[f"{CONTROLLER}.status"].to_numpy()[1:]))
         if preparation in frame:  # the whole work of each step: its feedback and the next one's preparation
-            step_times = solve_times + frame[preparation].to_numpy()[1:]
-            metrics["preparation_time_median_s"] = float(np.median(frame[preparation].to_numpy()[1:]))
+            preparation_times = frame[preparation].to_numpy()[1:]
+            step_times = solve_times + preparation_times
+            metrics["preparation_time_median_s"] = float(np.median(preparation_times))
             metrics["step_time_median_s"] = float(np.median(step_times))
             metrics["step_time_max_s"] = float(step_times.max())
     return metrics
