@@ -1,15 +1,22 @@
-"""Shared fixtures: one model per session, and the FMUs built once into a temporary folder."""
+"""Shared fixtures (one model per session, the FMUs built once into a temporary folder) and helpers."""
 
 from __future__ import annotations
 
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.fmu.build import RECIPES, build_fmu
 from stewart_fmu.model.model import StewartModel
+from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.trajectories import get_trajectory
+
+STEP = 0.01
+"""The control step of the closed loops (s), the scenarios' step."""
 
 
 @pytest.fixture(scope="session")
@@ -51,3 +58,37 @@ def without_member(fmu: Path, member: str, folder: Path) -> Path:
             if item.filename != member:
                 target.writestr(item, source.read(item))
     return stripped
+
+
+def nmpc_closed_loop(
+    controller: Nmpc, trajectory: str, steps: int, prepare: bool = False, prepare_next: bool = False
+) -> dict:
+    """Run ``controller`` on the core plant from rest at home for ``steps`` steps of ``trajectory``.
+
+    ``prepare``: its first step prepared from the initial values, as the NMPC FMU does when it
+    leaves initialization; ``prepare_next``: the next step prepared after each step, as the FMU
+    does after setting its forces. Returns ``forces``, ``errors`` (position error, m),
+    ``status`` and ``poses``, one row per step.
+    """
+    plant = Plant()
+    reference = get_trajectory(trajectory)
+    if prepare:  # as the NMPC FMU does when it leaves initialization
+        pose, rate, _ = reference.evaluate(0.0)
+        controller.prepare(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
+    forces, errors, statuses, poses = [], [], [], []
+    for k in range(steps):
+        pose, rate, _ = reference.evaluate((k + 1) * STEP)
+        result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
+        plant.step(result.force, STEP)
+        if prepare_next:
+            controller.prepare_next()
+        forces.append(result.force)
+        statuses.append(result.status)
+        poses.append(plant.pose)
+        errors.append(np.linalg.norm(plant.pose[:3] - pose[0][:3]))
+    return {
+        "forces": np.array(forces),
+        "errors": np.array(errors),
+        "status": np.array(statuses),
+        "poses": np.array(poses),
+    }

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import nmpc_closed_loop
 
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.nmpc import STATUS_FALLBACK, STATUS_SOLVED, Nmpc
@@ -80,35 +81,8 @@ def test_nmpc_settings_name_the_bad_value() -> None:
         NmpcSettings(x_min=0.1, x_max=0.05)
 
 
-def _closed_loop(
-    controller: Nmpc, trajectory: str, steps: int, prepare: bool = False, prepare_next: bool = False
-) -> dict:
-    plant = Plant()
-    reference = get_trajectory(trajectory)
-    if prepare:  # as the NMPC FMU does when it leaves initialization
-        pose, rate, _ = reference.evaluate(0.0)
-        controller.prepare(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
-    forces, errors, statuses, poses = [], [], [], []
-    for k in range(steps):
-        pose, rate, _ = reference.evaluate((k + 1) * H)
-        result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
-        plant.step(result.force, H)
-        if prepare_next:
-            controller.prepare_next()
-        forces.append(result.force)
-        statuses.append(result.status)
-        poses.append(plant.pose)
-        errors.append(np.linalg.norm(plant.pose[:3] - pose[0][:3]))
-    return {
-        "forces": np.array(forces),
-        "errors": np.array(errors),
-        "status": np.array(statuses),
-        "poses": np.array(poses),
-    }
-
-
 def test_nmpc_tracks_the_circle_within_bounds(nmpc_functions: NmpcFunctions) -> None:
-    run = _closed_loop(Nmpc(functions=nmpc_functions), "circle", 120)
+    run = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle", 120)
     assert np.all(np.abs(run["forces"]) <= 20.0)
     assert np.all(run["status"] == STATUS_SOLVED)
     assert run["errors"][0] > 0.02  # starts 7 cm off the reference
@@ -117,16 +91,16 @@ def test_nmpc_tracks_the_circle_within_bounds(nmpc_functions: NmpcFunctions) -> 
 
 def test_nmpc_soft_workspace_bound_holds_the_platform_back(nmpc_functions: NmpcFunctions) -> None:
     # The circle reaches x = 7 cm at t = pi/2; a soft bound at 3 cm keeps the platform there.
-    bounded = _closed_loop(Nmpc(NmpcSettings(x_max=0.03), functions=nmpc_functions), "circle", 200)
+    bounded = nmpc_closed_loop(Nmpc(NmpcSettings(x_max=0.03), functions=nmpc_functions), "circle", 200)
     assert np.all(bounded["status"] == STATUS_SOLVED)
     assert 0.029 < bounded["poses"][:, 0].max() < 0.031  # measured 3.01 cm with T = 1e9 1/m^2
-    free = _closed_loop(Nmpc(functions=nmpc_functions), "circle", 200)
+    free = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle", 200)
     assert free["poses"][:, 0].max() > 0.069
 
 
 def test_nmpc_prediction_with_mismatched_mass_still_tracks(nmpc_functions: NmpcFunctions) -> None:
     wrong = PlatformParameters(m_platform=1.8)  # 20 % heavier than the plant
-    run = _closed_loop(Nmpc(params=wrong, functions=nmpc_functions), "circle", 150)
+    run = nmpc_closed_loop(Nmpc(params=wrong, functions=nmpc_functions), "circle", 150)
     assert np.all(np.abs(run["forces"]) <= 20.0)
     assert run["errors"][100:].max() < 2e-3
 
@@ -158,7 +132,7 @@ def test_nmpc_qp_failure_applies_the_shifted_plan_and_reports_it(nmpc_functions:
 
 def test_nmpc_keeps_the_force_change_bound_while_catching_up(nmpc_functions: NmpcFunctions) -> None:
     # The circle starts 7 cm off: the bound on the change per step is active for many steps.
-    run = _closed_loop(Nmpc(NmpcSettings(dF_max=1.0), functions=nmpc_functions), "circle", 100)
+    run = nmpc_closed_loop(Nmpc(NmpcSettings(dF_max=1.0), functions=nmpc_functions), "circle", 100)
     changes = np.abs(np.diff(run["forces"], axis=0))
     assert np.all(run["status"] == STATUS_SOLVED)
     assert changes.max() <= 1.0 + 1e-9
@@ -169,8 +143,8 @@ def test_nmpc_keeps_the_force_change_bound_while_catching_up(nmpc_functions: Nmp
 def test_reusing_interval_sensitivities_tracks_like_relinearising_every_interval(
     nmpc_functions: NmpcFunctions,
 ) -> None:
-    reused = _closed_loop(Nmpc(NmpcSettings(relinearise=2), functions=nmpc_functions), "circle_osc", 150)
-    every = _closed_loop(Nmpc(NmpcSettings(relinearise=15), functions=nmpc_functions), "circle_osc", 150)
+    reused = nmpc_closed_loop(Nmpc(NmpcSettings(relinearise=2), functions=nmpc_functions), "circle_osc", 150)
+    every = nmpc_closed_loop(Nmpc(NmpcSettings(relinearise=15), functions=nmpc_functions), "circle_osc", 150)
     rms_reused, rms_every = (np.sqrt(np.mean(run["errors"][100:] ** 2)) for run in (reused, every))
     assert abs(rms_reused / rms_every - 1) < 0.05  # measured +1.4 %
     # Different Gauss-Newton steps, the same solution: apart in the transient, together after it.
@@ -205,13 +179,13 @@ def test_prepared_first_step_linearises_like_an_ordinary_step(nmpc_functions: Nm
 def test_preparing_the_next_step_ahead_gives_the_same_forces(nmpc_functions: NmpcFunctions) -> None:
     # The preparation phase needs no measurement: done after each step or left to the next one
     # (which then does it first), the same numbers; the step that had it prepared does less.
-    ahead = _closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 60, prepare=True, prepare_next=True)
-    lazily = _closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 60, prepare=True)
+    ahead = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 60, prepare=True, prepare_next=True)
+    lazily = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 60, prepare=True)
     assert np.array_equal(ahead["forces"], lazily["forces"])
     assert np.all(ahead["status"] == STATUS_SOLVED)
     counted = Nmpc(functions=nmpc_functions)
     counts = _count_linearised_intervals(counted)
-    _closed_loop(counted, "eight_osc", 3, prepare_next=True)
+    nmpc_closed_loop(counted, "eight_osc", 3, prepare_next=True)
     others = counted.settings.relinearise - 1
     # a cold step, then by turns a preparation and a step that linearises the first interval alone
     assert counts == [counted.settings.horizon, others, 1, others, 1, others]
@@ -226,7 +200,7 @@ def test_new_weights_after_the_preparation_take_effect_at_the_next_step(nmpc_fun
     forces, qp_calls = [], []
     for weights_first in (True, False):
         controller = Nmpc(functions=nmpc_functions)
-        _closed_loop(controller, "circle_osc", 150, prepare=True)  # the last step not prepared yet
+        nmpc_closed_loop(controller, "circle_osc", 150, prepare=True)  # the last step not prepared yet
         state = controller._states[1].copy()  # the predicted state
         if weights_first:
             controller.set_settings(heavier)
@@ -241,7 +215,7 @@ def test_new_weights_after_the_preparation_take_effect_at_the_next_step(nmpc_fun
         controller._run_qp = lambda qp, nu, solve_qp=solve_qp: qp_calls.append(1) or solve_qp(qp, nu)
         forces.append(controller.step(state, pose[0], rate[0]).force)
     unchanged = Nmpc(functions=nmpc_functions)
-    _closed_loop(unchanged, "circle_osc", 150, prepare=True)
+    nmpc_closed_loop(unchanged, "circle_osc", 150, prepare=True)
     kept = unchanged.step(unchanged._states[1].copy(), pose[0], rate[0]).force
     assert not qp_calls
     assert np.abs(forces[0] - forces[1]).max() < 1e-9
@@ -249,8 +223,8 @@ def test_new_weights_after_the_preparation_take_effect_at_the_next_step(nmpc_fun
 
 
 def test_prepared_first_step_tracks_like_a_cold_start(nmpc_functions: NmpcFunctions) -> None:
-    cold = _closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150)
-    prepared = _closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150, prepare=True)
+    cold = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150)
+    prepared = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150, prepare=True)
     assert np.all(prepared["status"] == STATUS_SOLVED) and np.all(np.abs(prepared["forces"]) <= 20.0)
     rms_cold, rms_prepared = (np.sqrt(np.mean(run["errors"][100:] ** 2)) for run in (cold, prepared))
     assert abs(rms_prepared / rms_cold - 1) < 0.02  # measured -0.5 %
@@ -270,7 +244,7 @@ def test_preparation_for_another_state_is_dropped(nmpc_functions: NmpcFunctions)
 def test_riccati_recursion_gives_the_least_squares_minimiser(nmpc_functions: NmpcFunctions) -> None:
     # The unbounded QP as one stacked least-squares problem, its states simulated input by input.
     controller = Nmpc(NmpcSettings(horizon=6), functions=nmpc_functions)
-    run = _closed_loop(controller, "circle_osc", 30)  # a moving state, a previous force
+    run = nmpc_closed_loop(controller, "circle_osc", 30)  # a moving state, a previous force
     s, n, rng = controller.settings, 6, np.random.default_rng(1)
     a = controller._model_a + 0.01 * rng.standard_normal((n, 12, 12))
     b, affine = controller._model_b, 1e-3 * rng.standard_normal((n, 12))
@@ -309,8 +283,8 @@ def test_riccati_recursion_gives_the_least_squares_minimiser(nmpc_functions: Nmp
 
 
 def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcFunctions) -> None:
-    compiled = _closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 20)
-    uncompiled = _closed_loop(Nmpc(functions=NmpcFunctions.build()), "eight_osc", 20)
+    compiled = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "eight_osc", 20)
+    uncompiled = nmpc_closed_loop(Nmpc(functions=NmpcFunctions.build()), "eight_osc", 20)
     assert np.abs(compiled["forces"] - uncompiled["forces"]).max() < 1e-9
 
 

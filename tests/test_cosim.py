@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import nmpc_closed_loop
 
 from stewart_fmu.cli import main
 from stewart_fmu.control.nmpc import Nmpc
@@ -102,19 +103,10 @@ def test_master_sets_the_initial_inputs_in_initialization_mode(
     # initialization: the master's forces are those of a core loop prepared from the initial
     # values, not those of a cold one.
     master = short_runs["nmpc"][[f"controller.{name}" for name in FORCE_NAMES]].to_numpy()[1:]
-    trajectory = get_trajectory("circle_osc")
-    loops = {}
-    for prepared in (True, False):
-        plant, nmpc = Plant(), Nmpc(functions=nmpc_functions)
-        if prepared:
-            pose, rate, _ = trajectory.evaluate(0.0)
-            nmpc.prepare(np.r_[plant.pose, plant.rates], pose[0], rate[0])
-        forces = []
-        for k in range(20):
-            pose, rate, _ = trajectory.evaluate((k + 1) * H)
-            forces.append(nmpc.step(np.r_[plant.pose, plant.rates], pose[0], rate[0]).force)
-            plant.step(forces[-1], H)
-        loops[prepared] = np.array(forces)
+    loops = {
+        prepared: nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 20, prepare=prepared)["forces"]
+        for prepared in (True, False)
+    }
     assert np.abs(master[:20] - loops[True]).max() < 1e-6  # compiled against uncompiled plant step
     assert np.abs(master[:20] - loops[False]).max() > 0.1
 
