@@ -19,6 +19,14 @@ class ParameterError(StewartError, ValueError):
     """A parameter or an input value is outside its allowed range, or not finite."""
 
 
+class NotInitializedError(StewartError):
+    """An FMU call that needs an initialized core came before a successful initialization."""
+
+
+class ResultsError(StewartError):
+    """A results file that cannot be read or lacks a column that a plot or metric needs."""
+
+
 class StrokeError(StewartError):
     """A leg length is outside the actuator stroke ``[L_min, L_max]``."""
 

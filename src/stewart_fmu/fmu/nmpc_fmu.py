@@ -2,32 +2,30 @@
 
 Its parameters are every weight, bound and the horizon (:class:`NmpcSettings`) and the
 prediction model's own copy of the platform parameters, so that model mismatch can be
-studied by setting them apart from the plant's. No module-level state: one Python
-interpreter serves every FMU instance in a process.
+studied by setting them apart from the plant's.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
-from pythonfmu import DefaultExperiment, Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 from stewart_fmu.control.nmpc import Nmpc
-from stewart_fmu.control.nmpc_functions import LIBRARY_FILE, NmpcFunctions
+from stewart_fmu.control.nmpc_functions import LIBRARY_FILE, LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.errors import ParameterError
-from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.base import CoreSlave, shipped_library
 from stewart_fmu.fmu.resources import load_resource_library
-from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import (
     DeclaredGroup,
     Variable,
     declared_variables,
     group,
     platform_parameter_variables,
-    register_variables,
 )
+from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, POSE_UNITS, RATE_NAMES, RATE_UNITS
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
@@ -35,6 +33,7 @@ from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
 _SOLVE_TIME = "solve_time"
 _PREPARATION_TIME = "preparation_time"
 _STATUS = "status"
+_MEASURED = (*POSE_NAMES, *RATE_NAMES)
 
 
 def _variables() -> list[Variable]:
@@ -58,31 +57,35 @@ def _variables() -> list[Variable]:
     ]
 
 
-class NMPC(Fmi2Slave):
+class NMPC(CoreSlave):
     """Nonlinear MPC of the Stewart platform (eqs. 12-17 of the paper), one real-time iteration per step.
 
     Each step is the iteration's feedback phase (the forces from the inputs, ``solve_time``)
     followed by the preparation phase of the next step (``preparation_time``).
     """
 
-    author = "stewart-fmu"
     description = "NMPC of the Stewart platform: improved dynamic model, soft output and hard force bounds"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
-    VARIABLES: tuple[Variable, ...] = tuple(_variables())
+    VARIABLES = tuple(_variables())
+    CORE_NAME = "NMPC"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.values: dict[str, Any] = {}
-        register_variables(self, self.VARIABLES, self.values)
         self.settings = DeclaredGroup(NmpcSettings, self.values)
         self.model_parameters = DeclaredGroup(PlatformParameters, self.values)
-        self.controller: Nmpc | None = None
 
-    def _initialize(self) -> None:
+    def _make_core(self) -> Nmpc:
+        """Check the settings and model parameters, load the compiled functions, prepare the first step."""
         settings, parameters = self.settings.read(), self.model_parameters.read()
         functions = load_resource_library(self, LIBRARY_FILE, NmpcFunctions.load)
-        self.controller = Nmpc(settings, parameters, functions)
-        self._prepare(self.controller)
+        controller = Nmpc(settings, parameters, functions)
+        self._prepare(controller)
+        return controller
+
+    @classmethod
+    def compiled_libraries(cls, cache: Path) -> dict[str, Path]:
+        """The prediction model's functions as compiled C (cached by content in ``cache``)."""
+        built = compile_function(NmpcFunctions.build().all(), cache, LIBRARY_NAME)
+        return shipped_library("NMPC", "prediction model", LIBRARY_FILE, built)
 
     def _prepare(self, controller: Nmpc) -> None:
         """The first step's preparation, from the inputs set in initialization mode.
@@ -93,28 +96,25 @@ class NMPC(Fmi2Slave):
         values = self.values
         try:
             controller.prepare(
-                [values[name] for name in (*POSE_NAMES, *RATE_NAMES)],
+                [values[name] for name in _MEASURED],
                 [values[name] for name in REFERENCE_POSE_NAMES],
                 [values[name] for name in REFERENCE_RATE_NAMES],
             )
         except ParameterError as error:
-            self.log(f"first step not prepared from the initial inputs ({error}): it starts cold", debug=True)
+            self.log(f"first step not prepared from the initial inputs ({error}): it starts cold")
 
-    def _apply_parameter_changes(self, controller: Nmpc) -> None:
+    def _apply_parameter_changes(self, core: Nmpc) -> None:
         """Tunable settings and model parameters: validated and applied only when they changed."""
         if self.settings.changed():
-            controller.set_settings(self.settings.read())
+            core.set_settings(self.settings.read())
         if self.model_parameters.changed():
-            controller.set_parameters(self.model_parameters.read())
+            core.set_parameters(self.model_parameters.read())
 
-    def _step(self, step_size: float) -> None:
-        controller = self.controller
-        if controller is None:
-            raise ParameterError("the NMPC is not initialized (fmi2ExitInitializationMode failed)")
-        self._apply_parameter_changes(controller)
+    def _step_core(self, core: Nmpc, current_time: float, step_size: float) -> None:
+        """One control step from the inputs set now (its forces are for the next step)."""
         values = self.values
-        result = controller.step(
-            [values[name] for name in (*POSE_NAMES, *RATE_NAMES)],
+        result = core.step(
+            [values[name] for name in _MEASURED],
             [values[name] for name in REFERENCE_POSE_NAMES],
             [values[name] for name in REFERENCE_RATE_NAMES],
             step_size,
@@ -125,32 +125,4 @@ class NMPC(Fmi2Slave):
         if result.status:
             self.log(result.message, Fmi2Status.warning)
         # The forces are set: what is left of this step is the next one's preparation.
-        values[_PREPARATION_TIME] = controller.prepare_next()
-
-    def _get_fmu_state(self) -> dict:
-        """Every variable and the controller's plan, predicted states, bias, warm start and preparation."""
-        return capture(self, self.values, lambda: None if self.controller is None else self.controller.snapshot())
-
-    def _set_fmu_state(self, state: dict) -> None:
-        restore(self, self.values, state, self._restore_core)
-
-    def _restore_core(self, core: dict | None) -> None:
-        controller = self.controller
-        if core is None:
-            return
-        if controller is None:
-            raise ParameterError("fmi2SetFMUstate: restore a running NMPC's state into an initialized instance")
-        self._apply_parameter_changes(controller)
-        controller.restore(core)
-
-    def exit_initialization_mode(self) -> None:
-        """Check the settings and model parameters, load the compiled functions, prepare the first step."""
-        run_guarded(self, "fmi2ExitInitializationMode", self._initialize)
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        """One control step from the inputs set now (its forces are for the next step)."""
-        return run_guarded(self, "fmi2DoStep", lambda: self._step(step_size))
-
-    def terminate(self) -> None:
-        """Release the CasADi objects."""
-        self.controller = None
+        values[_PREPARATION_TIME] = core.prepare_next()

@@ -1,7 +1,6 @@
 """PythonFMU adapter of the plant: FMI variables <-> :class:`stewart_fmu.model.plant.Plant`.
 
-It only translates; the physics is in :mod:`stewart_fmu.model`. No module-level state: one
-Python interpreter serves every FMU instance in a process.
+It only translates; the physics is in :mod:`stewart_fmu.model`.
 """
 
 from __future__ import annotations
@@ -11,23 +10,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pythonfmu import DefaultExperiment, Fmi2Slave
+from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
-from stewart_fmu.errors import ParameterError
-from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.base import CoreSlave, shipped_library
 from stewart_fmu.fmu.resources import load_resource_library
-from stewart_fmu.fmu.state import capture, restore
-from stewart_fmu.fmu.variables import (
-    DeclaredGroup,
-    Variable,
-    group,
-    platform_parameter_variables,
-    register_variables,
-)
+from stewart_fmu.fmu.variables import DeclaredGroup, Variable, group, platform_parameter_variables
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.plant import Plant, load_step
+from stewart_fmu.model.plant import Plant, compile_step, load_step
 from stewart_fmu.model.platform import (
     FORCE_NAMES,
     HOME_POSE,
@@ -79,32 +70,26 @@ def _weak_warning(slave: Fmi2Slave) -> Callable[[str], None]:
     return warn
 
 
-class StewartPlatform(Fmi2Slave):
+class StewartPlatform(CoreSlave):
     """Stewart platform plant: improved Lagrangian dynamics, leg forces in, pose and legs out."""
 
-    author = "stewart-fmu"
     description = "6-DOF Stewart platform with pod spin and joint friction (improved Lagrangian model)"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
-    VARIABLES: tuple[Variable, ...] = tuple(_variables())
+    VARIABLES = tuple(_variables())
+    CORE_NAME = "plant"
+    OUTPUTS_IN_INITIALIZATION = True
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.values: dict[str, Any] = {}
-        register_variables(self, self.VARIABLES, self.values, self._initial_outputs)
-        self.plant: Plant | None = None
         self.platform_parameters = DeclaredGroup(PlatformParameters, self.values)
-        self._functions: StewartModel | None = None  # built once: about 1 s
+        self._functions: StewartModel | None = None  # built once per instance, at the first initialization
         self._step_function: Any = None
-        self._initializing = False
-        self._initial_key: tuple[Any, ...] | None = None
 
-    def _publish(self) -> None:
-        plant = self.plant
+    def _publish_initial(self, core: Plant) -> None:
         for names, values in (
-            (POSE_NAMES, plant.pose),
-            (RATE_NAMES, plant.rates),
-            (LEG_NAMES, plant.leg_lengths),
-            (LEG_RATE_NAMES, plant.leg_rates),
+            (POSE_NAMES, core.pose),
+            (RATE_NAMES, core.rates),
+            (LEG_NAMES, core.leg_lengths),
+            (LEG_RATE_NAMES, core.leg_rates),
         ):
             self.values.update(zip(names, (float(v) for v in values), strict=True))
 
@@ -112,28 +97,12 @@ class StewartPlatform(Fmi2Slave):
         """The compiled plant step shipped in the FMU's resources, or None (then uncompiled)."""
         return load_resource_library(self, COMPILED_STEP_LIBRARY, lambda path: load_step(Path(path)))
 
-    def _initial_outputs(self) -> None:
-        """In initialization mode, outputs are the initial state for the parameters set so far.
-
-        Hosts such as fmpy's container FMU read them there, before fmi2ExitInitializationMode;
-        a bad parameter is reported by fmi2ExitInitializationMode, not here.
-        """
-        if not self._initializing:
-            return
-        key = tuple(self.values[v.name] for v in self.VARIABLES if v.causality == "parameter")
-        if key == self._initial_key:
-            return
-        try:
-            self._build_plant()
-            self._initial_key = key
-        except Exception:  # noqa: BLE001, S110 - reported with fmi2Error by fmi2ExitInitializationMode
-            pass
-
-    def _build_plant(self) -> None:
+    def _make_core(self) -> Plant:
+        """The model (CasADi functions) and the initial state from the parameters."""
         if self._functions is None:
             self._functions = StewartModel()
             self._step_function = self._compiled_step()
-        self.plant = Plant(
+        return Plant(
             StewartPlatformModel(self.platform_parameters.read(), functions=self._functions),
             q0=[self.values[name] for name in _INITIAL_POSE],
             qd0=[self.values[name] for name in _INITIAL_RATES],
@@ -141,54 +110,24 @@ class StewartPlatform(Fmi2Slave):
             warn=_weak_warning(self),
             step_function=self._step_function,
         )
-        self._publish()
 
-    def _initialize(self) -> None:
-        self._initializing = False
-        self._build_plant()
-
-    def _apply_parameter_changes(self) -> None:
+    def _apply_parameter_changes(self, core: Plant) -> None:
         """Tunable parameters: compare the raw values (cheap); validate and apply only changes."""
         if self.platform_parameters.changed():
-            self.plant.model.set_parameters(self.platform_parameters.read())
+            core.model.set_parameters(self.platform_parameters.read())
 
-    def _step(self, current_time: float, step_size: float) -> None:
-        if self.plant is None:
-            raise ParameterError("the plant is not initialized (fmi2ExitInitializationMode failed or was not called)")
-        self._apply_parameter_changes()
-        self.plant.time = current_time
-        self.plant.step([self.values[name] for name in FORCE_NAMES], step_size)
-        self._publish()
-
-    def _get_fmu_state(self) -> dict:
-        """Every variable and the plant's state vector and time."""
-        return capture(self, self.values, lambda: None if self.plant is None else self.plant.snapshot())
-
-    def _set_fmu_state(self, state: dict) -> None:
-        restore(self, self.values, state, self._restore_core)
-
-    def _restore_core(self, core: dict | None) -> None:
-        if core is None:
-            return  # saved before initialization: the variables are all there is
-        if self.plant is None:
-            raise ParameterError("fmi2SetFMUstate: restore a running plant's state into an initialized instance")
-        self._apply_parameter_changes()
-        self.plant.restore(core)
-
-    def enter_initialization_mode(self) -> None:
-        """From here until fmi2ExitInitializationMode, outputs follow the parameters as they are set."""
-        self._initializing = True
-
-    def exit_initialization_mode(self) -> None:
-        """Build the model (CasADi functions) and set the initial state from the parameters."""
-        run_guarded(self, "fmi2ExitInitializationMode", self._initialize)
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def _step_core(self, core: Plant, current_time: float, step_size: float) -> None:
         """Advance the plant by ``step_size`` (s) with the input forces held."""
-        return run_guarded(self, "fmi2DoStep", lambda: self._step(current_time, step_size))
+        core.time = current_time
+        core.step([self.values[name] for name in FORCE_NAMES], step_size)
+        self._publish_initial(core)
 
-    def terminate(self) -> None:
-        """Release the CasADi objects (hosts that are not Python can crash at exit otherwise)."""
-        self.plant = None
+    @classmethod
+    def compiled_libraries(cls, cache: Path) -> dict[str, Path]:
+        """The plant's RK4 step as compiled C (cached by content in ``cache``)."""
+        built = compile_step(StewartModel(), cache)
+        return shipped_library("StewartPlatform", "plant step", COMPILED_STEP_LIBRARY, built)
+
+    def _release(self) -> None:
         self._functions = None
         self._step_function = None

@@ -1,21 +1,18 @@
 """PythonFMU adapter of the reference trajectories (:mod:`stewart_fmu.trajectories`).
 
-Outputs at a communication point are the reference pose and its rate there. No module-level
-state: one Python interpreter serves every FMU instance in a process.
+Outputs at a communication point are the reference pose and its rate there.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from pythonfmu import DefaultExperiment, Fmi2Slave
-
 from stewart_fmu.errors import ParameterError, check_finite, check_step_size
-from stewart_fmu.fmu.guard import run_guarded
-from stewart_fmu.fmu.state import capture, restore
-from stewart_fmu.fmu.variables import Variable, group, register_variables
+from stewart_fmu.fmu.base import CoreSlave
+from stewart_fmu.fmu.variables import Variable, group
 from stewart_fmu.model.platform import POSE_UNITS, RATE_UNITS
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
+from stewart_fmu.trajectories import Trajectory as Reference
 
 _NAME = "trajectory"
 _SCALE = "amplitude_scale"
@@ -32,76 +29,33 @@ def _variables() -> list[Variable]:
     ]
 
 
-class Trajectory(Fmi2Slave):
+class Trajectory(CoreSlave):
     """Reference trajectory generator: the paper's Table 2 in metres about home."""
 
-    author = "stewart-fmu"
     description = "Reference pose and rate of the Stewart platform (the paper's four trajectories)"
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
-    VARIABLES: tuple[Variable, ...] = tuple(_variables())
+    VARIABLES = tuple(_variables())
+    CORE_NAME = "trajectory"
+    OUTPUTS_IN_INITIALIZATION = True
 
-    def __init__(self, **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self.values: dict[str, Any] = {}
-        register_variables(self, self.VARIABLES, self.values, self._initial_outputs)
-        self.trajectory: Any = None
-        self._start_time = 0.0
-        self._initializing = False
-
-    def _publish(self, time: float) -> None:
-        pose, rate, _ = self.trajectory.evaluate(time)
+    def _publish(self, trajectory: Reference, time: float) -> None:
+        pose, rate, _ = trajectory.evaluate(time)
         self.values.update(zip(REFERENCE_POSE_NAMES, (float(v) for v in pose[0]), strict=True))
         self.values.update(zip(REFERENCE_RATE_NAMES, (float(v) for v in rate[0]), strict=True))
 
-    def _select(self) -> None:
+    def _make_core(self) -> Reference:
+        """The trajectory chosen by name, its amplitudes scaled (an unknown name lists the allowed ones)."""
         scale = float(check_finite(_SCALE, self.values[_SCALE])[0])
         if not 0.0 <= scale <= 2.0:
             raise ParameterError(f"{_SCALE} = {scale:g} is out of range; allowed range [0, 2]")
-        self.trajectory = get_trajectory(str(self.values[_NAME])).scaled(scale)
-        self._publish(self._start_time)
+        return get_trajectory(str(self.values[_NAME])).scaled(scale)
 
-    def _initial_outputs(self) -> None:
-        """In initialization mode, outputs are the reference at the start for the parameters set so far.
+    def _publish_initial(self, core: Reference) -> None:
+        self._publish(core, self.start_time)
 
-        Hosts such as fmpy's container FMU read them there, before fmi2ExitInitializationMode;
-        a bad parameter is reported by fmi2ExitInitializationMode, not here.
-        """
-        if self._initializing:
-            try:
-                self._select()
-            except Exception:  # noqa: BLE001, S110 - reported with fmi2Error by fmi2ExitInitializationMode
-                pass
-
-    def _initialize(self) -> None:
-        self._initializing = False
-        self._select()
-
-    def enter_initialization_mode(self) -> None:
-        """From here until fmi2ExitInitializationMode, outputs follow the parameters as they are set."""
-        self._initializing = True
-
-    def _step(self, current_time: float, step_size: float) -> None:
-        if self.trajectory is None:
-            raise ParameterError("the trajectory is not initialized (fmi2ExitInitializationMode failed)")
-        self._publish(current_time + check_step_size(step_size))
-
-    def setup_experiment(
-        self, start_time: float, stop_time: float | None = None, tolerance: float | None = None
-    ) -> None:
-        """Remember the start time (s): the outputs after initialization are the reference there."""
-        self._start_time = float(start_time)
-
-    def _get_fmu_state(self) -> dict:
-        """Every variable (the reference is a function of time: nothing else to keep)."""
-        return capture(self, self.values, lambda: None)
-
-    def _set_fmu_state(self, state: dict) -> None:
-        restore(self, self.values, state, lambda core: None)
-
-    def exit_initialization_mode(self) -> None:
-        """Select the trajectory by name (an unknown name is fmi2Error, naming the allowed ones)."""
-        run_guarded(self, "fmi2ExitInitializationMode", self._initialize)
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def _step_core(self, core: Reference, current_time: float, step_size: float) -> None:
         """Publish the reference at the end of the step."""
-        return run_guarded(self, "fmi2DoStep", lambda: self._step(current_time, step_size))
+        self._publish(core, current_time + check_step_size(step_size))
+
+    def _snapshot_core(self, core: Any) -> None:
+        """Nothing beyond the variables: the reference is a function of time."""
+        return None

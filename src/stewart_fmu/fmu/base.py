@@ -1,0 +1,179 @@
+"""The base class of the project's PythonFMU adapters: what every adapter does the same way.
+
+An adapter supplies its variable table, how to make its core from the parameters, how to
+step it and how to apply parameter changes; this class holds the values, registers the
+variables, guards the FMI calls (an error is fmi2Error and the instance stays usable),
+saves and restores the FMU state and releases the core in ``fmi2Terminate``.
+
+PythonFMU's builder exports the non-abstract class of the adapter's module with the longest
+inheritance chain; this class is abstract, so the adapter is always the one exported. No
+module-level state: one Python interpreter serves every FMU instance in a process.
+"""
+
+from __future__ import annotations
+
+import sys
+from abc import abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar
+
+from pythonfmu import DefaultExperiment, Fmi2Slave
+
+from stewart_fmu.errors import NotInitializedError
+from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.state import capture, restore
+from stewart_fmu.fmu.variables import Variable, register_variables
+
+
+def shipped_library(fmu: str, what: str, file_name: str, built: tuple[Path | None, str]) -> dict[str, Path]:
+    """``{file_name: library}`` for a compile result ``(library, why not)``; without a library, a warning and none."""
+    library, message = built
+    if library is None:
+        print(f"warning: {fmu}: {what} not compiled ({message}); it will run uncompiled", file=sys.stderr)
+        return {}
+    return {file_name: library}
+
+
+class CoreSlave(Fmi2Slave):
+    """An FMU whose behaviour is one core object, made in fmi2ExitInitializationMode.
+
+    Attributes
+    ----------
+    VARIABLES : tuple of Variable
+        The adapter's FMU variables, each declared once.
+    CORE_NAME : str
+        What the core is called in messages ("plant", "PID", ...).
+    OUTPUTS_IN_INITIALIZATION : bool
+        Whether the outputs follow the parameters while in initialization mode (the core is
+        made from the parameters set so far when an output is read there), for hosts such as
+        fmpy's container FMU that read them before fmi2ExitInitializationMode.
+    core : object or None
+        The core; None before initialization, after a failed one and after fmi2Terminate.
+
+    """
+
+    author = "stewart-fmu"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=20.0, step_size=0.01)
+    VARIABLES: ClassVar[tuple[Variable, ...]] = ()
+    CORE_NAME: ClassVar[str] = "core"
+    OUTPUTS_IN_INITIALIZATION: ClassVar[bool] = False
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.values: dict[str, Any] = {}
+        hook = self._outputs_in_initialization if self.OUTPUTS_IN_INITIALIZATION else None
+        register_variables(self, self.VARIABLES, self.values, hook)
+        self.core: Any = None
+        self.start_time = 0.0
+        self._initializing = False
+        self._initial_key: tuple[Any, ...] | None = None
+
+    # -- what an adapter supplies --------------------------------------------------------
+    @abstractmethod
+    def _make_core(self) -> Any:
+        """The core for the current parameter (and input) values; raises a StewartError if invalid."""
+
+    @abstractmethod
+    def _step_core(self, core: Any, current_time: float, step_size: float) -> None:
+        """Advance ``core`` by one communication step (s) and write its outputs into :attr:`values`."""
+
+    def _apply_parameter_changes(self, core: Any) -> None:
+        """Apply tunable parameters changed since the last step (validated; none by default)."""
+
+    def _publish_initial(self, core: Any) -> None:
+        """Write the outputs of a newly made ``core`` into :attr:`values` (none by default)."""
+
+    def _snapshot_core(self, core: Any) -> dict | None:
+        """The core's internal state as plain data (its ``snapshot()`` by default)."""
+        return core.snapshot()
+
+    def _restore_core(self, core: Any, snapshot: dict) -> None:
+        """Put the core back to a :meth:`_snapshot_core` (its ``restore()`` by default)."""
+        core.restore(snapshot)
+
+    def _release(self) -> None:
+        """Drop what the adapter keeps beside the core (CasADi objects) in fmi2Terminate."""
+
+    @classmethod
+    def compiled_libraries(cls, cache: Path) -> dict[str, Path]:
+        """Libraries to ship in ``resources/`` (file name -> built file), compiled at build time into ``cache``.
+
+        None by default. An adapter whose core runs generated C compiles it here; where that
+        fails it prints a warning and returns none, and the FMU runs the uncompiled functions.
+        """
+        return {}
+
+    # -- the FMI calls ---------------------------------------------------------------------
+    def _start_core(self) -> None:
+        self.core = self._make_core()
+        self._publish_initial(self.core)
+
+    def _outputs_in_initialization(self) -> None:
+        """In initialization mode, make the core from the parameters set so far (once per set of values).
+
+        A bad parameter is reported by fmi2ExitInitializationMode, not here.
+        """
+        if not self._initializing:
+            return
+        key = tuple(self.values[v.name] for v in self.VARIABLES if v.causality == "parameter")
+        if key == self._initial_key:
+            return
+        try:
+            self._start_core()
+            self._initial_key = key
+        except Exception:  # noqa: BLE001, S110 - reported with fmi2Error by fmi2ExitInitializationMode
+            pass
+
+    def _initialize(self) -> None:
+        self._initializing = False
+        self.core = None
+        self._start_core()
+
+    def _running_core(self, call: str) -> Any:
+        if self.core is None:
+            raise NotInitializedError(
+                f"{call}: the {self.CORE_NAME} is not initialized (fmi2ExitInitializationMode failed or was not called)"
+            )
+        return self.core
+
+    def _step(self, current_time: float, step_size: float) -> None:
+        core = self._running_core("fmi2DoStep")
+        self._apply_parameter_changes(core)
+        self._step_core(core, current_time, step_size)
+
+    def _restore(self, snapshot: dict | None) -> None:
+        if snapshot is None:
+            return  # saved before initialization: the variables are all there is
+        core = self._running_core("fmi2SetFMUstate")
+        self._apply_parameter_changes(core)
+        self._restore_core(core, snapshot)
+
+    def setup_experiment(
+        self, start_time: float, stop_time: float | None = None, tolerance: float | None = None
+    ) -> None:
+        """Remember the start time (s)."""
+        self.start_time = float(start_time)
+
+    def enter_initialization_mode(self) -> None:
+        """From here until fmi2ExitInitializationMode, outputs may follow the parameters as they are set."""
+        self._initializing = True
+
+    def exit_initialization_mode(self) -> None:
+        """Check the parameters and make the core (an invalid value is fmi2Error with its message)."""
+        run_guarded(self, "fmi2ExitInitializationMode", self._initialize)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """One communication step from ``current_time`` (s) of ``step_size`` (s)."""
+        return run_guarded(self, "fmi2DoStep", lambda: self._step(current_time, step_size))
+
+    def _get_fmu_state(self) -> dict:
+        """Every variable and the core's internal state."""
+        return capture(self, self.values, lambda: None if self.core is None else self._snapshot_core(self.core))
+
+    def _set_fmu_state(self, state: dict) -> None:
+        restore(self, self.values, state, self._restore)
+
+    def terminate(self) -> None:
+        """Release the core and its CasADi objects (hosts that are not Python can crash at exit otherwise)."""
+        self.core = None
+        self._release()
