@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.scenario import WALL_TIME_COLUMNS, load_scenario, scenario_names
+from stewart_fmu.cosim.ssp import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 

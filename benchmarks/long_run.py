@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.scenario import load_scenario
+from stewart_fmu.cosim.ssp import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 

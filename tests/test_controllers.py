@@ -13,7 +13,7 @@ from stewart_fmu.control.nmpc import STATUS_FALLBACK, STATUS_SOLVED, Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.pid import Pid, PidSettings
-from stewart_fmu.cosim.scenario import PID_SCENARIO_KD
+from stewart_fmu.controllers import PID_SCENARIO_KD
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant

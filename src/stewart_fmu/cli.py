@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from stewart_fmu.errors import StewartError
+from stewart_fmu.errors import ResultsError, StewartError
 from stewart_fmu.trajectories import TRAJECTORIES
 
 
@@ -56,12 +56,20 @@ def _hold_forces(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}")
 
 
+def _read_csv(path: Path) -> pd.DataFrame:
+    """A CSV file as a table; a file that is not one is a :class:`ResultsError` naming it."""
+    try:
+        return pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
+        raise ResultsError(f"{path}: not a CSV table ({str(error).splitlines()[0]})") from None
+
+
 def _plot_plant(args: argparse.Namespace) -> None:
     from stewart_fmu.plots import plot_plant_run
 
-    results = pd.read_csv(args.results)
+    results = _read_csv(args.results)
     if args.inputs is not None:
-        inputs = pd.read_csv(args.inputs)
+        inputs = _read_csv(args.inputs)
         # The two files print time differently (fmpy accumulates it): match to the nanosecond.
         results["time"], inputs["time"] = results["time"].round(9), inputs["time"].round(9)
         results = results.merge(inputs, on="time", how="left", suffixes=("", ".input"))
@@ -108,7 +116,7 @@ def _compare(args: argparse.Namespace) -> None:
 
 
 def _write_scenarios(args: argparse.Namespace) -> None:
-    from stewart_fmu.cosim.scenario import write_scenarios
+    from stewart_fmu.cosim.catalogue import write_scenarios
 
     for path in write_scenarios(args.out):
         print(f"wrote {path}")
@@ -203,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     run: Callable[[argparse.Namespace], None] = args.run
     try:
         run(args)
-    except (StewartError, OSError, KeyError, ValueError) as error:
+    except (StewartError, OSError) as error:  # the user's input or files; anything else is a bug: its traceback shows
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         print(f"error: {message}", file=sys.stderr)
         return 1

@@ -12,6 +12,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from stewart_fmu.controllers import timed_controller  # noqa: E402
+from stewart_fmu.errors import ResultsError  # noqa: E402
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_NAMES  # noqa: E402
 
 
@@ -21,7 +23,7 @@ def _columns(frame: pd.DataFrame, names: tuple[str, ...]) -> list[str]:
     for name in names:
         matches = [c for c in frame.columns if c == name or c.endswith(f".{name}")]
         if not matches:
-            raise KeyError(f"column {name!r} not found in the results; columns are {list(frame.columns)}")
+            raise ResultsError(f"column {name!r} not found in the results; columns are {list(frame.columns)}")
         found.append(matches[0])
     return found
 
@@ -139,24 +141,24 @@ def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
 
 
 def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
-    """Leg forces (N) applied to the plant, and the NMPC's time per step (feedback, and with the preparation)."""
-    solve = "controller.solve_time" in frame
-    fig, axes = plt.subplots(2 if solve else 1, 1, figsize=(9, 7 if solve else 4.5), sharex=True, squeeze=False)
+    """Leg forces (N) applied to the plant, and the controller's time per step where it records one."""
+    kind = timed_controller(frame.columns)
+    fig, axes = plt.subplots(2 if kind else 1, 1, figsize=(9, 7 if kind else 4.5), sharex=True, squeeze=False)
     ax = axes[0, 0]
     for name in FORCE_NAMES:
         ax.plot(frame["time"], frame[f"platform.{name}"], lw=1.0, label=name)
     ax.set_ylabel("leg force (N)")
     ax.legend(ncol=6, fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
-    if solve:
+    if kind:
         ax_time = axes[1, 0]
         times = frame["time"][1:]
-        feedback = 1e3 * frame["controller.solve_time"][1:]
-        if "controller.preparation_time" in frame:
-            whole = feedback + 1e3 * frame["controller.preparation_time"][1:]
+        feedback = 1e3 * frame[f"controller.{kind.feedback_time}"][1:]
+        if kind.preparation_time and f"controller.{kind.preparation_time}" in frame:
+            whole = feedback + 1e3 * frame[f"controller.{kind.preparation_time}"][1:]
             ax_time.plot(times, whole, lw=0.8, color="tab:orange", label="feedback + preparation")
-        ax_time.plot(times, feedback, lw=0.8, color="tab:gray", label="feedback (solve_time)")
-        ax_time.set_ylabel("NMPC time per step (ms)")
+        ax_time.plot(times, feedback, lw=0.8, color="tab:gray", label=f"feedback ({kind.feedback_time})")
+        ax_time.set_ylabel(f"{kind.label} time per step (ms)")
         ax_time.legend(fontsize=8, loc="upper right")
         ax_time.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)")

@@ -21,7 +21,8 @@ from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
-from stewart_fmu.cosim.scenario import load_scenario, value_text
+from stewart_fmu.cosim.catalogue import value_text
+from stewart_fmu.cosim.ssp import load_scenario
 
 _CONFIG = "resources/container.json"
 

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from stewart_fmu.cosim.scenario import Scenario, ScenarioError
+from stewart_fmu.cosim.ssp import Scenario, ScenarioError
 
 _NANOSECONDS = 1_000_000_000
 

@@ -32,7 +32,7 @@ from fmpy.fmi1 import FMICallException
 from tqdm import tqdm
 
 from stewart_fmu.cosim.host import FmuHost
-from stewart_fmu.cosim.scenario import ComponentSpec, Scenario, ScenarioError
+from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 ENGINES = ("master", "libcosim")

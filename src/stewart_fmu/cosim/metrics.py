@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pandas as pd
 
-from stewart_fmu.cosim.scenario import CONTROLLER, PLATFORM, TRAJECTORY
+from stewart_fmu.controllers import ControllerKind, timed_controller
+from stewart_fmu.cosim.catalogue import CONTROLLER, PLATFORM, TRAJECTORY
 from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES
 
 TRANSIENT_S = 1.0
@@ -58,16 +59,27 @@ def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
         "duration_s": float(times[-1] - times[0]),
         "steps": len(times) - 1,
     }
-    solve, preparation = f"{CONTROLLER}.solve_time", f"{CONTROLLER}.preparation_time"
-    if solve in frame:
-        solve_times = frame[solve].to_numpy()[1:]  # row 0: after initialization, nothing solved yet
-        metrics["solve_time_median_s"] = float(np.median(solve_times))
-        metrics["solve_time_max_s"] = float(solve_times.max())
-        metrics["solver_fallbacks"] = int(np.count_nonzero(frame[f"{CONTROLLER}.status"].to_numpy()[1:]))
-        if preparation in frame:  # the whole work of each step: its feedback and the next one's preparation
-            preparation_times = frame[preparation].to_numpy()[1:]
-            step_times = solve_times + preparation_times
-            metrics["preparation_time_median_s"] = float(np.median(preparation_times))
-            metrics["step_time_median_s"] = float(np.median(step_times))
-            metrics["step_time_max_s"] = float(step_times.max())
+    kind = timed_controller(frame.columns, CONTROLLER)
+    if kind is not None:
+        metrics.update(_timing_metrics(frame, kind))
+    return metrics
+
+
+def _timing_metrics(frame: pd.DataFrame, kind: ControllerKind) -> dict[str, float | int]:
+    """The controller's time per step (feedback, and with the preparation) and its solver failures."""
+    column = frame[f"{CONTROLLER}.{kind.feedback_time}"].to_numpy()
+    solve_times = column[1:]  # row 0: after initialization, nothing solved yet
+    metrics: dict[str, float | int] = {
+        "solve_time_median_s": float(np.median(solve_times)),
+        "solve_time_max_s": float(solve_times.max()),
+    }
+    if kind.status and f"{CONTROLLER}.{kind.status}" in frame:
+        metrics["solver_fallbacks"] = int(np.count_nonzero(frame[f"{CONTROLLER}.{kind.status}"].to_numpy()[1:]))
+    preparation = f"{CONTROLLER}.{kind.preparation_time}"
+    if kind.preparation_time and preparation in frame:  # the whole work of a step: feedback and next preparation
+        preparation_times = frame[preparation].to_numpy()[1:]
+        step_times = solve_times + preparation_times
+        metrics["preparation_time_median_s"] = float(np.median(preparation_times))
+        metrics["step_time_median_s"] = float(np.median(step_times))
+        metrics["step_time_max_s"] = float(step_times.max())
     return metrics

@@ -8,10 +8,12 @@ from pathlib import Path
 
 import pandas as pd
 
+from stewart_fmu.controllers import CONTROLLERS, controller_for_fmu
+from stewart_fmu.cosim.catalogue import CONTROLLER
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import ENGINES, Master
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics
-from stewart_fmu.cosim.scenario import CONTROLLERS, ScenarioError, load_scenario
+from stewart_fmu.cosim.ssp import Scenario, ScenarioError, load_scenario
 from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
 from stewart_fmu.trajectories import TRAJECTORIES
 
@@ -56,9 +58,15 @@ def run_scenario_folder(
         frame = Master(scenario, algorithm or "gauss-seidel", progress, warn).run(stop_time)
     else:
         raise ScenarioError(f"engine = {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
-    controller = scenario.name.rsplit("_", 1)[-1].upper()
-    metrics = write_run(frame, out, scenario.name, controller)
+    metrics = write_run(frame, out, scenario.name, controller_label(scenario))
     return frame, metrics
+
+
+def controller_label(scenario: Scenario) -> str:
+    """What the scenario's controller is called in plots: its row of the controller table, by FMU file."""
+    component = scenario.component(CONTROLLER)
+    kind = None if component is None else controller_for_fmu(component.source.stem)
+    return scenario.name if kind is None else kind.label
 
 
 _TABLE_METRICS = (
@@ -79,7 +87,7 @@ def comparison_table(metrics: dict[str, dict]) -> pd.DataFrame:
     rows = []
     for name, values in metrics.items():
         trajectory, controller = name.rsplit("_", 1)
-        row = {"trajectory": trajectory, "controller": controller.upper()}
+        row = {"trajectory": trajectory, "controller": CONTROLLERS[controller].label}
         for key, label, scale in _TABLE_METRICS:
             value = values.get(key)
             row[label] = None if value is None else value * scale
@@ -120,12 +128,12 @@ def compare(
     metrics: dict[str, dict] = {}
     for trajectory in TRAJECTORIES:
         runs = {}
-        for controller in CONTROLLERS:
-            name = f"{trajectory}_{controller}"
+        for controller in CONTROLLERS.values():
+            name = f"{trajectory}_{controller.name}"
             frame, metrics[name] = run_scenario_folder(
                 scenarios / name, out / name, stop_time, algorithm, progress, warn
             )
-            runs[controller.upper()] = frame
+            runs[controller.label] = frame
         title = TRAJECTORIES[trajectory].title
         plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
         plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)

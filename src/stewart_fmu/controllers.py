@@ -1,0 +1,111 @@
+"""The controller FMUs, each described once: what the scenarios wire, record and bind, and how it is built.
+
+The scenario catalogue (:mod:`stewart_fmu.cosim.catalogue`), the metrics, the plots, the
+command line and the FMU build all read :data:`CONTROLLERS`. A new controller FMU is its core,
+its adapter and one row here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from stewart_fmu.model.platform import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
+from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
+
+PID_SCENARIO_KD = 25.0
+"""Derivative gain (N s/m) that the PID scenarios bind.
+
+The paper's kd = 10 N s/m leaves the PID unstable on this plant: with kp = 200 and ki = 800,
+the Routh criterion kd kp > m ki needs kd > 14.3 N s/m for the heaviest leg-space mode
+(3.57 kg, tilt). Jacobi order's extra step of delay destabilises large kd; 25 keeps all four
+trajectories inside the stroke for 20 s in both orders (docs/design.md).
+"""
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """One controller FMU as the scenarios and the tools see it.
+
+    Attributes
+    ----------
+    name : str
+        Short name, the suffix of its scenarios (``circle_<name>``).
+    label : str
+        Name in tables and plot legends.
+    model_identifier : str
+        FMU model identifier and file stem (``fmus/<model_identifier>.fmu``).
+    adapter : str
+        Module of its PythonFMU adapter in :mod:`stewart_fmu.fmu`.
+    references : tuple of str
+        Trajectory outputs it reads (same names on both sides).
+    measured : tuple of str
+        Plant outputs it reads (same names on both sides).
+    recorded : tuple of (str, str)
+        Outputs recorded although not wired: (name, SSP type).
+    bindings : dict
+        Parameter values its reference scenarios bind.
+    feedback_time, preparation_time, status : str or None
+        Its outputs that give the wall time of a step's feedback and preparation (s) and a
+        solver status (0 solved); None where it has none.
+
+    """
+
+    name: str
+    label: str
+    model_identifier: str
+    adapter: str
+    references: tuple[str, ...]
+    measured: tuple[str, ...]
+    recorded: tuple[tuple[str, str], ...] = ()
+    bindings: dict[str, Any] = field(default_factory=dict)
+    feedback_time: str | None = None
+    preparation_time: str | None = None
+    status: str | None = None
+
+    @property
+    def wall_times(self) -> tuple[str, ...]:
+        """Its outputs that are wall times, not results (no two runs agree on them)."""
+        return tuple(name for name in (self.feedback_time, self.preparation_time) if name)
+
+
+CONTROLLERS: dict[str, ControllerKind] = {
+    kind.name: kind
+    for kind in (
+        ControllerKind(
+            name="nmpc",
+            label="NMPC",
+            model_identifier="NMPC",
+            adapter="nmpc_fmu",
+            references=REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES,
+            measured=POSE_NAMES + RATE_NAMES,
+            recorded=(("solve_time", "Real"), ("preparation_time", "Real"), ("status", "Integer")),
+            feedback_time="solve_time",
+            preparation_time="preparation_time",
+            status="status",
+        ),
+        ControllerKind(
+            name="pid",
+            label="PID",
+            model_identifier="PID",
+            adapter="pid_fmu",
+            references=REFERENCE_POSE_NAMES,
+            measured=LEG_NAMES + LEG_RATE_NAMES,
+            bindings={"kd": PID_SCENARIO_KD},
+        ),
+    )
+}
+
+
+def controller_for_fmu(model_identifier: str) -> ControllerKind | None:
+    """The controller whose FMU has this model identifier (file stem), or None."""
+    return next((kind for kind in CONTROLLERS.values() if kind.model_identifier == model_identifier), None)
+
+
+def timed_controller(columns: Iterable[str], component: str = "controller") -> ControllerKind | None:
+    """The controller whose feedback-time output ``<component>.<name>`` is among ``columns`` (a results table's)."""
+    present = set(columns)
+    return next(
+        (k for k in CONTROLLERS.values() if k.feedback_time and f"{component}.{k.feedback_time}" in present), None
+    )

@@ -1,0 +1,165 @@
+"""The project's scenarios: trajectory, controller and plant in a closed loop, written as SSP 1.0.
+
+:func:`write_scenarios` writes the eight reference scenarios (every trajectory with every
+controller of :data:`~stewart_fmu.controllers.CONTROLLERS`), following conventions that both
+fmpy's reader and libcosim accept: parameter bindings on the components, every parameter set
+named ``default``, connectors only where wired, set or recorded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree
+
+from stewart_fmu.controllers import CONTROLLERS, ControllerKind
+from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError
+from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
+from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, TRAJECTORIES
+
+TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
+"""Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
+WALL_TIME_COLUMNS = tuple(
+    sorted({f"{CONTROLLER}.{name}" for kind in CONTROLLERS.values() for name in kind.wall_times})
+)
+"""Recorded controller outputs that are wall times, not results (no two runs agree on them)."""
+
+
+def _wiring(controller: ControllerKind) -> list[tuple[str, str, str, str]]:
+    """Connections (start element, connector, end element, connector) of a scenario."""
+    return [
+        *((TRAJECTORY, name, CONTROLLER, name) for name in controller.references),
+        *((PLATFORM, name, CONTROLLER, name) for name in controller.measured),
+        *((CONTROLLER, name, PLATFORM, name) for name in FORCE_NAMES),
+    ]
+
+
+def _connector(parent: ElementTree.Element, name: str, kind: str, kind_type: str = "Real") -> None:
+    connector = ElementTree.SubElement(parent, f"{{{NAMESPACES['ssd']}}}Connector", name=name, kind=kind)
+    ElementTree.SubElement(connector, f"{{{NAMESPACES['ssc']}}}{kind_type}")
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """One closed loop of a system: trajectory, controller, plant, their names prefixed.
+
+    ``parameters`` adds parameter bindings: component (``"platform"``, ...) -> ``{name: value}``.
+    """
+
+    trajectory: str
+    controller: str
+    prefix: str = ""
+    parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def value_text(value: Any) -> str:
+    """A parameter value as SSP and FMI XML write it (``true``/``false`` for booleans)."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
+def _kind_of(value: Any) -> str:
+    return {bool: "Boolean", int: "Integer", str: "String"}.get(type(value), "Real")
+
+
+def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_folder: str) -> None:
+    ssd, ssv = (f"{{{NAMESPACES[k]}}}" for k in ("ssd", "ssv"))
+    if loop.trajectory not in TRAJECTORIES or loop.controller not in CONTROLLERS:
+        raise ScenarioError(
+            f"no loop {loop.trajectory}_{loop.controller}; {list(TRAJECTORIES)} x {list(CONTROLLERS)}"
+        )
+    controller = CONTROLLERS[loop.controller]
+    wiring = _wiring(controller)
+    # Outputs recorded although not wired: the whole plant state and reference, the controller's extras.
+    recorded = {
+        TRAJECTORY: [(name, "Real") for name in REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES],
+        CONTROLLER: list(controller.recorded),
+        PLATFORM: [(name, "Real") for name in POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES],
+    }
+    parameters = {TRAJECTORY: [("trajectory", "String", loop.trajectory)]}
+    if controller.bindings:
+        parameters[CONTROLLER] = [(n, _kind_of(v), v) for n, v in controller.bindings.items()]
+    for component, values in loop.parameters.items():
+        parameters.setdefault(component, []).extend((n, _kind_of(v), v) for n, v in values.items())
+    sources = {TRAJECTORY: "Trajectory", CONTROLLER: controller.model_identifier, PLATFORM: "StewartPlatform"}
+    for component in (TRAJECTORY, CONTROLLER, PLATFORM):  # the Gauss-Seidel order
+        element = ElementTree.SubElement(
+            elements,
+            f"{ssd}Component",
+            name=loop.prefix + component,
+            source=f"{fmu_folder}/{sources[component]}.fmu",
+            type="application/x-fmu-sharedlibrary",
+        )
+        connectors = ElementTree.SubElement(element, f"{ssd}Connectors")
+        for *_, end, end_name in wiring:
+            if end == component:
+                _connector(connectors, end_name, "input")
+        outputs = [(name, "Real") for start, name, _, _ in wiring if start == component] + recorded[component]
+        for output, kind_type in dict(outputs).items():
+            _connector(connectors, output, "output", kind_type)
+        for parameter, kind_type, _ in parameters.get(component, []):
+            _connector(connectors, parameter, "parameter", kind_type)
+        if component in parameters:
+            bindings = ElementTree.SubElement(element, f"{ssd}ParameterBindings")
+            binding = ElementTree.SubElement(bindings, f"{ssd}ParameterBinding")
+            values = ElementTree.SubElement(binding, f"{ssd}ParameterValues")
+            parameter_set = ElementTree.SubElement(values, f"{ssv}ParameterSet", version="1.0", name="default")
+            listing = ElementTree.SubElement(parameter_set, f"{ssv}Parameters")
+            for parameter, kind_type, value in parameters[component]:
+                entry = ElementTree.SubElement(listing, f"{ssv}Parameter", name=parameter)
+                ElementTree.SubElement(entry, f"{ssv}{kind_type}", value=value_text(value))
+    wires.extend((loop.prefix + a, b, loop.prefix + c, d) for a, b, c, d in wiring)
+
+
+def system_xml(name: str, loops: list[LoopSpec], fmu_folder: str = "../../fmus", stop_time: float = 20.0) -> str:
+    """A ``SystemStructure.ssd`` of one or several closed loops (components in loop order)."""
+    for prefix, uri in NAMESPACES.items():
+        ElementTree.register_namespace(prefix, uri)
+    ssd, ssc = (f"{{{NAMESPACES[k]}}}" for k in ("ssd", "ssc"))
+    root = ElementTree.Element(f"{ssd}SystemStructureDescription", version="1.0", name=name)
+    system = ElementTree.SubElement(root, f"{ssd}System", name=name)
+    elements = ElementTree.SubElement(system, f"{ssd}Elements")
+    wires: list[tuple[str, str, str, str]] = []
+    for loop in loops:
+        _add_loop(elements, wires, loop, fmu_folder)
+    connections = ElementTree.SubElement(system, f"{ssd}Connections")
+    for start, start_name, end, end_name in wires:
+        ElementTree.SubElement(
+            connections,
+            f"{ssd}Connection",
+            startElement=start,
+            startConnector=start_name,
+            endElement=end,
+            endConnector=end_name,
+        )
+    experiment = ElementTree.SubElement(root, f"{ssd}DefaultExperiment", startTime="0", stopTime=f"{stop_time:g}")
+    annotation = ElementTree.SubElement(
+        ElementTree.SubElement(experiment, f"{ssd}Annotations"), f"{ssc}Annotation", type="com.opensimulationplatform"
+    )
+    # libcosim reads the step from osp:Algorithm/osp:FixedStepAlgorithm in this annotation.
+    algorithm = ElementTree.SubElement(annotation, f"{{{NAMESPACES['osp']}}}Algorithm")
+    ElementTree.SubElement(algorithm, f"{{{NAMESPACES['osp']}}}FixedStepAlgorithm", baseStepSize="0.01")
+    ElementTree.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="unicode") + "\n"
+
+
+def scenario_xml(trajectory: str, controller: str, fmu_folder: str = "../../fmus", stop_time: float = 20.0) -> str:
+    """The ``SystemStructure.ssd`` text of scenario ``<trajectory>_<controller>``."""
+    return system_xml(f"{trajectory}_{controller}", [LoopSpec(trajectory, controller)], fmu_folder, stop_time)
+
+
+def scenario_names() -> list[str]:
+    """The eight reference scenarios: every trajectory with every controller (NMPC, PID)."""
+    return [f"{trajectory}_{controller}" for trajectory in TRAJECTORIES for controller in CONTROLLERS]
+
+
+def write_scenarios(folder: Path) -> list[Path]:
+    """Write the eight reference scenarios into ``folder`` (``folder/<name>/SystemStructure.ssd``)."""
+    written = []
+    for name in scenario_names():
+        trajectory, controller = name.rsplit("_", 1)
+        target = folder / name / SSD_FILE
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(scenario_xml(trajectory, controller))
+        written.append(target)
+    return written
