@@ -32,7 +32,7 @@ demo: fmus
 compare: fmus
 	$(BIN)/stewart-fmu compare --out results
 
-test: $(STAMP)
+test: lint
 	$(BIN)/python -m pytest -q
 
 bench: fmus

@@ -7,10 +7,11 @@
 2. ``binaries/linux64``: the status shim (``status_shim.c``, compiled with gcc) becomes
    ``<model>.so`` and loads PythonFMU's library beside it, so that errors reach the host as
    fmi2Error. Without gcc the FMU keeps PythonFMU's binary and a warning says so.
-3. ``resources/requirements.txt``: the runtime dependencies of the project code it carries.
-4. For the plant, ``resources/plant_step.so``: the RK4 step generated as C and compiled
-   (cached by content in ``~/.cache/stewart-fmu``); the FMU falls back to CasADi's virtual
-   machine, with a warning, where it is missing or cannot be loaded.
+3. ``resources/``: only the project modules the adapter imports (:mod:`carried_code`),
+   ``requirements.txt`` (their runtime dependencies), and the libraries the adapter compiles
+   (``compiled_libraries``: the plant's RK4 step, the NMPC's functions), cached by content in
+   ``~/.cache/stewart-fmu``; the FMU falls back to CasADi's virtual machine, with a warning,
+   where one is missing or cannot be loaded.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from xml.dom import minidom
@@ -30,11 +31,13 @@ from xml.etree import ElementTree
 import fmpy
 from pythonfmu.builder import FmuBuilder
 
+from stewart_fmu.controllers import CONTROLLERS
+from stewart_fmu.fmu.base import CoreSlave
+from stewart_fmu.fmu.carried_code import copy_carried_code
 from stewart_fmu.fmu.python_env import embedding_environment
 from stewart_fmu.fmu.variables import Variable
 from stewart_fmu.model.compiled import c_compiler
 
-PACKAGE_DIR = Path(__file__).resolve().parents[1]
 FMU_DIR = Path(__file__).resolve().parent
 SHIM_SOURCE = FMU_DIR / "status_shim.c"
 RUNTIME_REQUIREMENTS = FMU_DIR / "requirements.txt"
@@ -46,55 +49,32 @@ COMPILE_CACHE = Path(os.environ.get("STEWART_FMU_CACHE", Path.home() / ".cache" 
 
 @dataclass(frozen=True)
 class FmuRecipe:
-    """What goes into one FMU: the adapter script and its class, and compiled resources."""
+    """One FMU: its model identifier and the adapter module whose class it exports."""
 
     model_identifier: str
-    script: Path
     module: str
-    compiled: Callable[[], dict[str, Path]] = dict
 
+    @property
+    def script(self) -> Path:
+        """The adapter's source file (PythonFMU's script)."""
+        return FMU_DIR / f"{self.module.rsplit('.', 1)[-1]}.py"
 
-def _compiled_plant_step() -> dict[str, Path]:
-    from stewart_fmu.fmu.stewart_platform_fmu import COMPILED_STEP_LIBRARY
-    from stewart_fmu.model.model import StewartModel
-    from stewart_fmu.model.plant import compile_step
-
-    library, message = compile_step(StewartModel(), COMPILE_CACHE)
-    if library is None:
-        print(f"warning: StewartPlatform: plant step not compiled ({message}); it will run uncompiled", file=sys.stderr)
-        return {}
-    return {COMPILED_STEP_LIBRARY: library}
-
-
-def _compiled_nmpc_functions() -> dict[str, Path]:
-    from stewart_fmu.control.nmpc_functions import LIBRARY_FILE, LIBRARY_NAME, NmpcFunctions
-    from stewart_fmu.model.compiled import compile_function
-
-    library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
-    if library is None:
-        print(f"warning: NMPC: prediction model not compiled ({message}); it will run uncompiled", file=sys.stderr)
-        return {}
-    return {LIBRARY_FILE: library}
-
-
-def _recipe(model_identifier: str, module: str, compiled: Callable[[], dict[str, Path]] = dict) -> FmuRecipe:
-    return FmuRecipe(model_identifier, FMU_DIR / f"{module}.py", f"stewart_fmu.fmu.{module}", compiled)
+    def adapter(self) -> type[CoreSlave]:
+        """The adapter class (named as the model identifier)."""
+        return getattr(importlib.import_module(self.module), self.model_identifier)
 
 
 RECIPES: dict[str, FmuRecipe] = {
     recipe.model_identifier: recipe
     for recipe in (
-        _recipe("StewartPlatform", "stewart_platform_fmu", _compiled_plant_step),
-        _recipe("Trajectory", "trajectory_fmu"),
-        _recipe("PID", "pid_fmu"),
-        _recipe("NMPC", "nmpc_fmu", _compiled_nmpc_functions),
+        FmuRecipe("StewartPlatform", "stewart_fmu.fmu.stewart_platform_fmu"),
+        FmuRecipe("Trajectory", "stewart_fmu.fmu.trajectory_fmu"),
+        *(FmuRecipe(kind.model_identifier, f"stewart_fmu.fmu.{kind.adapter}") for kind in CONTROLLERS.values()),
     )
 }
 
-
-def _variables_of(recipe: FmuRecipe) -> tuple[Variable, ...]:
-    module = importlib.import_module(recipe.module)
-    return getattr(module, recipe.model_identifier).VARIABLES
+ADAPTER_MODULES = tuple(recipe.module for recipe in RECIPES.values())
+"""What every FMU's code is made of (see :mod:`stewart_fmu.fmu.carried_code` for why all of them)."""
 
 
 def patch_model_description(xml: bytes, variables: Iterable[Variable]) -> bytes:
@@ -159,7 +139,7 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
         raw = FmuBuilder.build_FMU(
             recipe.script,
             dest=temp_dir / f"{recipe.model_identifier}.fmu",
-            project_files=[PACKAGE_DIR, RUNTIME_REQUIREMENTS],
+            project_files=[copy_carried_code(ADAPTER_MODULES, temp_dir / "code"), RUNTIME_REQUIREMENTS],
             needsExecutionTool="true",
             canGetAndSetFMUstate="true",
             canSerializeFMUstate="true",
@@ -180,14 +160,14 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
                 data = source.read(item)
                 name = item.filename
                 if name == "modelDescription.xml":
-                    data = patch_model_description(data, _variables_of(recipe))
+                    data = patch_model_description(data, recipe.adapter().VARIABLES)
                 elif name == library and not problem:
                     out.writestr(f"binaries/linux64/{inner_name}", data)
                     data = shim.read_bytes()
                 elif "__pycache__" in name or name.endswith((".pyc", ".c", ".h")):
                     continue
                 out.writestr(name, data)
-            for resource, path in recipe.compiled().items():
+            for resource, path in recipe.adapter().compiled_libraries(COMPILE_CACHE).items():
                 out.write(path, f"resources/{resource}")
     return target
 
