@@ -103,14 +103,14 @@ def summary(times: np.ndarray) -> str:
 def part_times(controller: Nmpc, repeats: int = 200) -> dict[str, float]:
     """Mean time (s) of each compiled part of a step, called again on its last data."""
     parts = {
-        "preparation: end states of the reused intervals": controller._interval_map,
-        "preparation: intervals linearised in turn": controller._stage_others,
-        "feedback: first interval linearised": controller._stage_first,
+        "preparation: end states of the reused intervals": controller.solver.shooting.interval_map,
+        "preparation: intervals linearised in turn": controller.solver.shooting.stage_others,
+        "feedback: first interval linearised": controller.solver.shooting.stage_first,
         "feedback: u_s, inverse dynamics along the preview": controller._hold_map,
-        "preparation: Riccati equation, stages 1..N-1": controller._lq_matrices,
-        "feedback: Riccati equation, stage 0": controller._lq_first,
-        "feedback: Riccati vectors and forward pass": controller._lq,
-        "feedback: tracking QP (DAQP), when a bound is active": controller._qp_tracking,
+        "preparation: Riccati equation, stages 1..N-1": controller.solver.qp.lq_matrices,
+        "feedback: Riccati equation, stage 0": controller.solver.qp.lq_first,
+        "feedback: Riccati vectors and forward pass": controller.solver.qp.lq,
+        "feedback: tracking QP (DAQP), when a bound is active": controller.solver.qp.qp_tracking,
     }
     means = {}
     for name, call in parts.items():
@@ -178,7 +178,8 @@ def main(argv: list[str] | None = None) -> None:
         f"  ratio (b) / (a), median: {ratio:.0f} x (with the preparation; {ratio_feedback:.0f} x the feedback alone)"
         f"   (a) median / 10 ms budget: {np.median(fast['times']) / STEP:.3f}"
     )
-    print(f"  IPOPT iterations per step: median {np.median(ipopt.iterations):.0f}, max {max(ipopt.iterations)}")
+    iterations = ipopt.solver.iterations
+    print(f"  IPOPT iterations per step: median {np.median(iterations):.0f}, max {max(iterations)}")
     print(
         f"  preparation of the first step (when the FMU leaves initialization; not in the steps above): "
         f"(a) {fast['prepare'] * 1e3:.1f} ms, (b) {slow['prepare'] * 1e3:.0f} ms"

@@ -57,7 +57,7 @@ def test_ipopt_and_the_real_time_iteration_solve_the_same_problem(
         nmpc_functions.hold(HOME_POSE, np.zeros(6), np.zeros(6), PlatformParameters().to_vector())
     ).ravel()
     change = np.abs(converged.force - hold).max()
-    assert converged.status == STATUS_SOLVED and ipopt.iterations[-1] > 1
+    assert converged.status == STATUS_SOLVED and ipopt.solver.iterations[-1] > 1
     assert change > 0.3  # N: the step asks for real force
     assert 0 < np.abs(converged.force - iteration.force).max() < 0.08 * change  # measured 0.044 (0.023 of 0.53 N)
 

@@ -1,8 +1,9 @@
 """The textbook baseline of the NMPC: the same problem written with CasADi's ``Opti``, solved by IPOPT.
 
-Everything but the solver is :class:`~stewart_fmu.control.nmpc.Nmpc`'s (reference checks and
-preview, bias, ``u_s``, terminal weight, warm start from the shifted plan), so the two differ
-only in how the optimal control problem of eq. 15 is solved: here by direct multiple shooting
+:class:`IpoptSolver` is another solver of the same :class:`NmpcProblem` (its objective from the
+same :class:`StageCost`); the controller around it is :class:`~stewart_fmu.control.nmpc.Nmpc`'s
+(reference checks and preview, bias, ``u_s``, terminal weight, warm start from the shifted
+plan), so the two differ only in how the optimal control problem of eq. 15 is solved: here by direct multiple shooting
 (states, forces and the accelerations of RK4's stages as variables, the implicit dynamics
 M a = rhs and the RK4 step as equality constraints: exactly RK4 on the same model),
 IPOPT to convergence at every step with exact Hessians, warm started from the
@@ -17,9 +18,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from stewart_fmu.control.nmpc import Nmpc, ShootingIntervals
+from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_memory import NmpcMemory
+from stewart_fmu.control.nmpc_problem import NmpcProblem
 from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.control.shooting import Shooting, ShootingIntervals
+from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.model.dynamics import dynamics_expressions
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
@@ -84,16 +89,19 @@ class ResidualFunctions:
         return cls(residual, jacobian, hessian, tuple(float(v) for v in params.to_vector()))
 
 
-class IpoptNmpc(Nmpc):
-    """The NMPC's problem solved to convergence by IPOPT at every step.
+class IpoptSolver:
+    """The NMPC's problem solved to convergence by IPOPT at every step (a solver for :class:`Nmpc`).
 
     Parameters
     ----------
-    settings, params, functions
-        As for :class:`~stewart_fmu.control.nmpc.Nmpc`.
+    functions : NmpcFunctions
+        The prediction model's functions (for the first rollout and the leg lengths).
+    problem : NmpcProblem
+        Weights, bounds, horizon and the model's parameters.
     derivatives : ResidualFunctions, optional
         The implicit dynamics and their derivatives, for example compiled
-        (:meth:`ResidualFunctions.load`); built for ``params`` (uncompiled) when omitted.
+        (:meth:`ResidualFunctions.load`); built for the problem's parameters (uncompiled)
+        when omitted or built for other parameters.
     tolerance : float
         IPOPT's convergence tolerance ``tol``.
     ipopt_options : dict, optional
@@ -103,14 +111,16 @@ class IpoptNmpc(Nmpc):
 
     def __init__(
         self,
-        settings: NmpcSettings | None = None,
-        params: PlatformParameters | None = None,
-        functions: NmpcFunctions | None = None,
+        functions: NmpcFunctions,
+        problem: NmpcProblem,
         derivatives: ResidualFunctions | None = None,
         tolerance: float = 1e-8,
         ipopt_options: dict | None = None,
     ) -> None:
+        self.shooting = Shooting(functions, problem)
         self._model = StewartModel()  # SX functions: IPOPT differentiates the leg lengths too
+        if derivatives is None or derivatives.parameters != tuple(problem.p):
+            derivatives = ResidualFunctions.build(problem.params)
         self._derivatives = derivatives
         self._tolerance = tolerance
         self._ipopt_options = dict(ipopt_options or {})
@@ -118,21 +128,26 @@ class IpoptNmpc(Nmpc):
         self._accelerations: np.ndarray | None = None
         self.iterations: list[int] = []
         """IPOPT's iteration count at each step."""
-        super().__init__(settings, params, functions)
+        self._build(problem)
 
-    def _build(self) -> None:
-        super()._build()
-        if self._derivatives is None or self._derivatives.parameters != tuple(self.p):
-            self._derivatives = ResidualFunctions.build(self.params)
-        s = self.settings
+    @property
+    def problem(self) -> NmpcProblem:
+        """The problem solved."""
+        return self.shooting.problem
+
+    @problem.setter
+    def problem(self, problem: NmpcProblem) -> None:
+        self.shooting.problem = problem
+
+    def _build(self, problem: NmpcProblem) -> None:
+        s = problem.settings
         n, h = s.horizon, s.sample_time
         opti = ca.Opti()
         states, forces, slack = opti.variable(12, n + 1), opti.variable(6, n), opti.variable(12)
         accelerations = opti.variable(6, 4 * n)  # of RK4's four stages in each interval
         x0, target, hold = opti.parameter(12), opti.parameter(12, n), opti.parameter(6, n)
         previous, changes_first = opti.parameter(6), opti.parameter()
-        terminal, bias, p = opti.parameter(12, 12), opti.parameter(6), opti.parameter(len(self.p))
-
+        terminal, bias, p = opti.parameter(12, 12), opti.parameter(6), opti.parameter(len(problem.p))
         # RK4, exactly: stage states from the interval's start and the stage slopes (q', a), the
         # stage accelerations from the implicit dynamics, the end state from the four slopes.
         stage_states, ends = [], []
@@ -166,17 +181,10 @@ class IpoptNmpc(Nmpc):
         opti.subject_to(ca.vec(pose - ca.repmat(ca.DM(s.pose_lower) - slack[:6], 1, n)) >= 0)
         opti.subject_to(ca.vec(ca.repmat(ca.DM(s.pose_upper) + slack[:6], 1, n) - pose) >= 0)
         lengths = ca.horzcat(*[self._model.leg_lengths(states[:6, j + 1], p) for j in range(n)])
-        opti.subject_to(ca.vec(lengths - ca.repmat(self.params.L_min - slack[6:], 1, n)) >= 0)
-        opti.subject_to(ca.vec(ca.repmat(self.params.L_max + slack[6:], 1, n) - lengths) >= 0)
+        opti.subject_to(ca.vec(lengths - ca.repmat(problem.params.L_min - slack[6:], 1, n)) >= 0)
+        opti.subject_to(ca.vec(ca.repmat(problem.params.L_max + slack[6:], 1, n) - lengths) >= 0)
 
-        error = states[:, 1:] - target
-        q, r, w = ca.DM(s.Q), ca.DM(s.R), ca.DM(s.S)
-        cost = ca.sum1(ca.sum2(ca.repmat(q, 1, n - 1) * error[:6, :-1] ** 2))
-        cost += error[:, -1].T @ terminal @ error[:, -1]
-        cost += ca.sum1(ca.sum2(ca.repmat(r, 1, n) * (forces - hold) ** 2))
-        cost += changes_first * ca.sum1(w * changes[:, 0] ** 2)
-        cost += ca.sum1(ca.sum2(ca.repmat(w, 1, n - 1) * changes[:, 1:] ** 2))
-        cost += ca.sum1(ca.vertcat(ca.DM.ones(6) * s.T_pose, ca.DM.ones(6) * s.T_leg) * slack**2)
+        cost = problem.cost.opti_cost(states[:, 1:], target, forces, hold, changes, changes_first, terminal, slack)
         opti.minimize(cost)
         # The exact Hessian of the Lagrangian: CasADi's own for the objective and the leg lengths,
         # the compiled stage Hessians for the residuals (CasADi would differentiate the 15 000
@@ -229,47 +237,64 @@ class IpoptNmpc(Nmpc):
             "bias": bias,
             "p": p,
         }
-        self._multipliers = None
-        self._accelerations = None
 
-    def _prepare_next(self, shift: bool = True) -> None:
+    def prepare_next(self, memory: NmpcMemory, shift: bool = True) -> None:
         """Nothing to prepare: IPOPT solves the whole problem at each step."""
 
-    def _linearised(self, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
+    def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
         """The points to start IPOPT from; it needs no linearisation."""
-        return self._at_points(*self._points(x0, hold))
+        return self.shooting.at_points(*self.shooting.points(memory, x0, hold))
 
-    def _solve(
-        self, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
-    ) -> tuple[np.ndarray, int, str]:
+    def solve(
+        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+    ) -> QpAnswer:
+        """IPOPT from the shifted previous solution (or the rollout), to convergence."""
+        s = self.problem.settings
         plan, states = intervals.plan, intervals.states
         opti, v = self._opti, self._symbols
         opti.set_value(v["x0"], x0)
         opti.set_value(v["target"], target.T)
         opti.set_value(v["hold"], hold.T)
-        has_previous = self._previous_force is not None
-        opti.set_value(v["previous"], self._previous_force if has_previous else np.zeros(6))
+        has_previous = memory.previous_force is not None
+        opti.set_value(v["previous"], memory.previous_force if has_previous else np.zeros(6))
         opti.set_value(v["changes_first"], 1.0 if has_previous else 0.0)
-        opti.set_value(v["terminal"], self._terminal_weight)
-        opti.set_value(v["bias"], self.bias)
-        opti.set_value(v["p"], self.p)
+        opti.set_value(v["terminal"], memory.terminal_weight)
+        opti.set_value(v["bias"], memory.bias)
+        opti.set_value(v["p"], self.problem.p)
         opti.set_initial(v["states"], states.T)
-        opti.set_initial(v["forces"], np.clip(plan, self.settings.F_min, self.settings.F_max).T)
+        opti.set_initial(v["forces"], np.clip(plan, s.F_min, s.F_max).T)
         opti.set_initial(v["slack"], np.zeros(12))
-        if self._accelerations is not None and self._plan is not None:
+        if self._accelerations is not None and memory.plan is not None:
             opti.set_initial(v["accelerations"], np.hstack([self._accelerations[:, 4:], self._accelerations[:, -4:]]))
         else:  # no solution yet: the stage accelerations from the rollout's velocity changes
-            opti.set_initial(
-                v["accelerations"], np.repeat(np.diff(states[:, 6:], axis=0).T / self.settings.sample_time, 4, axis=1)
-            )
+            opti.set_initial(v["accelerations"], np.repeat(np.diff(states[:, 6:], axis=0).T / s.sample_time, 4, axis=1))
         if self._multipliers is not None:
             opti.set_initial(opti.lam_g, self._multipliers)
         solution = opti.solve_limited()  # a failure is reported by the stats, not raised
         stats = solution.stats()
         self.iterations.append(int(stats.get("iter_count", -1)))
-        forces = np.clip(np.asarray(solution.value(v["forces"])).T, self.settings.F_min, self.settings.F_max)
+        forces = np.clip(np.asarray(solution.value(v["forces"])).T, s.F_min, s.F_max)
         if not stats.get("success", False) or not np.all(np.isfinite(forces)):
-            return self._fallback(plan, states, f"IPOPT failed ({stats.get('return_status', 'unknown')})")
+            return QpAnswer(None, None, f"IPOPT failed ({stats.get('return_status', 'unknown')})")
         self._multipliers = np.asarray(solution.value(opti.lam_g)).ravel()
         self._accelerations = np.asarray(solution.value(v["accelerations"]))
-        return self._accept(x0, forces.ravel(), np.asarray(solution.value(v["states"])).T[1:])
+        return QpAnswer(forces.ravel(), np.asarray(solution.value(v["states"])).T[1:])
+
+
+def IpoptNmpc(  # noqa: N802 - reads as the controller it makes
+    settings: NmpcSettings | None = None,
+    params: PlatformParameters | None = None,
+    functions: NmpcFunctions | None = None,
+    derivatives: ResidualFunctions | None = None,
+    tolerance: float = 1e-8,
+    ipopt_options: dict | None = None,
+) -> Nmpc:
+    """An :class:`Nmpc` whose solver is :class:`IpoptSolver` (arguments as for both); its ``solver.iterations``."""
+
+    def solver(functions: NmpcFunctions, problem: NmpcProblem) -> IpoptSolver:
+        nonlocal derivatives
+        made = IpoptSolver(functions, problem, derivatives, tolerance, ipopt_options)
+        derivatives = made._derivatives  # built once, reused when the settings change
+        return made
+
+    return Nmpc(settings, params, functions, solver)

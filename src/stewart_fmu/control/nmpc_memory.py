@@ -1,0 +1,97 @@
+"""What the NMPC remembers from one step to the next, in one place.
+
+A cold start is a fresh :class:`NmpcMemory`; :meth:`NmpcMemory.snapshot` and
+:meth:`NmpcMemory.restore` (the FMU state) come from its fields, so a field added here is
+saved and restored without another list to keep.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stewart_fmu.errors import ParameterError
+
+if TYPE_CHECKING:
+    from stewart_fmu.control.shooting import ShootingIntervals
+
+
+def _plain(array: np.ndarray | None) -> list | None:
+    """An array as nested lists (a snapshot's plain data), None kept."""
+    return None if array is None else array.tolist()
+
+
+def _array(data: list | None) -> np.ndarray | None:
+    """The array of :func:`_plain`'s lists, None kept."""
+    return None if data is None else np.asarray(data, dtype=float)
+
+
+@dataclass
+class NmpcMemory:
+    """The controller's state between steps (SI units; None where there is nothing yet)."""
+
+    plan: np.ndarray | None = None
+    """The solved forces (N, 6), the next step's starting guess (N)."""
+    states: np.ndarray | None = None
+    """The states (N + 1, 12) the plan predicts, from the measured one."""
+    previous_force: np.ndarray | None = None
+    """The force applied at the last step (N)."""
+    previous_rate_ref: np.ndarray | None = None
+    """The reference rate at the last step (its change gives the preview's acceleration)."""
+    predicted_pose: np.ndarray | None = None
+    """The pose the last step predicted for now (the bias of eqs. 13-14 is measured minus this)."""
+    bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """The bias added to every predicted pose (m, rad)."""
+    terminal_weight: np.ndarray | None = None
+    """The terminal weight ``P`` (12x12), solved once per run."""
+    model_a: np.ndarray | None = None
+    """The intervals' transition matrices ``A`` (N, 12, 12) ..."""
+    model_b: np.ndarray | None = None
+    """... and ``B`` (N, 12, 6)."""
+    cursor: np.ndarray = field(default_factory=lambda: np.array(0))
+    """The interval last relinearised in turn (1 .. N-1)."""
+    prepared_for: np.ndarray | None = None
+    """The state that :meth:`Nmpc.prepare` ran the first step from; None once a step has used it."""
+    next: ShootingIntervals | None = None
+    """The next step's intervals, prepared; they go with the models, which the preparation has
+    already shifted, and are dropped only together with them."""
+
+    def forget_models(self) -> None:
+        """Drop the intervals' transition matrices and the preparation (all are linearised at the next step)."""
+        if self.prepared_for is not None:  # a prepared plan goes with its models
+            self.plan = self.states = None
+        self.model_a = self.model_b = None
+        self.cursor = np.array(0)
+        self.prepared_for = None
+        self.next = None
+
+    def snapshot(self) -> dict[str, Any]:
+        """Every field as plain data (lists, None), the prepared intervals as a dict of their fields."""
+        state: dict[str, Any] = {}
+        for spec in dataclasses.fields(self):
+            value = getattr(self, spec.name)
+            if spec.name == "next":
+                state[spec.name] = None if value is None else {k: _plain(v) for k, v in vars(value).items()}
+            else:
+                state[spec.name] = _plain(value)
+        return state
+
+    @classmethod
+    def from_snapshot(cls, snapshot: dict[str, Any], horizon: int) -> NmpcMemory:
+        """The memory of a :meth:`snapshot` taken with ``horizon`` intervals (ParameterError otherwise)."""
+        from stewart_fmu.control.shooting import ShootingIntervals  # (shooting imports this module)
+
+        plan = snapshot["plan"]
+        if plan is not None and len(plan) != horizon:
+            raise ParameterError(f"the saved NMPC state has horizon {len(plan)}, the controller {horizon}")
+        values = {}
+        for spec in dataclasses.fields(cls):
+            data = snapshot[spec.name]
+            if spec.name == "next" and data is not None:
+                values[spec.name] = ShootingIntervals(**{k: _array(v) for k, v in data.items()})
+            else:
+                values[spec.name] = _array(data)
+        return cls(**values)

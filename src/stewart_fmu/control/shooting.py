@@ -1,0 +1,166 @@
+"""The NMPC's shooting intervals: where each step linearises, and which intervals it relinearises.
+
+Every interval's end state is the exact RK4 step from its linearisation point (the defects),
+but only two intervals get fresh transition matrices per step: the first (from the measured
+state) and, in turn, ``relinearise - 1`` others (the cursor); the rest keep theirs from an
+earlier step, shifted along with the plan (interval ``j + 1`` of the last step covers the time
+of interval ``j`` of this one). Like the frozen Jacobian within an interval, that changes the
+Gauss-Newton step, not the point it converges to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stewart_fmu.control.buffered import BufferedFunction
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_memory import NmpcMemory
+from stewart_fmu.control.nmpc_problem import NmpcProblem
+
+
+@dataclass
+class ShootingIntervals:
+    """One step's shooting intervals at their linearisation points (what the preparation makes).
+
+    Their transition matrices are the memory's ``model_a`` and ``model_b``.
+    """
+
+    plan: np.ndarray
+    """Forces (N, 6) to linearise at (N)."""
+    states: np.ndarray
+    """States (N + 1, 12) to linearise at; row 0 is the measured state once the step has it."""
+    ends: np.ndarray
+    """Each interval's end state (N, 12), the nonlinear RK4 step; row 0 once the step has it."""
+    lengths: np.ndarray
+    """Leg lengths (N, 6) at nodes 1..N (m)."""
+    leg_jacobians: np.ndarray
+    """Their Jacobians ``dL/dq`` (N, 6, 6)."""
+    values: np.ndarray | None = None
+    """The Riccati equation at nodes 1..N-1: the value ``W`` (18 x 18 (N - 1)),"""
+    gains: np.ndarray | None = None
+    """... the gains ``K`` (6 x 18 (N - 1)) ..."""
+    inverses: np.ndarray | None = None
+    """... and ``H_inv`` (6 x 6 (N - 1)); None until prepared (and after new weights)."""
+
+    @property
+    def riccati(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(values, gains, inverses)``, or None when not prepared."""
+        return None if self.values is None else (self.values, self.gains, self.inverses)
+
+    def forget_riccati(self) -> None:
+        """Drop the prepared Riccati matrices (they were made with other weights)."""
+        self.values = self.gains = self.inverses = None
+
+
+class Shooting:
+    """The interval functions of one horizon, bound to numpy buffers (rebuilt when the settings change).
+
+    Parameters
+    ----------
+    functions : NmpcFunctions
+        The prediction model's functions.
+    problem : NmpcProblem
+        Horizon, sample time, relinearisation count and the model's parameters.
+
+    """
+
+    def __init__(self, functions: NmpcFunctions, problem: NmpcProblem) -> None:
+        self.problem = problem
+        n = problem.settings.horizon
+        self.fresh = min(problem.settings.relinearise, n)
+        # Linearised intervals: all of them (cold), the first (feedback), the others in turn (preparation).
+        self.stage_all = BufferedFunction(functions.stage.map(n))
+        self.stage_first = BufferedFunction(functions.stage)
+        self.stage_others = BufferedFunction(functions.stage.map(self.fresh - 1))
+        self.interval_map = BufferedFunction(functions.interval.map(n - self.fresh)) if self.fresh < n else None
+        self.legs_map = BufferedFunction(functions.legs.map(n))
+        self.rollout = BufferedFunction(functions.interval.mapaccum(n))
+
+    def run_interval(self, function: BufferedFunction, states: np.ndarray, forces: np.ndarray) -> list[np.ndarray]:
+        """Call an interval-shaped function ``(x, u, p, h)`` (a map, or the rollout's mapaccum).
+
+        ``states`` (k, 12) and ``forces`` (k, 6) are one row per interval (the rollout takes
+        one start state); the outputs are the function's arrays, one column per interval.
+        """
+        function.inputs[0][:] = states.T
+        function.inputs[1][:] = forces.T
+        function.inputs[2][:] = self.problem.p[:, None]
+        function.inputs[3][:] = self.problem.settings.sample_time
+        function()
+        return function.outputs
+
+    def points(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Forces (N, 6) and states (N + 1, 12) to linearise at, from ``x0``, when none were prepared.
+
+        The plan as :meth:`Nmpc.prepare` left it, the shifted plan, or without a plan a
+        rollout of ``hold`` (clipped to the bounds).
+        """
+        s = self.problem.settings
+        if memory.plan is None:
+            plan = np.clip(hold, s.F_min, s.F_max)
+            rolled = self.run_interval(self.rollout, x0[None, :], plan)[0]
+            return plan, np.vstack([x0[None, :], rolled.T])
+        if memory.prepared_for is not None:
+            return memory.plan, np.vstack([x0[None, :], memory.states[1:]])
+        plan = np.vstack([memory.plan[1:], memory.plan[-1:]])
+        return plan, np.vstack([x0[None, :], memory.states[2:], memory.states[-1:]])
+
+    def at_points(self, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """The intervals at ``plan`` and ``states`` with the leg lengths at nodes 1..N; no end state yet."""
+        n = self.problem.settings.horizon
+        legs = self.legs_map
+        legs.inputs[0][:] = states[1:].T
+        legs.inputs[1][:] = self.problem.p[:, None]
+        legs()
+        return ShootingIntervals(
+            plan=plan,
+            states=states,
+            ends=np.full((n, 12), np.nan),
+            lengths=legs.outputs[0].T.copy(),
+            leg_jacobians=legs.outputs[1].reshape(6, n, 6).transpose(1, 0, 2).copy(),
+        )
+
+    def linearise(
+        self, memory: NmpcMemory, intervals: ShootingIntervals, which: np.ndarray, stage: BufferedFunction
+    ) -> None:
+        """End states and fresh transition matrices of the intervals ``which`` (``stage`` maps that many)."""
+        count = which.size
+        x_next, a, b = self.run_interval(stage, intervals.states[which], intervals.plan[which])
+        memory.model_a[which] = a.reshape(12, count, 12).transpose(1, 0, 2)
+        memory.model_b[which] = b.reshape(12, count, 6).transpose(1, 0, 2)
+        intervals.ends[which] = x_next.T
+
+    def linearise_all(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
+        """Every interval linearised now, from ``x0`` (a cold step: no models to start from).
+
+        Copying the first interval's sensitivities to the rest instead drove a leg out of its
+        stroke with a 1 N per step force-change bound.
+        """
+        n = self.problem.settings.horizon
+        memory.model_a, memory.model_b = np.empty((n, 12, 12)), np.empty((n, 12, 6))
+        intervals = self.at_points(*self.points(memory, x0, hold))
+        self.linearise(memory, intervals, np.arange(n), self.stage_all)
+        return intervals
+
+    def linearise_first(self, memory: NmpcMemory, intervals: ShootingIntervals, x0: np.ndarray) -> ShootingIntervals:
+        """The prepared intervals with the first one linearised now from the measured ``x0``."""
+        intervals.states[0] = x0
+        self.linearise(memory, intervals, np.array([0]), self.stage_first)
+        return intervals
+
+    def linearise_others(self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """Intervals 1..N-1 at ``plan`` and ``states``: exact end states, ``relinearise - 1`` linearised in turn."""
+        n = self.problem.settings.horizon
+        intervals = self.at_points(plan, states)
+        others = (int(memory.cursor) + np.arange(self.fresh - 1)) % (n - 1) + 1
+        memory.cursor = np.array(int(others[-1]))
+        self.linearise(memory, intervals, others, self.stage_others)
+        kept_mask = np.ones(n, dtype=bool)
+        kept_mask[0] = False
+        kept_mask[others] = False
+        if kept_mask.any():  # the other intervals' end states, without their sensitivities
+            kept = np.flatnonzero(kept_mask)
+            intervals.ends[kept] = self.run_interval(self.interval_map, states[kept], plan[kept])[0].T
+        return intervals
