@@ -1,8 +1,8 @@
 """Calling a CasADi function on preallocated numpy arrays, without converting them.
 
-Converting numpy arrays to and from CasADi's ``DM`` costs about 80 ns per entry: 6 ms per
-step for the NMPC's dense QP, more than solving it. ``Function.buffer()`` instead reads the
-inputs from and writes the outputs to memory that numpy owns.
+Converting numpy arrays to and from CasADi's ``DM`` costs more, for the NMPC's dense QP, than
+solving it (docs/benchmarks.md). ``Function.buffer()`` instead reads the inputs from and
+writes the outputs to memory that numpy owns.
 """
 
 from __future__ import annotations

@@ -74,8 +74,8 @@ class NmpcFunctions:
 
         held = ca.SX.sym("a", 6)
         terms = dynamics_expressions(q, qd, p)
-        # M a as the momentum's (M q') derivative along a: M itself costs 14 000 operations to
-        # build and its derivatives more; the Jacobian of the residual 250 000 -> 162 000.
+        # M a as the momentum's (M q') derivative along a: M itself is costly to build and its
+        # derivatives more (docs/design.md).
         inertial = ca.jtimes(ca.gradient(terms.kinetic, qd), qd, held)
         residual = terms.leg_jacobian.T @ u - terms.coriolis - terms.gravity - terms.friction - inertial
         d_residual = ca.jacobian(residual, ca.vertcat(x, u))
@@ -102,7 +102,7 @@ class NmpcFunctions:
         )
 
         # The RK4 step calls the ODE four times rather than inlining it: its compiled code is a
-        # quarter as long and each call reuses it (13 intervals from a cold cache 0.57 -> 0.41 ms).
+        # quarter as long and each call reuses it (faster from a cold cache: docs/design.md).
         xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("p", model.n_params), ca.MX.sym("h")
         k1 = model.ode(xm, um, pm)
         k2 = model.ode(xm + hm / 2 * k1, um, pm)

@@ -5,10 +5,9 @@ algorithm (E. K.-W. Chu, H.-Y. Fan, W.-W. Lin, "A structure-preserving doubling 
 discrete-time algebraic Riccati equations", Linear Algebra Appl. 396, 2005), which converges
 quadratically to the stabilising solution.
 
-Why not ``scipy.linalg.solve_discrete_are``: the terminal weight was SciPy's only use, and
-numpy alone keeps a second OpenBLAS out of every process that loads the NMPC FMU. SciPy was
-dropped while chasing an abort at process exit; that abort's cause was PythonFMU's library
-(fixed in ``fmu/status_shim.c``), and SciPy had only made it more frequent.
+Numpy alone, not ``scipy.linalg.solve_discrete_are``: the terminal weight would be SciPy's
+only use, and it keeps a second OpenBLAS out of every process that loads the NMPC FMU
+(docs/design.md).
 """
 
 from __future__ import annotations

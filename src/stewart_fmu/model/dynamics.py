@@ -144,8 +144,8 @@ def energies(q: ca.SX, qd: ca.SX, p: ParameterView, parts: list[Body]) -> tuple[
 def mass_matrix(parts: list[Body]) -> ca.SX:
     """``M = d2K/dq'2`` (6x6), assembled as ``sum m J^T J + W^T I W`` over the bodies (:func:`bodies`).
 
-    ``K`` is quadratic in ``q'``, so this is its Hessian exactly (tested), for about half the
-    operations of differentiating ``K`` twice.
+    ``K`` is quadratic in ``q'``, so this is its Hessian exactly (tested), for less arithmetic
+    than differentiating ``K`` twice.
     """
     mass = ca.SX.zeros(6, 6)
     for body in parts:
@@ -162,8 +162,7 @@ def coriolis_terms(q: ca.SX, qd: ca.SX, parts: list[Body]) -> ca.SX:
     centre's and the angular acceleration at ``q'' = 0`` (second directional derivatives along
     ``q'``), and the gyroscopic torque, in the frame of the inertia (the platform's body frame,
     {B} for the pods, whose axisymmetric inertia turns with their axis). The same numbers as
-    differentiating ``K`` (tested to 1e-12), for 40 % less arithmetic in the ODE (19 340 -> 11 686
-    operations).
+    differentiating ``K`` (tested to 1e-12), for far less arithmetic (docs/design.md).
     """
     velocity_terms = ca.SX.zeros(6)
     for body in parts:
