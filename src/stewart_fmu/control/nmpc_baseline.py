@@ -186,19 +186,8 @@ class IpoptSolver:
 
         cost = problem.cost.opti_cost(states[:, 1:], target, forces, hold, changes, changes_first, terminal, slack)
         opti.minimize(cost)
-        # The exact Hessian of the Lagrangian: CasADi's own for the objective and the leg lengths,
-        # the compiled stage Hessians for the residuals (CasADi would differentiate the 15 000
-        # operation residual twice in its virtual machine, a second per IPOPT iteration).
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", opti.ng)
-        n_residual = 24 * n
-        # (The residuals cut out of the graph: a compiled residual has no second derivatives.)
-        others = ca.graph_substitute(opti.g, [residuals], [ca.MX.zeros(residuals.sparsity())])
-        rest = lam_f * opti.f + ca.dot(lam_g[n_residual:], others[n_residual:])
-        selection = ca.Function("selection", [opti.x], [ca.jacobian(ca.vec(stages), opti.x)])
-        select = ca.DM(selection(np.zeros(opti.nx)))  # stages are linear in x: w = E x
-        blocks = self._derivatives.hessian.map(4 * n)(stages, ca.reshape(lam_g[:n_residual], 6, 4 * n))
-        stage_hessian = ca.diagcat(*ca.horzsplit(blocks, 24))
-        hessian = ca.hessian(rest, opti.x)[0] + select.T @ stage_hessian @ select
+        hessian = self._lagrangian_hessian(opti, stages, residuals, lam_f, lam_g, n)
         opti.solver(
             "ipopt",
             {
@@ -237,6 +226,25 @@ class IpoptSolver:
             "bias": bias,
             "p": p,
         }
+
+    def _lagrangian_hessian(
+        self, opti: ca.Opti, stages: ca.MX, residuals: ca.MX, lam_f: ca.MX, lam_g: ca.MX, n: int
+    ) -> ca.MX:
+        """The exact Hessian of the Lagrangian in the decision variables.
+
+        CasADi's own for the objective and the leg lengths, the compiled stage Hessians for the
+        residuals (CasADi would differentiate the residual twice in its virtual machine, a
+        second per IPOPT iteration). The residuals are the first ``24 N`` constraints.
+        """
+        n_residual = 24 * n
+        # (The residuals cut out of the graph: a compiled residual has no second derivatives.)
+        others = ca.graph_substitute(opti.g, [residuals], [ca.MX.zeros(residuals.sparsity())])
+        rest = lam_f * opti.f + ca.dot(lam_g[n_residual:], others[n_residual:])
+        selection = ca.Function("selection", [opti.x], [ca.jacobian(ca.vec(stages), opti.x)])
+        select = ca.DM(selection(np.zeros(opti.nx)))  # stages are linear in x: w = E x
+        blocks = self._derivatives.hessian.map(4 * n)(stages, ca.reshape(lam_g[:n_residual], 6, 4 * n))
+        stage_hessian = ca.diagcat(*ca.horzsplit(blocks, 24))
+        return ca.hessian(rest, opti.x)[0] + select.T @ stage_hessian @ select
 
     def prepare_next(self, memory: NmpcMemory, shift: bool = True) -> None:
         """Nothing to prepare: IPOPT solves the whole problem at each step."""

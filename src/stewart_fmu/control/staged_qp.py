@@ -88,6 +88,28 @@ def _dense_qp(name: str, n_var: int, n_con: int) -> BufferedFunction:
     return BufferedFunction(ca.conic(name, "daqp", sparsity, {"error_on_fail": False}), densify=False)
 
 
+def condense(
+    a_all: np.ndarray, b_all: np.ndarray, plan: np.ndarray, states: np.ndarray, ends: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The states at nodes 1..N as ``X = free + G U`` in the stacked forces ``U`` (6N).
+
+    From ``dx_{j+1} = A_j dx_j + B_j du_j + d_j``, ``dx_0 = 0``, with the defects ``d_j`` (the
+    end states less the next linearisation points). Returns ``G`` (N, 12, 6N) and ``free`` (N, 12).
+    """
+    n = plan.shape[0]
+    nu = 6 * n
+    defects = ends - states[1:]
+    sensitivity = np.zeros((n, 12, nu))
+    offset = np.zeros((n, 12))
+    previous_g, previous_c = np.zeros((12, nu)), np.zeros(12)
+    for j in range(n):
+        previous_g = a_all[j] @ previous_g
+        previous_g[:, 6 * j : 6 * j + 6] += b_all[j]
+        previous_c = a_all[j] @ previous_c + defects[j]
+        sensitivity[j], offset[j] = previous_g, previous_c
+    return sensitivity, states[1:] + offset - sensitivity @ plan.ravel()
+
+
 class StagedQp:
     """The QP of one real-time iteration for one setting (rebuilt when the settings change).
 
@@ -247,17 +269,7 @@ class StagedQp:
         if bounds_kept(unbounded, predicted[:, :6], hard=True):
             return QpAnswer(unbounded, predicted)
 
-        # Condensing: X_{j+1} = X0_j + G_j U, from dx_{j+1} = A_j dx_j + B_j du_j + d_j, dx_0 = 0.
-        defects = x_next - states[1:]
-        sensitivity = np.zeros((n, 12, nu))
-        offset = np.zeros((n, 12))
-        previous_g, previous_c = np.zeros((12, nu)), np.zeros(12)
-        for j in range(n):
-            previous_g = a_all[j] @ previous_g
-            previous_g[:, 6 * j : 6 * j + 6] += b_all[j]
-            previous_c = a_all[j] @ previous_c + defects[j]
-            sensitivity[j], offset[j] = previous_g, previous_c
-        free = states[1:] + offset - sensitivity @ plan.ravel()  # (n, 12): X = free + G U
+        sensitivity, free = condense(a_all, b_all, plan, states, x_next)
         hessian, gradient = problem.cost.condensed(
             sensitivity, free, target, hold, memory.terminal_weight, previous
         )
@@ -271,6 +283,27 @@ class StagedQp:
         if forces is not None and bounds_kept(forces, free[:, :6] + sensitivity[:, :6, :] @ forces, hard=False):
             return QpAnswer(forces, free + sensitivity @ forces)
 
+        forces, why = self._full_qp(intervals, sensitivity, free, hessian, gradient, bias, change_offset, change_bound)
+        if forces is None:
+            return QpAnswer(None, None, why)
+        return QpAnswer(forces, free + sensitivity @ forces)
+
+    def _full_qp(
+        self,
+        intervals: ShootingIntervals,
+        sensitivity: np.ndarray,
+        free: np.ndarray,
+        hessian: np.ndarray,
+        gradient: np.ndarray,
+        bias: np.ndarray,
+        change_offset: np.ndarray,
+        change_bound: np.ndarray,
+    ) -> tuple[np.ndarray | None, str]:
+        """The QP with the soft bounds of eq. 16 (pose and leg stroke, linearised) and their slack."""
+        s, params = self.problem.settings, self.problem.params
+        n = s.horizon
+        nu = 6 * n
+        lengths, leg_jacobians, states = intervals.lengths, intervals.leg_jacobians, intervals.states
         g_all_pose = sensitivity[:, :6, :]
         g_legs = (leg_jacobians @ g_all_pose).reshape(-1, nu)
         legs_free = lengths + np.einsum("nij,nj->ni", leg_jacobians, free[:, :6] - states[1:, :6])
@@ -292,10 +325,7 @@ class StagedQp:
         qp.input("g")[:nu, 0] = gradient
         qp.input("lba")[:, 0] = lower
         qp.input("uba")[:, 0] = upper
-        forces, why = self.run_qp(qp, nu)
-        if forces is None:
-            return QpAnswer(None, None, why)
-        return QpAnswer(forces, free + sensitivity @ forces)
+        return self.run_qp(qp, nu)
 
     def run_qp(self, qp: BufferedFunction, nu: int) -> tuple[np.ndarray | None, str]:
         """Solve a QP whose data is set: its forces (clipped to their bounds), or None and why not."""
