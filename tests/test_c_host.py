@@ -67,5 +67,5 @@ def test_c_host_runs_a_closed_loop_and_exits_cleanly(fmu_dir: Path, tmp_path: Pa
     environment = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": os.environ.get("HOME", "/tmp")}
     result = subprocess.run([str(host)], capture_output=True, text=True, env=environment, timeout=300, check=False)
     assert result.returncode == 0, (result.returncode, result.stdout, result.stderr[-3000:])
-    assert "failures 0" in result.stdout
+    assert "misuse refused 3 of 3; failures 0" in result.stdout
     print(result.stdout.strip())

@@ -137,12 +137,31 @@ int main(void)
     }
     double nmpc_error = position_error(&trajectory2, &plant2);
 
+    /* Misuse with logging off (as instantiated): each bad call is fmi2Error, and the plant goes on. */
+    int refused = 0;
+    const fmi2ValueReference unknown = 99999;
+    double forces[6], saved[6], value;
+    CHECK(plant2.getReal(plant2.c, PLANT_FORCES, 6, saved));
+    for (int i = 0; i < 6; i++) forces[i] = saved[i];
+    forces[2] = NAN;
+    CHECK(plant2.setReal(plant2.c, PLANT_FORCES, 6, forces));
+    refused += plant2.doStep(plant2.c, 20 * h, h, fmi2True) == fmi2Error;
+    refused += plant2.getReal(plant2.c, &unknown, 1, &value) == fmi2Error;
+    fmi2DeSerializeFMUstateTYPE* deserialize =
+        (fmi2DeSerializeFMUstateTYPE*)dlsym(plant2.library, "fmi2DeSerializeFMUstate");
+    fmi2FMUstate state = NULL;
+    const char junk[] = "not a state";
+    refused += deserialize && deserialize(plant2.c, junk, sizeof junk, &state) == fmi2Error && state == NULL;
+    CHECK(plant2.setReal(plant2.c, PLANT_FORCES, 6, saved));
+    CHECK(plant2.doStep(plant2.c, 20 * h, h, fmi2True));
+    if (refused != 3) failures++;
+
     Fmu* all[] = {&trajectory, &pid, &plant, &trajectory2, &nmpc, &plant2};
     for (int i = 0; i < 6; i++) {
         CHECK(all[i]->terminate(all[i]->c));
         all[i]->freeInstance(all[i]->c);
     }
-    printf("PID 2 s: position error %.6g m; NMPC 0.2 s: position error %.6g m; failures %d\n", pid_error,
-           nmpc_error, failures);
+    printf("PID 2 s: position error %.6g m; NMPC 0.2 s: position error %.6g m; misuse refused %d of 3; failures %d\n",
+           pid_error, nmpc_error, refused, failures);
     return failures == 0 && pid_error < 0.05 && nmpc_error < 0.01 ? 0 : 2;
 }

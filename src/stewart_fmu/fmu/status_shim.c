@@ -9,6 +9,13 @@
  * messages the call emits, and returns fmi2Error when one of them had status fmi2Error,
  * so that the host sees the status the FMI standard asks for, with the message.
  *
+ * Logging: the inner library drops every message while the host's logging is off (and those
+ * outside the host's categories), and the shim learns of an error only from its message. So
+ * the inner instance always logs everything to the shim, which decides what the host gets:
+ * warnings, errors and fatal messages always (as the FMI Reference FMUs do), the others only
+ * while the host's logging is on and in its categories. The status of a call thus comes from
+ * the call, whatever the host's logging.
+ *
  * Non-Python hosts: PythonFMU's library leaves the Python symbols unresolved. Before loading
  * it, the shim loads libpython globally (so that C extensions such as CasADi's find the symbols)
  * when the host has not, and sets PYTHONHOME and PYTHONPATH where the host set none. The
@@ -40,17 +47,46 @@
 #ifndef INNER_LIBRARY
 #error "INNER_LIBRARY (file name of the PythonFMU library beside this one) must be defined"
 #endif
+#ifndef MODEL_IDENTIFIER
+#error "MODEL_IDENTIFIER (the FMU's model identifier, its adapter class) must be defined"
+#endif
+
+/* How every state this FMU serializes begins (stewart_fmu.fmu.state.capture writes it first). */
+static const char STATE_PREFIX[] = "{\"fmu\": \"" MODEL_IDENTIFIER "\"";
 
 typedef struct {
     fmi2Component inner;
     fmi2CallbackFunctions host;    /* the host's callbacks */
     fmi2CallbackFunctions wrapped; /* given to the inner FMU: our logger, the host's memory */
     int error_logged;
+    int broken;                    /* the inner library returned fmi2Fatal: it may not be called again */
+    char* name;                    /* the instance name, for the shim's own messages */
+    int host_logging;              /* the host's loggingOn / fmi2SetDebugLogging */
+    size_t n_categories;           /* the host's categories (none: all) */
+    char** categories;
     fmi2FreeInstanceTYPE* freeInstance;
 #define SHIM_SLOT(name) name##TYPE* name;
 #include "status_shim_functions.h"
 #undef SHIM_SLOT
 } Shim;
+
+static int shim_host_wants(const Shim* shim, fmi2Status status, fmi2String category)
+{
+    if (status >= fmi2Warning) return 1;
+    if (!shim->host_logging) return 0;
+    if (shim->n_categories == 0) return 1;
+    for (size_t i = 0; i < shim->n_categories; i++)
+        if (category && strcmp(shim->categories[i], category) == 0) return 1;
+    return 0;
+}
+
+static void shim_forget_categories(Shim* shim)
+{
+    for (size_t i = 0; i < shim->n_categories; i++) free(shim->categories[i]);
+    free(shim->categories);
+    shim->categories = NULL;
+    shim->n_categories = 0;
+}
 
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
@@ -61,8 +97,9 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
     va_start(args, message);
     vsnprintf(buffer, sizeof buffer, message ? message : "", args);
     va_end(args);
-    if (status == fmi2Error) shim->error_logged = 1;
-    if (shim->host.logger) shim->host.logger(shim->host.componentEnvironment, name, status, category, "%s", buffer);
+    if (status >= fmi2Error) shim->error_logged = 1;
+    if (shim->host.logger && shim_host_wants(shim, status, category))
+        shim->host.logger(shim->host.componentEnvironment, name, status, category, "%s", buffer);
 }
 
 static int ensure_python(const fmi2CallbackFunctions* functions, fmi2String instanceName)
@@ -118,8 +155,24 @@ static void guard_process_exit(void* library)
 
 static fmi2Status shim_status(Shim* shim, fmi2Status status)
 {
+    if (status == fmi2Fatal) shim->broken = 1;
     if (shim->error_logged && status < fmi2Error) return fmi2Error;
     return status;
+}
+
+static void shim_log_error(Shim* shim, const char* format, const char* detail)
+{
+    if (shim->host.logger)
+        shim->host.logger(shim->host.componentEnvironment, shim->name ? shim->name : MODEL_IDENTIFIER, fmi2Error,
+                          "logStatusError", format, detail);
+}
+
+/* After fmi2Fatal, PythonFMU has dropped its Python object: a further call would crash the host. */
+static int shim_usable(Shim* shim, const char* call)
+{
+    if (!shim->broken) return 1;
+    shim_log_error(shim, "%s: the instance failed fatally before; free it and instantiate a new one", call);
+    return 0;
 }
 
 const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -148,9 +201,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     shim->wrapped = *functions;
     shim->wrapped.logger = shim_logger;
     shim->wrapped.componentEnvironment = shim;
+    shim->host_logging = loggingOn ? 1 : 0;
+    shim->name = strdup(instanceName ? instanceName : MODEL_IDENTIFIER);
     shim->inner = instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &shim->wrapped, visible,
-                              loggingOn);
+                              fmi2True); /* the inner always logs to the shim (see the top) */
     if (!shim->inner) {
+        free(shim->name);
         free(shim);
         return NULL;
     }
@@ -162,7 +218,70 @@ void fmi2FreeInstance(fmi2Component c)
     Shim* shim = (Shim*)c;
     if (!shim) return;
     shim->freeInstance(shim->inner);
+    shim_forget_categories(shim);
+    free(shim->name);
     free(shim);
+}
+
+/* The host's logging choice is the shim's filter; the inner instance keeps logging everything. */
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[])
+{
+    Shim* shim = (Shim*)c;
+    shim_forget_categories(shim);
+    shim->host_logging = on ? 1 : 0;
+    if (on && n > 0 && cats) {
+        shim->categories = (char**)calloc(n, sizeof(char*));
+        if (!shim->categories) return fmi2Error;
+        for (size_t i = 0; i < n; i++) shim->categories[i] = strdup(cats[i] ? cats[i] : "");
+        shim->n_categories = n;
+    }
+    if (!shim->fmi2SetDebugLogging) return fmi2OK;
+    shim->error_logged = 0;
+    return shim_status(shim, shim->fmi2SetDebugLogging(shim->inner, fmi2True, 0, NULL));
+}
+
+/* Deserialization, checked: the bytes must begin as this FMU's states do, and what PythonFMU
+ * made of them must be such a state again (a failed parse gives a state that says why). A
+ * state that fails is freed here: the host gets none, with fmi2Error. */
+static int shim_state_is_ours(Shim* shim, fmi2FMUstate state, char* why, size_t why_size)
+{
+    size_t size = 0;
+    snprintf(why, why_size, "unreadable");
+    if (!shim->fmi2SerializedFMUstateSize || !shim->fmi2SerializeFMUstate) return 1;
+    if (shim->fmi2SerializedFMUstateSize(shim->inner, state, &size) > fmi2Warning) return 0;
+    char* bytes = (char*)malloc(size + 1);
+    if (!bytes) return 0;
+    int ours = 0;
+    if (shim->fmi2SerializeFMUstate(shim->inner, state, (fmi2Byte*)bytes, size) <= fmi2Warning) {
+        bytes[size] = '\0';
+        ours = size >= sizeof STATE_PREFIX - 1 && memcmp(bytes, STATE_PREFIX, sizeof STATE_PREFIX - 1) == 0;
+        snprintf(why, why_size, "%s", bytes);
+    }
+    free(bytes);
+    return ours;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate* s)
+{
+    Shim* shim = (Shim*)c;
+    if (!shim->fmi2DeSerializeFMUstate) return fmi2Error;
+    if (!shim_usable(shim, "fmi2DeSerializeFMUstate")) return fmi2Fatal;
+    if (!b || n < sizeof STATE_PREFIX - 1 || memcmp(b, STATE_PREFIX, sizeof STATE_PREFIX - 1) != 0) {
+        shim_log_error(shim, "fmi2DeSerializeFMUstate: %s", "the bytes are not a state saved by " MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    shim->error_logged = 0;
+    fmi2Status status = shim_status(shim, shim->fmi2DeSerializeFMUstate(shim->inner, b, n, s));
+    if (status > fmi2Warning || !s || !*s) return status > fmi2Warning ? status : fmi2Error;
+    char why[400];
+    if (!shim_state_is_ours(shim, *s, why, sizeof why)) {
+        shim_log_error(shim, "fmi2DeSerializeFMUstate: the bytes are not a state saved by " MODEL_IDENTIFIER " (%s)",
+                       why);
+        if (shim->fmi2FreeFMUstate) shim->fmi2FreeFMUstate(shim->inner, s);
+        *s = NULL;
+        return fmi2Error;
+    }
+    return status;
 }
 
 /* Every other function: forward, then report fmi2Error if the call logged an error. */
@@ -171,12 +290,11 @@ void fmi2FreeInstance(fmi2Component c)
     {                                                                      \
         Shim* shim = (Shim*)c;                                             \
         if (!shim->name) return fmi2Error;                                 \
+        if (!shim_usable(shim, #name)) return fmi2Fatal;                   \
         shim->error_logged = 0;                                            \
         return shim_status(shim, shim->name args);                         \
     }
 
-SHIM_FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cats[]),
-             (shim->inner, on, n, cats))
 SHIM_FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd,
                                    fmi2Real t1), (shim->inner, td, tol, t0, sd, t1))
 SHIM_FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (shim->inner))
@@ -205,8 +323,6 @@ SHIM_FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate* s), (shim->inner,
 SHIM_FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t* n), (shim->inner, s, n))
 SHIM_FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n),
              (shim->inner, s, b, n))
-SHIM_FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate* s),
-             (shim->inner, b, n, s))
 SHIM_FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                             const fmi2ValueReference z[], size_t nz, const fmi2Real dz[],
                                             fmi2Real dv[]), (shim->inner, u, nu, z, nz, dz, dv))
