@@ -119,3 +119,90 @@ def test_random_bad_input_gives_finite_outputs_or_a_clean_fmi2_error(fmu: str, u
     finally:
         host.close()
     assert TRIED[fmu] >= EXAMPLES
+
+
+# -- call sequences: every get and set type on any value reference, state bytes, calls out of order --
+FMI2_FATAL = 4
+_CALLS = ("getReal", "getInteger", "getBoolean", "getString", "setReal", "setInteger", "setBoolean", "setString")
+_STATE_BYTES = st.one_of(
+    st.binary(max_size=64),
+    st.just(b""),
+    st.just(b"[" * 5000),
+    st.just(b'{"fmu": "x", "values": ' + b"9" * 5000 + b"}"),
+    st.sampled_from([b'{"fmu": "NMPC"}', b'{"values": {}}', b"null", b'{"fmu": "StewartPlatform", "values": NaN}']),
+)
+
+
+@st.composite
+def _sequence(draw: st.DrawFn, references: list[int]) -> list[tuple]:
+    calls = []
+    for _ in range(draw(st.integers(1, 8))):
+        kind = draw(st.sampled_from(["access", "access", "state", "step", "exit", "saved"]))
+        if kind == "access":
+            reference = draw(st.one_of(st.sampled_from(references), st.integers(0, 2**32 - 1)))
+            value = draw(st.one_of(_REALS, st.integers(-(2**31), 2**31 - 1), st.booleans(), st.text(max_size=4)))
+            calls.append(("access", draw(st.sampled_from(_CALLS)), reference, value))
+        elif kind == "state":
+            calls.append(("state", draw(_STATE_BYTES)))
+        elif kind == "step":
+            calls.append(("step", draw(_STEPS)))
+        else:
+            calls.append((kind,))
+    return calls
+
+
+def _do(host: FmuHost, call: tuple) -> None:
+    slave = host.slave
+    if call[0] == "access":
+        _, name, reference, value = call
+        if name.startswith("get"):
+            getattr(slave, name)([reference])
+        else:  # fmpy converts the value to the call's C type, or refuses it before the FMU
+            try:
+                typed = {"setReal": float, "setInteger": int, "setBoolean": bool, "setString": str}[name](value)
+                if name == "setString":
+                    typed = typed.encode("utf-8", "replace").decode("utf-8")
+                if name == "setInteger" and not -(2**31) <= typed < 2**31:
+                    return
+            except (ValueError, OverflowError, TypeError):
+                return
+            getattr(slave, name)([reference], [typed])
+    elif call[0] == "state":
+        slave.setFMUstate(slave.deSerializeFMUstate(call[1]))
+    elif call[0] == "step":
+        slave.doStep(0.0, call[1])
+    elif call[0] == "exit":
+        slave.exitInitializationMode()
+    else:  # a state this instance saved, serialized and read back
+        slave.setFMUstate(slave.deSerializeFMUstate(slave.serializeFMUstate(slave.getFMUstate())))
+
+
+@pytest.mark.parametrize("logging_on", [True, False], ids=["logging-on", "logging-off"])
+@pytest.mark.parametrize("fmu", ["StewartPlatform", "Trajectory", "PID", "NMPC"])
+def test_random_call_sequences_never_crash_or_go_fatal(fmu: str, logging_on: bool, unzipped: dict) -> None:
+    path, folder, variables = unzipped[fmu]
+    references = sorted(v.valueReference for v in variables.values())
+
+    @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
+    @given(calls=_sequence(references), initialize_first=st.booleans())
+    def run(calls: list[tuple], initialize_first: bool) -> None:
+        host = FmuHost(Path(path), f"calls_{fmu}", unzip_dir=folder, logging_on=logging_on)
+        try:
+            host.enter_initialization()
+            host.set(**_sensible_inputs(variables))
+            if initialize_first:
+                host.slave.exitInitializationMode()
+            for call in calls:
+                seen = len(host.messages)
+                try:
+                    _do(host, call)
+                except FMICallException as error:
+                    # Logging on or off, an error is fmi2Error (never fatal) and its message reaches the host.
+                    assert error.status == FMI2_ERROR, (call, error.status, host.messages[seen:])
+                    assert any(status >= FMI2_ERROR for status, _ in host.messages[seen:]), call
+            # Still usable: a state of its own round-trips.
+            _do(host, ("saved",))
+        finally:
+            host.close()
+
+    run()

@@ -18,9 +18,10 @@ def test_nan_force_names_the_input_and_keeps_the_state(model: StewartPlatformMod
     assert np.array_equal(plant.state, before)
 
 
-@pytest.mark.parametrize("dt", [0.0, -0.01, np.inf, np.nan])
+@pytest.mark.parametrize("dt", [0.0, -0.01, np.inf, np.nan, 1.01, 1e300])
 def test_bad_step_size_is_rejected(model: StewartPlatformModel, dt: float) -> None:
-    with pytest.raises(ParameterError, match="step size = .* allowed: a finite number > 0 s"):
+    # 1e300 once integrated forever (its RK4 pieces grow with the step): now refused at once.
+    with pytest.raises(ParameterError, match="step size = .* allowed: greater than 0 and at most 1 s"):
         Plant(model).step(np.zeros(6), dt)
 
 

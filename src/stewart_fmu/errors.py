@@ -68,9 +68,15 @@ def check_finite(names: str | Sequence[str], values: object) -> np.ndarray:
     return array.ravel()
 
 
+MAX_STEP_SIZE_S = 1.0
+"""Largest communication step the FMUs accept (s): 100 samples of the controllers, 400 plant substeps."""
+
+
 def check_step_size(step_size: float) -> float:
-    """Raise :class:`ParameterError` unless ``step_size`` (s) is a finite number > 0; return it."""
+    """Raise :class:`ParameterError` unless ``step_size`` (s) is in ``(0, MAX_STEP_SIZE_S]``; return it."""
     value = float(step_size)
-    if not (np.isfinite(value) and value > 0):
-        raise ParameterError(f"step size = {value} s is out of range; allowed: a finite number > 0 s")
+    if not (np.isfinite(value) and 0 < value <= MAX_STEP_SIZE_S):
+        raise ParameterError(
+            f"step size = {value:.4g} s is out of range; allowed: greater than 0 and at most {MAX_STEP_SIZE_S:g} s"
+        )
     return value

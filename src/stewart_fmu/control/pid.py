@@ -85,7 +85,7 @@ class Pid:
 
     def restore(self, snapshot: dict) -> None:
         """Go back to a :meth:`snapshot`."""
-        self.integral = np.asarray(snapshot["integral"], dtype=float).reshape(6)
+        self.integral = check_finite("integral", np.asarray(snapshot["integral"], dtype=float).reshape(6))
         previous = snapshot["previous_reference"]
         self._previous_reference = None if previous is None else np.asarray(previous, dtype=float).reshape(6)
 

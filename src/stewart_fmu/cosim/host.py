@@ -43,7 +43,9 @@ addLoggerProxy(byref(_CALLBACKS))
 class FmuHost:
     """One FMU instance: set variables by name, step, read outputs, keep every log message."""
 
-    def __init__(self, fmu: Path, instance_name: str = "instance", unzip_dir: str | None = None) -> None:
+    def __init__(
+        self, fmu: Path, instance_name: str = "instance", unzip_dir: str | None = None, logging_on: bool = True
+    ) -> None:
         self.description = read_model_description(str(fmu))
         self.unzip_dir = unzip_dir or extract(str(fmu))
         self.variables = {v.name: v for v in self.description.modelVariables}
@@ -60,7 +62,7 @@ class FmuHost:
             instanceName=instance_name,
         )
         self.instance_name = instance_name
-        self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=True)
+        self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
 
     def errors(self) -> list[str]:
         """Messages logged with status fmi2Error or worse."""

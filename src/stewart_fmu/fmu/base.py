@@ -17,9 +17,10 @@ from abc import abstractmethod
 from pathlib import Path
 from typing import Any, ClassVar
 
-from pythonfmu import DefaultExperiment, Fmi2Slave
+from pythonfmu import DefaultExperiment
 
-from stewart_fmu.errors import NotInitializedError
+from stewart_fmu.errors import NotInitializedError, ParameterError
+from stewart_fmu.fmu.access import CheckedAccess
 from stewart_fmu.fmu.guard import run_guarded
 from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import Variable, register_variables
@@ -34,7 +35,7 @@ def shipped_library(fmu: str, what: str, file_name: str, built: tuple[Path | Non
     return {file_name: library}
 
 
-class CoreSlave(Fmi2Slave):
+class CoreSlave(CheckedAccess):
     """An FMU whose behaviour is one core object, made in fmi2ExitInitializationMode.
 
     Attributes
@@ -66,6 +67,7 @@ class CoreSlave(Fmi2Slave):
         self.core: Any = None
         self.start_time = 0.0
         self._initializing = False
+        self._initialization_over = False
         self._initial_key: tuple[Any, ...] | None = None
 
     # -- what an adapter supplies --------------------------------------------------------
@@ -124,8 +126,14 @@ class CoreSlave(Fmi2Slave):
         except Exception:  # noqa: BLE001, S110 - reported with fmi2Error by fmi2ExitInitializationMode
             pass
 
+    def _stepping(self) -> bool:
+        return self._initialization_over
+
     def _initialize(self) -> None:
+        if not self._initializing:
+            raise NotInitializedError("not in initialization mode (fmi2EnterInitializationMode comes first, once)")
         self._initializing = False
+        self._initialization_over = True
         self.core = None
         self._start_core()
 
@@ -145,7 +153,10 @@ class CoreSlave(Fmi2Slave):
         if snapshot is None:
             return  # saved before initialization: the variables are all there is
         core = self._running_core("fmi2SetFMUstate")
-        self._apply_parameter_changes(core)
+        try:
+            self._apply_parameter_changes(core)
+        except ParameterError:
+            pass  # a bad value set before the state was saved: the next step reports it, as it would have
         self._restore_core(core, snapshot)
 
     def setup_experiment(
@@ -166,12 +177,15 @@ class CoreSlave(Fmi2Slave):
         """One communication step from ``current_time`` (s) of ``step_size`` (s)."""
         return run_guarded(self, "fmi2DoStep", lambda: self._step(current_time, step_size))
 
+    def _core_snapshot(self) -> dict | None:
+        return None if self.core is None else self._snapshot_core(self.core)
+
     def _get_fmu_state(self) -> dict:
         """Every variable and the core's internal state."""
-        return capture(self, self.values, lambda: None if self.core is None else self._snapshot_core(self.core))
+        return capture(self, self.values, self._core_snapshot)
 
     def _set_fmu_state(self, state: dict) -> None:
-        restore(self, self.values, state, self._restore)
+        restore(self, self.VARIABLES, self.values, state, self._core_snapshot, self._restore)
 
     def terminate(self) -> None:
         """Release the core and its CasADi objects (hosts that are not Python can crash at exit otherwise)."""

@@ -173,6 +173,8 @@ class Plant:
         state = self.state
         for _ in range(pieces):
             state = np.asarray(self._step(state, force, self.model.p, h)).reshape(12)
+            if not np.all(np.isfinite(state)):
+                break  # diverged: reported below, no use integrating on
         end = self.time + dt
         if not np.all(np.isfinite(state)) or abs(state[4]) > MAX_ABS_PITCH_RAD:
             raise IntegrationError(
