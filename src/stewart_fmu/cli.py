@@ -1,7 +1,8 @@
 """The ``stewart-fmu`` command line.
 
 Every command exits 0 on success; on bad input it prints one line ``error: ...`` naming the
-value and what is allowed, and exits 1.
+value and what is allowed, and exits 1 (a run stopped by SIGINT or SIGTERM: 130 or 143, after
+writing what it had computed).
 """
 
 from __future__ import annotations
@@ -89,6 +90,11 @@ def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
 
+def _milli(value: float | None) -> str:
+    """A metric in SI as thousandths (mm, ms); ``-`` where there is none (a run shorter than 1 s)."""
+    return "-" if value is None else f"{value * 1e3:.3g}"
+
+
 def _run(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
 
@@ -97,13 +103,13 @@ def _run(args: argparse.Namespace) -> None:
         args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn, args.engine
     )
     summary = (
-        f"RMS position error after 1 s {metrics['rms_position_error_after_1s_m'] * 1e3:.3g} mm, "
+        f"RMS position error after 1 s {_milli(metrics.get('rms_position_error_after_1s_m'))} mm, "
         f"max |F| {metrics['max_abs_force_N']:.3g} N"
     )
     if "solve_time_median_s" in metrics:
-        summary += f", NMPC feedback median {metrics['solve_time_median_s'] * 1e3:.3g} ms"
+        summary += f", NMPC feedback median {_milli(metrics['solve_time_median_s'])} ms"
     if "step_time_median_s" in metrics:
-        summary += f" (with the preparation {metrics['step_time_median_s'] * 1e3:.3g} ms)"
+        summary += f" (with the preparation {_milli(metrics['step_time_median_s'])} ms)"
     print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE} and plots: {summary}")
 
 
@@ -214,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     except (StewartError, OSError) as error:  # the user's input or files; anything else is a bug: its traceback shows
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         print(f"error: {message}", file=sys.stderr)
-        return 1
+        return getattr(error, "exit_status", 1)  # an interrupted run: 128 + the signal
     return 0
 
 

@@ -22,6 +22,7 @@ from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
 from stewart_fmu.cosim.catalogue import value_text
+from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.ssp import load_scenario
 
 _CONFIG = "resources/container.json"
@@ -43,9 +44,9 @@ def export_container(folder: Path, output: Path) -> Path:
     scenario.require_fmus()
     components, variables = {}, {}
     for spec in scenario.components:
+        variables[spec.name] = describe_component(scenario, spec)  # readable, bindings of the right type
         description = read_model_description(str(spec.source))
         components[spec.name] = Component(name=spec.name, filename=spec.source, modelDescription=description)
-        variables[spec.name] = {v.name: v for v in description.modelVariables}
 
     placeholder = ModelVariable(name="time", type="Real", causality="local", description="Reserved by fmpy's runtime")
     placeholder.variability = "continuous"

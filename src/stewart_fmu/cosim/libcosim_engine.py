@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from stewart_fmu.cosim.master import FailedRunError, Master
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError
 
 _NANOSECONDS = 1_000_000_000
@@ -47,6 +48,10 @@ def run_libcosim(scenario: Scenario, stop_time: float | None = None, progress: b
 
     steps = scenario.steps_until(stop_time)
     scenario.require_fmus()
+    # libcosim aborts the whole process (an uncaught C++ exception) when an FMU fails to
+    # initialize: check the initialization (and first step) with the project's master first,
+    # which reports it as one line.
+    Master(scenario, "jacobi", progress=False).run(scenario.start_time + scenario.step_size, keep=False)
     log_output_level(CosimLogLevel.ERROR)
     step_ns = round(scenario.step_size * _NANOSECONDS)
     try:
@@ -71,9 +76,12 @@ def run_libcosim(scenario: Scenario, stop_time: float | None = None, progress: b
     with tqdm(total=steps, desc=f"{scenario.name} (libcosim)", unit="step", disable=not progress, leave=False) as bar:
         for k in range(steps):
             if not execution.step(1):
-                raise ScenarioError(
-                    f"scenario {scenario.name}: libcosim step at t = {k * scenario.step_size:.4g} s failed: "
-                    f"{_libcosim_error()}"
+                time = scenario.start_time + k * scenario.step_size
+                raise FailedRunError(
+                    f"scenario {scenario.name}: libcosim step at t = {time:.4g} s failed: {_libcosim_error()}",
+                    "libcosim",
+                    time,
+                    pd.DataFrame(table[:k], columns=columns)[ordered],
                 )
             row = [scenario.start_time + (k + 1) * scenario.step_size]
             for index, real_refs, integer_refs in readers:

@@ -22,15 +22,17 @@ Step orders
 from __future__ import annotations
 
 import shutil
+import signal
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from tqdm import tqdm
 
+from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 
@@ -38,6 +40,127 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 ENGINES = ("master", "libcosim")
 """Co-simulation engines a scenario can run in: this master, or libcosim (``run_scenario_folder``)."""
 _NUMERIC = ("Real", "Integer", "Enumeration", "Boolean")
+
+
+class ComponentCallError(ScenarioError):
+    """An FMU call that failed: the message names the component, the call and the time."""
+
+    def __init__(self, message: str, component: str, time: float) -> None:
+        super().__init__(message)
+        self.component = component
+        self.time = time
+
+
+class StoppedRunError(ScenarioError):
+    """A run that ended before its stop time, with the rows it made (``frame``) and why.
+
+    Attributes
+    ----------
+    frame : pandas.DataFrame
+        The rows up to the last completed step (empty when none).
+    time : float
+        Simulation time (s) at which it stopped.
+    exit_status : int
+        The command line's exit status for it.
+
+    """
+
+    exit_status = 1
+
+    def __init__(self, message: str, time: float, frame: pd.DataFrame) -> None:
+        super().__init__(message)
+        self.time = time
+        self.frame = frame
+
+    def failure(self) -> dict[str, object]:
+        """What ``metrics.json`` records of it."""
+        return {"time_s": self.time, "message": str(self)}
+
+
+class FailedRunError(StoppedRunError):
+    """A component's FMU call failed mid-run (or in initialization)."""
+
+    def __init__(self, message: str, component: str, time: float, frame: pd.DataFrame) -> None:
+        super().__init__(message, time, frame)
+        self.component = component
+
+    def failure(self) -> dict[str, object]:
+        """The time, the component and the message."""
+        return {"time_s": self.time, "component": self.component, "message": str(self)}
+
+
+class InterruptedRunError(StoppedRunError):
+    """SIGINT or SIGTERM stopped the run between two steps (exit status 128 + the signal)."""
+
+    def __init__(self, signal_number: int, time: float, frame: pd.DataFrame) -> None:
+        name = signal.Signals(signal_number).name
+        super().__init__(f"scenario interrupted by {name} at t = {time:.4g} s", time, frame)
+        self.exit_status = 128 + signal_number
+        self.signal = name
+
+    def failure(self) -> dict[str, object]:
+        """The time, the signal and the message."""
+        return {"time_s": self.time, "signal": self.signal, "message": str(self)}
+
+
+class _StopOnSignals:
+    """While active (in the main thread), SIGINT and SIGTERM only set :attr:`received`.
+
+    So an interrupt never lands inside FMU code (where PythonFMU would destroy the instance and
+    the cleanup crash the process): the master stops between steps and keeps what it made.
+    """
+
+    _SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received = 0
+        self._previous: dict[int, object] = {}
+
+    def _note(self, number: int, frame: object) -> None:
+        self.received = self.received or number
+
+    def __enter__(self) -> _StopOnSignals:
+        if threading.current_thread() is threading.main_thread():
+            for number in self._SIGNALS:
+                self._previous[number] = signal.signal(number, self._note)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for number, handler in self._previous.items():
+            signal.signal(number, handler)
+
+
+class _Rows:
+    """The results table as it grows, in blocks (no up-front allocation for the whole run)."""
+
+    BLOCK = 500
+
+    def __init__(self, columns: list[str], keep: bool, sink: Callable[[pd.DataFrame], None] | None) -> None:
+        self.columns = columns
+        self.keep = keep
+        self.sink = sink
+        self._blocks: list[np.ndarray] = []
+        self._current: list[np.ndarray] = []
+
+    def add(self, row: np.ndarray) -> None:
+        self._current.append(row)
+        if len(self._current) >= self.BLOCK:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._current:
+            return
+        block = np.vstack(self._current)
+        self._current = []
+        if self.sink is not None:
+            self.sink(pd.DataFrame(block, columns=self.columns))
+        self._blocks = [*self._blocks, block] if self.keep else [block[-1:]]
+
+    def frame(self) -> pd.DataFrame:
+        """Every row made so far (the last one only when not keeping), sent to the sink first."""
+        self._flush()
+        data = np.vstack(self._blocks) if self._blocks else np.empty((0, len(self.columns)))
+        return pd.DataFrame(data, columns=self.columns)
 
 
 @dataclass
@@ -54,17 +177,8 @@ class _Running:
 
     def __init__(self, spec: ComponentSpec, scenario: Scenario) -> None:
         self.spec = spec
-        try:
-            description = read_model_description(str(spec.source))
-        except Exception as error:  # noqa: BLE001 - fmpy raises several types for a broken archive
-            raise ScenarioError(f"scenario {scenario.name}: {spec.source} is not a valid FMU ({error})") from None
-        variables = {v.name: v for v in description.modelVariables}
-        for name in [c.name for c in spec.connectors] + list(spec.parameters):
-            if name not in variables:
-                raise ScenarioError(
-                    f"scenario {scenario.name}: component {spec.name!r} ({spec.source.name}) has no variable "
-                    f"{name!r}; it has: {', '.join(sorted(v for v in variables if len(v) < 20)[:40])}"
-                )
+        self.scenario = scenario
+        variables = describe_component(scenario, spec)
         self.variables = variables
         self.recorded = [
             c.name for c in spec.connectors if c.kind in ("input", "output") and variables[c.name].type in _NUMERIC
@@ -73,7 +187,14 @@ class _Running:
         self.host: FmuHost | None = None
 
     def start(self) -> None:
-        self.host = FmuHost(self.spec.source, self.spec.name)
+        try:
+            self.host = FmuHost(self.spec.source, self.spec.name)
+        except FMICallException:
+            raise
+        except Exception as error:  # noqa: BLE001 - fmpy raises several types for an archive it cannot load
+            detail = str(error).splitlines()[0] if str(error) else type(error).__name__
+            where = f"scenario {self.scenario.name}: component {self.spec.name!r}"
+            raise ScenarioError(f"{where}: cannot load {self.spec.source} ({detail})") from None
 
     def read(self) -> np.ndarray:
         """The recorded variables' values now, in the order of :attr:`recorded`."""
@@ -147,7 +268,11 @@ class Master:
         return {target: list(by_source.values()) for target, by_source in links.items()}
 
     def run(
-        self, stop_time: float | None = None, keep: bool = True, after_step: Callable[[int], None] | None = None
+        self,
+        stop_time: float | None = None,
+        keep: bool = True,
+        after_step: Callable[[int], None] | None = None,
+        sink: Callable[[pd.DataFrame], None] | None = None,
     ) -> pd.DataFrame:
         """Run from the start to ``stop_time`` (s; the scenario's by default).
 
@@ -159,6 +284,9 @@ class Master:
             Keep every row (default); false keeps only the last one (for very long runs).
         after_step : callable, optional
             Called with the step number after each step (for example to sample memory).
+        sink : callable, optional
+            Receives the rows as they are made, in blocks (a table each; the first block holds
+            the row after initialization), for example to stream them to disk.
 
         Returns
         -------
@@ -167,9 +295,13 @@ class Master:
 
         Raises
         ------
+        StoppedRunError
+            A component's call failed (:class:`FailedRunError`) or SIGINT or SIGTERM arrived
+            (:class:`InterruptedRunError`, checked between steps); it carries the rows made so far.
         ScenarioError
-            A missing or invalid FMU, an unknown variable, or an FMU call that failed; the
-            message names the component, the call, the time and what the FMU logged.
+            A missing or invalid FMU, an unknown variable or a bad binding, found before any
+            row was made; the message names the component, the call, the time and what the
+            FMU logged.
 
         """
         s = self.scenario
@@ -180,47 +312,62 @@ class Master:
         running = [_Running(spec, s) for spec in s.components]
         links = self._links(running)
         columns = ["time"] + [f"{r.spec.name}.{name}" for r in running for name in r.recorded]
-        table = np.empty((n_steps + 1 if keep else 1, len(columns)))
+        rows = _Rows(columns, keep, sink)
+        time = s.start_time
         try:
-            for component in running:
-                component.start()
-            for component in running:
-                self._call(component, "initialization", s.start_time, lambda c=component: self._initialize(c, stop))
-            # The initial values, exchanged in order in initialization mode (FMI 2.0 lets a master
-            # read outputs and set inputs there), so that each FMU leaves it with the initial
-            # outputs of its sources: the NMPC prepares its first step from them.
-            self._exchange_in_order(running, links)
-            for component in running:
-                self._call(
-                    component, "initialization", s.start_time, lambda c=component: c.host.slave.exitInitializationMode()
-                )
-            outputs = self._exchange_in_order(running, links)  # what leaving initialization changed
-            table[0] = np.concatenate([[s.start_time], *outputs])
-            bar = tqdm(total=n_steps, desc=s.name, unit="step", disable=not self.progress, leave=False)
-            with bar:
-                for k in range(n_steps):
-                    time = s.start_time + k * h
-                    if self.algorithm == "jacobi":
-                        snapshot = [values.copy() for values in outputs]
-                        for i in range(len(running)):
-                            self._set_inputs(i, running, links, snapshot)
-                    for i, component in enumerate(running):
-                        if self.algorithm == "gauss-seidel":
-                            self._set_inputs(i, running, links, outputs)
-                        self._call(component, "fmi2DoStep", time, lambda c=component, t=time: c.host.slave.doStep(t, h))
-                        # Read after its step: its inputs do not change again before the next one.
-                        outputs[i] = component.read()
-                    table[k + 1 if keep else 0] = np.concatenate([[s.start_time + (k + 1) * h], *outputs])
-                    bar.update()
-                    if after_step is not None:
-                        after_step(k + 1)
+            with _StopOnSignals() as signals:
+                for component in running:
+                    component.start()
+                for component in running:
+                    self._call(component, "initialization", s.start_time, lambda c=component: self._initialize(c, stop))
+                # The initial values, exchanged in order in initialization mode (FMI 2.0 lets a master
+                # read outputs and set inputs there), so that each FMU leaves it with the initial
+                # outputs of its sources: the NMPC prepares its first step from them.
+                self._exchange_in_order(running, links)
+                for component in running:
+                    self._call(
+                        component,
+                        "initialization",
+                        s.start_time,
+                        lambda c=component: c.host.slave.exitInitializationMode(),
+                    )
+                outputs = self._exchange_in_order(running, links)  # what leaving initialization changed
+                rows.add(np.concatenate([[s.start_time], *outputs]))
+                bar = tqdm(total=n_steps, desc=s.name, unit="step", disable=not self.progress, leave=False)
+                with bar:
+                    for k in range(n_steps):
+                        time = s.start_time + k * h
+                        if signals.received:  # between steps: the rows up to ``time`` are complete
+                            raise InterruptedRunError(signals.received, time, rows.frame())
+                        self._step_all(running, links, outputs, time, h)
+                        rows.add(np.concatenate([[s.start_time + (k + 1) * h], *outputs]))
+                        bar.update()
+                        if after_step is not None:
+                            after_step(k + 1)
+        except ComponentCallError as error:
+            raise FailedRunError(str(error), error.component, error.time, rows.frame()) from None
         finally:
             for component in running:
                 if component.host is not None:
                     unzip = component.host.unzip_dir
                     component.host.close()
                     shutil.rmtree(unzip, ignore_errors=True)
-        return pd.DataFrame(table, columns=columns)
+        return rows.frame()
+
+    def _step_all(
+        self, running: list[_Running], links: dict[int, list[_Link]], outputs: list[np.ndarray], time: float, h: float
+    ) -> None:
+        """One communication step of every component, in the master's order; ``outputs`` updated."""
+        if self.algorithm == "jacobi":
+            snapshot = [values.copy() for values in outputs]
+            for i in range(len(running)):
+                self._set_inputs(i, running, links, snapshot)
+        for i, component in enumerate(running):
+            if self.algorithm == "gauss-seidel":
+                self._set_inputs(i, running, links, outputs)
+            self._call(component, "fmi2DoStep", time, lambda c=component, t=time: c.host.slave.doStep(t, h))
+            # Read after its step: its inputs do not change again before the next one.
+            outputs[i] = component.read()
 
     def _initialize(self, component: _Running, stop: float) -> None:
         component.host.enter_initialization(self.scenario.start_time, stop, **component.spec.parameters)
@@ -246,12 +393,18 @@ class Master:
             result = action()
         except FMICallException as error:
             logged = "; ".join(component.messages_since(seen)) or str(error)
-            raise ScenarioError(
+            raise ComponentCallError(
                 f"scenario {self.scenario.name}: {component.spec.name} ({component.spec.source.name}) {call} "
-                f"at t = {time:.4g} s failed: {logged}"
+                f"at t = {time:.4g} s failed: {logged}",
+                component.spec.name,
+                time,
             ) from None
         if isinstance(result, int) and result != 0:
-            raise ScenarioError(f"scenario {self.scenario.name}: {component.spec.name} {call} returned status {result}")
+            raise ComponentCallError(
+                f"scenario {self.scenario.name}: {component.spec.name} {call} returned status {result}",
+                component.spec.name,
+                time,
+            )
         for status, text in component.host.messages[seen:]:
             if status in (1, 2):  # fmi2Warning, fmi2Discard
                 self.warn(f"{component.spec.name} at t = {time:.4g} s: {text}")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -11,8 +10,9 @@ import pandas as pd
 from stewart_fmu.controllers import CONTROLLERS, controller_for_fmu
 from stewart_fmu.cosim.catalogue import CONTROLLER
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
-from stewart_fmu.cosim.master import ENGINES, Master
+from stewart_fmu.cosim.master import ENGINES, Master, StoppedRunError
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics
+from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError, load_scenario
 from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -21,18 +21,22 @@ RESULTS_FILE = "results.csv"
 METRICS_FILE = "metrics.json"
 
 
-def write_run(frame: pd.DataFrame, out: Path, title: str, label: str) -> dict:
-    """Write ``results.csv``, ``metrics.json`` and the PNG plots of one run into ``out``."""
+def write_run(
+    frame: pd.DataFrame, out: Path, title: str, label: str, failure: dict[str, object] | None = None
+) -> dict:
+    """Write ``metrics.json`` (with the failure, if any) and the PNG plots of one run into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(out / RESULTS_FILE, index=False, float_format="%.12g")
-    metrics = compute_metrics(frame)
-    (out / METRICS_FILE).write_text(json.dumps(metrics, indent=2) + "\n")
-    runs = {label: frame}
-    plot_tracking(runs, out / "tracking.png", f"{title}: tracking per axis")
-    plot_path_3d(runs, out / "path_3d.png", f"{title}: path")
-    plot_errors(runs, out / "errors.png", f"{title}: tracking errors")
-    plot_forces(frame, out / "forces.png", f"{title}: leg forces")
-    return metrics
+    metrics: dict[str, object] = compute_metrics(frame) if len(frame) else {}
+    if failure is not None:
+        metrics["failure"] = failure
+    write_json(out / METRICS_FILE, metrics)
+    if len(frame) >= 2:
+        runs = {label: frame}
+        plot_tracking(runs, out / "tracking.png", f"{title}: tracking per axis")
+        plot_path_3d(runs, out / "path_3d.png", f"{title}: path")
+        plot_errors(runs, out / "errors.png", f"{title}: tracking errors")
+        plot_forces(frame, out / "forces.png", f"{title}: leg forces")
+    return strict_json(metrics)
 
 
 def run_scenario_folder(
@@ -47,18 +51,29 @@ def run_scenario_folder(
     """Run the scenario in ``folder`` and write its results into ``out``.
 
     ``engine`` is ``"master"`` (the project's, ``algorithm`` gauss-seidel by default or jacobi)
-    or ``"libcosim"`` (which steps in Jacobi order only).
+    or ``"libcosim"`` (which steps in Jacobi order only). A run that fails or is interrupted
+    still writes the rows it made, ``metrics.json`` with the failure and the plots, then
+    raises (:class:`~stewart_fmu.cosim.master.StoppedRunError`).
     """
     scenario = load_scenario(folder)
-    if engine == "libcosim":
-        if algorithm not in (None, "jacobi"):
-            raise ScenarioError(f"--algorithm {algorithm}: libcosim steps in Jacobi order only")
-        frame = run_libcosim(scenario, stop_time, progress)
-    elif engine == "master":
-        frame = Master(scenario, algorithm or "gauss-seidel", progress, warn).run(stop_time)
-    else:
+    if engine not in ENGINES:
         raise ScenarioError(f"engine = {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
-    metrics = write_run(frame, out, scenario.name, controller_label(scenario))
+    if engine == "libcosim" and algorithm not in (None, "jacobi"):
+        raise ScenarioError(f"--algorithm {algorithm}: libcosim steps in Jacobi order only")
+    label = controller_label(scenario)
+    with ResultsFolder(out, RESULTS_FILE) as results:
+        try:
+            if engine == "libcosim":
+                frame = run_libcosim(scenario, stop_time, progress)
+            else:
+                master = Master(scenario, algorithm or "gauss-seidel", progress, warn)
+                frame = master.run(stop_time, sink=results.stream)
+        except StoppedRunError as stopped:
+            results.finish(stopped.frame)
+            write_run(stopped.frame, out, scenario.name, label, stopped.failure())
+            raise
+        results.finish(frame)
+        metrics = write_run(frame, out, scenario.name, label)
     return frame, metrics
 
 

@@ -10,6 +10,7 @@ the parameter values typed. Nothing here knows the project's own scenarios
 from __future__ import annotations
 
 import io
+import math
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,7 @@ from fmpy.ssp.ssd import read_ssd
 from stewart_fmu.errors import StewartError
 
 SSD_FILE = "SystemStructure.ssd"
+_INT32 = (-(2**31), 2**31 - 1)
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -49,6 +51,8 @@ class ComponentSpec:
     source: Path
     connectors: list[Connector] = field(default_factory=list)
     parameters: dict[str, Any] = field(default_factory=dict)
+    parameter_types: dict[str, str] = field(default_factory=dict)
+    """The SSP type of each binding (``Real``, ``Integer``, ``Boolean``, ``String``, ``Enumeration``)."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,8 @@ class Scenario:
 
         """
         stop = self.stop_time if stop_time is None else float(stop_time)
+        if not math.isfinite(stop):
+            raise ScenarioError(f"stop time = {stop:g} s is out of range; allowed: a finite time after the start")
         count = (stop - self.start_time) / self.step_size
         if not count >= 1 or abs(count - round(count)) > 1e-9 * max(1.0, count):
             raise ScenarioError(
@@ -110,7 +116,11 @@ def _typed(kind: str | None, value: str | None, where: str) -> Any:
         if kind == "Real":
             return float(value)
         if kind in ("Integer", "Enumeration"):
-            return int(value)
+            number = int(value)
+            if not _INT32[0] <= number <= _INT32[1]:
+                low, high = _INT32
+                raise ScenarioError(f"{where}: {value} is out of range for an {kind}; allowed [{low}, {high}]")
+            return number
         if kind == "Boolean":
             if value not in ("true", "false", "1", "0"):
                 raise ValueError(value)
@@ -180,7 +190,12 @@ def load_scenario(folder: Path | str) -> Scenario:
                 for parameter in parameter_set.parameters:
                     where = f"{path}: {element.name}.{parameter.name}"
                     spec.parameters[parameter.name] = _typed(parameter.type, parameter.value, where)
+                    spec.parameter_types[parameter.name] = parameter.type
         components.append(spec)
+    names = [c.name for c in components]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ScenarioError(f"{path}: component name {repeated[0]!r} is used by {names.count(repeated[0])} components")
     connections = [
         Connection(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections
     ]
