@@ -336,3 +336,17 @@ def test_scenario_mistakes_are_named(tmp_path: Path, fmu_dir: Path, capsys) -> N
     (nmpc / SSD_FILE).write_text(text[:end] + binding + text[end:])
     assert main(["run", str(nmpc), "--stop-time", "0.1", "--out", str(tmp_path / "o")]) == 1
     assert "99999999999 is out of range for an Integer" in capsys.readouterr().err  # it used to wrap to 1.2e9
+
+
+def test_an_fmu_does_not_put_its_code_first_on_the_hosts_sys_path(fmu_dir: Path) -> None:
+    # PythonFMU puts the FMU's resources (a partial copy of stewart_fmu) first on sys.path; left
+    # there, every process the host spawns (a Dask worker) imported that copy and failed.
+    before = [entry for entry in sys.path if entry]
+    for name in ("StewartPlatform", "NMPC"):
+        host = FmuHost(fmu_dir / f"{name}.fmu", f"path_{name}")
+        try:
+            host.initialize()
+            entries = [entry for entry in sys.path if entry]
+            assert entries[: len(before)] == before, entries[:3]  # anything the FMU added comes after
+        finally:
+            host.close()

@@ -12,6 +12,7 @@ module-level state: one Python interpreter serves every FMU instance in a proces
 
 from __future__ import annotations
 
+import os
 import sys
 from abc import abstractmethod
 from pathlib import Path
@@ -24,6 +25,21 @@ from stewart_fmu.fmu.access import CheckedAccess
 from stewart_fmu.fmu.guard import run_guarded
 from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import Variable, register_variables
+
+
+def _move_to_end_of_sys_path(resources: str | None) -> None:
+    """Move this FMU's resources folder, which PythonFMU put first on ``sys.path``, to its end.
+
+    The host's interpreter keeps ``sys.path``: first there, the folder (with its partial copy
+    of ``stewart_fmu``) would shadow an installed package in every process the host spawns (a
+    Dask worker then failed to import the sweep's code). Last, it still serves a host that has
+    no other copy (a C host), and PythonFMU's builder can still remove it.
+    """
+    if resources:
+        folder = os.path.realpath(resources)
+        ours = [entry for entry in sys.path if entry and os.path.realpath(entry) == folder]
+        if ours:
+            sys.path[:] = [entry for entry in sys.path if entry not in ours] + ours
 
 
 def shipped_library(fmu: str, what: str, file_name: str, built: tuple[Path | None, str]) -> dict[str, Path]:
@@ -61,6 +77,7 @@ class CoreSlave(CheckedAccess):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        _move_to_end_of_sys_path(self.resources)
         self.values: dict[str, Any] = {}
         hook = self._outputs_in_initialization if self.OUTPUTS_IN_INITIALIZATION else None
         register_variables(self, self.VARIABLES, self.values, hook)
