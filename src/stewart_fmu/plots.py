@@ -163,3 +163,21 @@ def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
         ax_time.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)")
     return _save(fig, path, title)
+
+
+def plot_bode(model: object, path: Path, title: str) -> Path:
+    """Bode magnitude from each leg force to each pose coordinate of a :class:`LinearModel`."""
+    omega = np.logspace(-2, 3, 400)
+    response = np.abs(model.frequency_response(omega))  # (frequencies, 6 pose, 6 forces)
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
+    units = ("m/N", "m/N", "m/N", "rad/N", "rad/N", "rad/N")
+    for k, ax in enumerate(axes.ravel()):
+        for j, force in enumerate(FORCE_NAMES):
+            ax.loglog(omega, response[:, k, j], lw=1.0, label=force)
+        ax.set_title(f"{POSE_NAMES[k]} / F", fontsize=10)
+        ax.set_ylabel(f"|G| ({units[k]})")
+        ax.grid(alpha=0.3, which="both")
+    for ax in axes[-1]:
+        ax.set_xlabel("frequency (rad/s)")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    return _save(fig, path, title)

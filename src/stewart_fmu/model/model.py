@@ -45,6 +45,8 @@ class StewartModel:
     ----------
     leg_vectors : casadi.Function
         ``(q, p) -> legs``: the vectors from base to platform joints, columns of 3x6 (m).
+    joints : casadi.Function
+        ``(q, p) -> (base, platform)``: the joint centres in {B}, columns of 3x6 (m).
     leg_lengths : casadi.Function
         ``(q, p) -> L`` (m): inverse kinematics.
     leg_jacobian : casadi.Function
@@ -77,8 +79,9 @@ class StewartModel:
         acceleration = _solve_spd(terms.mass_matrix, generalised)
         needed = terms.mass_matrix @ qdd + terms.coriolis + terms.gravity + terms.friction
 
-        legs = platform_joints(q, ParameterView(p)) - base_joints(ParameterView(p))
-        self.leg_vectors = ca.Function("leg_vectors", [q, p], [legs], ["q", "p"], ["legs"])
+        base, top = base_joints(ParameterView(p)), platform_joints(q, ParameterView(p))
+        self.leg_vectors = ca.Function("leg_vectors", [q, p], [top - base], ["q", "p"], ["legs"])
+        self.joints = ca.Function("joints", [q, p], [base, top], ["q", "p"], ["base", "platform"])
         self.leg_lengths = ca.Function("leg_lengths", [q, p], [terms.leg_lengths], ["q", "p"], ["L"])
         self.leg_jacobian = ca.Function("leg_jacobian", [q, p], [terms.leg_jacobian], ["q", "p"], ["J"])
         self.leg_rates = ca.Function("leg_rates", [q, qd, p], [terms.leg_rates], ["q", "qd", "p"], ["dL"])

@@ -7,12 +7,16 @@ of :class:`PlatformParameters` and checks its inputs, so that bad input gives a 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stewart_fmu.errors import KinematicsError, ParameterError, StrokeError, check_finite
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import HOME_HEIGHT_M, PlatformParameters
+
+if TYPE_CHECKING:
+    from stewart_fmu.model.linearization import LinearModel
 
 HOME_POSE = np.array([0.0, 0.0, HOME_HEIGHT_M, 0.0, 0.0, 0.0])
 """Home pose ``[x, y, z, roll, pitch, yaw]`` (m, rad)."""
@@ -113,6 +117,11 @@ class StewartPlatformModel:
 
     inverse_kinematics = leg_lengths
 
+    def joints(self, q: object) -> tuple[np.ndarray, np.ndarray]:
+        """Base and platform joint centres in {B} at pose ``q``: two 3x6 arrays, a joint per column (m)."""
+        base, top = self.functions.joints(self.check_pose(q), self.p)
+        return np.asarray(base), np.asarray(top)
+
     def leg_jacobian(self, q: object) -> np.ndarray:
         """Leg-length Jacobian ``J = dL/dq`` (6x6) at pose ``q``."""
         return np.asarray(self.functions.leg_jacobian(self.check_pose(q), self.p))
@@ -184,6 +193,18 @@ class StewartPlatformModel:
         if np.linalg.cond(jacobian) > 1e12:
             raise KinematicsError(f"inverse dynamics at a singular pose q = {pose}: J is not invertible")
         return np.linalg.solve(jacobian.T, tau)
+
+    def linearize(
+        self, pose: object = HOME_POSE, rates: object = np.zeros(6), forces: object | None = None, step: float = 0.01
+    ) -> LinearModel:
+        """The exact linear model at ``pose`` and ``rates`` with ``forces`` (N; static by default).
+
+        See :func:`stewart_fmu.model.linearization.linearize`: ``A, B, C, D``, the discrete
+        model over ``step`` (s), modes, ranks, frequency response, files, python-control.
+        """
+        from stewart_fmu.model.linearization import linearize
+
+        return linearize(self, pose, rates, forces, step)
 
     def static_forces(self, q: object) -> np.ndarray:
         """Leg forces (N) that hold the platform at rest at pose ``q``."""

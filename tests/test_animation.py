@@ -1,0 +1,74 @@
+"""The 3-D movie: its frame count, and the legs it draws end at the joints of the model's inverse kinematics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from stewart_fmu.animation import PlatformAnimation
+from stewart_fmu.cli import main
+from stewart_fmu.cosim.catalogue import scenario_xml
+from stewart_fmu.cosim.ssp import SSD_FILE
+from stewart_fmu.model.platform import POSE_NAMES, StewartPlatformModel
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
+    """A 0.6 s run of trajectory II with the NMPC, written as `stewart-fmu run` writes it."""
+    folder = tmp_path_factory.mktemp("animate")
+    (folder / "scenario").mkdir()
+    (folder / "scenario" / SSD_FILE).write_text(scenario_xml("circle_osc", "nmpc", fmu_folder=str(fmu_dir)))
+    out = folder / "run"
+    assert main(["run", str(folder / "scenario"), "--stop-time", "0.6", "--no-progress", "--out", str(out)]) == 0
+    return out
+
+
+def test_gif_has_a_frame_per_sample_and_legs_end_at_the_joints(run_folder: Path, tmp_path: Path) -> None:
+    out = tmp_path / "clip.gif"
+    assert main(["animate", str(run_folder), "--out", str(out), "--fps", "10", "--trail", "--no-progress"]) == 0
+    with Image.open(out) as movie:
+        assert movie.n_frames == 7  # t = 0, 0.1, ..., 0.6 s
+    frame = pd.read_csv(run_folder / "results.csv")
+    model = StewartPlatformModel()
+    animation = PlatformAnimation({"run": frame}, model, fps=10.0)
+    for k in (0, 3, 6):
+        animation.draw(k)
+        pose = frame.loc[frame["time"].sub(animation.times[k]).abs().idxmin(), [f"platform.{n}" for n in POSE_NAMES]]
+        base, top = model.joints(pose.to_numpy(dtype=float))
+        ends = animation.leg_end_points()
+        assert np.allclose(ends[:, 0], base.T, atol=1e-12) and np.allclose(ends[:, 1], top.T, atol=1e-12)
+        # and those joints are the inverse kinematics': each leg is as long as the plant's L_i
+        lengths = frame.loc[pose.name, [f"platform.L{i}" for i in range(1, 7)]].to_numpy(dtype=float)
+        assert np.allclose(np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1), lengths, atol=1e-9)
+
+
+def test_mp4_of_two_runs_side_by_side(run_folder: Path, tmp_path: Path) -> None:
+    out = tmp_path / "both.mp4"
+    assert (
+        main(
+            [
+                "animate",
+                str(run_folder),
+                "--compare",
+                str(run_folder),
+                "--out",
+                str(out),
+                "--fps",
+                "10",
+                "--colour",
+                "stroke",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert out.read_bytes()[4:8] == b"ftyp" and out.stat().st_size > 5_000  # an MP4 container
+
+
+def test_a_folder_without_results_is_one_line(tmp_path: Path, capsys) -> None:
+    assert main(["animate", str(tmp_path), "--out", str(tmp_path / "x.gif")]) == 1
+    assert "results.csv" in capsys.readouterr().err
