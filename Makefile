@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo fmus compare crosscheck test bench lint clean
+.PHONY: all demo fmus compare crosscheck test bench lint clean sweep-payload
 
 all: demo
 
@@ -39,6 +39,11 @@ bench: fmus
 	$(BIN)/python benchmarks/bench_plant.py
 	$(BIN)/python benchmarks/bench_nmpc.py
 	$(BIN)/python benchmarks/long_run.py
+	$(BIN)/python benchmarks/bench_sweep.py
+
+# Parameter sweeps (sweeps/*.toml) on a local Dask cluster: results/sweeps/<name>/
+sweep-payload: fmus
+	$(BIN)/stewart-fmu sweep sweeps/payload.toml
 
 # Every scenario in libcosim and in the project's master (Jacobi order), 20 s each.
 crosscheck: fmus

@@ -79,6 +79,73 @@ def _plot_plant(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
+def _animate(args: argparse.Namespace) -> None:
+    from stewart_fmu.animation import animate_runs
+
+    runs = {}
+    for folder in [args.run_dir, *([args.compare] if args.compare else [])]:
+        label = folder.resolve().name
+        runs[label if label not in runs else f"{label} (2)"] = _read_csv(folder / "results.csv")
+    out = args.out or args.run_dir / "platform.mp4"
+    path, frames = animate_runs(
+        runs,
+        out,
+        progress=not args.no_progress,
+        fps=args.fps,
+        speed=args.speed,
+        trail=args.trail,
+        colour=args.colour,
+        duration=args.duration,
+    )
+    print(f"wrote {path}: {frames} frames at {args.fps:g} frames/s")
+
+
+def _linearize(args: argparse.Namespace) -> None:
+    import dataclasses
+
+    from stewart_fmu.model.linearization import linearize
+    from stewart_fmu.model.parameters import PlatformParameters
+    from stewart_fmu.model.platform import HOME_POSE, POSE_NAMES, StewartPlatformModel
+    from stewart_fmu.plots import plot_bode
+
+    params = dataclasses.replace(PlatformParameters(), friction=args.friction == "on")
+    model = StewartPlatformModel(params)
+    pose = HOME_POSE if args.pose is None else np.asarray(args.pose)
+    if args.forces == ["static"]:
+        forces = None
+    elif len(args.forces) == 6:
+        try:
+            forces = np.array([float(f) for f in args.forces])
+        except ValueError:
+            raise StewartError(f"--forces {' '.join(args.forces)}; allowed: static, or six forces in N") from None
+    else:
+        raise StewartError(f"--forces {' '.join(args.forces)}; allowed: static, or six forces in N")
+    linear = linearize(model, pose, np.zeros(6) if args.rates is None else args.rates, forces)
+    args.out.mkdir(parents=True, exist_ok=True)
+    written = linear.save(args.out)
+    modes = linear.modes()
+    rows = [
+        {
+            "real_1_per_s": m.eigenvalue.real,
+            "imag_rad_per_s": m.eigenvalue.imag,
+            "damping": m.damping,
+            "natural_frequency_rad_per_s": m.natural_frequency,
+            "natural_frequency_Hz": m.natural_frequency / (2 * np.pi),
+            **{f"shape_{n}": abs(v) for n, v in zip(POSE_NAMES, m.shape, strict=True)},
+        }
+        for m in modes
+    ]
+    pd.DataFrame(rows).to_csv(args.out / "modes.csv", index=False, float_format="%.6g")
+    bode = plot_bode(linear, args.out / "bode.png", "Leg force to pose, linearised at the operating point")
+    unstable = [m for m in modes if m.unstable]
+    print(f"wrote {', '.join(str(p) for p in written)}, {args.out / 'modes.csv'} and {bode}")
+    print(
+        f"{len(unstable)} unstable modes (growth rates {', '.join(f'{m.eigenvalue.real:.3g}' for m in unstable)} 1/s); "
+        f"controllability rank {linear.controllability_rank()} of 12; observability rank with the leg lengths "
+        f"measured {linear.observability_rank()} of 12"
+    )
+
+
 def _build_fmus(args: argparse.Namespace) -> None:
     from stewart_fmu.fmu.build import main as build_main
 
@@ -116,9 +183,32 @@ def _run(args: argparse.Namespace) -> None:
 def _compare(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.run import compare
 
-    table = compare(args.scenarios, args.out, args.stop_time, args.algorithm, not args.no_progress, _warn)
+    table = compare(
+        args.scenarios, args.out, args.stop_time, args.algorithm, not args.no_progress, _warn, not args.no_movies
+    )
     print(table.to_string(index=False))
     print(f"wrote {args.out / 'comparison.md'}, {args.out / 'comparison.csv'} and figures")
+
+
+def _sweep(args: argparse.Namespace) -> None:
+    import time
+
+    from stewart_fmu.sweep.check import check_sweep
+    from stewart_fmu.sweep.runner import run_sweep, sweep_summary
+    from stewart_fmu.sweep.spec import load_sweep
+
+    if args.workers is not None and args.scheduler is not None:
+        raise StewartError("--workers and --scheduler exclude each other (the scheduler's cluster has its workers)")
+    if args.workers is not None and args.workers < 1:
+        raise StewartError(f"--workers {args.workers}; allowed: 1 or more")
+    start = time.perf_counter()
+    sweep = check_sweep(load_sweep(args.sweep))
+    out = args.out or Path("results") / "sweeps" / args.sweep.stem
+    frame = run_sweep(sweep, out, args.workers, args.scheduler, args.resume, args.keep_results, not args.no_progress)
+    print(
+        f"wrote {out / 'runs.parquet'}, {out / 'runs.csv'} and {out / 'sweep.json'}: "
+        f"{sweep_summary(frame, time.perf_counter() - start)}"
+    )
 
 
 def _write_scenarios(args: argparse.Namespace) -> None:
@@ -176,6 +266,30 @@ def build_parser() -> argparse.ArgumentParser:
     hold.add_argument("--amplitude", type=float, default=0.2, help="sine amplitude in N (default 0.2)")
     hold.set_defaults(run=_hold_forces)
 
+    movie = commands.add_parser("animate", help="a 3-D movie of a run (MP4 or GIF), or of two side by side")
+    movie.add_argument(
+        "run_dir", type=Path, metavar="RUN_DIR", help="a run's folder (with results.csv), e.g. results/circle_osc_nmpc"
+    )
+    movie.add_argument("--out", type=Path, help="movie to write, .mp4 or .gif (default: RUN/platform.mp4)")
+    movie.add_argument("--compare", type=Path, help="a second run's folder, shown beside the first")
+    movie.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of movie")
+    movie.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    movie.add_argument("--trail", action="store_true", help="draw the reference and the travelled path in 3-D")
+    movie.add_argument("--colour", choices=("force", "stroke"), default="force", help="what the legs' colour shows")
+    movie.add_argument("--duration", type=float, help="simulated seconds to show (default: the whole run)")
+    movie.add_argument("--no-progress", action="store_true", help="no progress bar")
+    movie.set_defaults(run=_animate)
+
+    linear = commands.add_parser("linearize", help="the linear model at an operating point: A, B, C, D, modes, Bode")
+    linear.add_argument("--pose", type=float, nargs=6, metavar="Q", help="x y z roll pitch yaw (m, rad; default home)")
+    linear.add_argument("--rates", type=float, nargs=6, metavar="QD", help="their rates (m/s, rad/s; default 0)")
+    linear.add_argument(
+        "--forces", nargs="+", default=["static"], help="static (the forces that hold the pose) or F1 .. F6 (N)"
+    )
+    linear.add_argument("--friction", choices=("on", "off"), default="on", help="joint friction in the model")
+    linear.add_argument("--out", type=Path, default=Path("results") / "linear", help="output folder")
+    linear.set_defaults(run=_linearize)
+
     plot = commands.add_parser("plot-plant", help="plot a StewartPlatform result CSV (for example fmpy's) as PNG")
     plot.add_argument("results", type=Path, help="result CSV with time, x..yaw and L1..L6 columns")
     plot.add_argument("--inputs", type=Path, help="input CSV with the forces F1..F6, to plot as well")
@@ -194,8 +308,19 @@ def build_parser() -> argparse.ArgumentParser:
     comparison = commands.add_parser("compare", help="run all eight scenarios: NMPC against PID table and figures")
     comparison.add_argument("--scenarios", type=Path, default=Path("scenarios"), help="folder of the scenarios")
     comparison.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    comparison.add_argument("--no-movies", action="store_true", help="no movie per trajectory (compare_<t>.mp4)")
     _add_run_options(comparison)
     comparison.set_defaults(run=_compare)
+
+    sweep = commands.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask (sweeps/*.toml)")
+    sweep.add_argument("sweep", type=Path, help="sweep file (TOML), for example sweeps/payload.toml")
+    sweep.add_argument("--out", type=Path, help="output folder (default: results/sweeps/<sweep>)")
+    sweep.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    sweep.add_argument("--scheduler", help="address of a running Dask scheduler, for example tcp://host:8786")
+    sweep.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
+    sweep.add_argument("--keep-results", action="store_true", help="keep every run's results.csv (--out/runs/)")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.set_defaults(run=_sweep)
 
     scenarios = commands.add_parser("write-scenarios", help="(re)write the eight reference scenarios' SSD files")
     scenarios.add_argument("--out", type=Path, default=Path("scenarios"))

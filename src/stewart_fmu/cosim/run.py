@@ -21,9 +21,7 @@ RESULTS_FILE = "results.csv"
 METRICS_FILE = "metrics.json"
 
 
-def write_run(
-    frame: pd.DataFrame, out: Path, title: str, label: str, failure: dict[str, object] | None = None
-) -> dict:
+def write_run(frame: pd.DataFrame, out: Path, title: str, label: str, failure: dict[str, object] | None = None) -> dict:
     """Write ``metrics.json`` (with the failure, if any) and the PNG plots of one run into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, object] = compute_metrics(frame) if len(frame) else {}
@@ -132,13 +130,15 @@ def compare(
     algorithm: str | None = None,
     progress: bool = True,
     warn: Callable[[str], None] | None = None,
+    movies: bool = True,
 ) -> pd.DataFrame:
-    """Run all eight scenarios, write each one's results and the NMPC-against-PID table and figures.
+    """Run all eight scenarios, write each one's results and the NMPC-against-PID table, figures and movies.
 
     Writes ``out/<scenario>/...`` (as :func:`run_scenario_folder`), ``out/comparison.md``,
     ``out/comparison.csv``, and per trajectory ``out/compare_<trajectory>.png`` (tracking per
     axis, NMPC against PID: the paper's Figs. 5, 8, 10, 11) and
-    ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9).
+    ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9), and with ``movies``
+    ``out/compare_<trajectory>.mp4``, the platform moving under each controller side by side.
     """
     metrics: dict[str, dict] = {}
     for trajectory in TRAJECTORIES:
@@ -153,6 +153,10 @@ def compare(
         plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
         plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)
         plot_errors(runs, out / f"compare_{trajectory}_errors.png", f"Trajectory {title}: tracking errors")
+        if movies:
+            from stewart_fmu.animation import animate_runs
+
+            animate_runs(runs, out / f"compare_{trajectory}.mp4", progress, fps=15.0, trail=True)
     table = comparison_table(metrics)
     table.to_csv(out / "comparison.csv", index=False)
     (out / "comparison.md").write_text(_markdown(table))
