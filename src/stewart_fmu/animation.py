@@ -209,8 +209,11 @@ class PlatformAnimation:
         return np.array([np.array(leg.get_data_3d()).T for leg in self.views[view]["legs"]])
 
     # -- the movie -------------------------------------------------------------------------------
-    def save(self, path: Path, progress: Callable[[int, int], None] | None = None) -> Path:
-        """Write the movie: MP4 (``.mp4``, H.264 through imageio-ffmpeg's ffmpeg) or GIF (``.gif``)."""
+    def save(self, path: Path, progress: Callable[[int, int], None] | None = None, dpi: float = 80) -> Path:
+        """Write the movie: MP4 (``.mp4``, H.264 through imageio-ffmpeg's ffmpeg) or GIF (``.gif``).
+
+        ``dpi`` (dots per inch) sets its size; ``progress(frame, frames)`` is called per frame.
+        """
         suffix = path.suffix.lower()
         if suffix == ".mp4":
             import imageio_ffmpeg
@@ -223,18 +226,21 @@ class PlatformAnimation:
             raise ResultsError(f"{path}: {suffix or 'no suffix'} is unknown; allowed: .mp4, .gif")
         path.parent.mkdir(parents=True, exist_ok=True)
         movie = animation.FuncAnimation(self.figure, self.draw, frames=len(self.times), blit=False)
-        movie.save(str(path), writer=writer, dpi=80, progress_callback=progress)
+        movie.save(str(path), writer=writer, dpi=dpi, progress_callback=progress)
         plt.close(self.figure)
         return path
 
 
 def animate_runs(
-    runs: dict[str, pd.DataFrame], out: Path, progress: bool = True, **options: object
+    runs: dict[str, pd.DataFrame], out: Path, progress: bool = True, dpi: float = 80, **options: object
 ) -> tuple[Path, int]:
-    """Write the movie of ``runs`` to ``out`` with a progress bar; the path and the frame count."""
+    """Write the movie of ``runs`` to ``out`` with a progress bar; the path and the frame count.
+
+    ``options`` are :class:`PlatformAnimation`'s; ``dpi`` sets the movie's size.
+    """
     from tqdm import tqdm
 
     movie = PlatformAnimation(runs, **options)
     with tqdm(total=len(movie.times), desc=out.name, unit="frame", disable=not progress, leave=False) as bar:
-        movie.save(out, lambda i, n: bar.update())
+        movie.save(out, lambda i, n: bar.update(), dpi)
     return out, len(movie.times)
