@@ -350,3 +350,34 @@ def test_an_fmu_does_not_put_its_code_first_on_the_hosts_sys_path(fmu_dir: Path)
             assert entries[: len(before)] == before, entries[:3]  # anything the FMU added comes after
         finally:
             host.close()
+
+
+def test_a_scenario_of_the_plant_alone_runs_and_gets_the_metrics_that_apply(
+    tmp_path: Path, fmu_dir: Path, capsys
+) -> None:
+    # It used to write results.csv and then fail: None of [Index(['trajectory.x_ref', ...])] are in the columns.
+    folder = tmp_path / "plant_alone"
+    folder.mkdir()
+    connectors = "".join(
+        f'<ssd:Connector name="{n}" kind="{k}"><ssc:Real /></ssd:Connector>'
+        for n, k in [("F1", "input"), ("x", "output"), ("z", "output"), ("L1", "output")]
+    )
+    (folder / SSD_FILE).write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+        'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+        'xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations" version="1.0" name="plant_alone">'
+        '<ssd:System name="plant_alone"><ssd:Elements>'
+        f'<ssd:Component name="platform" source="{fmu_dir}/StewartPlatform.fmu" type="application/x-fmu-sharedlibrary">'
+        f"<ssd:Connectors>{connectors}</ssd:Connectors></ssd:Component></ssd:Elements></ssd:System>"
+        '<ssd:DefaultExperiment startTime="0" stopTime="0.2"><ssd:Annotations>'
+        '<ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>'
+        '<osp:FixedStepAlgorithm baseStepSize="0.01" /></osp:Algorithm></ssc:Annotation></ssd:Annotations>'
+        "</ssd:DefaultExperiment></ssd:SystemStructureDescription>"
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(folder), "--no-progress", "--out", str(out)]) == 0, capsys.readouterr().err
+    metrics = _strict_json(out / "metrics.json")
+    assert metrics["steps"] == 20 and "rms_position_error_m" not in metrics
+    frame = pd.read_csv(out / "results.csv")
+    assert frame["platform.z"].iloc[-1] < frame["platform.z"].iloc[0]  # no forces: it sinks

@@ -171,7 +171,7 @@ def _run(args: argparse.Namespace) -> None:
     )
     summary = (
         f"RMS position error after 1 s {_milli(metrics.get('rms_position_error_after_1s_m'))} mm, "
-        f"max |F| {metrics['max_abs_force_N']:.3g} N"
+        f"max |F| {metrics.get('max_abs_force_N', float('nan')):.3g} N"
     )
     if "solve_time_median_s" in metrics:
         summary += f", NMPC feedback median {_milli(metrics['solve_time_median_s'])} ms"

@@ -21,6 +21,12 @@ def _pose(frame: pd.DataFrame, component: str, suffix: str = "") -> np.ndarray:
     return frame[[f"{component}.{name}{suffix}" for name in POSE_NAMES]].to_numpy()
 
 
+def has_tracking(frame: pd.DataFrame) -> bool:
+    """Whether the results hold the plant's pose and the trajectory's reference (what tracking metrics need)."""
+    names = [f"{PLATFORM}.{n}" for n in POSE_NAMES] + [f"{TRAJECTORY}.{n}_ref" for n in POSE_NAMES]
+    return all(name in frame for name in names)
+
+
 def tracking_errors(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Position error (m, Euclidean) and orientation error (rad, norm of the angle errors) per row."""
     error = _pose(frame, PLATFORM) - _pose(frame, TRAJECTORY, "_ref")
@@ -44,21 +50,27 @@ def settling_time(times: np.ndarray, error: np.ndarray, band: float = SETTLING_B
 def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
     """The metrics of one run (SI units; keys say which)."""
     times = frame["time"].to_numpy()
-    position, orientation = tracking_errors(frame)
-    after = times >= TRANSIENT_S - 1e-9
-    forces = frame[[f"{PLATFORM}.{name}" for name in FORCE_NAMES]].to_numpy()
-    metrics: dict[str, float | int | None] = {
-        "rms_position_error_m": _rms(position),
-        "rms_position_error_after_1s_m": _rms(position[after]),
-        "max_position_error_after_1s_m": float(position[after].max()) if after.any() else math.nan,
-        "rms_orientation_error_rad": _rms(orientation),
-        "max_orientation_error_after_1s_rad": float(orientation[after].max()) if after.any() else math.nan,
-        "max_abs_force_N": float(np.abs(forces[1:]).max()) if len(forces) > 1 else 0.0,
-        "settling_time_s": settling_time(times, position),
-        "settling_band_m": SETTLING_BAND_M,
-        "duration_s": float(times[-1] - times[0]),
-        "steps": len(times) - 1,
-    }
+    metrics: dict[str, float | int | None] = {}
+    if has_tracking(frame):  # a scenario with a trajectory and the plant's pose
+        position, orientation = tracking_errors(frame)
+        after = times >= TRANSIENT_S - 1e-9
+        metrics.update(
+            {
+                "rms_position_error_m": _rms(position),
+                "rms_position_error_after_1s_m": _rms(position[after]),
+                "max_position_error_after_1s_m": float(position[after].max()) if after.any() else math.nan,
+                "rms_orientation_error_rad": _rms(orientation),
+                "max_orientation_error_after_1s_rad": float(orientation[after].max()) if after.any() else math.nan,
+                "settling_time_s": settling_time(times, position),
+                "settling_band_m": SETTLING_BAND_M,
+            }
+        )
+    force_columns = [f"{PLATFORM}.{name}" for name in FORCE_NAMES]
+    if all(c in frame for c in force_columns):
+        forces = frame[force_columns].to_numpy()
+        metrics["max_abs_force_N"] = float(np.abs(forces[1:]).max()) if len(forces) > 1 else 0.0
+    metrics["duration_s"] = float(times[-1] - times[0])
+    metrics["steps"] = len(times) - 1
     kind = timed_controller(frame.columns, CONTROLLER)
     if kind is not None:
         metrics.update(_timing_metrics(frame, kind))

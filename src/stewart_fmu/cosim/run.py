@@ -11,7 +11,7 @@ from stewart_fmu.controllers import CONTROLLERS, controller_for_fmu
 from stewart_fmu.cosim.catalogue import CONTROLLER
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import ENGINES, Master, StoppedRunError
-from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics
+from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics, has_tracking
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError, load_scenario
 from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
@@ -28,11 +28,12 @@ def write_run(frame: pd.DataFrame, out: Path, title: str, label: str, failure: d
     if failure is not None:
         metrics["failure"] = failure
     write_json(out / METRICS_FILE, metrics)
-    if len(frame) >= 2:
+    if len(frame) >= 2 and has_tracking(frame):  # a scenario of the plant alone has none of these
         runs = {label: frame}
         plot_tracking(runs, out / "tracking.png", f"{title}: tracking per axis")
         plot_path_3d(runs, out / "path_3d.png", f"{title}: path")
         plot_errors(runs, out / "errors.png", f"{title}: tracking errors")
+    if len(frame) >= 2 and "max_abs_force_N" in metrics:
         plot_forces(frame, out / "forces.png", f"{title}: leg forces")
     return strict_json(metrics)
 
