@@ -78,10 +78,11 @@ def plot_plant_run(frame: pd.DataFrame, path: Path, title: str) -> Path:
 _AXES_CM = (("x", "x (cm)", 0.0), ("y", "y (cm)", 0.0), ("z", "z - 50 (cm)", 0.5))
 
 
-def _save(fig: plt.Figure, path: Path, title: str) -> Path:
+def save_figure(fig: plt.Figure, path: Path, title: str, dpi: float = 120) -> Path:
+    """Give ``fig`` its title, lay it out, write it to ``path`` (PNG) and close it."""
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -104,7 +105,7 @@ def plot_tracking(runs: dict[str, pd.DataFrame], path: Path, title: str, until: 
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=9)
     axes[-1].set_xlabel("time (s)")
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_path_3d(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
@@ -119,7 +120,7 @@ def plot_path_3d(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
     ax.set_ylabel("y (cm)")
     ax.set_zlabel("z - 50 (cm)")
     ax.legend()
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
@@ -137,7 +138,7 @@ def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
     for ax in (ax_pos, ax_ang):
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=9)
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
@@ -162,7 +163,7 @@ def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
         ax_time.legend(fontsize=8, loc="upper right")
         ax_time.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time (s)")
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def plot_bode(model: object, path: Path, title: str) -> Path:
@@ -180,4 +181,4 @@ def plot_bode(model: object, path: Path, title: str) -> Path:
     for ax in axes[-1]:
         ax.set_xlabel("frequency (rad/s)")
     axes[0, 0].legend(fontsize=7, ncol=2)
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from stewart_fmu.plots import save_figure  # noqa: E402
 from stewart_fmu.sweep.spec import Sweep  # noqa: E402
 
 _METRICS = (
@@ -27,14 +28,6 @@ _METRICS = (
 
 def _present(frame: pd.DataFrame) -> list[tuple[str, str, float, bool]]:
     return [m for m in _METRICS if m[0] in frame and frame[m[0]].notna().any()]
-
-
-def _save(fig: plt.Figure, path: Path, title: str) -> Path:
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def _against_one(frame: pd.DataFrame, parameter: str, path: Path, title: str) -> Path:
@@ -59,7 +52,7 @@ def _against_one(frame: pd.DataFrame, parameter: str, path: Path, title: str) ->
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=8, ncol=2)
     axes[-1, 0].set_xlabel(f"{parameter}   (dotted: a failed run)")
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def _heat_maps(frame: pd.DataFrame, first: str, second: str, path: Path, title: str) -> Path:
@@ -75,7 +68,7 @@ def _heat_maps(frame: pd.DataFrame, first: str, second: str, path: Path, title: 
         ax.set_ylabel(second)
         ax.set_title(scenario)
         fig.colorbar(image, ax=ax, label="log10 RMS error after 1 s (mm)")
-    return _save(fig, path, title)
+    return save_figure(fig, path, title)
 
 
 def _distributions(frame: pd.DataFrame, path: Path, title: str) -> Path:
@@ -101,7 +94,7 @@ def _distributions(frame: pd.DataFrame, path: Path, title: str) -> Path:
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     failed = int((frame["status"] != "ok").sum())
-    return _save(fig, path, f"{title} ({len(ok)} runs, {failed} failed)")
+    return save_figure(fig, path, f"{title} ({len(ok)} runs, {failed} failed)")
 
 
 def plot_sweep(sweep: Sweep, frame: pd.DataFrame, out: Path) -> list[Path]:
