@@ -242,30 +242,8 @@ def _add_run_options(command: argparse.ArgumentParser) -> None:
     command.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``stewart-fmu``."""
-    parser = argparse.ArgumentParser(prog="stewart-fmu", description=__doc__.splitlines()[0])
-    commands = parser.add_subparsers(dest="command", required=True)
-
-    build = commands.add_parser("build-fmus", help="build the FMUs into fmus/ (what `make fmus` runs)")
-    build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
-    build.add_argument("--out", type=Path, default=Path("fmus"))
-    build.set_defaults(run=_build_fmus)
-
-    inverse = commands.add_parser("inverse-dynamics", help="leg forces that follow a trajectory (CSV + PNG)")
-    inverse.add_argument("trajectory", help=f"one of: {', '.join(TRAJECTORIES)}")
-    inverse.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
-    inverse.add_argument("--duration", type=float, default=20.0, help="seconds (default 20)")
-    inverse.add_argument("--step", type=float, default=0.01, help="sample time in s (default 0.01)")
-    inverse.set_defaults(run=_inverse_dynamics)
-
-    hold = commands.add_parser("hold-forces", help="write an input file: static forces at home plus a small sine")
-    hold.add_argument("--out", type=Path, required=True, help="CSV file to write")
-    hold.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
-    hold.add_argument("--step", type=float, default=0.01, help="sample time in s (default 0.01)")
-    hold.add_argument("--amplitude", type=float, default=0.2, help="sine amplitude in N (default 0.2)")
-    hold.set_defaults(run=_hold_forces)
-
+def _add_study_commands(commands: argparse._SubParsersAction) -> None:
+    """The commands that study runs: animate, linearize, sweep."""
     movie = commands.add_parser("animate", help="a 3-D movie of a run (MP4 or GIF), or of two side by side")
     movie.add_argument(
         "run_dir", type=Path, metavar="RUN_DIR", help="a run's folder (with results.csv), e.g. results/circle_osc_nmpc"
@@ -290,6 +268,41 @@ def build_parser() -> argparse.ArgumentParser:
     linear.add_argument("--out", type=Path, default=Path("results") / "linear", help="output folder")
     linear.set_defaults(run=_linearize)
 
+    sweep = commands.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask (sweeps/*.toml)")
+    sweep.add_argument("sweep", type=Path, help="sweep file (TOML), for example sweeps/payload.toml")
+    sweep.add_argument("--out", type=Path, help="output folder (default: results/sweeps/<sweep>)")
+    sweep.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    sweep.add_argument("--scheduler", help="address of a running Dask scheduler, for example tcp://host:8786")
+    sweep.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
+    sweep.add_argument("--keep-results", action="store_true", help="keep every run's results.csv (--out/runs/)")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.set_defaults(run=_sweep)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``stewart-fmu``."""
+    parser = argparse.ArgumentParser(prog="stewart-fmu", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    build = commands.add_parser("build-fmus", help="build the FMUs into fmus/ (what `make fmus` runs)")
+    build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
+    build.add_argument("--out", type=Path, default=Path("fmus"))
+    build.set_defaults(run=_build_fmus)
+
+    inverse = commands.add_parser("inverse-dynamics", help="leg forces that follow a trajectory (CSV + PNG)")
+    inverse.add_argument("trajectory", help=f"one of: {', '.join(TRAJECTORIES)}")
+    inverse.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    inverse.add_argument("--duration", type=float, default=20.0, help="seconds (default 20)")
+    inverse.add_argument("--step", type=float, default=0.01, help="sample time in s (default 0.01)")
+    inverse.set_defaults(run=_inverse_dynamics)
+
+    hold = commands.add_parser("hold-forces", help="write an input file: static forces at home plus a small sine")
+    hold.add_argument("--out", type=Path, required=True, help="CSV file to write")
+    hold.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
+    hold.add_argument("--step", type=float, default=0.01, help="sample time in s (default 0.01)")
+    hold.add_argument("--amplitude", type=float, default=0.2, help="sine amplitude in N (default 0.2)")
+    hold.set_defaults(run=_hold_forces)
+
     plot = commands.add_parser("plot-plant", help="plot a StewartPlatform result CSV (for example fmpy's) as PNG")
     plot.add_argument("results", type=Path, help="result CSV with time, x..yaw and L1..L6 columns")
     plot.add_argument("--inputs", type=Path, help="input CSV with the forces F1..F6, to plot as well")
@@ -312,16 +325,6 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(comparison)
     comparison.set_defaults(run=_compare)
 
-    sweep = commands.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask (sweeps/*.toml)")
-    sweep.add_argument("sweep", type=Path, help="sweep file (TOML), for example sweeps/payload.toml")
-    sweep.add_argument("--out", type=Path, help="output folder (default: results/sweeps/<sweep>)")
-    sweep.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
-    sweep.add_argument("--scheduler", help="address of a running Dask scheduler, for example tcp://host:8786")
-    sweep.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
-    sweep.add_argument("--keep-results", action="store_true", help="keep every run's results.csv (--out/runs/)")
-    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
-    sweep.set_defaults(run=_sweep)
-
     scenarios = commands.add_parser("write-scenarios", help="(re)write the eight reference scenarios' SSD files")
     scenarios.add_argument("--out", type=Path, default=Path("scenarios"))
     scenarios.set_defaults(run=_write_scenarios)
@@ -330,6 +333,8 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("scenario", type=Path, help="scenario folder")
     export.add_argument("--out", type=Path, help="FMU to write (default: fmus/<scenario>.fmu)")
     export.set_defaults(run=_export_fmu)
+
+    _add_study_commands(commands)
 
     env = commands.add_parser("env", help="print the environment a non-Python host needs to run the FMUs")
     env.set_defaults(run=_env)
