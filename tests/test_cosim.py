@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.controllers import PID_SCENARIO_KD
 from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names, scenario_xml
+from stewart_fmu.cosim.host import FMICallException, FmuHost
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import compute_metrics
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
@@ -230,3 +232,39 @@ def test_two_plants_with_different_masses_in_one_run_stay_independent(tmp_path: 
         for name in POSE_NAMES:
             assert np.array_equal(together[f"{prefix}platform.{name}"], frame[f"platform.{name}"]), (prefix, name)
     assert np.abs(together["a_platform.z"] - together["b_platform.z"]).max() > 1e-3  # the masses tell
+
+
+def test_a_component_runs_with_another_fmu_without_editing_the_ssd(tmp_path: Path, fmu_dir: Path, capsys) -> None:
+    folder = _scenario(tmp_path, fmu_dir, "circle_pid")
+    other = tmp_path / "elsewhere" / "Plant.fmu"
+    other.parent.mkdir()
+    shutil.copy(fmu_dir / "StewartPlatform.fmu", other)
+    runs = {}
+    for label, extra in (("ssd", []), ("swapped", ["--fmu", f"platform={other}"])):
+        out = tmp_path / label
+        assert main(["run", str(folder), "--stop-time", "0.5", "--no-progress", "--out", str(out), *extra]) == 0
+        runs[label] = pd.read_csv(out / "results.csv")
+    pd.testing.assert_frame_equal(runs["ssd"], runs["swapped"])
+    assert main(["run", str(folder), "--stop-time", "0.1", "--out", str(tmp_path / "x"), "--fmu", "plant=x.fmu"]) == 1
+    assert "has no component 'plant'" in capsys.readouterr().err
+
+
+def test_trajectory_is_selectable_by_number_in_hosts_without_string_parameters(fmu_dir: Path) -> None:
+    outputs = {}
+    for label, parameters in (("by name", {"trajectory": "eight"}), ("by number", {"trajectory_number": 3})):
+        host = FmuHost(fmu_dir / "Trajectory.fmu", f"trajectory {label}")
+        try:
+            host.initialize(**parameters)
+            host.slave.doStep(0.0, 0.37)
+            outputs[label] = host.get("x_ref", "y_ref", "z_ref", "vx_ref")
+        finally:
+            host.close()
+    assert outputs["by name"] == outputs["by number"] and outputs["by name"] != [0.0, 0.0, 0.5, 0.0]
+    host = FmuHost(fmu_dir / "Trajectory.fmu", "trajectory 9")
+    try:
+        host.enter_initialization(trajectory_number=9)
+        with pytest.raises(FMICallException):
+            host.slave.exitInitializationMode()
+        assert "trajectory_number = 9 is out of range; allowed range [0, 4]" in " ".join(host.errors())
+    finally:
+        host.close()

@@ -166,8 +166,14 @@ def _run(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
 
     out = args.out or Path("results") / args.scenario.resolve().name
+    swaps = {}
+    for entry in args.fmu or []:
+        name, _, path = entry.partition("=")
+        if not name or not path:
+            raise StewartError(f"--fmu {entry}; allowed: COMPONENT=FILE.fmu, for example platform=fmus/Other.fmu")
+        swaps[name] = Path(path)
     _, metrics = run_scenario_folder(
-        args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn, args.engine
+        args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn, args.engine, swaps
     )
     summary = (
         f"RMS position error after 1 s {_milli(metrics.get('rms_position_error_after_1s_m'))} mm, "
@@ -315,6 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", type=Path, help="scenario folder, for example scenarios/circle_osc_nmpc")
     run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
     run.add_argument("--engine", choices=ENGINES, default="master", help="co-simulation engine")
+    run.add_argument(
+        "--fmu", action="append", metavar="COMPONENT=FILE", help="run a component with another FMU (repeatable)"
+    )
     _add_run_options(run)
     run.set_defaults(run=_run)
 

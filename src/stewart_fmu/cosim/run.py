@@ -46,15 +46,21 @@ def run_scenario_folder(
     progress: bool = True,
     warn: Callable[[str], None] | None = None,
     engine: str = "master",
+    fmus: dict[str, Path] | None = None,
 ) -> tuple[pd.DataFrame, dict]:
     """Run the scenario in ``folder`` and write its results into ``out``.
 
     ``engine`` is ``"master"`` (the project's, ``algorithm`` gauss-seidel by default or jacobi)
     or ``"libcosim"`` (which steps in Jacobi order only). A run that fails or is interrupted
     still writes the rows it made, ``metrics.json`` with the failure and the plots, then
-    raises (:class:`~stewart_fmu.cosim.master.StoppedRunError`).
+    raises (:class:`~stewart_fmu.cosim.master.StoppedRunError`). ``fmus`` swaps components' FMUs
+    (component name -> FMU file) without editing the SSD (the master engine only).
     """
     scenario = load_scenario(folder)
+    if fmus:
+        if engine == "libcosim":
+            raise ScenarioError("--fmu: libcosim reads the FMUs the SSD names; swap them with the master engine")
+        swap_fmus(scenario, fmus)
     if engine not in ENGINES:
         raise ScenarioError(f"engine = {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
     if engine == "libcosim" and algorithm not in (None, "jacobi"):
@@ -74,6 +80,18 @@ def run_scenario_folder(
         results.finish(frame)
         metrics = write_run(frame, out, scenario.name, label)
     return frame, metrics
+
+
+def swap_fmus(scenario: Scenario, fmus: dict[str, Path]) -> None:
+    """Use other FMU files for some components (``{component: path}``), checked to exist."""
+    for name, path in fmus.items():
+        component = scenario.component(name)
+        if component is None:
+            names = ", ".join(c.name for c in scenario.components)
+            raise ScenarioError(f"--fmu {name}=...: scenario {scenario.name} has no component {name!r}; it has {names}")
+        if not Path(path).is_file():
+            raise ScenarioError(f"--fmu {name}={path}: no such FMU file")
+        component.source = Path(path).resolve()
 
 
 def controller_label(scenario: Scenario) -> str:

@@ -11,10 +11,11 @@ from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.fmu.base import CoreSlave
 from stewart_fmu.fmu.variables import Variable, group
 from stewart_fmu.model.platform import POSE_UNITS, RATE_UNITS
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
+from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, TRAJECTORIES, get_trajectory
 from stewart_fmu.trajectories import Trajectory as Reference
 
 _NAME = "trajectory"
+_NUMBER = "trajectory_number"
 _SCALE = "amplitude_scale"
 
 
@@ -24,6 +25,15 @@ def _variables() -> list[Variable]:
         *group(REFERENCE_RATE_NAMES, "output", RATE_UNITS, "Time derivative {name} of the reference pose"),
         Variable(
             _NAME, "parameter", "circle", "", "Trajectory of SPEC.md section 4: circle, circle_osc, eight, eight_osc"
+        ),
+        Variable(
+            _NUMBER,
+            "parameter",
+            0,
+            "",
+            "The trajectory by number, for hosts that set no String parameters: "
+            + ", ".join(f"{i} {name}" for i, name in enumerate(TRAJECTORIES, start=1))
+            + " (0: by the name in trajectory)",
         ),
         Variable(_SCALE, "parameter", 1.0, "", "Factor on every amplitude of the trajectory (1: the paper's)"),
     ]
@@ -47,7 +57,12 @@ class Trajectory(CoreSlave):
         scale = float(check_finite(_SCALE, self.values[_SCALE])[0])
         if not 0.0 <= scale <= 2.0:
             raise ParameterError(f"{_SCALE} = {scale:g} is out of range; allowed range [0, 2]")
-        return get_trajectory(str(self.values[_NAME])).scaled(scale)
+        number = self.values[_NUMBER]
+        names = list(TRAJECTORIES)
+        if not 0 <= number <= len(names):
+            raise ParameterError(f"{_NUMBER} = {number} is out of range; allowed range [0, {len(names)}]")
+        name = names[number - 1] if number else str(self.values[_NAME])
+        return get_trajectory(name).scaled(scale)
 
     def _publish_initial(self, core: Reference) -> None:
         self._publish(core, self.start_time)
