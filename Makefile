@@ -45,7 +45,7 @@ bench: fmus
 sweep-payload: fmus
 	$(BIN)/stewart-fmu sweep sweeps/payload.toml
 
-# Every scenario in libcosim and in the project's master (Jacobi order), 20 s each.
+# Every scenario in libcosim, in ecos and in the project's master (Jacobi order), 20 s each.
 crosscheck: fmus
 	$(BIN)/python benchmarks/crosscheck_libcosim.py
 

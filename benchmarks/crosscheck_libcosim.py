@@ -1,8 +1,9 @@
-"""Every scenario in libcosim and in the project's master (Jacobi order): the largest difference.
+"""Every scenario in libcosim, in ecos and in the project's master (Jacobi order): the largest difference.
 
-Run: ``python benchmarks/crosscheck_libcosim.py [--stop-time 20]`` after ``make fmus``. Prints,
-per scenario, the largest absolute difference over every output and step (the NMPC's
-the NMPC's wall times are left out) and both engines' wall times.
+Run: ``python benchmarks/crosscheck_libcosim.py [--stop-time 20]`` after ``make fmus`` (ecos needs
+``libtbb.so.12``: ``apt-get install libtbb12``). Prints, per scenario and engine, the largest
+absolute difference over every recorded variable and step (the NMPC's wall times left out)
+and the engines' wall times.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names
+from stewart_fmu.cosim.ecos_engine import run_ecos
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.ssp import load_scenario
@@ -33,17 +35,19 @@ def main() -> None:
         scenario = load_scenario(folder)
         ours = Master(scenario, "jacobi", progress=False).run(args.stop_time)
         master_wall = time.perf_counter() - start
-        start = time.perf_counter()
-        theirs = run_libcosim(scenario, args.stop_time, progress=False)
-        libcosim_wall = time.perf_counter() - start
         ours = ours.iloc[1:].reset_index(drop=True)
         columns = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
-        difference = float(np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max())
-        worst = max(worst, difference)
-        print(
-            f"{name:18s} max |libcosim - master| = {difference:.3g} over {len(columns)} columns x {len(ours)} steps; "
-            f"wall {libcosim_wall:.1f} s (libcosim), {master_wall:.1f} s (master)"
-        )
+        for engine, run in (("libcosim", run_libcosim), ("ecos", run_ecos)):
+            start = time.perf_counter()
+            theirs = run(scenario, args.stop_time, progress=False)
+            wall = time.perf_counter() - start
+            difference = float(np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max())
+            worst = max(worst, difference)
+            print(
+                f"{name:18s} max |{engine} - master| = {difference:.3g} over {len(columns)} columns x {len(ours)} "
+                f"steps; wall {wall:.1f} s ({engine}), {master_wall:.1f} s (master)",
+                flush=True,
+            )
     print(f"largest difference over all scenarios: {worst:.3g}")
 
 

@@ -178,6 +178,24 @@ def test_libcosim_agrees_with_the_master_in_jacobi_order(
     assert np.ptp(ours["platform.x"]) > 0.01  # the platform moved
 
 
+@pytest.mark.parametrize(("name", "seconds"), [("circle_osc_pid", 2.0), ("circle_osc_nmpc", 1.0)])
+def test_ecos_agrees_with_the_master_in_jacobi_order(tmp_path: Path, fmu_dir: Path, name: str, seconds: float) -> None:
+    # The unchanged scenario folder in ecos (ecospy; its library needs libtbb.so.12, which .ci/run installs).
+    try:
+        import ecospy  # noqa: F401
+    except (ImportError, OSError) as error:
+        pytest.skip(f"ecos is not available here: {error}")
+    from stewart_fmu.cosim.ecos_engine import run_ecos
+
+    folder = _scenario(tmp_path, fmu_dir, name)
+    ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
+    theirs = run_ecos(load_scenario(folder), seconds, progress=False)
+    assert list(theirs.columns) == list(ours.columns) and len(theirs) == round(seconds / H)
+    compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
+    assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-9  # measured 1.4e-12
+    assert np.ptp(ours["platform.x"]) > 0.01
+
+
 @pytest.mark.parametrize(("name", "seconds"), [("eight_osc_pid", 2.0), ("circle_nmpc", 0.5)])
 def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
     tmp_path: Path, fmu_dir: Path, name: str, seconds: float

@@ -20,9 +20,7 @@ from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES,
 
 TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
 """Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
-WALL_TIME_COLUMNS = tuple(
-    sorted({f"{CONTROLLER}.{name}" for kind in CONTROLLERS.values() for name in kind.wall_times})
-)
+WALL_TIME_COLUMNS = tuple(sorted({f"{CONTROLLER}.{name}" for kind in CONTROLLERS.values() for name in kind.wall_times}))
 """Recorded controller outputs that are wall times, not results (no two runs agree on them)."""
 
 
@@ -65,9 +63,7 @@ def _kind_of(value: Any) -> str:
 def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_folder: str) -> None:
     ssd, ssv = (f"{{{NAMESPACES[k]}}}" for k in ("ssd", "ssv"))
     if loop.trajectory not in TRAJECTORIES or loop.controller not in CONTROLLERS:
-        raise ScenarioError(
-            f"no loop {loop.trajectory}_{loop.controller}; {list(TRAJECTORIES)} x {list(CONTROLLERS)}"
-        )
+        raise ScenarioError(f"no loop {loop.trajectory}_{loop.controller}; {list(TRAJECTORIES)} x {list(CONTROLLERS)}")
     controller = CONTROLLERS[loop.controller]
     wiring = _wiring(controller)
     # Outputs recorded although not wired: the whole plant state and reference, the controller's extras.

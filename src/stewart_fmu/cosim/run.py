@@ -9,6 +9,7 @@ import pandas as pd
 
 from stewart_fmu.controllers import CONTROLLERS, controller_for_fmu
 from stewart_fmu.cosim.catalogue import CONTROLLER
+from stewart_fmu.cosim.ecos_engine import run_ecos
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import ENGINES, Master, StoppedRunError
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics, has_tracking
@@ -51,25 +52,27 @@ def run_scenario_folder(
     """Run the scenario in ``folder`` and write its results into ``out``.
 
     ``engine`` is ``"master"`` (the project's, ``algorithm`` gauss-seidel by default or jacobi)
-    or ``"libcosim"`` (which steps in Jacobi order only). A run that fails or is interrupted
+    or ``"libcosim"`` or ``"ecos"`` (which step in Jacobi order only). A run that fails or is interrupted
     still writes the rows it made, ``metrics.json`` with the failure and the plots, then
     raises (:class:`~stewart_fmu.cosim.master.StoppedRunError`). ``fmus`` swaps components' FMUs
     (component name -> FMU file) without editing the SSD (the master engine only).
     """
     scenario = load_scenario(folder)
     if fmus:
-        if engine == "libcosim":
-            raise ScenarioError("--fmu: libcosim reads the FMUs the SSD names; swap them with the master engine")
+        if engine != "master":
+            raise ScenarioError(f"--fmu: {engine} reads the FMUs the SSD names; swap them with the master engine")
         swap_fmus(scenario, fmus)
     if engine not in ENGINES:
         raise ScenarioError(f"engine = {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
-    if engine == "libcosim" and algorithm not in (None, "jacobi"):
-        raise ScenarioError(f"--algorithm {algorithm}: libcosim steps in Jacobi order only")
+    if engine != "master" and algorithm not in (None, "jacobi"):
+        raise ScenarioError(f"--algorithm {algorithm}: {engine} steps in Jacobi order only")
     label = controller_label(scenario)
     with ResultsFolder(out, RESULTS_FILE) as results:
         try:
             if engine == "libcosim":
                 frame = run_libcosim(scenario, stop_time, progress)
+            elif engine == "ecos":
+                frame = run_ecos(scenario, stop_time, progress)
             else:
                 master = Master(scenario, algorithm or "gauss-seidel", progress, warn)
                 frame = master.run(stop_time, sink=results.stream)
