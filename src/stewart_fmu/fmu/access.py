@@ -15,9 +15,9 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
-from pythonfmu.enums import Fmi2Status
 
 from stewart_fmu.errors import StewartError
+from stewart_fmu.fmu.guard import log_error
 
 _INT32 = (-(2**31), 2**31 - 1)
 INVALID_STATE = "invalid_state"
@@ -49,10 +49,6 @@ class CheckedAccess(Fmi2Slave):
         """Whether initialization is over (fixed parameters may no longer be set)."""
         return False
 
-    def _error(self, call: str, error: Exception) -> None:
-        message = str(error) if isinstance(error, StewartError) else f"unexpected {type(error).__name__}: {error}"
-        self.log(f"{call}: {message}", Fmi2Status.error)
-
     def _variable(self, call: str, reference: int, kind: type) -> Any:
         variable = self.vars.get(reference)
         if variable is None:
@@ -72,7 +68,7 @@ class CheckedAccess(Fmi2Slave):
         try:
             return [convert(self._variable(call, r, kind).getter()) for r in references]
         except Exception as error:  # noqa: BLE001 - any escape would be fmi2Fatal and kill the instance
-            self._error(call, error)
+            log_error(self, call, error)
             return [convert(False if kind is Boolean else "" if kind is String else 0)] * len(references)
 
     def _set(self, call: str, kind: type, references: Sequence[int], values: Sequence[Any]) -> None:
@@ -95,7 +91,7 @@ class CheckedAccess(Fmi2Slave):
                     raise VariableAccessError(f"{variable.name} = {value!r} is not {wanted}")
                 checked.append((variable, value))
         except Exception as error:  # noqa: BLE001 - any escape would be fmi2Fatal and kill the instance
-            self._error(call, error)
+            log_error(self, call, error)
             return
         for variable, value in checked:
             variable.setter(value)

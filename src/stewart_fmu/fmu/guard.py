@@ -36,10 +36,13 @@ def run_guarded(slave: Fmi2Slave, call: str, action: Callable[[], None]) -> bool
     """
     try:
         action()
-    except StewartError as error:
-        slave.log(f"{call}: {error}", Fmi2Status.error)
-        return False
     except Exception as error:  # noqa: BLE001 - any escape would be fmi2Fatal and kill the instance
-        slave.log(f"{call}: unexpected {type(error).__name__}: {error}", Fmi2Status.error)
+        log_error(slave, call, error)
         return False
     return True
+
+
+def log_error(slave: Fmi2Slave, call: str, error: Exception) -> None:
+    """Log ``error`` on ``slave`` with status fmi2Error: its message, or its type too when it is not ours (a bug)."""
+    message = str(error) if isinstance(error, StewartError) else f"unexpected {type(error).__name__}: {error}"
+    slave.log(f"{call}: {message}", Fmi2Status.error)

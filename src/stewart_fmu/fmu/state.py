@@ -15,11 +15,10 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Status
 
 from stewart_fmu.errors import StewartError
 from stewart_fmu.fmu.access import INVALID_STATE
-from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.guard import log_error, run_guarded
 from stewart_fmu.fmu.variables import Variable
 
 _FMU = "fmu"
@@ -37,7 +36,7 @@ def capture(slave: Fmi2Slave, values: dict[str, Any], core: Callable[[], dict | 
     try:
         return {_FMU: kind, _VALUES: dict(values), _CORE: core()}
     except Exception as error:  # noqa: BLE001 - never let an exception reach PythonFMU (fmi2Fatal)
-        slave.log(f"fmi2GetFMUstate: unexpected {type(error).__name__}: {error}", Fmi2Status.error)
+        log_error(slave, "fmi2GetFMUstate", error)
         return {_FMU: kind, _VALUES: dict(values), _CORE: None}
 
 
