@@ -20,6 +20,12 @@ from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 
 _FMI_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 """SSP's parameter types, named as FMI 2.0 names the variable types."""
+_NUMERIC = ("Real", "Integer", "Enumeration", "Boolean")
+
+
+def recorded_connectors(spec: ComponentSpec, variables: dict[str, Any]) -> list[str]:
+    """The component's connectors that go into the results: its numeric inputs and outputs, in SSD order."""
+    return [c.name for c in spec.connectors if c.kind in ("input", "output") and variables[c.name].type in _NUMERIC]
 
 
 def describe_component(scenario: Scenario, spec: ComponentSpec) -> dict[str, Any]:

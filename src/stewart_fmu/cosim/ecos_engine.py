@@ -11,11 +11,9 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from stewart_fmu.cosim.components import describe_component
+from stewart_fmu.cosim.components import describe_component, recorded_connectors
 from stewart_fmu.cosim.master import FailedRunError, Master
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError
-
-_NUMERIC = ("Real", "Integer", "Enumeration", "Boolean")
 
 
 def _ecos() -> type:
@@ -45,16 +43,14 @@ def run_ecos(scenario: Scenario, stop_time: float | None = None, progress: bool 
     simulation_class = _ecos()
     steps = scenario.steps_until(stop_time)
     scenario.require_fmus()
-    # As for libcosim: a failure in initialization is checked (and reported) by the master first.
-    Master(scenario, "jacobi", progress=False).run(scenario.start_time + scenario.step_size, keep=False)
+    Master(scenario, "jacobi", progress=False).check_initialization()  # as for libcosim
     readers, columns = [], ["time"]
     for spec in scenario.components:
         variables = describe_component(scenario, spec)
-        for connector in spec.connectors:
-            kind = variables[connector.name].type
-            if connector.kind in ("input", "output") and kind in _NUMERIC:
-                readers.append((f"{spec.name}::{connector.name}", kind, connector.kind == "input"))
-                columns.append(f"{spec.name}.{connector.name}")
+        kinds = {c.name: c.kind for c in spec.connectors}
+        for name in recorded_connectors(spec, variables):
+            readers.append((f"{spec.name}::{name}", variables[name].type, kinds[name] == "input"))
+            columns.append(f"{spec.name}.{name}")
     try:
         simulation = simulation_class(scenario.step_size, ssp_path=str(scenario.folder.resolve()))
     except Exception as error:  # noqa: BLE001 - ecospy raises a bare Exception with ecos's message

@@ -48,10 +48,7 @@ def run_libcosim(scenario: Scenario, stop_time: float | None = None, progress: b
 
     steps = scenario.steps_until(stop_time)
     scenario.require_fmus()
-    # libcosim aborts the whole process (an uncaught C++ exception) when an FMU fails to
-    # initialize: check the initialization (and first step) with the project's master first,
-    # which reports it as one line.
-    Master(scenario, "jacobi", progress=False).run(scenario.start_time + scenario.step_size, keep=False)
+    Master(scenario, "jacobi", progress=False).check_initialization()  # libcosim would abort the process
     log_output_level(CosimLogLevel.ERROR)
     step_ns = round(scenario.step_size * _NANOSECONDS)
     try:

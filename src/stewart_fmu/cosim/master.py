@@ -32,14 +32,13 @@ import pandas as pd
 from fmpy.fmi1 import FMICallException
 from tqdm import tqdm
 
-from stewart_fmu.cosim.components import describe_component
+from stewart_fmu.cosim.components import describe_component, recorded_connectors
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 ENGINES = ("master", "libcosim", "ecos")
 """Co-simulation engines a scenario can run in: this master, libcosim or ecos (``run_scenario_folder``)."""
-_NUMERIC = ("Real", "Integer", "Enumeration", "Boolean")
 
 
 class ComponentCallError(ScenarioError):
@@ -180,9 +179,7 @@ class _Running:
         self.scenario = scenario
         variables = describe_component(scenario, spec)
         self.variables = variables
-        self.recorded = [
-            c.name for c in spec.connectors if c.kind in ("input", "output") and variables[c.name].type in _NUMERIC
-        ]
+        self.recorded = recorded_connectors(spec, variables)
         self.real_recorded = [variables[n].valueReference for n in self.recorded if variables[n].type == "Real"]
         self.host: FmuHost | None = None
 
@@ -353,6 +350,14 @@ class Master:
                     component.host.close()
                     shutil.rmtree(unzip, ignore_errors=True)
         return rows.frame()
+
+    def check_initialization(self) -> None:
+        """Initialize the scenario's FMUs and take one step, raising what the FMUs refuse as one line.
+
+        For engines that abort the whole process (libcosim: an uncaught C++ exception) when an
+        FMU fails to initialize: they run this first.
+        """
+        self.run(self.scenario.start_time + self.scenario.step_size, keep=False)
 
     def _step_all(
         self, running: list[_Running], links: dict[int, list[_Link]], outputs: list[np.ndarray], time: float, h: float
