@@ -205,8 +205,6 @@ def _sweep(args: argparse.Namespace) -> None:
 
     if args.workers is not None and args.scheduler is not None:
         raise StewartError("--workers and --scheduler exclude each other (the scheduler's cluster has its workers)")
-    if args.workers is not None and args.workers < 1:
-        raise StewartError(f"--workers {args.workers}; allowed: 1 or more")
     start = time.perf_counter()
     sweep = check_sweep(load_sweep(args.sweep))
     out = args.out or Path("results") / "sweeps" / args.sweep.stem

@@ -14,7 +14,7 @@ from typing import Any
 from xml.etree import ElementTree
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
-from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError
+from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError, value_type
 from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, TRAJECTORIES
 
@@ -56,10 +56,6 @@ def value_text(value: Any) -> str:
     return str(value).lower() if isinstance(value, bool) else str(value)
 
 
-def _kind_of(value: Any) -> str:
-    return {bool: "Boolean", int: "Integer", str: "String"}.get(type(value), "Real")
-
-
 def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_folder: str) -> None:
     ssd, ssv = (f"{{{NAMESPACES[k]}}}" for k in ("ssd", "ssv"))
     if loop.trajectory not in TRAJECTORIES or loop.controller not in CONTROLLERS:
@@ -74,9 +70,9 @@ def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_fo
     }
     parameters = {TRAJECTORY: [("trajectory", "String", loop.trajectory)]}
     if controller.bindings:
-        parameters[CONTROLLER] = [(n, _kind_of(v), v) for n, v in controller.bindings.items()]
+        parameters[CONTROLLER] = [(n, value_type(v), v) for n, v in controller.bindings.items()]
     for component, values in loop.parameters.items():
-        parameters.setdefault(component, []).extend((n, _kind_of(v), v) for n, v in values.items())
+        parameters.setdefault(component, []).extend((n, value_type(v), v) for n, v in values.items())
     sources = {TRAJECTORY: "Trajectory", CONTROLLER: controller.model_identifier, PLATFORM: "StewartPlatform"}
     for component in (TRAJECTORY, CONTROLLER, PLATFORM):  # the Gauss-Seidel order
         element = ElementTree.SubElement(

@@ -54,6 +54,16 @@ class ComponentSpec:
     parameter_types: dict[str, str] = field(default_factory=dict)
     """The SSP type of each binding (``Real``, ``Integer``, ``Boolean``, ``String``, ``Enumeration``)."""
 
+    def bind(self, name: str, value: Any) -> None:
+        """Bind parameter ``name`` to ``value``, typed as SSP types a Python value (:func:`value_type`)."""
+        self.parameters[name] = value
+        self.parameter_types[name] = value_type(value)
+
+
+def value_type(value: Any) -> str:
+    """The SSP type of a Python value: ``Boolean``, ``Integer``, ``String``, else ``Real``."""
+    return {bool: "Boolean", int: "Integer", str: "String"}.get(type(value), "Real")
+
 
 @dataclass(frozen=True)
 class Connection:

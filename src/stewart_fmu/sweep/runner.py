@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from stewart_fmu.cosim.results_folder import ResultsFolder, write_json
 from stewart_fmu.sweep.spec import Run, Sweep, SweepError
-from stewart_fmu.sweep.task import STATUS_ERROR, STATUS_FAILED, run_one
+from stewart_fmu.sweep.task import STATUS_ERROR, STATUS_FAILED, STATUS_OK, run_one, run_row
 
 ROWS, ATTEMPTS, KEPT = "rows", "attempts", "runs"
 
@@ -70,9 +70,7 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
             return Client(scheduler, timeout="20s"), None
         except (OSError, TimeoutError) as error:
             raise SweepError(f"--scheduler {scheduler}: cannot connect ({error})") from None
-    count = workers or os.cpu_count() or 1
-    if count < 1:
-        raise SweepError(f"--workers {count}; allowed: 1 or more")
+    count = (os.cpu_count() or 1) if workers is None else workers
     cluster = LocalCluster(
         n_workers=count, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
     )
@@ -102,10 +100,13 @@ def run_sweep(
     Raises
     ------
     SweepError
-        ``out`` holds another sweep's rows (without ``resume``), or the scheduler cannot be reached.
+        ``workers`` below 1, ``out`` holds another sweep's rows (without ``resume``), or the scheduler
+        cannot be reached.
 
     """
-    with ResultsFolder(out, RUNS_CSV):
+    if workers is not None and workers < 1:
+        raise SweepError(f"--workers {workers}; allowed: 1 or more")
+    with ResultsFolder(out, RUNS_CSV) as folder:
         rows_dir, attempts_dir = out / ROWS, out / ATTEMPTS
         rows_dir.mkdir(exist_ok=True)
         attempts_dir.mkdir(exist_ok=True)
@@ -133,7 +134,7 @@ def run_sweep(
             write_json(out / SWEEP_JSON, {**description, **timing})
         frame = gather(sweep, out)
         frame.to_parquet(out / RUNS_PARQUET, index=False)
-        frame.to_csv(out / RUNS_CSV, index=False, float_format="%.12g")
+        folder.finish(frame)  # runs.csv, written atomically
     from stewart_fmu.sweep.plots import plot_sweep
 
     for path in plot_sweep(sweep, frame, out):
@@ -179,15 +180,9 @@ def _run_tasks(
                 try:
                     row = future.result()
                 except Exception as error:  # noqa: BLE001 - a bug in a task: a row with its error, not the end
-                    row = {
-                        "run_id": run.run_id,
-                        "scenario": Path(run.scenario).name,
-                        **dict(run.values),
-                        "status": STATUS_ERROR,
-                        "error": f"{type(error).__name__}: {error}",
-                    }
+                    row = {**run_row(run), "status": STATUS_ERROR, "error": f"{type(error).__name__}: {error}"}
                 failed += row["status"] in (STATUS_FAILED, STATUS_ERROR)
-                write_json(out / ROWS / f"{run.run_id}.json", {**row, "index": run.index})
+                write_json(out / ROWS / f"{run.run_id}.json", row)
                 bar.set_postfix(failed=failed)
                 bar.update()
     finally:
@@ -209,14 +204,11 @@ def gather(sweep: Sweep, out: Path) -> pd.DataFrame:
             row = json.loads(path.read_text())
             row["attempts"] = attempts.get(run.run_id, 1)
             rows.append(row)
-    frame = pd.DataFrame(rows)
-    if "index" in frame:
-        frame = frame.drop(columns="index")
-    return frame
+    return pd.DataFrame(rows)
 
 
 def sweep_summary(frame: pd.DataFrame, elapsed: float) -> str:
     """One line: runs, failures, retried runs, wall time."""
-    failed = int((frame["status"] != "ok").sum()) if len(frame) else 0
+    failed = int((frame["status"] != STATUS_OK).sum()) if len(frame) else 0
     retried = int((frame["attempts"] > 1).sum()) if "attempts" in frame else 0
     return f"{len(frame)} runs, {failed} failed, {retried} retried, in {elapsed:.1f} s"

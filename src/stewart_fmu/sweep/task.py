@@ -15,15 +15,19 @@ from typing import Any
 
 from stewart_fmu.cosim.master import Master, StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics
-from stewart_fmu.cosim.results_folder import strict_json
+from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json
 from stewart_fmu.cosim.run import RESULTS_FILE, controller_label, write_run
 from stewart_fmu.cosim.ssp import load_scenario
 from stewart_fmu.errors import StewartError
 from stewart_fmu.sweep.spec import Run
 
-_FMI_TYPE = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
 STATUS_OK, STATUS_FAILED, STATUS_ERROR = "ok", "failed", "error"
 """A run's status: it ran to its stop time; an FMU refused or a leg left the stroke; a bug (a traceback)."""
+
+
+def run_row(run: Run) -> dict[str, Any]:
+    """The first columns of a run's row: its id, its scenario and the values it binds."""
+    return {"run_id": run.run_id, "scenario": Path(run.scenario).name, **dict(run.values)}
 
 
 def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None = None) -> dict[str, Any]:
@@ -44,26 +48,24 @@ def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None =
     worker = f"{socket.gethostname()}:{os.getpid()}"
     Path(attempts, f"{run.run_id}.{os.getpid()}.{time.time_ns()}").touch()
     start = time.perf_counter()
-    row: dict[str, Any] = {"run_id": run.run_id, "scenario": Path(run.scenario).name, **dict(run.values)}
-    frame = None
+    row = run_row(run)
+    frame, failure = None, None
     try:
         scenario = load_scenario(run.scenario)
         for key, value in run.values:
             component, variable = key.split(".")
-            spec = scenario.component(component)
-            spec.parameters[variable] = value
-            spec.parameter_types[variable] = _FMI_TYPE[type(value)]
+            scenario.component(component).bind(variable, value)
         try:
             frame = Master(scenario, progress=False).run(stop_time)
             row.update(status=STATUS_OK, error="")
         except StoppedRunError as stopped:
-            frame = stopped.frame
+            frame, failure = stopped.frame, stopped.failure()
             row.update(status=STATUS_FAILED, error=str(stopped), failure_time_s=stopped.time)
         if keep is not None and frame is not None:
             out = Path(keep, run.run_id)
-            out.mkdir(parents=True, exist_ok=True)
-            frame.to_csv(out / RESULTS_FILE, index=False, float_format="%.12g")
-            write_run(frame, out, scenario.name, controller_label(scenario))
+            with ResultsFolder(out, RESULTS_FILE) as results:
+                results.finish(frame)
+                write_run(frame, out, scenario.name, controller_label(scenario), failure)
     except StewartError as error:  # refused before any row (a binding, an FMU that will not load)
         row.update(status=STATUS_FAILED, error=str(error))
     if frame is not None and len(frame) >= 2:
