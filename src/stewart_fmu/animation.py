@@ -52,12 +52,12 @@ class RunMotion:
         rows = np.clip(np.searchsorted(run_times, times + 1e-9, side="right") - 1, 0, len(frame) - 1)
         self.rows = rows
         self.time = run_times[rows]
-        self.pose = _columns(frame, "platform", POSE_NAMES)[rows]
-        self.reference = _columns(frame, "trajectory", POSE_NAMES, "_ref")[rows]
-        self.forces = _columns(frame, "platform", FORCE_NAMES)[rows]
-        self.lengths = _columns(frame, "platform", LEG_NAMES)[rows]
         self.all_pose = _columns(frame, "platform", POSE_NAMES)
         self.all_reference = _columns(frame, "trajectory", POSE_NAMES, "_ref")
+        self.pose = self.all_pose[rows]
+        self.reference = self.all_reference[rows]
+        self.forces = _columns(frame, "platform", FORCE_NAMES)[rows]
+        self.lengths = _columns(frame, "platform", LEG_NAMES)[rows]
 
 
 class PlatformAnimation:

@@ -105,7 +105,7 @@ def _linearize(args: argparse.Namespace) -> None:
 
     from stewart_fmu.model.linearization import linearize
     from stewart_fmu.model.parameters import PlatformParameters
-    from stewart_fmu.model.platform import HOME_POSE, POSE_NAMES, StewartPlatformModel
+    from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
     from stewart_fmu.plots import plot_bode
 
     params = dataclasses.replace(PlatformParameters(), friction=args.friction == "on")
@@ -124,21 +124,9 @@ def _linearize(args: argparse.Namespace) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     written = linear.save(args.out)
     modes = linear.modes()
-    rows = [
-        {
-            "real_1_per_s": m.eigenvalue.real,
-            "imag_rad_per_s": m.eigenvalue.imag,
-            "damping": m.damping,
-            "natural_frequency_rad_per_s": m.natural_frequency,
-            "natural_frequency_Hz": m.natural_frequency / (2 * np.pi),
-            **{f"shape_{n}": abs(v) for n, v in zip(POSE_NAMES, m.shape, strict=True)},
-        }
-        for m in modes
-    ]
-    pd.DataFrame(rows).to_csv(args.out / "modes.csv", index=False, float_format="%.6g")
     bode = plot_bode(linear, args.out / "bode.png", "Leg force to pose, linearised at the operating point")
     unstable = [m for m in modes if m.unstable]
-    print(f"wrote {', '.join(str(p) for p in written)}, {args.out / 'modes.csv'} and {bode}")
+    print(f"wrote {', '.join(str(p) for p in written)} and {bode}")
     print(
         f"{len(unstable)} unstable modes (growth rates {', '.join(f'{m.eigenvalue.real:.3g}' for m in unstable)} 1/s); "
         f"controllability rank {linear.controllability_rank()} of 12; observability rank with the leg lengths "

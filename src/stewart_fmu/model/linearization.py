@@ -82,6 +82,20 @@ class LinearModel:
             modes.append(Mode(complex(value), float(damping), float(magnitude), shape))
         return sorted(modes, key=lambda m: -m.eigenvalue.real)
 
+    def modes_table(self) -> list[dict[str, float]]:
+        """The modes as rows (``modes.csv``): eigenvalue, damping, natural frequency, shape magnitudes."""
+        return [
+            {
+                "real_1_per_s": m.eigenvalue.real,
+                "imag_rad_per_s": m.eigenvalue.imag,
+                "damping": m.damping,
+                "natural_frequency_rad_per_s": m.natural_frequency,
+                "natural_frequency_Hz": m.natural_frequency / (2 * np.pi),
+                **{f"shape_{n}": float(abs(v)) for n, v in zip(POSE_NAMES, m.shape, strict=True)},
+            }
+            for m in self.modes()
+        ]
+
     def _outputs(self, names: tuple[str, ...]) -> np.ndarray:
         return self.c[[self.output_names.index(n) for n in names]]
 
@@ -135,7 +149,7 @@ class LinearModel:
         }
 
     def save(self, folder: Path) -> list[Path]:
-        """Write ``linear_model.npz``, ``linear_model.mat`` (where SciPy is installed) and one CSV per matrix."""
+        """Write ``linear_model.npz``, ``linear_model.mat`` (with SciPy), a CSV per matrix and ``modes.csv``."""
         folder.mkdir(parents=True, exist_ok=True)
         written = [folder / "linear_model.npz"]
         np.savez(written[0], **self.arrays())
@@ -177,6 +191,12 @@ class LinearModel:
                 for label, row in zip(rows[name], matrix, strict=True):
                     writer.writerow([label, *(f"{v:.12g}" for v in row)])
             written.append(path)
+        modes = self.modes_table()
+        with open(folder / "modes.csv", "w", newline="") as file:
+            writer = csv.DictWriter(file, fieldnames=list(modes[0]))
+            writer.writeheader()
+            writer.writerows({k: f"{v:.6g}" for k, v in row.items()} for row in modes)
+        written.append(folder / "modes.csv")
         return written
 
 
