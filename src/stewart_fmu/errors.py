@@ -68,6 +68,9 @@ def check_finite(names: str | Sequence[str], values: object) -> np.ndarray:
     return array.ravel()
 
 
+FMI_INTEGER_RANGE = (-(2**31), 2**31 - 1)
+"""The values an FMI 2.0 Integer (``fmi2Integer``, 32 bits) can hold."""
+
 MAX_STEP_SIZE_S = 1.0
 """Largest communication step the FMUs accept (s): 100 samples of the controllers, 400 plant substeps."""
 

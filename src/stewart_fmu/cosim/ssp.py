@@ -19,10 +19,9 @@ from xml.etree import ElementTree
 
 from fmpy.ssp.ssd import read_ssd
 
-from stewart_fmu.errors import StewartError
+from stewart_fmu.errors import FMI_INTEGER_RANGE, StewartError
 
 SSD_FILE = "SystemStructure.ssd"
-_INT32 = (-(2**31), 2**31 - 1)
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -127,8 +126,8 @@ def _typed(kind: str | None, value: str | None, where: str) -> Any:
             return float(value)
         if kind in ("Integer", "Enumeration"):
             number = int(value)
-            if not _INT32[0] <= number <= _INT32[1]:
-                low, high = _INT32
+            low, high = FMI_INTEGER_RANGE
+            if not low <= number <= high:
                 raise ScenarioError(f"{where}: {value} is out of range for an {kind}; allowed [{low}, {high}]")
             return number
         if kind == "Boolean":

@@ -16,10 +16,9 @@ from typing import Any
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 
-from stewart_fmu.errors import StewartError
+from stewart_fmu.errors import FMI_INTEGER_RANGE, StewartError
 from stewart_fmu.fmu.guard import log_error
 
-_INT32 = (-(2**31), 2**31 - 1)
 INVALID_STATE = "invalid_state"
 """Key of what :meth:`CheckedAccess._fmu_state_from_bytes` returns for bytes it cannot read."""
 
@@ -36,7 +35,8 @@ def _value_error(kind: type, value: object) -> str | None:
     if kind is Integer:
         if isinstance(value, bool) or not isinstance(value, int):
             return "an Integer"
-        return None if _INT32[0] <= value <= _INT32[1] else f"an Integer in [{_INT32[0]}, {_INT32[1]}]"
+        low, high = FMI_INTEGER_RANGE
+        return None if low <= value <= high else f"an Integer in [{low}, {high}]"
     if kind is Boolean:
         return None if isinstance(value, bool) or value in (0, 1) else "a Boolean"
     return None if isinstance(value, str) else "a String"
