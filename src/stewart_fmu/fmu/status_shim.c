@@ -236,6 +236,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
         shim->n_categories = n;
     }
     if (!shim->fmi2SetDebugLogging) return fmi2OK;
+    if (!shim_usable(shim, "fmi2SetDebugLogging")) return fmi2Fatal;
     shim->error_logged = 0;
     return shim_status(shim, shim->fmi2SetDebugLogging(shim->inner, fmi2True, 0, NULL));
 }
