@@ -63,7 +63,7 @@ def main() -> None:
 
     ode = per_call(lambda k: f.ode(x, hold, model.p), 2000)
     mass = per_call(lambda k: f.mass_matrix(q, model.p), 2000)
-    fdyn = per_call(lambda k: f.forward_dynamics(q, qd, hold, model.p), 2000)
+    fdyn = per_call(lambda k: f.forward_dynamics(q, qd, hold, np.zeros(6), model.p), 2000)
     ik = per_call(lambda k: f.leg_lengths(q, model.p), 2000)
 
     def core_run() -> Callable[[int], None]:

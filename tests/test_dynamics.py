@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_kinematics import _leg_function, random_poses
 
+from stewart_fmu.model.kinematics import rotation_matrix
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
@@ -59,14 +60,26 @@ def test_coriolis_term_is_eq_10_by_differentiating_the_kinetic_energy() -> None:
             assert np.abs(lagrange).max() > 1e-3  # a state that moves: the term is not zero
 
 
-def test_inverse_then_forward_dynamics_returns_the_acceleration(model: StewartPlatformModel) -> None:
+@pytest.mark.parametrize("loaded", [False, True])
+def test_inverse_then_forward_dynamics_returns_the_acceleration(model: StewartPlatformModel, loaded: bool) -> None:
     rng = np.random.default_rng(6)
     worst = 0.0
     for pose, rates in random_states(50, seed=6):
         qdd = rng.normal(size=6) * 2.0
-        forces = model.inverse_dynamics(pose, rates, qdd)
-        worst = max(worst, float(np.max(np.abs(model.forward_dynamics(pose, rates, forces) - qdd))))
+        wrench = rng.normal(size=6) * (5.0 if loaded else 0.0)
+        forces = model.inverse_dynamics(pose, rates, qdd, wrench)
+        worst = max(worst, float(np.max(np.abs(model.forward_dynamics(pose, rates, forces, wrench) - qdd))))
     assert worst < 1e-9
+
+
+def test_a_wrench_the_legs_carry_changes_the_forces_by_its_static_share(model: StewartPlatformModel) -> None:
+    """A 5 N push up at home takes 5 N off the legs' total vertical support, shared by symmetry."""
+    unloaded = model.static_forces(HOME_POSE)
+    loaded = model.inverse_dynamics(HOME_POSE, np.zeros(6), np.zeros(6), [0, 0, 5.0, 0, 0, 0])
+    change = unloaded - loaded
+    assert np.allclose(change, change[0], rtol=1e-9)
+    vertical_cosine = model.leg_jacobian(HOME_POSE)[:, 2]  # dL/dz
+    assert change @ vertical_cosine == pytest.approx(5.0, rel=1e-9)
 
 
 def test_static_forces_hold_the_platform(model: StewartPlatformModel) -> None:
@@ -76,19 +89,34 @@ def test_static_forces_hold_the_platform(model: StewartPlatformModel) -> None:
     assert np.allclose(model.static_forces(HOME_POSE), model.static_forces(HOME_POSE)[0])  # symmetric at home
 
 
+def _angular_velocity(pose: np.ndarray, rates: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """The platform's angular velocity in {B} from R' R^T by central differences (independent of the model's map)."""
+
+    def rotation(q: np.ndarray) -> np.ndarray:
+        return np.asarray(rotation_matrix(*q[3:6]), dtype=float)
+
+    spin = (rotation(pose + eps * rates) - rotation(pose - eps * rates)) / (2 * eps) @ rotation(pose).T
+    return np.array([spin[2, 1], spin[0, 2], spin[1, 0]])
+
+
 @pytest.mark.parametrize("friction", [True, False])
-def test_power_balance_dE_dt_equals_actuator_plus_friction_power(functions: StewartModel, friction: bool) -> None:
-    """d(K + U)/dt along the motion = F . L' + P_friction: checks M, N (eq. 10) and G together."""
+@pytest.mark.parametrize("loaded", [False, True])
+def test_power_balance_dE_dt_equals_actuator_plus_friction_power(
+    functions: StewartModel, friction: bool, loaded: bool
+) -> None:
+    """d(K + U)/dt along the motion = F . L' + P_friction + f . v + m . w: checks M, N (eq. 10), G and the wrench."""
     model = StewartPlatformModel(PlatformParameters(friction=friction, I_pod_axial=0.008), functions)
     rng = np.random.default_rng(8)
     eps = 1e-6
     for pose, rates in random_states(20, seed=8):
         forces = rng.normal(size=6) * 5
-        qdd = model.forward_dynamics(pose, rates, forces)
+        wrench = rng.normal(size=6) * (3.0 if loaded else 0.0)
+        qdd = model.forward_dynamics(pose, rates, forces, wrench)
         ahead = sum(model.energy(pose + eps * rates, rates + eps * qdd))
         behind = sum(model.energy(pose - eps * rates, rates - eps * qdd))
         rate_of_energy = (ahead - behind) / (2 * eps)
-        power = forces @ model.leg_rates(pose, rates) + model.friction_power(pose, rates)
+        wrench_power = wrench[:3] @ rates[:3] + wrench[3:] @ _angular_velocity(pose, rates)
+        power = forces @ model.leg_rates(pose, rates) + model.friction_power(pose, rates) + wrench_power
         assert rate_of_energy == pytest.approx(power, abs=1e-6 * (1 + abs(power)))
 
 

@@ -1,6 +1,10 @@
 """The improved Lagrangian dynamics of the Stewart platform (the paper's eqs. 6-11, SPEC.md 3).
 
-``M(q) q'' + N(q, q') + G(q) + Q_f(q, q') = J(q)^T F``
+``M(q) q'' + N(q, q') + G(q) + Q_f(q, q') = J(q)^T F + E(q)^T w``
+
+``w = [f; m]`` is an external wrench on the platform (N, N m), in {B}, at the platform centre;
+``E`` maps the pose rates to the centre's velocity and the platform's angular velocity in {B}
+(``[v; omega] = E q'``), so ``E^T w`` is the wrench's generalised force by virtual work.
 
 The kinetic energy ``K`` of the platform and of all twelve pods, pod spin included, and the
 potential energy ``U`` are CasADi expressions in ``(q, q')``; ``G = dU/dq`` (eq. 11) follows by
@@ -50,6 +54,9 @@ class DynamicsExpressions:
         ``J = dL/dq`` (6x6).
     leg_rates : casadi.SX
         ``L' = J q'`` (m/s).
+    wrench_map : casadi.SX
+        ``E`` (6x6) with ``[v; omega] = E q'``: the centre's velocity and the angular velocity
+        in {B}; an external wrench ``w`` at the centre adds ``E^T w`` to the generalised forces.
 
     """
 
@@ -63,6 +70,7 @@ class DynamicsExpressions:
     leg_lengths: ca.SX
     leg_jacobian: ca.SX
     leg_rates: ca.SX
+    wrench_map: ca.SX
 
 
 @dataclass(frozen=True)
@@ -196,6 +204,7 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
     jacobian = ca.jacobian(lengths, q)
     leg_rates = jacobian @ qd
     friction = friction_terms(q, qd, p, legs, leg_rates)
+    twist = ca.vertcat(qd[0:3], platform_angular_velocity(q, qd))  # linear in q'
     return DynamicsExpressions(
         kinetic=kinetic,
         potential=potential,
@@ -207,4 +216,5 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
         leg_lengths=lengths,
         leg_jacobian=jacobian,
         leg_rates=leg_rates,
+        wrench_map=ca.jacobian(twist, qd),
     )

@@ -57,12 +57,17 @@ class StewartModel:
         ``(q, q', p) -> (K, U)`` (J).
     friction_power : casadi.Function
         ``(q, q', p) -> -q'^T Q_f`` (W).
+    wrench_map : casadi.Function
+        ``(q, p) -> E``: ``E^T w`` is the generalised force of a wrench ``w = [f; m]`` (N, N m)
+        on the platform centre, in {B}; ``E q'`` is the centre's velocity and angular velocity.
     forward_dynamics : casadi.Function
-        ``(q, q', F, p) -> q''``.
-    inverse_dynamics : casadi.Function
-        ``(q, q', q'', p) -> F`` (N).
+        ``(q, q', F, w, p) -> q''`` under leg forces ``F`` and an external wrench ``w``.
+    generalised_force : casadi.Function
+        ``(q, q', q'', p) -> tau = M q'' + N + G + Q_f``, what ``J^T F + E^T w`` must be.
+    loaded_ode : casadi.Function
+        ``(x, F, w, p) -> x'`` with ``x = [q; q']`` and the wrench ``w`` (built at first use).
     ode : casadi.Function
-        ``(x, F, p) -> x'`` with ``x = [q; q']`` (built at first use).
+        ``(x, F, p) -> x'`` without a wrench (the prediction models'; built at first use).
 
     """
 
@@ -73,9 +78,12 @@ class StewartModel:
         qd = ca.SX.sym("qd", 6)
         qdd = ca.SX.sym("qdd", 6)
         force = ca.SX.sym("F", 6)
+        wrench = ca.SX.sym("w", 6)
         p = ca.SX.sym("p", self.n_params)
         terms = dynamics_expressions(q, qd, p)
-        generalised = terms.leg_jacobian.T @ force - terms.coriolis - terms.gravity - terms.friction
+        generalised = (
+            terms.leg_jacobian.T @ force + terms.wrench_map.T @ wrench - terms.coriolis - terms.gravity - terms.friction
+        )
         acceleration = _solve_spd(terms.mass_matrix, generalised)
         needed = terms.mass_matrix @ qdd + terms.coriolis + terms.gravity + terms.friction
 
@@ -91,21 +99,29 @@ class StewartModel:
         self.friction = ca.Function("friction", [q, qd, p], [terms.friction], ["q", "qd", "p"], ["Qf"])
         self.energy = ca.Function("energy", [q, qd, p], [terms.kinetic, terms.potential], ["q", "qd", "p"], ["K", "U"])
         self.friction_power = ca.Function("friction_power", [q, qd, p], [terms.friction_power], ["q", "qd", "p"], ["P"])
+        self.wrench_map = ca.Function("wrench_map", [q, p], [terms.wrench_map], ["q", "p"], ["E"])
         self.forward_dynamics = ca.Function(
-            "forward_dynamics", [q, qd, force, p], [acceleration], ["q", "qd", "F", "p"], ["qdd"]
+            "forward_dynamics", [q, qd, force, wrench, p], [acceleration], ["q", "qd", "F", "w", "p"], ["qdd"]
         )
-        # J^T F = M q'' + N + G + Q_f, solved for F numerically (J is a general 6x6 matrix).
+        # J^T F + E^T w = M q'' + N + G + Q_f, solved for F numerically (J is a general 6x6 matrix).
         self.generalised_force = ca.Function(
             "generalised_force", [q, qd, qdd, p], [needed], ["q", "qd", "qdd", "p"], ["tau"]
         )
-        self._ode_expressions = (ca.vertcat(q, qd), force, p, ca.vertcat(qd, acceleration))
+        self._ode_expressions = (ca.vertcat(q, qd), force, wrench, p, ca.vertcat(qd, acceleration))
 
     @functools.cached_property
-    def ode(self) -> ca.Function:
-        """``(x, F, p) -> x'`` with ``x = [q; q']``, built at first use.
+    def loaded_ode(self) -> ca.Function:
+        """``(x, F, w, p) -> x'`` with ``x = [q; q']`` and the external wrench ``w``, built at first use.
 
         Its common subexpression elimination (a third fewer instructions, the same numbers) takes
         0.2 s, which the users that run a compiled step or only the kinematics need not pay.
         """
-        x, force, p, xdot = self._ode_expressions
-        return ca.Function("ode", [x, force, p], [ca.cse(xdot)], ["x", "F", "p"], ["xdot"])
+        x, force, wrench, p, xdot = self._ode_expressions
+        return ca.Function("loaded_ode", [x, force, wrench, p], [ca.cse(xdot)], ["x", "F", "w", "p"], ["xdot"])
+
+    @functools.cached_property
+    def ode(self) -> ca.Function:
+        """``(x, F, p) -> x'`` without an external wrench, built at first use."""
+        x, force, wrench, p, xdot = self._ode_expressions
+        unloaded = ca.substitute(xdot, wrench, ca.SX.zeros(6))
+        return ca.Function("ode", [x, force, p], [ca.cse(unloaded)], ["x", "F", "p"], ["xdot"])

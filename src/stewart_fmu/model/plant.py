@@ -19,7 +19,14 @@ import numpy as np
 from stewart_fmu.errors import IntegrationError, StrokeError, check_finite, check_step_size
 from stewart_fmu.model.compiled import compile_function, load_compiled
 from stewart_fmu.model.model import StewartModel
-from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, MAX_ABS_PITCH_RAD, StewartPlatformModel
+from stewart_fmu.model.platform import (
+    FORCE_NAMES,
+    HOME_POSE,
+    MAX_ABS_PITCH_RAD,
+    WRENCH_NAMES,
+    ZERO_WRENCH,
+    StewartPlatformModel,
+)
 
 NOMINAL_STEP_S = 0.01
 """Communication step the integrator is tuned for (s); longer steps are split into these."""
@@ -31,12 +38,12 @@ STEP_FUNCTION = "rk4_step"
 
 
 def rk4_step_function(ode: ca.Function, n_params: int, substeps: int = SUBSTEPS) -> ca.Function:
-    """``(x, F, p, h) -> x(t + h)``: ``substeps`` RK4 steps with ``F`` held (a CasADi function).
+    """``(x, F, w, p, h) -> x(t + h)``: ``substeps`` RK4 steps with ``F`` and ``w`` held (a CasADi function).
 
     Parameters
     ----------
     ode : casadi.Function
-        ``(x, F, p) -> x'``.
+        ``(x, F, w, p) -> x'`` (:attr:`StewartModel.loaded_ode`: leg forces and external wrench).
     n_params : int
         Length of the parameter vector.
     substeps : int
@@ -45,17 +52,18 @@ def rk4_step_function(ode: ca.Function, n_params: int, substeps: int = SUBSTEPS)
     """
     x = ca.MX.sym("x", 12)
     force = ca.MX.sym("F", 6)
+    wrench = ca.MX.sym("w", 6)
     p = ca.MX.sym("p", n_params)
     h = ca.MX.sym("h")
     dt = h / substeps
     state = x
     for _ in range(substeps):
-        k1 = ode(state, force, p)
-        k2 = ode(state + dt / 2 * k1, force, p)
-        k3 = ode(state + dt / 2 * k2, force, p)
-        k4 = ode(state + dt * k3, force, p)
+        k1 = ode(state, force, wrench, p)
+        k2 = ode(state + dt / 2 * k1, force, wrench, p)
+        k3 = ode(state + dt / 2 * k2, force, wrench, p)
+        k4 = ode(state + dt * k3, force, wrench, p)
         state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function(STEP_FUNCTION, [x, force, p, h], [state], ["x", "F", "p", "h"], ["x_next"])
+    return ca.Function(STEP_FUNCTION, [x, force, wrench, p, h], [state], ["x", "F", "w", "p", "h"], ["x_next"])
 
 
 def compile_step(functions: StewartModel, cache_dir: Path) -> tuple[Path | None, str]:
@@ -63,7 +71,7 @@ def compile_step(functions: StewartModel, cache_dir: Path) -> tuple[Path | None,
 
     What the plant FMU ships; :func:`load_step` loads it (see :func:`compile_function`).
     """
-    return compile_function(rk4_step_function(functions.ode, functions.n_params), cache_dir)
+    return compile_function(rk4_step_function(functions.loaded_ode, functions.n_params), cache_dir)
 
 
 def load_step(library: Path) -> ca.Function:
@@ -104,7 +112,7 @@ class Plant:
         self.stroke_is_error = stroke_is_error
         self.warn = warn if warn is not None else (lambda message: None)
         if step_function is None:
-            step_function = rk4_step_function(self.model.functions.ode, self.model.functions.n_params)
+            step_function = rk4_step_function(self.model.functions.loaded_ode, self.model.functions.n_params)
         self._step = step_function
         self.time = 0.0
         self.reset(q0, qd0)
@@ -152,13 +160,16 @@ class Plant:
         """Leg extension rates (m/s)."""
         return self.model.leg_rates(self.pose, self.rates)
 
-    def step(self, forces: object, dt: float) -> np.ndarray:
+    def step(self, forces: object, dt: float, wrench: object = ZERO_WRENCH) -> np.ndarray:
         """Advance the state by ``dt`` (s) with the leg forces ``F`` (N) held; return the state.
+
+        ``wrench`` is an external force (N) and moment (N m) on the platform centre, in {B},
+        held over the step too.
 
         Raises
         ------
         ParameterError
-            A force is not finite, or ``dt`` is not a positive finite number.
+            A force or the wrench is not finite, or ``dt`` is not a positive finite number.
         StrokeError
             A leg leaves the stroke (when ``stroke_is_error``); the state stays unchanged.
         IntegrationError
@@ -167,12 +178,13 @@ class Plant:
         """
         force = np.asarray(forces, dtype=float).reshape(6)
         check_finite(FORCE_NAMES, force)
+        load = check_finite(WRENCH_NAMES, wrench)
         dt = check_step_size(dt)
         pieces = max(1, math.ceil(dt / NOMINAL_STEP_S - 1e-9))
         h = dt / pieces
         state = self.state
         for _ in range(pieces):
-            state = np.asarray(self._step(state, force, self.model.p, h)).reshape(12)
+            state = np.asarray(self._step(state, force, load, self.model.p, h)).reshape(12)
             if not np.all(np.isfinite(state)):
                 break  # diverged: reported below, no use integrating on
         end = self.time + dt

@@ -28,6 +28,11 @@ RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 FORCE_NAMES = tuple(f"F{i}" for i in range(1, 7))
 LEG_NAMES = tuple(f"L{i}" for i in range(1, 7))
 LEG_RATE_NAMES = tuple(f"dL{i}" for i in range(1, 7))
+WRENCH_NAMES = ("Fx_ext", "Fy_ext", "Fz_ext", "Mx_ext", "My_ext", "Mz_ext")
+"""An external wrench on the platform centre, in {B}: force (N) and moment (N m)."""
+WRENCH_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
+ZERO_WRENCH = np.zeros(6)
+ZERO_WRENCH.flags.writeable = False
 
 MAX_ABS_PITCH_RAD = math.radians(80.0)
 """Pitch allowed by the Euler-angle coordinates, well short of their singularity at 90 deg."""
@@ -169,15 +174,26 @@ class StewartPlatformModel:
         """Inertia matrix ``M(q)`` (6x6)."""
         return np.asarray(self.functions.mass_matrix(self.check_pose(q), self.p))
 
-    def forward_dynamics(self, q: object, qd: object, forces: object) -> np.ndarray:
-        """Pose accelerations ``q''`` (m/s2, rad/s2) under leg forces ``F`` (N)."""
+    def forward_dynamics(self, q: object, qd: object, forces: object, wrench: object = ZERO_WRENCH) -> np.ndarray:
+        """Pose accelerations ``q''`` (m/s2, rad/s2) under leg forces ``F`` (N) and an external wrench (N, N m)."""
         qdd = self.functions.forward_dynamics(
-            self.check_pose(q), _vector6(RATE_NAMES, qd), _vector6(FORCE_NAMES, forces), self.p
+            self.check_pose(q),
+            _vector6(RATE_NAMES, qd),
+            _vector6(FORCE_NAMES, forces),
+            _vector6(WRENCH_NAMES, wrench),
+            self.p,
         )
         return np.asarray(qdd).reshape(6)
 
-    def inverse_dynamics(self, q: object, qd: object, qdd: object) -> np.ndarray:
-        """Leg forces ``F`` (N) that give the accelerations ``q''`` at ``(q, q')``.
+    def wrench_map(self, q: object) -> np.ndarray:
+        """``E`` (6x6) at pose ``q``: ``E q'`` is the centre's velocity and the angular velocity in {B}."""
+        return np.asarray(self.functions.wrench_map(self.check_pose(q), self.p))
+
+    def inverse_dynamics(self, q: object, qd: object, qdd: object, wrench: object = ZERO_WRENCH) -> np.ndarray:
+        """Leg forces ``F`` (N) that give the accelerations ``q''`` at ``(q, q')`` under an external wrench.
+
+        ``wrench`` is the force (N) and moment (N m) on the platform centre, in {B}; the legs
+        supply what it does not (``J^T F = tau - E^T w``).
 
         Raises
         ------
@@ -189,6 +205,9 @@ class StewartPlatformModel:
         tau = np.asarray(
             self.functions.generalised_force(pose, _vector6(RATE_NAMES, qd), _vector6("qdd", qdd), self.p)
         ).reshape(6)
+        load = _vector6(WRENCH_NAMES, wrench)
+        if np.any(load):
+            tau = tau - self.wrench_map(pose).T @ load
         jacobian = np.asarray(self.functions.leg_jacobian(pose, self.p))
         if np.linalg.cond(jacobian) > 1e12:
             raise KinematicsError(f"inverse dynamics at a singular pose q = {pose}: J is not invertible")
