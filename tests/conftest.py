@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -61,31 +62,49 @@ def without_member(fmu: Path, member: str, folder: Path) -> Path:
 
 
 def nmpc_closed_loop(
-    controller: Nmpc, trajectory: str, steps: int, prepare: bool = False, prepare_next: bool = False
+    controller: Nmpc,
+    trajectory: str,
+    steps: int,
+    prepare: bool = False,
+    prepare_next: bool = False,
+    plant: Plant | None = None,
+    wrench: Callable[[float], np.ndarray] | None = None,
+    jacobi: bool = False,
+    sense: Callable[[Nmpc, Plant], np.ndarray] | None = None,
 ) -> dict:
-    """Run ``controller`` on the core plant from rest at home for ``steps`` steps of ``trajectory``.
+    """Run ``controller`` on a plant (the core one from rest at home by default) for ``steps`` steps of ``trajectory``.
 
     ``prepare``: its first step prepared from the initial values, as the NMPC FMU does when it
     leaves initialization; ``prepare_next``: the next step prepared after each step, as the FMU
-    does after setting its forces. Returns ``forces``, ``errors`` (position error, m),
-    ``status`` and ``poses``, one row per step.
+    does after setting its forces. ``wrench(t)``: an external wrench on the platform over the
+    step from ``t``; ``jacobi``: the loop in Jacobi order (the controller reads the reference
+    of now, its force acts one step later); ``sense(controller, plant)``: the state the
+    controller is given (the plant's own by default). Returns ``forces``, ``errors`` (position
+    error, m), ``status`` and ``poses``, one row per step.
     """
-    plant = Plant()
+    plant = plant or Plant()
     reference = get_trajectory(trajectory)
+    lead = 0 if jacobi else 1  # Gauss-Seidel: the trajectory has stepped before the controller
     if prepare:  # as the NMPC FMU does when it leaves initialization
         pose, rate, _ = reference.evaluate(0.0)
         controller.prepare(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
     forces, errors, statuses, poses = [], [], [], []
+    acting = np.zeros(6)
     for k in range(steps):
-        pose, rate, _ = reference.evaluate((k + 1) * STEP)
-        result = controller.step(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
-        plant.step(result.force, STEP)
+        pose, rate, _ = reference.evaluate((k + lead) * STEP)
+        state = np.concatenate([plant.pose, plant.rates]) if sense is None else sense(controller, plant)
+        result = controller.step(state, pose[0], rate[0])
+        if not jacobi:
+            acting = result.force
+        plant.step(acting, STEP, np.zeros(6) if wrench is None else wrench(k * STEP))
+        acting = result.force
         if prepare_next:
             controller.prepare_next()
         forces.append(result.force)
         statuses.append(result.status)
         poses.append(plant.pose)
-        errors.append(np.linalg.norm(plant.pose[:3] - pose[0][:3]))
+        target, _, _ = reference.evaluate((k + 1) * STEP)
+        errors.append(np.linalg.norm(plant.pose[:3] - target[0][:3]))
     return {
         "forces": np.array(forces),
         "errors": np.array(errors),

@@ -14,16 +14,31 @@ preview, the bias, ``u_s``, the terminal weight, and what it keeps between steps
 (:class:`~stewart_fmu.control.nmpc_memory.NmpcMemory`). The solver is exchangeable: the IPOPT
 baseline (:mod:`stewart_fmu.control.nmpc_baseline`) solves the same problem to convergence.
 
-The bias of eqs. 13-14 is the measured pose minus the pose that the previous sample predicted
-for now, added to every predicted pose; the reference is previewed from its value and rate (and
-the rate's change since the last sample); ``u_s`` is the prediction model's inverse dynamics
-along the preview; because the open loop is unstable and the horizon short, the cost of the
-last node is ``||x_N - x_ref,N||^2_P`` with ``P`` from the discrete Riccati equation of the
-model linearised at the reference.
+Offset-free tracking (the default): the prediction model is driven by the forces plus a
+leg-force disturbance ``d``, an integrating disturbance model. At each step the error of the
+previous step's one-step prediction of this measurement is read as a force, by least squares
+through the prediction's sensitivity ``B`` (12x6), and ``disturbance_gain`` of it is added to
+``d``: a constant model error or external force is learned until the prediction is right, and
+the tracking error it caused goes to zero. ``u_s`` is then the inverse-dynamics force less
+``d``. The paper's bias of eqs. 13-14 (the measured pose minus the predicted one, added to every
+predicted pose; ``bias_correction``) is the alternative: it shifts the target, not the model,
+and leaves a steady error under a constant force.
 
-Timing convention: the reference given to :meth:`Nmpc.step` is the target of the first
-predicted node, one sample after the measured state (what a Gauss-Seidel master delivers when
-the trajectory steps before the controller).
+The reference is previewed from its value and rate (and the rate's change since the last
+sample); ``u_s`` is the prediction model's inverse dynamics along the preview; because the
+open loop is unstable and the horizon short, the cost of the last node is
+``||x_N - x_ref,N||^2_P`` with ``P`` from the discrete Riccati equation of the model linearised
+at the reference.
+
+Step order (``input_delay``, ``k`` samples): in a Jacobi engine the forces computed from the
+measurement at ``t`` act from ``t + h`` on, and the reference read at ``t`` is the one for
+``t``. The prediction then starts from the measured state propagated over the ``k`` forces
+already given out (:attr:`NmpcMemory.committed`), and the preview starts ``2 k`` samples after
+the reference read.
+
+Timing convention: with ``input_delay`` 0 the reference given to :meth:`Nmpc.step` is the
+target of the first predicted node, one sample after the measured state (what a Gauss-Seidel
+master delivers when the trajectory steps before the controller).
 
 Phases: :meth:`Nmpc.step` is the feedback phase, from the measurement to the forces (the first
 interval linearised from the measured state, ``u_s``, the Riccati equation's first stage and
@@ -49,6 +64,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stewart_fmu.control.buffered import BufferedFunction
+from stewart_fmu.control.leg_measurement import LegMeasurement
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import NmpcProblem
@@ -131,8 +147,11 @@ class Nmpc:
         self.functions = functions or NmpcFunctions.build()
         self._make_solver = solver
         self._legs_one = BufferedFunction(self.functions.legs)
+        self._stage_one = BufferedFunction(self.functions.stage)
+        self._leg_measurement = LegMeasurement(self.functions.legs)
         self.memory = NmpcMemory()
         self._build(NmpcProblem(settings or NmpcSettings(), params or PlatformParameters()))
+        self.reset()
 
     # -- configuration -----------------------------------------------------------------
     @property
@@ -168,7 +187,7 @@ class Nmpc:
 
         A new sample time relinearises every interval at the next step.
         """
-        horizon_changed = settings.horizon != self.settings.horizon
+        horizon_changed = settings.horizon != self.settings.horizon or settings.input_delay != self.settings.input_delay
         sample_time_changed = settings.sample_time != self.settings.sample_time
         self._build(NmpcProblem(settings, self.params))
         if horizon_changed:
@@ -179,8 +198,8 @@ class Nmpc:
             self.memory.next.forget_riccati()
 
     def reset(self) -> None:
-        """Forget the plan, the bias, the previous sample and the terminal weight (a cold start next)."""
-        self.memory = NmpcMemory()
+        """Forget the plan, bias, disturbance, previous samples and terminal weight (a cold start next)."""
+        self.memory = NmpcMemory(committed=np.zeros((self.settings.input_delay, 6)))
 
     # -- state -----------------------------------------------------------------------------
     def snapshot(self) -> dict:
@@ -215,7 +234,7 @@ class Nmpc:
 
         """
         start = time.perf_counter()
-        x0 = check_finite((*POSE_NAMES, *RATE_NAMES), state)
+        measured = check_finite((*POSE_NAMES, *RATE_NAMES), state)
         reference = check_finite(_REFERENCE_NAMES, np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]))
         s = self.settings
         h = s.sample_time
@@ -225,22 +244,28 @@ class Nmpc:
                 "step it at its sample time (or set sample_time)"
             )
         self._check_reference(reference)
+        self.solver.prepare_next(self.memory)  # when the caller did not (before learning, as if it had)
+        self._learn(measured)
+        x0 = self._propagate(measured)
         memory = self.memory
         if memory.prepared_for is not None and np.max(np.abs(x0 - memory.prepared_for)) > PREPARED_STATE_TOLERANCE:
             self.reset()  # prepared for another state: start cold
             memory = self.memory
-        self.solver.prepare_next(memory)  # when the caller did not
+            x0 = self._propagate(measured)
 
         rate = reference[6:]
-        acceleration = np.zeros(6) if memory.previous_rate_ref is None else (rate - memory.previous_rate_ref) / h
-        memory.previous_rate_ref = rate
-        pose_preview, rate_preview = self._preview(reference[:6], rate, acceleration)
-        if s.bias_correction and memory.predicted_pose is not None:
-            memory.bias = x0[:6] - memory.predicted_pose
+        if memory.previous_rate_ref is None:
+            acceleration, jerk = np.zeros(6), np.zeros(6)
         else:
-            memory.bias = np.zeros(6)
-        hold = self._hold(pose_preview, rate_preview, acceleration)
-        intervals = self.solver.intervals(memory, x0, hold)
+            acceleration = (rate - memory.previous_rate_ref) / h
+            known = memory.previous_acceleration_ref
+            jerk = np.zeros(6) if known is None else (acceleration - known) / h
+            memory.previous_acceleration_ref = acceleration
+        memory.previous_rate_ref = rate
+        pose_preview, rate_preview, acceleration_preview = self._preview(reference[:6], rate, acceleration, jerk)
+        hold = self._hold(pose_preview, rate_preview, acceleration_preview)
+        own_hold = hold - memory.disturbance  # u_s: what the controller adds to the disturbance
+        intervals = self.solver.intervals(memory, x0, own_hold)
         if memory.terminal_weight is None:  # once per run (the linearisation at rest tracks worse)
             memory.terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
         target = np.hstack([pose_preview - memory.bias, rate_preview])  # the pose less the bias
@@ -248,11 +273,84 @@ class Nmpc:
         # Non-finite intermediate numbers (a diverging prediction) fail the bound checks and then
         # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
         with np.errstate(invalid="ignore", over="ignore"):
-            answer = self.solver.solve(memory, x0, intervals, target, hold)
+            answer = self.solver.solve(memory, x0, intervals, target, own_hold)
         force, status, message = self._apply(x0, answer, intervals.plan, intervals.states)
+        if not s.input_delay:  # the force is in effect at once: it makes the next measurement
+            self._expect(x0, force, answer)
+        if s.input_delay:
+            memory.committed = np.vstack([memory.committed[1:], force[None, :]])
         memory.prepared_for = None
         memory.previous_force = force
         return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
+
+    def state_from_legs(self, lengths: object, rates: object) -> np.ndarray:
+        """The measured ``[q; q']`` from leg lengths (m) and rates (m/s), by forward kinematics.
+
+        Newton's method starts from the pose predicted for this measurement (the prepared or
+        the first state before any prediction, home before anything); see
+        :class:`~stewart_fmu.control.leg_measurement.LegMeasurement`.
+
+        Raises
+        ------
+        ParameterError
+            A measurement is not finite, or forward kinematics finds no pose near the guess.
+
+        """
+        memory = self.memory
+        guess = memory.predicted_state if memory.predicted_state is not None else memory.prepared_for
+        return self._leg_measurement.state(lengths, rates, self.p, None if guess is None else guess[:6])
+
+    def _learn(self, measured: np.ndarray) -> None:
+        """The bias and the disturbance estimate from the error of the last one-step prediction."""
+        s, memory = self.settings, self.memory
+        memory.bias = np.zeros(6)
+        if memory.predicted_state is None:
+            return
+        error = measured - memory.predicted_state
+        if s.bias_correction:
+            memory.bias = error[:6]
+        if s.offset_free:
+            inverse = memory.predicted_inverse
+            if inverse is None:  # (the preparation makes it when the caller runs it)
+                inverse = np.linalg.pinv(memory.predicted_sensitivity)
+            as_force = inverse @ error  # least squares: the constant force that explains the error best
+            limit = s.F_max - s.F_min  # no estimate beyond what the actuators could cancel
+            estimate = np.clip(memory.disturbance + s.disturbance_gain * as_force, -limit, limit)
+            self.solver.disturbance_changed(memory, estimate - memory.disturbance)
+            memory.disturbance = estimate
+
+    def _propagate(self, measured: np.ndarray) -> np.ndarray:
+        """The state when the next force takes effect: the measured one after the committed forces.
+
+        The first of them also makes the next measurement, whose prediction is kept.
+        """
+        memory = self.memory
+        state = measured
+        for k, force in enumerate(memory.committed):
+            state, sensitivity = self._one_interval(state, force)
+            if k == 0:
+                memory.predicted_state, memory.predicted_sensitivity = state, sensitivity
+                memory.predicted_inverse = None
+        return state
+
+    def _expect(self, x0: np.ndarray, force: np.ndarray, answer: QpAnswer) -> None:
+        """Keep the prediction of the next measurement, ``x0`` with ``force`` applied (no delay)."""
+        memory = self.memory
+        if answer.forces is not None and memory.model_b is not None:  # the QP's, linearised at the plan
+            memory.predicted_state, memory.predicted_sensitivity = answer.predicted[0], memory.model_b[0].copy()
+        else:
+            memory.predicted_state, memory.predicted_sensitivity = self._one_interval(x0, force)
+        memory.predicted_inverse = None
+
+    def _one_interval(self, state: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The model over one sample from ``state`` with ``force`` and the disturbance: end state and ``B``."""
+        stage = self._stage_one
+        stage.inputs[0][:, 0] = state
+        stage.inputs[1][:, 0] = force + self.memory.disturbance
+        stage.inputs[2][:, 0] = self.p
+        stage.inputs[3][:] = self.settings.sample_time
+        stage()
+        return stage.outputs[0][:, 0].copy(), stage.outputs[2].copy()
 
     def prepare_next(self) -> float:
         """The preparation phase: the next step's work that needs no measurement.
@@ -271,7 +369,10 @@ class Nmpc:
 
         """
         start = time.perf_counter()
-        self.solver.prepare_next(self.memory)
+        memory = self.memory
+        self.solver.prepare_next(memory)
+        if memory.predicted_sensitivity is not None and memory.predicted_inverse is None:
+            memory.predicted_inverse = np.linalg.pinv(memory.predicted_sensitivity)
         return time.perf_counter() - start
 
     def prepare(self, state: object, pose_ref: object, rate_ref: object) -> None:
@@ -306,8 +407,10 @@ class Nmpc:
         self.reset()
         self.step(state, pose_ref, rate_ref)
         memory = self.memory
-        memory.previous_force = memory.previous_rate_ref = memory.predicted_pose = None
-        memory.bias = np.zeros(6)
+        memory.previous_force = memory.previous_rate_ref = memory.previous_acceleration_ref = None
+        memory.predicted_state = memory.predicted_sensitivity = memory.predicted_inverse = None
+        memory.bias, memory.disturbance = np.zeros(6), np.zeros(6)
+        memory.committed = np.zeros_like(memory.committed)
         memory.prepared_for = memory.states[0].copy()
         self.solver.prepare_next(memory, shift=False)  # the first step is for the same sample
 
@@ -336,18 +439,29 @@ class Nmpc:
                 f"workspace: leg {i + 1} would be {lengths[i]:.4g} m long; allowed stroke [{low:g}, {high:g}] m"
             )
 
-    def _preview(self, pose: np.ndarray, rate: np.ndarray, acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Reference pose and rate (N, 6) at nodes 1..N, from its value, rate and acceleration."""
+    def _preview(
+        self, pose: np.ndarray, rate: np.ndarray, acceleration: np.ndarray, jerk: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference pose, rate and acceleration (N, 6 each) at nodes 1..N, a cubic in time.
+
+        ``acceleration`` is the rate's change over the last sample, so it belongs half a sample
+        back; ``jerk`` (the change of that) moves it to now.
+        """
         s = self.settings
-        ahead = s.sample_time * np.arange(s.horizon)[:, None]
-        return pose + ahead * rate + 0.5 * ahead**2 * acceleration, rate + ahead * acceleration
+        acceleration = acceleration + 0.5 * s.sample_time * jerk
+        ahead = s.sample_time * (np.arange(s.horizon) + 2 * s.input_delay)[:, None]
+        return (
+            pose + ahead * rate + ahead**2 / 2 * acceleration + ahead**3 / 6 * jerk,
+            rate + ahead * acceleration + ahead**2 / 2 * jerk,
+            acceleration + ahead * jerk,
+        )
 
     def _hold(self, pose_preview: np.ndarray, rate_preview: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
         """Forces (N, 6) along the preview from the prediction model's inverse dynamics (``u_s``)."""
         hold_map = self._hold_map
         hold_map.inputs[0][:] = pose_preview.T
         hold_map.inputs[1][:] = rate_preview.T
-        hold_map.inputs[2][:] = acceleration[:, None]
+        hold_map.inputs[2][:] = acceleration.T
         hold_map.inputs[3][:] = self.p[:, None]
         hold_map()
         return hold_map.outputs[0].T.copy()
@@ -376,7 +490,6 @@ class Nmpc:
         if answer.forces is not None:
             memory.plan = answer.forces.reshape(self.settings.horizon, 6)
             memory.states = np.vstack([x0[None, :], answer.predicted])
-            memory.predicted_pose = answer.predicted[0, :6]
             return memory.plan[0].copy(), STATUS_SOLVED, ""
         # Apply the shifted previous plan (clipped to the bounds) and keep it as the plan. Where
         # that plan is not finite (no plan yet and unusable data), hold the previous force (zero
@@ -388,5 +501,4 @@ class Nmpc:
         if memory.previous_force is not None:
             force = np.clip(force, memory.previous_force - s.dF_max, memory.previous_force + s.dF_max)
         memory.plan, memory.states = plan, states
-        memory.predicted_pose = None
         return force, STATUS_FALLBACK, f"{answer.message}: applied the shifted previous plan"

@@ -148,6 +148,7 @@ class IpoptSolver:
         x0, target, hold = opti.parameter(12), opti.parameter(12, n), opti.parameter(6, n)
         previous, changes_first = opti.parameter(6), opti.parameter()
         terminal, bias, p = opti.parameter(12, 12), opti.parameter(6), opti.parameter(len(problem.p))
+        disturbance = opti.parameter(6)
         # RK4, exactly: stage states from the interval's start and the stage slopes (q', a), the
         # stage accelerations from the implicit dynamics, the end state from the four slopes.
         stage_states, ends = [], []
@@ -161,7 +162,7 @@ class IpoptSolver:
                 if weight is not None:
                     stage = start + weight * h * slope
             ends.append(start + h / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3]))
-        stage_forces = ca.reshape(ca.repmat(forces, 4, 1), 6, 4 * n)
+        stage_forces = ca.reshape(ca.repmat(forces + ca.repmat(disturbance, 1, n), 4, 1), 6, 4 * n)
         stages = ca.vertcat(ca.horzcat(*stage_states), stage_forces, accelerations)  # w of every stage
         # The residuals come first: their multipliers are then the first 24 N entries of lam_g.
         residuals = self._derivatives.residual.map(4 * n)(stages)
@@ -224,6 +225,7 @@ class IpoptSolver:
             "changes_first": changes_first,
             "terminal": terminal,
             "bias": bias,
+            "disturbance": disturbance,
             "p": p,
         }
 
@@ -249,6 +251,9 @@ class IpoptSolver:
     def prepare_next(self, memory: NmpcMemory, shift: bool = True) -> None:
         """Nothing to prepare: IPOPT solves the whole problem at each step."""
 
+    def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
+        """Nothing prepared to move: each solve reads the estimate."""
+
     def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
         """The points to start IPOPT from; it needs no linearisation."""
         return self.shooting.at_points(*self.shooting.points(memory, x0, hold))
@@ -268,6 +273,7 @@ class IpoptSolver:
         opti.set_value(v["changes_first"], 1.0 if has_previous else 0.0)
         opti.set_value(v["terminal"], memory.terminal_weight)
         opti.set_value(v["bias"], memory.bias)
+        opti.set_value(v["disturbance"], memory.disturbance)
         opti.set_value(v["p"], self.problem.p)
         opti.set_initial(v["states"], states.T)
         opti.set_initial(v["forces"], np.clip(plan, s.F_min, s.F_max).T)

@@ -41,10 +41,22 @@ class NmpcMemory:
     """The force applied at the last step (N)."""
     previous_rate_ref: np.ndarray | None = None
     """The reference rate at the last step (its change gives the preview's acceleration)."""
-    predicted_pose: np.ndarray | None = None
-    """The pose the last step predicted for now (the bias of eqs. 13-14 is measured minus this)."""
+    previous_acceleration_ref: np.ndarray | None = None
+    """The reference acceleration at the last step (its change gives the preview's jerk)."""
+    predicted_state: np.ndarray | None = None
+    """The state the last step predicted for this measurement (the bias of eqs. 13-14 is the
+    measured pose minus its pose; the disturbance estimate learns from the whole error)."""
+    predicted_sensitivity: np.ndarray | None = None
+    """That prediction's derivative in the forces (12x6), to read its error as a leg force ..."""
+    predicted_inverse: np.ndarray | None = None
+    """... and its pseudo-inverse (6x12), made in the preparation."""
     bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
     """The bias added to every predicted pose (m, rad)."""
+    disturbance: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    """The estimated leg-force disturbance, added to the forces in every prediction (N)."""
+    committed: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    """The forces given out but not yet in effect, oldest first (input_delay x 6, N); a host's
+    start values of the force outputs, zero, before the first steps."""
     terminal_weight: np.ndarray | None = None
     """The terminal weight ``P`` (12x12), solved once per run."""
     model_a: np.ndarray | None = None
@@ -94,4 +106,5 @@ class NmpcMemory:
                 values[spec.name] = ShootingIntervals(**{k: _array(v) for k, v in data.items()})
             else:
                 values[spec.name] = _array(data)
+        values["committed"] = values["committed"].reshape(-1, 6)  # (an empty list has lost its columns)
         return cls(**values)

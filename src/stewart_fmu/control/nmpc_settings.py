@@ -95,7 +95,38 @@ class NmpcSettings:
     pitch_max: float = _bound(0.5, "rad", "Soft upper bound on pitch")
     yaw_min: float = _bound(-0.5, "rad", "Soft lower bound on yaw")
     yaw_max: float = _bound(0.5, "rad", "Soft upper bound on yaw")
-    bias_correction: bool = declare(True, "", "Add the bias of eqs. 13-14 (measured minus predicted pose)")
+    offset_free: bool = declare(
+        True,
+        "",
+        "Estimate a leg-force disturbance from the one-step prediction error and predict with it "
+        "(integral action: no steady error under a constant model error or external force)",
+    )
+    disturbance_gain: float = declare(
+        1.0,
+        "",
+        "Share of the one-step prediction error, as a leg force, taken into the disturbance estimate per step "
+        "(1: all of it; lower: smoother under sensor noise, slower to learn)",
+        0.0,
+        1.0,
+        low_open=True,
+    )
+    bias_correction: bool = declare(
+        False, "", "Add the bias of eqs. 13-14 (measured minus predicted pose; the paper's alternative)"
+    )
+    input_delay: int = declare(
+        0,
+        "",
+        "Samples by which the host's step order delays the loop: the forces take effect, and the reference "
+        "arrives, this many samples late (0: Gauss-Seidel, 1: Jacobi engines such as libcosim, ecos, OMSimulator)",
+        0,
+        10,
+    )
+    legs_only: bool = declare(
+        False,
+        "",
+        "Measure the leg lengths and rates (L1 .. dL6) only and recover the pose and its rates "
+        "by forward kinematics (false: the pose and rates x .. dyaw)",
+    )
     terminal_cost: bool = declare(
         True, "", "Terminal weight from the discrete Riccati equation at the reference (false: the stage weight)"
     )

@@ -29,6 +29,9 @@ class NmpcSolver(Protocol):
     def prepare_next(self, memory: NmpcMemory, shift: bool = True) -> None:
         """Do the next step's work that needs no measurement (``shift``: for the next sample)."""
 
+    def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
+        """The disturbance estimate changed by ``change`` (6, N) since the preparation."""
+
     def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
         """The step's linearisation points from the measured ``x0`` (``hold``: the forces ``u_s``)."""
 
@@ -79,6 +82,16 @@ class RealTimeIteration:
             intervals.values, intervals.gains, intervals.inverses = self.qp.riccati_matrices(
                 memory.terminal_weight, memory.model_a[1:], memory.model_b[1:]
             )
+
+    def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
+        """Move the prepared end states with a new disturbance estimate, to first order (``B`` times the change).
+
+        They were integrated with the estimate of the step before; the first interval is
+        linearised afresh, with the new one.
+        """
+        prepared = memory.next
+        if prepared is not None and memory.model_b is not None:
+            prepared.ends[1:] += memory.model_b[1:] @ change
 
     def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
         """The step's intervals: as prepared, with the first linearised now from ``x0``, else all now."""

@@ -78,14 +78,17 @@ class Shooting:
         self.legs_map = BufferedFunction(functions.legs.map(n))
         self.rollout = BufferedFunction(functions.interval.mapaccum(n))
 
-    def run_interval(self, function: BufferedFunction, states: np.ndarray, forces: np.ndarray) -> list[np.ndarray]:
+    def run_interval(
+        self, function: BufferedFunction, states: np.ndarray, forces: np.ndarray, disturbance: np.ndarray
+    ) -> list[np.ndarray]:
         """Call an interval-shaped function ``(x, u, p, h)`` (a map, or the rollout's mapaccum).
 
         ``states`` (k, 12) and ``forces`` (k, 6) are one row per interval (the rollout takes
-        one start state); the outputs are the function's arrays, one column per interval.
+        one start state); the model is driven by the forces plus the estimated ``disturbance``
+        (6, N). The outputs are the function's arrays, one column per interval.
         """
         function.inputs[0][:] = states.T
-        function.inputs[1][:] = forces.T
+        function.inputs[1][:] = (forces + disturbance).T
         function.inputs[2][:] = self.problem.p[:, None]
         function.inputs[3][:] = self.problem.settings.sample_time
         function()
@@ -100,7 +103,7 @@ class Shooting:
         s = self.problem.settings
         if memory.plan is None:
             plan = np.clip(hold, s.F_min, s.F_max)
-            rolled = self.run_interval(self.rollout, x0[None, :], plan)[0]
+            rolled = self.run_interval(self.rollout, x0[None, :], plan, memory.disturbance)[0]
             return plan, np.vstack([x0[None, :], rolled.T])
         if memory.prepared_for is not None:
             return memory.plan, np.vstack([x0[None, :], memory.states[1:]])
@@ -127,7 +130,7 @@ class Shooting:
     ) -> None:
         """End states and fresh transition matrices of the intervals ``which`` (``stage`` maps that many)."""
         count = which.size
-        x_next, a, b = self.run_interval(stage, intervals.states[which], intervals.plan[which])
+        x_next, a, b = self.run_interval(stage, intervals.states[which], intervals.plan[which], memory.disturbance)
         memory.model_a[which] = a.reshape(12, count, 12).transpose(1, 0, 2)
         memory.model_b[which] = b.reshape(12, count, 6).transpose(1, 0, 2)
         intervals.ends[which] = x_next.T
@@ -162,5 +165,6 @@ class Shooting:
         kept_mask[others] = False
         if kept_mask.any():  # the other intervals' end states, without their sensitivities
             kept = np.flatnonzero(kept_mask)
-            intervals.ends[kept] = self.run_interval(self.interval_map, states[kept], plan[kept])[0].T
+            ends = self.run_interval(self.interval_map, states[kept], plan[kept], memory.disturbance)[0]
+            intervals.ends[kept] = ends.T
         return intervals

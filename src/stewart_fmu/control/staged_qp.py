@@ -270,9 +270,7 @@ class StagedQp:
             return QpAnswer(unbounded, predicted)
 
         sensitivity, free = condense(a_all, b_all, plan, states, x_next)
-        hessian, gradient = problem.cost.condensed(
-            sensitivity, free, target, hold, memory.terminal_weight, previous
-        )
+        hessian, gradient = problem.cost.condensed(sensitivity, free, target, hold, memory.terminal_weight, previous)
 
         tracking = self.qp_tracking
         tracking.input("h")[:] = hessian
