@@ -20,7 +20,7 @@ from fmpy.validation import validate_fmu
 from stewart_fmu.cosim.host import FMICallException, FmuHost
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES
+from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 FMI2_ERROR = 3
@@ -71,15 +71,21 @@ def _sample_forces(n: int) -> np.ndarray:
     return 3.8662 + 0.2 * np.sin(2 * np.pi * t[:, None] + np.arange(6)[None, :])
 
 
-def test_fmu_trajectory_equals_core_plant(plant_fmu: Path) -> None:
+@pytest.mark.parametrize("loaded", [False, True], ids=["unloaded", "wrench"])
+def test_fmu_trajectory_equals_core_plant(plant_fmu: Path, loaded: bool) -> None:
     steps = 60
     forces = _sample_forces(steps)
+    wrenches = np.zeros((steps, 6))
+    if loaded:  # a push and a twist on the platform, changing each step
+        wrenches = np.sin(np.arange(steps)[:, None] * 0.1 + np.arange(6)[None, :]) * [2.0, -1.0, 3.0, 0.1, 0.2, -0.1]
     host = FmuHost(plant_fmu)
     try:
         host.initialize(I_pod_axial=0.01)
         fmu_states = []
         for k in range(steps):
-            host.set(**dict(zip(FORCE_NAMES, forces[k], strict=True)))
+            host.set(
+                **dict(zip(FORCE_NAMES, forces[k], strict=True)), **dict(zip(WRENCH_NAMES, wrenches[k], strict=True))
+            )
             host.slave.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
             fmu_states.append(host.get(*POSE_NAMES, *RATE_NAMES))
     finally:
@@ -87,7 +93,11 @@ def test_fmu_trajectory_equals_core_plant(plant_fmu: Path) -> None:
     from stewart_fmu.model.platform import StewartPlatformModel
 
     plant = Plant(StewartPlatformModel(PlatformParameters(I_pod_axial=0.01)))
-    core_states = [plant.step(forces[k], 0.01).copy() for k in range(steps)]
+    core_states = [plant.step(forces[k], 0.01, wrenches[k]).copy() for k in range(steps)]
+    if loaded:  # the wrench moves the platform away from where the forces alone take it
+        unloaded = Plant(StewartPlatformModel(PlatformParameters(I_pod_axial=0.01)))
+        alone = [unloaded.step(forces[k], 0.01).copy() for k in range(steps)]
+        assert np.max(np.abs(np.array(alone) - np.array(core_states))) > 1e-4
     difference = np.max(np.abs(np.array(fmu_states) - np.array(core_states)))
     assert difference < 1e-12
     assert np.max(np.abs(np.array(core_states)[-1, :6] - [0, 0, 0.5, 0, 0, 0])) > 1e-4  # it did move

@@ -28,6 +28,8 @@ from stewart_fmu.model.platform import (
     POSE_UNITS,
     RATE_NAMES,
     RATE_UNITS,
+    WRENCH_NAMES,
+    WRENCH_UNITS,
     StewartPlatformModel,
 )
 
@@ -41,6 +43,12 @@ COMPILED_STEP_LIBRARY = "plant_step.so"
 def _variables() -> list[Variable]:
     return [
         *group(FORCE_NAMES, "input", "N", "Force of actuator {index} along its leg (positive pushes away)"),
+        *group(
+            WRENCH_NAMES,
+            "input",
+            WRENCH_UNITS,
+            "External wrench component {name} on the platform centre, in the base frame (a payload's or a push)",
+        ),
         *group(POSE_NAMES, "output", POSE_UNITS, "Platform pose coordinate {name} in the base frame"),
         *group(RATE_NAMES, "output", RATE_UNITS, "Time derivative {name} of a pose coordinate"),
         *group(LEG_NAMES, "output", "m", "Length of leg {index}, base joint to platform joint"),
@@ -117,9 +125,10 @@ class StewartPlatform(CoreSlave):
             core.model.set_parameters(self.platform_parameters.read())
 
     def _step_core(self, core: Plant, current_time: float, step_size: float) -> None:
-        """Advance the plant by ``step_size`` (s) with the input forces held."""
+        """Advance the plant by ``step_size`` (s) with the input forces and wrench held."""
         core.time = current_time
-        core.step([self.values[name] for name in FORCE_NAMES], step_size)
+        values = self.values
+        core.step([values[name] for name in FORCE_NAMES], step_size, [values[name] for name in WRENCH_NAMES])
         self._publish_initial(core)
 
     @classmethod
