@@ -10,7 +10,6 @@ was and is fmi2Error.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -41,7 +40,11 @@ def capture(slave: Fmi2Slave, values: dict[str, Any], core: Callable[[], dict | 
 
 
 def _check_value(variable: Variable, value: Any) -> None:
-    """Raise :class:`StateError` unless ``value`` has the variable's type (and is finite for a Real)."""
+    """Raise :class:`StateError` unless ``value`` has the variable's type.
+
+    A Real may be NaN or infinite: the FMU holds what a host set (it is checked where it is
+    used), and a state saved then must come back as it was.
+    """
     start = variable.start
     if isinstance(start, bool):
         good = isinstance(value, bool)
@@ -50,9 +53,9 @@ def _check_value(variable: Variable, value: Any) -> None:
     elif isinstance(start, str):
         good = isinstance(value, str)
     else:
-        good = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+        good = isinstance(value, int | float) and not isinstance(value, bool)
     if not good:
-        raise StateError(f"the saved value of {variable.name} ({value!r}) is not a finite {type(start).__name__}")
+        raise StateError(f"the saved value of {variable.name} ({value!r}) is not a {type(start).__name__}")
 
 
 def _check(slave: Fmi2Slave, variables: Iterable[Variable], state: Any) -> dict:
