@@ -21,6 +21,7 @@ from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_N
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES
 
 FMI2_ERROR = 3
+FMUS = ("StewartPlatform", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC")
 EXAMPLES = 60
 TRIED: dict[str, int] = {}
 
@@ -47,7 +48,7 @@ def _sensible_inputs(variables: dict) -> dict:
 def unzipped(fmu_dir: Path) -> dict[str, tuple[str, dict]]:
     """Each FMU extracted once, and its variables by name."""
     out = {}
-    for name in ("StewartPlatform", "Trajectory", "PID", "NMPC"):
+    for name in FMUS:
         path = str(fmu_dir / f"{name}.fmu")
         out[name] = (path, extract(path), {v.name: v for v in read_model_description(path).modelVariables})
     return out
@@ -102,7 +103,7 @@ def _check(fmu: str, unzipped: dict, case: tuple[dict, dict, float, bool]) -> No
         host.close()
 
 
-@pytest.mark.parametrize("fmu", ["StewartPlatform", "Trajectory", "PID", "NMPC"])
+@pytest.mark.parametrize("fmu", FMUS)
 def test_random_bad_input_gives_finite_outputs_or_a_clean_fmi2_error(fmu: str, unzipped: dict) -> None:
     @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
     @given(case=_case(unzipped[fmu][2]))
@@ -178,7 +179,7 @@ def _do(host: FmuHost, call: tuple) -> None:
 
 
 @pytest.mark.parametrize("logging_on", [True, False], ids=["logging-on", "logging-off"])
-@pytest.mark.parametrize("fmu", ["StewartPlatform", "Trajectory", "PID", "NMPC"])
+@pytest.mark.parametrize("fmu", FMUS)
 def test_random_call_sequences_never_crash_or_go_fatal(fmu: str, logging_on: bool, unzipped: dict) -> None:
     path, folder, variables = unzipped[fmu]
     references = sorted(v.valueReference for v in variables.values())

@@ -90,13 +90,18 @@ class FmuHost:
         """Values of Real variables by name."""
         return self.slave.getReal([self.variables[name].valueReference for name in names])
 
-    def initialize(self, start_time: float = 0.0, stop_time: float | None = None, **parameters: Any) -> None:
-        """Set up the experiment, set ``parameters`` in initialization mode, leave it."""
+    def initialize(self, start_time: float = 0.0, stop_time: float | None = None, /, **parameters: Any) -> None:
+        """Set up the experiment, set ``parameters`` in initialization mode, leave it.
+
+        The times (s) are positional only, so that an FMU's own ``start_time`` parameter can be set.
+        """
         self.enter_initialization(start_time, stop_time, **parameters)
         self.slave.exitInitializationMode()
 
-    def enter_initialization(self, start_time: float = 0.0, stop_time: float | None = None, **parameters: Any) -> None:
-        """Set up the experiment, enter initialization mode and set ``parameters`` there."""
+    def enter_initialization(
+        self, start_time: float = 0.0, stop_time: float | None = None, /, **parameters: Any
+    ) -> None:
+        """Set up the experiment, enter initialization mode and set ``parameters`` there (times positional only)."""
         self.slave.setupExperiment(startTime=start_time, stopTime=stop_time)
         self.slave.enterInitializationMode()
         self.set(**parameters)

@@ -69,6 +69,8 @@ RECIPES: dict[str, FmuRecipe] = {
     for recipe in (
         FmuRecipe("StewartPlatform", "stewart_fmu.fmu.stewart_platform_fmu"),
         FmuRecipe("Trajectory", "stewart_fmu.fmu.trajectory_fmu"),
+        FmuRecipe("Disturbance", "stewart_fmu.fmu.disturbance_fmu"),
+        FmuRecipe("Sensors", "stewart_fmu.fmu.sensors_fmu"),
         *(FmuRecipe(kind.model_identifier, f"stewart_fmu.fmu.{kind.adapter}") for kind in CONTROLLERS.values()),
     )
 }

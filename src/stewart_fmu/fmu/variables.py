@@ -99,8 +99,8 @@ def register_variables(
         )
 
 
-def declared_variables(declared: type, names: Iterable[str] | None = None) -> list[Variable]:
-    """Tunable parameters from a dataclass declared with :func:`~stewart_fmu.model.parameters.declare`.
+def declared_variables(declared: type, names: Iterable[str] | None = None, tunable: bool = True) -> list[Variable]:
+    """Parameters from a dataclass declared with :func:`~stewart_fmu.model.parameters.declare`.
 
     Parameters
     ----------
@@ -108,8 +108,9 @@ def declared_variables(declared: type, names: Iterable[str] | None = None) -> li
         The dataclass (for example :class:`PlatformParameters`); its defaults are the starts.
     names : iterable of str, optional
         Only these fields (all by default).
-
-    Changes are validated, and take effect, at the next step.
+    tunable : bool
+        Whether they may change between steps (validated, and taking effect, at the next
+        step), or only before initialization.
 
     """
     defaults = declared()
@@ -121,7 +122,7 @@ def declared_variables(declared: type, names: Iterable[str] | None = None) -> li
             getattr(defaults, spec.name),
             spec.metadata["unit"],
             spec.metadata["description"],
-            tunable=True,
+            tunable=tunable,
         )
         for spec in dataclasses.fields(declared)
         if wanted is None or spec.name in wanted

@@ -1,0 +1,1 @@
+"""Signals around the loop: an external wrench on the platform, and sensors between plant and controller."""
