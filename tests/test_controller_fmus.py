@@ -1,4 +1,4 @@
-"""The Trajectory, PID and NMPC FMUs through fmpy: validation, contract variables, agreement with the cores."""
+"""The Trajectory, Disturbance, Sensors, PID and NMPC FMUs through fmpy: validation, contract variables, cores."""
 
 from __future__ import annotations
 
@@ -16,7 +16,16 @@ from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.pid import PidSettings
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
+from stewart_fmu.model.platform import (
+    FORCE_NAMES,
+    HOME_POSE,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    RATE_NAMES,
+    WRENCH_NAMES,
+)
+from stewart_fmu.signals.sensors import CHANNELS
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
 
 FMI2_ERROR = 3
@@ -24,9 +33,11 @@ CONTRACT = {
     "Trajectory": ((), REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES),
     "PID": (REFERENCE_POSE_NAMES + LEG_NAMES + LEG_RATE_NAMES, FORCE_NAMES),
     "NMPC": (
-        REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES + POSE_NAMES + RATE_NAMES,
-        FORCE_NAMES + ("solve_time", "preparation_time", "status"),
+        REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES + POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES,
+        FORCE_NAMES + ("solve_time", "preparation_time", "status") + tuple(f"Fd{i}" for i in range(1, 7)),
     ),
+    "Disturbance": ((), WRENCH_NAMES),
+    "Sensors": (CHANNELS, tuple(f"{name}_measured" for name in CHANNELS)),
 }
 
 

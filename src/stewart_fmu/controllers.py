@@ -46,6 +46,11 @@ class ControllerKind:
         Outputs recorded although not wired: (name, SSP type).
     bindings : dict
         Parameter values its reference scenarios bind.
+    leg_encoder_bindings : dict
+        What it binds to read the leg lengths and rates only (when its ``measured`` are not those).
+    delay_parameter : str or None
+        Its parameter that says how many samples the step order delays the loop (0 for
+        Gauss-Seidel, 1 for Jacobi); None where it has none.
     feedback_time, preparation_time, status : str or None
         Its outputs that give the wall time of a step's feedback and preparation (s) and a
         solver status (0 solved); None where it has none.
@@ -60,6 +65,8 @@ class ControllerKind:
     measured: tuple[str, ...]
     recorded: tuple[tuple[str, str], ...] = ()
     bindings: dict[str, Any] = field(default_factory=dict)
+    leg_encoder_bindings: dict[str, Any] = field(default_factory=dict)
+    delay_parameter: str | None = None
     feedback_time: str | None = None
     preparation_time: str | None = None
     status: str | None = None
@@ -80,7 +87,14 @@ CONTROLLERS: dict[str, ControllerKind] = {
             adapter="nmpc_fmu",
             references=REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES,
             measured=POSE_NAMES + RATE_NAMES,
-            recorded=(("solve_time", "Real"), ("preparation_time", "Real"), ("status", "Integer")),
+            recorded=(
+                ("solve_time", "Real"),
+                ("preparation_time", "Real"),
+                ("status", "Integer"),
+                *((f"Fd{i}", "Real") for i in range(1, 7)),
+            ),
+            leg_encoder_bindings={"legs_only": True},
+            delay_parameter="input_delay",
             feedback_time="solve_time",
             preparation_time="preparation_time",
             status="status",
@@ -101,6 +115,28 @@ CONTROLLERS: dict[str, ControllerKind] = {
 def controller_for_fmu(model_identifier: str) -> ControllerKind | None:
     """The controller whose FMU has this model identifier (file stem), or None."""
     return next((kind for kind in CONTROLLERS.values() if kind.model_identifier == model_identifier), None)
+
+
+def step_order_warnings(components: Iterable[tuple[str, str, dict[str, Any]]], algorithm: str) -> list[str]:
+    """Why a controller will track worse in this step order than it could: a delay setting that does not fit.
+
+    ``components`` are ``(name, FMU model identifier, bound parameters)``; ``algorithm`` is
+    ``"gauss-seidel"`` or ``"jacobi"``, whose loop is one sample slower.
+    """
+    expected = 1 if algorithm == "jacobi" else 0
+    warnings = []
+    for name, model_identifier, parameters in components:
+        kind = controller_for_fmu(model_identifier)
+        if kind is None or kind.delay_parameter is None:
+            continue
+        delay = parameters.get(kind.delay_parameter, 0)
+        if delay != expected:
+            warnings.append(
+                f"{name}: {kind.delay_parameter} = {delay} but the run steps in {algorithm} order, which delays "
+                f"the loop by {expected} sample{'s' if expected != 1 else ''}: the {kind.label} predicts its forces "
+                f"acting at the wrong time and tracks far worse; bind {kind.delay_parameter} = {expected}"
+            )
+    return warnings
 
 
 def timed_controller(columns: Iterable[str], component: str = "controller") -> ControllerKind | None:

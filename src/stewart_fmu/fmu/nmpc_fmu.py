@@ -27,13 +27,23 @@ from stewart_fmu.fmu.variables import (
 )
 from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, POSE_UNITS, RATE_NAMES, RATE_UNITS
+from stewart_fmu.model.platform import (
+    FORCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    POSE_UNITS,
+    RATE_NAMES,
+    RATE_UNITS,
+)
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
 
 _SOLVE_TIME = "solve_time"
 _PREPARATION_TIME = "preparation_time"
 _STATUS = "status"
 _MEASURED = (*POSE_NAMES, *RATE_NAMES)
+DISTURBANCE_NAMES = tuple(f"Fd{i}" for i in range(1, 7))
+"""Outputs: the estimated leg-force disturbance (N)."""
 
 
 def _variables() -> list[Variable]:
@@ -42,7 +52,15 @@ def _variables() -> list[Variable]:
         *group(REFERENCE_RATE_NAMES, "input", RATE_UNITS, "Reference rate {name}"),
         *group(POSE_NAMES, "input", POSE_UNITS, "Measured pose coordinate {name}"),
         *group(RATE_NAMES, "input", RATE_UNITS, "Measured rate {name}"),
+        *group(LEG_NAMES, "input", "m", "Measured length of leg {index} (read when legs_only is true)"),
+        *group(LEG_RATE_NAMES, "input", "m/s", "Measured extension rate of leg {index} (read when legs_only is true)"),
         *group(FORCE_NAMES, "output", "N", "Force command for actuator {index}"),
+        *group(
+            DISTURBANCE_NAMES,
+            "output",
+            "N",
+            "Estimated disturbance force on leg {index}: what the prediction adds to its force (offset_free)",
+        ),
         Variable(_SOLVE_TIME, "output", 0.0, "s", "Wall time of the last step's feedback phase, inputs to forces"),
         Variable(
             _PREPARATION_TIME,
@@ -96,12 +114,21 @@ class NMPC(CoreSlave):
         values = self.values
         try:
             controller.prepare(
-                [values[name] for name in _MEASURED],
+                self._measurement(controller),
                 [values[name] for name in REFERENCE_POSE_NAMES],
                 [values[name] for name in REFERENCE_RATE_NAMES],
             )
         except ParameterError as error:
             self.log(f"first step not prepared from the initial inputs ({error}): it starts cold")
+
+    def _measurement(self, core: Nmpc) -> list[float]:
+        """The measured state: the pose inputs, or with ``legs_only`` the pose found from the leg inputs."""
+        values = self.values
+        if core.settings.legs_only:
+            return core.state_from_legs(
+                [values[name] for name in LEG_NAMES], [values[name] for name in LEG_RATE_NAMES]
+            ).tolist()
+        return [values[name] for name in _MEASURED]
 
     def _apply_parameter_changes(self, core: Nmpc) -> None:
         """Tunable settings and model parameters: validated and applied only when they changed."""
@@ -114,12 +141,13 @@ class NMPC(CoreSlave):
         """One control step from the inputs set now (its forces are for the next step)."""
         values = self.values
         result = core.step(
-            [values[name] for name in _MEASURED],
+            self._measurement(core),
             [values[name] for name in REFERENCE_POSE_NAMES],
             [values[name] for name in REFERENCE_RATE_NAMES],
             step_size,
         )
         values.update(zip(FORCE_NAMES, (float(f) for f in result.force), strict=True))
+        values.update(zip(DISTURBANCE_NAMES, (float(d) for d in core.memory.disturbance), strict=True))
         values[_SOLVE_TIME] = result.solve_time
         values[_STATUS] = int(result.status)
         if result.status:
