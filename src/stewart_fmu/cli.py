@@ -203,6 +203,22 @@ def _sweep(args: argparse.Namespace) -> None:
     )
 
 
+def _robustness(args: argparse.Namespace) -> None:
+    import time
+
+    from stewart_fmu.cosim.robustness_report import robustness_sweep, run_robustness
+    from stewart_fmu.sweep.spec import SweepError
+
+    if args.workers is not None and args.workers < 1:
+        raise SweepError(f"--workers {args.workers}; allowed: 1 or more")
+    start = time.perf_counter()
+    sweep = robustness_sweep(args.scenarios, args.stop_time, args.trajectory, args.case)
+    table = run_robustness(sweep, args.out, args.workers, args.resume, not args.no_progress)
+    failed = int((table["run"] != "completed").sum())
+    elapsed = time.perf_counter() - start
+    print(f"{len(table)} runs ({failed} failed) in {elapsed:.0f} s; the table is {args.out / 'robustness.md'}")
+
+
 def _write_scenarios(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.catalogue import write_scenarios
 
@@ -269,6 +285,19 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     sweep.add_argument("--keep-results", action="store_true", help="keep every run's results.csv (--out/runs/)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     sweep.set_defaults(run=_sweep)
+
+    robust = commands.add_parser(
+        "robustness", help="run the robustness scenarios (payload, push, sine, noise, legs, Jacobi): table and figures"
+    )
+    robust.add_argument("--scenarios", type=Path, default=Path("scenarios"), help="scenarios folder (its robustness/)")
+    robust.add_argument("--out", type=Path, default=Path("results") / "robustness", help="output folder")
+    robust.add_argument("--stop-time", type=float, help="end of every run (s; default the scenarios' 20 s)")
+    robust.add_argument("--trajectory", action="append", help="only this trajectory (repeatable)")
+    robust.add_argument("--case", action="append", help="only this case (repeatable)")
+    robust.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    robust.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
+    robust.add_argument("--no-progress", action="store_true", help="no progress bar")
+    robust.set_defaults(run=_robustness)
 
 
 def build_parser() -> argparse.ArgumentParser:

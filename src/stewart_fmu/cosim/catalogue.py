@@ -15,27 +15,25 @@ from xml.etree import ElementTree
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
 from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError, value_type
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
+from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
+from stewart_fmu.signals.sensors import CHANNELS as SENSOR_CHANNELS
+from stewart_fmu.signals.sensors import MEASURED_SUFFIX
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, TRAJECTORIES
 
 TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
 """Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
+DISTURBANCE, SENSORS = "disturbance", "sensors"
+"""The optional components: an external wrench on the plant, sensors between plant and controller."""
 WALL_TIME_COLUMNS = tuple(sorted({f"{CONTROLLER}.{name}" for kind in CONTROLLERS.values() for name in kind.wall_times}))
 """Recorded controller outputs that are wall times, not results (no two runs agree on them)."""
-
-
-def _wiring(controller: ControllerKind) -> list[tuple[str, str, str, str]]:
-    """Connections (start element, connector, end element, connector) of a scenario."""
-    return [
-        *((TRAJECTORY, name, CONTROLLER, name) for name in controller.references),
-        *((PLATFORM, name, CONTROLLER, name) for name in controller.measured),
-        *((CONTROLLER, name, PLATFORM, name) for name in FORCE_NAMES),
-    ]
-
-
-def _connector(parent: ElementTree.Element, name: str, kind: str, kind_type: str = "Real") -> None:
-    connector = ElementTree.SubElement(parent, f"{{{NAMESPACES['ssd']}}}Connector", name=name, kind=kind)
-    ElementTree.SubElement(connector, f"{{{NAMESPACES['ssc']}}}{kind_type}")
+ALGORITHM_ANNOTATION = "org.stewart-fmu"
+"""Type of the DefaultExperiment annotation that names the step order a scenario is meant for."""
+_FMUS = {
+    TRAJECTORY: "Trajectory",
+    DISTURBANCE: "Disturbance",
+    SENSORS: "Sensors",
+    PLATFORM: "StewartPlatform",
+}
 
 
 @dataclass(frozen=True)
@@ -43,12 +41,73 @@ class LoopSpec:
     """One closed loop of a system: trajectory, controller, plant, their names prefixed.
 
     ``parameters`` adds parameter bindings: component (``"platform"``, ...) -> ``{name: value}``.
+    ``disturbance`` adds the Disturbance FMU on the plant's wrench inputs; ``sensors`` the
+    Sensors FMU between the plant and the controller; ``legs_only`` has the controller measure
+    the leg lengths and rates only (with its :attr:`ControllerKind.leg_encoder_bindings`).
     """
 
     trajectory: str
     controller: str
     prefix: str = ""
     parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    disturbance: bool = False
+    sensors: bool = False
+    legs_only: bool = False
+
+    @property
+    def kind(self) -> ControllerKind:
+        """The controller's row of the controller table."""
+        if self.trajectory not in TRAJECTORIES or self.controller not in CONTROLLERS:
+            raise ScenarioError(
+                f"no loop {self.trajectory}_{self.controller}; {list(TRAJECTORIES)} x {list(CONTROLLERS)}"
+            )
+        return CONTROLLERS[self.controller]
+
+    @property
+    def components(self) -> tuple[str, ...]:
+        """Its components in the Gauss-Seidel order: sources before what reads them, the plant last."""
+        optional = ((DISTURBANCE, self.disturbance), (SENSORS, self.sensors))
+        return (TRAJECTORY, *(name for name, present in optional if present), CONTROLLER, PLATFORM)
+
+    @property
+    def measured(self) -> tuple[str, ...]:
+        """The plant outputs the controller reads."""
+        return LEG_NAMES + LEG_RATE_NAMES if self.legs_only else self.kind.measured
+
+    def wiring(self) -> list[tuple[str, str, str, str]]:
+        """Connections (start element, connector, end element, connector), names not yet prefixed."""
+        kind = self.kind
+        if self.sensors:
+            measurement = [
+                *((PLATFORM, name, SENSORS, name) for name in SENSOR_CHANNELS),
+                *((SENSORS, f"{name}{MEASURED_SUFFIX}", CONTROLLER, name) for name in self.measured),
+            ]
+        else:
+            measurement = [(PLATFORM, name, CONTROLLER, name) for name in self.measured]
+        return [
+            *((TRAJECTORY, name, CONTROLLER, name) for name in kind.references),
+            *measurement,
+            *((CONTROLLER, name, PLATFORM, name) for name in FORCE_NAMES),
+            *((DISTURBANCE, name, PLATFORM, name) for name in (WRENCH_NAMES if self.disturbance else ())),
+        ]
+
+    def bindings(self) -> dict[str, list[tuple[str, str, Any]]]:
+        """Parameter bindings per component: (name, SSP type, value)."""
+        kind = self.kind
+        controller = {**kind.bindings, **(kind.leg_encoder_bindings if self.legs_only else {})}
+        parameters: dict[str, list[tuple[str, str, Any]]] = {TRAJECTORY: [("trajectory", "String", self.trajectory)]}
+        if controller:
+            parameters[CONTROLLER] = [(n, value_type(v), v) for n, v in controller.items()]
+        for component, values in self.parameters.items():
+            if component not in self.components:
+                raise ScenarioError(f"parameters for {component!r}, which loop {self.trajectory} does not have")
+            parameters.setdefault(component, []).extend((n, value_type(v), v) for n, v in values.items())
+        return parameters
+
+
+def _connector(parent: ElementTree.Element, name: str, kind: str, kind_type: str = "Real") -> None:
+    connector = ElementTree.SubElement(parent, f"{{{NAMESPACES['ssd']}}}Connector", name=name, kind=kind)
+    ElementTree.SubElement(connector, f"{{{NAMESPACES['ssc']}}}{kind_type}")
 
 
 def value_text(value: Any) -> str:
@@ -58,23 +117,17 @@ def value_text(value: Any) -> str:
 
 def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_folder: str) -> None:
     ssd, ssv = (f"{{{NAMESPACES[k]}}}" for k in ("ssd", "ssv"))
-    if loop.trajectory not in TRAJECTORIES or loop.controller not in CONTROLLERS:
-        raise ScenarioError(f"no loop {loop.trajectory}_{loop.controller}; {list(TRAJECTORIES)} x {list(CONTROLLERS)}")
-    controller = CONTROLLERS[loop.controller]
-    wiring = _wiring(controller)
+    kind = loop.kind
+    wiring = loop.wiring()
     # Outputs recorded although not wired: the whole plant state and reference, the controller's extras.
     recorded = {
         TRAJECTORY: [(name, "Real") for name in REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES],
-        CONTROLLER: list(controller.recorded),
+        CONTROLLER: list(kind.recorded),
         PLATFORM: [(name, "Real") for name in POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES],
     }
-    parameters = {TRAJECTORY: [("trajectory", "String", loop.trajectory)]}
-    if controller.bindings:
-        parameters[CONTROLLER] = [(n, value_type(v), v) for n, v in controller.bindings.items()]
-    for component, values in loop.parameters.items():
-        parameters.setdefault(component, []).extend((n, value_type(v), v) for n, v in values.items())
-    sources = {TRAJECTORY: "Trajectory", CONTROLLER: controller.model_identifier, PLATFORM: "StewartPlatform"}
-    for component in (TRAJECTORY, CONTROLLER, PLATFORM):  # the Gauss-Seidel order
+    parameters = loop.bindings()
+    sources = {**_FMUS, CONTROLLER: kind.model_identifier}
+    for component in loop.components:
         element = ElementTree.SubElement(
             elements,
             f"{ssd}Component",
@@ -86,7 +139,7 @@ def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_fo
         for *_, end, end_name in wiring:
             if end == component:
                 _connector(connectors, end_name, "input")
-        outputs = [(name, "Real") for start, name, _, _ in wiring if start == component] + recorded[component]
+        outputs = [(name, "Real") for start, name, _, _ in wiring if start == component] + recorded.get(component, [])
         for output, kind_type in dict(outputs).items():
             _connector(connectors, output, "output", kind_type)
         for parameter, kind_type, _ in parameters.get(component, []):
@@ -103,8 +156,18 @@ def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_fo
     wires.extend((loop.prefix + a, b, loop.prefix + c, d) for a, b, c, d in wiring)
 
 
-def system_xml(name: str, loops: list[LoopSpec], fmu_folder: str = "../../fmus", stop_time: float = 20.0) -> str:
-    """A ``SystemStructure.ssd`` of one or several closed loops (components in loop order)."""
+def system_xml(
+    name: str,
+    loops: list[LoopSpec],
+    fmu_folder: str = "../../fmus",
+    stop_time: float = 20.0,
+    algorithm: str | None = None,
+) -> str:
+    """A ``SystemStructure.ssd`` of one or several closed loops (components in loop order).
+
+    ``algorithm`` (``"jacobi"``, ``"gauss-seidel"``) names the step order the scenario is
+    meant for, in an annotation that the project's master reads as its default.
+    """
     for prefix, uri in NAMESPACES.items():
         ElementTree.register_namespace(prefix, uri)
     ssd, ssc = (f"{{{NAMESPACES[k]}}}" for k in ("ssd", "ssc"))
@@ -125,12 +188,14 @@ def system_xml(name: str, loops: list[LoopSpec], fmu_folder: str = "../../fmus",
             endConnector=end_name,
         )
     experiment = ElementTree.SubElement(root, f"{ssd}DefaultExperiment", startTime="0", stopTime=f"{stop_time:g}")
-    annotation = ElementTree.SubElement(
-        ElementTree.SubElement(experiment, f"{ssd}Annotations"), f"{ssc}Annotation", type="com.opensimulationplatform"
-    )
+    annotations = ElementTree.SubElement(experiment, f"{ssd}Annotations")
+    annotation = ElementTree.SubElement(annotations, f"{ssc}Annotation", type="com.opensimulationplatform")
     # libcosim reads the step from osp:Algorithm/osp:FixedStepAlgorithm in this annotation.
-    algorithm = ElementTree.SubElement(annotation, f"{{{NAMESPACES['osp']}}}Algorithm")
-    ElementTree.SubElement(algorithm, f"{{{NAMESPACES['osp']}}}FixedStepAlgorithm", baseStepSize="0.01")
+    osp_algorithm = ElementTree.SubElement(annotation, f"{{{NAMESPACES['osp']}}}Algorithm")
+    ElementTree.SubElement(osp_algorithm, f"{{{NAMESPACES['osp']}}}FixedStepAlgorithm", baseStepSize="0.01")
+    if algorithm is not None:
+        ours = ElementTree.SubElement(annotations, f"{ssc}Annotation", type=ALGORITHM_ANNOTATION)
+        ElementTree.SubElement(ours, f"{{{NAMESPACES['sf']}}}Master", algorithm=algorithm)
     ElementTree.indent(root)
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="unicode") + "\n"
 
@@ -146,7 +211,12 @@ def scenario_names() -> list[str]:
 
 
 def write_scenarios(folder: Path) -> list[Path]:
-    """Write the eight reference scenarios into ``folder`` (``folder/<name>/SystemStructure.ssd``)."""
+    """Write the eight reference scenarios into ``folder/<name>/SystemStructure.ssd``, and the robustness ones.
+
+    The robustness scenarios go into ``folder/robustness/`` (:mod:`stewart_fmu.cosim.robustness`).
+    """
+    from stewart_fmu.cosim.robustness import write_robustness_scenarios  # (it builds on this module)
+
     written = []
     for name in scenario_names():
         trajectory, controller = name.rsplit("_", 1)
@@ -154,4 +224,4 @@ def write_scenarios(folder: Path) -> list[Path]:
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_text(scenario_xml(trajectory, controller))
         written.append(target)
-    return written
+    return written + write_robustness_scenarios(folder)

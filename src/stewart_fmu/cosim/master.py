@@ -220,8 +220,9 @@ class Master:
     ----------
     scenario : Scenario
         What to run (see :func:`stewart_fmu.cosim.scenario.load_scenario`).
-    algorithm : str
-        ``"gauss-seidel"`` (default) or ``"jacobi"``.
+    algorithm : str, optional
+        ``"gauss-seidel"`` or ``"jacobi"``; by default the one the scenario names, else
+        Gauss-Seidel.
     progress : bool
         Show a progress bar (on a terminal).
     warn : callable, optional
@@ -232,10 +233,11 @@ class Master:
     def __init__(
         self,
         scenario: Scenario,
-        algorithm: str = "gauss-seidel",
+        algorithm: str | None = None,
         progress: bool = True,
         warn: Callable[[str], None] | None = None,
     ) -> None:
+        algorithm = algorithm or scenario.algorithm or "gauss-seidel"
         if algorithm not in ALGORITHMS:
             raise ScenarioError(f"algorithm = {algorithm!r} is unknown; allowed: {', '.join(ALGORITHMS)}")
         self.scenario = scenario
@@ -416,7 +418,7 @@ class Master:
 
 
 def run_scenario(
-    scenario: Scenario, stop_time: float | None = None, algorithm: str = "gauss-seidel", progress: bool = True
+    scenario: Scenario, stop_time: float | None = None, algorithm: str | None = None, progress: bool = True
 ) -> pd.DataFrame:
     """Run ``scenario`` with the project's master (see :class:`Master`)."""
     return Master(scenario, algorithm, progress).run(stop_time)

@@ -8,13 +8,17 @@ import numpy as np
 import pandas as pd
 
 from stewart_fmu.controllers import ControllerKind, timed_controller
-from stewart_fmu.cosim.catalogue import CONTROLLER, PLATFORM, TRAJECTORY
-from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES
+from stewart_fmu.cosim.catalogue import CONTROLLER, DISTURBANCE, PLATFORM, TRAJECTORY
+from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, WRENCH_NAMES
 
 TRANSIENT_S = 1.0
 """Metrics "after 1 s" leave out the initial transient (s)."""
 SETTLING_BAND_M = 0.002
 """The transient has settled once the position error stays below this band (m)."""
+RECOVERY_BAND_M = 1e-4
+"""A disturbance has been recovered from once the position error stays below this band (m)."""
+STEADY_WINDOW_S = 2.0
+"""The steady error is the mean position error over the run's last this many seconds."""
 
 
 def _pose(frame: pd.DataFrame, component: str, suffix: str = "") -> np.ndarray:
@@ -47,6 +51,33 @@ def settling_time(times: np.ndarray, error: np.ndarray, band: float = SETTLING_B
     return float(times[outside[-1] + 1])
 
 
+def recovery_time(times: np.ndarray, error: np.ndarray, onset: float, band: float = RECOVERY_BAND_M) -> float | None:
+    """Time (s) from ``onset`` until ``error`` stays within ``band`` (0: never left it; None: ends outside)."""
+    after = times >= onset - 1e-9
+    outside = np.flatnonzero(after & (error > band))
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == len(error) - 1:
+        return None
+    return float(times[outside[-1] + 1] - onset)
+
+
+def _disturbance_metrics(frame: pd.DataFrame, times: np.ndarray, position: np.ndarray) -> dict[str, float | None]:
+    """When the recorded external wrench starts, and how long the error takes to come back within its band."""
+    columns = [f"{DISTURBANCE}.{name}" for name in WRENCH_NAMES]
+    if not all(column in frame for column in columns):
+        return {}
+    acting = np.flatnonzero(np.any(frame[columns].to_numpy() != 0.0, axis=1))
+    if not acting.size:
+        return {}
+    onset = float(times[acting[0]])
+    return {
+        "disturbance_onset_s": onset,
+        "recovery_time_s": recovery_time(times, position, onset),
+        "recovery_band_m": RECOVERY_BAND_M,
+    }
+
+
 def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
     """The metrics of one run (SI units; keys say which)."""
     times = frame["time"].to_numpy()
@@ -63,8 +94,10 @@ def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
                 "max_orientation_error_after_1s_rad": float(orientation[after].max()) if after.any() else math.nan,
                 "settling_time_s": settling_time(times, position),
                 "settling_band_m": SETTLING_BAND_M,
+                "mean_position_error_last_2s_m": float(position[times >= times[-1] - STEADY_WINDOW_S].mean()),
             }
         )
+        metrics.update(_disturbance_metrics(frame, times, position))
     force_columns = [f"{PLATFORM}.{name}" for name in FORCE_NAMES]
     if all(c in frame for c in force_columns):
         forces = frame[force_columns].to_numpy()

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
 
-from stewart_fmu.controllers import CONTROLLERS, controller_for_fmu
+from stewart_fmu.controllers import CONTROLLERS, controller_for_fmu, step_order_warnings
 from stewart_fmu.cosim.catalogue import CONTROLLER
 from stewart_fmu.cosim.ecos_engine import run_ecos
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
@@ -22,12 +23,21 @@ RESULTS_FILE = "results.csv"
 METRICS_FILE = "metrics.json"
 
 
-def write_run(frame: pd.DataFrame, out: Path, title: str, label: str, failure: dict[str, object] | None = None) -> dict:
-    """Write ``metrics.json`` (with the failure, if any) and the PNG plots of one run into ``out``."""
+def write_run(
+    frame: pd.DataFrame,
+    out: Path,
+    title: str,
+    label: str,
+    failure: dict[str, object] | None = None,
+    warnings: list[str] | None = None,
+) -> dict:
+    """Write ``metrics.json`` (with the failure and the warnings, if any) and the PNG plots of one run into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, object] = compute_metrics(frame) if len(frame) else {}
     if failure is not None:
         metrics["failure"] = failure
+    if warnings:
+        metrics["warnings"] = warnings
     write_json(out / METRICS_FILE, metrics)
     if len(frame) >= 2 and has_tracking(frame):  # a scenario of the plant alone has none of these
         runs = {label: frame}
@@ -67,6 +77,13 @@ def run_scenario_folder(
     if engine != "master" and algorithm not in (None, "jacobi"):
         raise ScenarioError(f"--algorithm {algorithm}: {engine} steps in Jacobi order only")
     label = controller_label(scenario)
+    order = "jacobi" if engine != "master" else algorithm or scenario.algorithm or "gauss-seidel"
+    warnings = scenario_warnings(scenario, order)
+    for message in warnings:
+        if warn is not None:
+            warn(message)
+        else:
+            print(f"warning: {message}", file=sys.stderr)
     with ResultsFolder(out, RESULTS_FILE) as results:
         try:
             if engine == "libcosim":
@@ -74,15 +91,20 @@ def run_scenario_folder(
             elif engine == "ecos":
                 frame = run_ecos(scenario, stop_time, progress)
             else:
-                master = Master(scenario, algorithm or "gauss-seidel", progress, warn)
+                master = Master(scenario, order, progress, warn)
                 frame = master.run(stop_time, sink=results.stream)
         except StoppedRunError as stopped:
             results.finish(stopped.frame)
-            write_run(stopped.frame, out, scenario.name, label, stopped.failure())
+            write_run(stopped.frame, out, scenario.name, label, stopped.failure(), warnings)
             raise
         results.finish(frame)
-        metrics = write_run(frame, out, scenario.name, label)
+        metrics = write_run(frame, out, scenario.name, label, warnings=warnings)
     return frame, metrics
+
+
+def scenario_warnings(scenario: Scenario, algorithm: str) -> list[str]:
+    """What will make this run track worse than it could (a controller's delay setting against the step order)."""
+    return step_order_warnings(((c.name, c.source.stem, c.parameters) for c in scenario.components), algorithm)
 
 
 def swap_fmus(scenario: Scenario, fmus: dict[str, Path]) -> None:
@@ -138,7 +160,8 @@ def _cell(column: str, value: object) -> str:
     return f"not within {SETTLING_BAND_M * 1e3:g} mm" if column.startswith("settling") else "-"
 
 
-def _markdown(table: pd.DataFrame) -> str:
+def markdown_table(table: pd.DataFrame) -> str:
+    """A table as Markdown, numbers to three significant digits (a missing settling time says why)."""
     lines = ["| " + " | ".join(table.columns) + " |", "|" + "|".join("---" for _ in table.columns) + "|"]
     for _, row in table.iterrows():
         lines.append("| " + " | ".join(_cell(column, value) for column, value in row.items()) + " |")
@@ -181,5 +204,5 @@ def compare(
             animate_runs(runs, out / f"compare_{trajectory}.mp4", progress, fps=15.0, trail=True)
     table = comparison_table(metrics)
     table.to_csv(out / "comparison.csv", index=False)
-    (out / "comparison.md").write_text(_markdown(table))
+    (out / "comparison.md").write_text(markdown_table(table))
     return table

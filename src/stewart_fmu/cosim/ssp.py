@@ -27,6 +27,7 @@ NAMESPACES = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "sf": "https://stewart-fmu.org/SSP/Annotations",
 }
 
 
@@ -85,6 +86,8 @@ class Scenario:
     start_time: float
     stop_time: float
     step_size: float
+    algorithm: str | None = None
+    """The step order the scenario is meant for (``gauss-seidel`` or ``jacobi``), None where it names none."""
 
     def steps_until(self, stop_time: float | None = None) -> int:
         """Number of steps from the start to ``stop_time`` (s; the scenario's by default).
@@ -157,6 +160,12 @@ def _experiment(root: ElementTree.Element, where: str) -> tuple[float, float, fl
     return start, stop, step
 
 
+def _intended_algorithm(root: ElementTree.Element) -> str | None:
+    """The step order named by the project's DefaultExperiment annotation, if any."""
+    master = root.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/sf:Master", NAMESPACES)
+    return None if master is None else master.get("algorithm")
+
+
 def load_scenario(folder: Path | str) -> Scenario:
     """Read and check ``folder/SystemStructure.ssd``.
 
@@ -218,4 +227,5 @@ def load_scenario(folder: Path | str) -> Scenario:
                 raise ScenarioError(f"{path}: connection uses {element}.{connector}, which no component declares")
             if declared[(element, connector)] != kind:
                 raise ScenarioError(f"{path}: connection uses {element}.{connector} as an {kind}")
-    return Scenario(ssd.system.name or folder.name, folder, components, connections, start, stop, step)
+    algorithm = _intended_algorithm(root)
+    return Scenario(ssd.system.name or folder.name, folder, components, connections, start, stop, step, algorithm)

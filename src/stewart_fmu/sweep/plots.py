@@ -98,8 +98,8 @@ def _distributions(frame: pd.DataFrame, path: Path, title: str) -> Path:
 
 
 def plot_sweep(sweep: Sweep, frame: pd.DataFrame, out: Path) -> list[Path]:
-    """The sweep's figures in ``out`` (none when no run has metrics)."""
-    if not len(frame) or "rms_position_error_after_1s_m" not in frame:
+    """The sweep's figures in ``out`` (none when no run has metrics, or the sweep varies nothing)."""
+    if not len(frame) or "rms_position_error_after_1s_m" not in frame or not sweep.parameters:
         return []
     title = sweep.path.stem
     if sweep.random:

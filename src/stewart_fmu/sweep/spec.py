@@ -198,11 +198,12 @@ def load_sweep(path: Path | str) -> Sweep:
         lengths = ", ".join(f"{k}: {len(v)}" for k, v in grid.items())
         raise SweepError(f"{path}: combine = 'zip' needs grids of one length ({lengths})")
     sweep = Sweep(path, folders, grid, random, combine, samples, seed, None if stop_time is None else float(stop_time))
-    sweep.runs = _runs(sweep)
+    sweep.runs = sweep_runs(sweep)
     return sweep
 
 
-def _runs(sweep: Sweep) -> list[Run]:
+def sweep_runs(sweep: Sweep) -> list[Run]:
+    """The runs of a resolved sweep: every scenario with every grid point and random draw, in a fixed order."""
     names = list(sweep.grid)
     columns = [sweep.grid[n] for n in names]
     points = list(zip(*columns, strict=True)) if sweep.combine == "zip" and names else list(itertools.product(*columns))

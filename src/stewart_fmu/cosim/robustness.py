@@ -1,0 +1,158 @@
+"""The robustness cases: each trajectory and controller off the nominal case, as scenarios.
+
+A case changes one thing against the reference scenarios: the plant's payload and friction,
+an external wrench (a step, a sine), sensor noise on leg encoders, a leg-encoder-only
+measurement, or the Jacobi step order. The scenarios ``<trajectory>_<case>_<controller>`` are
+written beside the reference ones, in ``scenarios/robustness/``; ``stewart-fmu robustness``
+runs them all as one sweep and writes the table and figures
+(:mod:`stewart_fmu.cosim.robustness_report`).
+
+For a fair comparison, the PID of every case saturates at the NMPC's force bound with its
+anti-windup (the reference PID scenarios are the paper's, unsaturated).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from stewart_fmu.controllers import CONTROLLERS
+from stewart_fmu.cosim.catalogue import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS, LoopSpec, system_xml
+from stewart_fmu.cosim.ssp import SSD_FILE
+from stewart_fmu.trajectories import TRAJECTORIES
+
+FOLDER = "robustness"
+"""The robustness scenarios' folder within the scenarios folder."""
+PUSH_START_S = 5.0
+"""When the step force of the ``push`` case starts (s)."""
+
+
+@dataclass(frozen=True)
+class RobustnessCase:
+    """One way off the nominal case.
+
+    Attributes
+    ----------
+    name : str
+        Its part of the scenario names.
+    title : str
+        What it is, for tables and figures.
+    parameters : dict
+        Parameter bindings per component (``platform``, ``disturbance``, ``sensors``).
+    legs_only : bool
+        The controller measures the leg lengths and rates only.
+    algorithm : str or None
+        The step order it is run in (``jacobi``), None for the master's default (Gauss-Seidel).
+    controller_parameters : dict
+        Bindings per controller name (``nmpc``, ``pid``).
+
+    """
+
+    name: str
+    title: str
+    parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+    legs_only: bool = False
+    algorithm: str | None = None
+    controller_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def loop(self, trajectory: str, controller: str) -> LoopSpec:
+        """The closed loop of this case for one trajectory and controller."""
+        parameters = {component: dict(values) for component, values in self.parameters.items()}
+        bound = {**ROBUST_CONTROLLER.get(controller, {}), **self.controller_parameters.get(controller, {})}
+        if bound:
+            parameters[CONTROLLER] = bound
+        return LoopSpec(
+            trajectory,
+            controller,
+            parameters=parameters,
+            disturbance=DISTURBANCE in parameters,
+            sensors=SENSORS in parameters,
+            legs_only=self.legs_only,
+        )
+
+
+ROBUST_CONTROLLER: dict[str, dict[str, Any]] = {"pid": {"saturate": True, "F_limit": 20.0}}
+"""Bindings of every case's controller: the PID saturated at the NMPC's 20 N, with anti-windup."""
+
+CASES: dict[str, RobustnessCase] = {
+    case.name: case
+    for case in (
+        RobustnessCase(
+            "payload",
+            "payload +30 % mass, friction x2",
+            {
+                PLATFORM: {
+                    "m_platform": 1.95,
+                    "c_prismatic": 2.0,
+                    "f_coulomb_prismatic": 0.4,
+                    "tau_coulomb_universal": 0.01,
+                    "tau_coulomb_spherical": 0.01,
+                }
+            },
+        ),
+        RobustnessCase(
+            "push",
+            f"5 N step push along x at {PUSH_START_S:g} s",
+            {DISTURBANCE: {"profile": 1, "amplitude_Fx": 5.0, "start_time": PUSH_START_S}},
+        ),
+        RobustnessCase(
+            "sine",
+            "3 N sine force along x and y at 1 Hz",
+            {
+                DISTURBANCE: {
+                    "profile": 2,
+                    "amplitude_Fx": 3.0,
+                    "amplitude_Fy": 3.0,
+                    "frequency": 1.0,
+                    "start_time": 1.0,
+                }
+            },
+        ),
+        RobustnessCase(
+            "noise",
+            "10 um leg-encoder noise, legs only",
+            {SENSORS: {"noise_leg": 1e-5, "leg_rates_from_lengths": True, "seed": 1}},
+            legs_only=True,
+        ),
+        RobustnessCase("legs", "leg encoders only", legs_only=True),
+        RobustnessCase(
+            "jacobi", "Jacobi step order", algorithm="jacobi", controller_parameters={"nmpc": {"input_delay": 1}}
+        ),
+    )
+}
+
+
+def robustness_names() -> list[str]:
+    """Every robustness scenario: each trajectory, case and controller."""
+    return [
+        f"{trajectory}_{case}_{controller}"
+        for trajectory in TRAJECTORIES
+        for case in CASES
+        for controller in CONTROLLERS
+    ]
+
+
+def split_name(name: str) -> tuple[str, str, str]:
+    """``(trajectory, case, controller)`` of a robustness scenario's name."""
+    rest, controller = name.rsplit("_", 1)
+    trajectory, case = rest.rsplit("_", 1)
+    return trajectory, case, controller
+
+
+def robustness_xml(name: str, fmu_folder: str = "../../../fmus", stop_time: float = 20.0) -> str:
+    """The ``SystemStructure.ssd`` text of robustness scenario ``name``."""
+    trajectory, case_name, controller = split_name(name)
+    case = CASES[case_name]
+    return system_xml(name, [case.loop(trajectory, controller)], fmu_folder, stop_time, case.algorithm)
+
+
+def write_robustness_scenarios(scenarios: Path) -> list[Path]:
+    """Write every robustness scenario into ``scenarios/robustness/<name>/``."""
+    written = []
+    for name in robustness_names():
+        target = scenarios / FOLDER / name / SSD_FILE
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(robustness_xml(name))
+        written.append(target)
+    return written

@@ -1,0 +1,107 @@
+"""The robustness scenarios through the built FMUs and the master, and `stewart-fmu robustness`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from stewart_fmu.cli import main
+from stewart_fmu.cosim.catalogue import scenario_xml
+from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.robustness import CASES, FOLDER, robustness_names, robustness_xml
+from stewart_fmu.cosim.run import run_scenario_folder
+from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
+from stewart_fmu.model.platform import FORCE_NAMES
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _write(folder: Path, name: str, text: str) -> Path:
+    (folder / name).mkdir(parents=True, exist_ok=True)
+    (folder / name / SSD_FILE).write_text(text)
+    return folder / name
+
+
+def _robustness(folder: Path, fmu_dir: Path, name: str) -> Path:
+    return _write(folder, name, robustness_xml(name, fmu_folder=str(fmu_dir)))
+
+
+def test_committed_robustness_scenarios_are_what_the_generator_writes() -> None:
+    committed = sorted(path.name for path in (REPO / "scenarios" / FOLDER).iterdir())
+    assert committed == sorted(robustness_names())
+    assert len(committed) == 4 * len(CASES) * 2
+    for name in committed:
+        assert (REPO / "scenarios" / FOLDER / name / SSD_FILE).read_text() == robustness_xml(name), name
+        load_scenario(REPO / "scenarios" / FOLDER / name)  # a valid SSP 1.0 system
+
+
+def test_the_jacobi_case_names_its_step_order_and_the_others_do_not() -> None:
+    assert load_scenario(REPO / "scenarios" / FOLDER / "circle_jacobi_nmpc").algorithm == "jacobi"
+    assert load_scenario(REPO / "scenarios" / FOLDER / "circle_push_nmpc").algorithm is None
+    assert load_scenario(REPO / "scenarios" / "circle_nmpc").algorithm is None
+
+
+def test_leg_encoders_only_give_the_same_loop_as_the_measured_pose(tmp_path: Path, fmu_dir: Path) -> None:
+    legs = Master(load_scenario(_robustness(tmp_path, fmu_dir, "circle_osc_legs_nmpc")), progress=False).run(1.0)
+    pose = Master(
+        load_scenario(_write(tmp_path, "circle_osc_nmpc", scenario_xml("circle_osc", "nmpc", str(fmu_dir)))),
+        progress=False,
+    ).run(1.0)
+    forces = [f"platform.{name}" for name in FORCE_NAMES]
+    # Forward kinematics recovers the pose to 1e-12 m: the same forces but for rounding.
+    assert np.abs(legs[forces].to_numpy() - pose[forces].to_numpy()).max() < 1e-6
+    assert np.abs(pose[forces].to_numpy()).max() > 1.0
+
+
+def test_a_jacobi_run_with_the_delay_setting_at_zero_warns(tmp_path: Path, fmu_dir: Path) -> None:
+    folder = _write(tmp_path, "circle_nmpc", scenario_xml("circle", "nmpc", str(fmu_dir)))
+    warnings: list[str] = []
+    _, metrics = run_scenario_folder(folder, tmp_path / "out", 0.2, "jacobi", False, warnings.append)
+    assert len(warnings) == 1 and "input_delay = 0" in warnings[0] and "bind input_delay = 1" in warnings[0]
+    assert metrics["warnings"] == warnings
+    quiet: list[str] = []
+    _, metrics = run_scenario_folder(
+        _robustness(tmp_path, fmu_dir, "circle_jacobi_nmpc"), tmp_path / "quiet", 0.2, None, False, quiet.append
+    )
+    assert quiet == [] and "warnings" not in metrics
+
+
+def test_robustness_command_runs_the_push_case_and_writes_the_table(tmp_path: Path, fmu_dir: Path, capsys) -> None:
+    scenarios = tmp_path / "scenarios"
+    for controller in ("nmpc", "pid"):
+        _robustness(scenarios / FOLDER, fmu_dir, f"circle_push_{controller}")
+    out = tmp_path / "robustness"
+    argv = ["robustness", "--scenarios", str(scenarios), "--out", str(out), "--trajectory", "circle"]
+    assert main([*argv, "--case", "push", "--stop-time", "8", "--workers", "2", "--no-progress"]) == 0
+    table = pd.read_csv(out / "robustness.csv")
+    assert list(table["controller"]) == ["NMPC", "PID"]
+    nmpc = table.iloc[0]
+    recovery = next(column for column in table.columns if column.startswith("recovery"))
+    assert 0.0 < nmpc[recovery] < 0.5  # the push is felt and recovered from within 0.5 s
+    assert nmpc["steady error, last 2 s (mm)"] < 0.03
+    assert nmpc["max |F| (N)"] <= 20.0
+    assert (out / "robustness.png").stat().st_size > 10_000
+    assert (out / "robustness_push.png").stat().st_size > 10_000
+    assert "robustness.md" in capsys.readouterr().out
+
+
+def test_robustness_command_refuses_an_unknown_case_in_one_line(tmp_path: Path, capsys) -> None:
+    assert main(["robustness", "--case", "earthquake", "--out", str(tmp_path / "out")]) != 0
+    error = capsys.readouterr().err.strip()
+    assert "earthquake" in error and "payload" in error and len(error.splitlines()) == 1
+
+
+@pytest.mark.parametrize("case", ["payload", "noise"])
+def test_nmpc_meets_its_robustness_target_through_the_fmus(tmp_path: Path, fmu_dir: Path, case: str) -> None:
+    frame = Master(load_scenario(_robustness(tmp_path, fmu_dir, f"circle_osc_{case}_nmpc")), progress=False).run(3.0)
+    from stewart_fmu.cosim.metrics import compute_metrics
+
+    metrics = compute_metrics(frame)
+    bound = {"payload": 1e-4, "noise": 2e-4}[case]
+    assert metrics["rms_position_error_after_1s_m"] < bound
+    assert metrics["max_abs_force_N"] <= 20.0
+    assert json.dumps(metrics)  # plain data
