@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo fmus compare crosscheck test bench lint clean sweep-payload
+.PHONY: all demo fmus compare robustness crosscheck test bench lint clean sweep-payload
 
 all: demo
 
@@ -38,8 +38,14 @@ test: lint
 bench: fmus
 	$(BIN)/python benchmarks/bench_plant.py
 	$(BIN)/python benchmarks/bench_nmpc.py
+	$(BIN)/python benchmarks/bench_robust.py
 	$(BIN)/python benchmarks/long_run.py
 	$(BIN)/python benchmarks/bench_sweep.py
+
+# Every trajectory and controller off the nominal case: payload, push, sine, sensor noise,
+# leg encoders only, Jacobi order (48 runs of 20 s; results/robustness/robustness.md, figures).
+robustness: fmus
+	$(BIN)/stewart-fmu robustness --out results/robustness
 
 # Parameter sweeps (sweeps/*.toml) on a local Dask cluster: results/sweeps/<name>/
 sweep-payload: fmus

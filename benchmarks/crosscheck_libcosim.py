@@ -1,5 +1,8 @@
 """Every scenario in libcosim, in ecos and in the project's master (Jacobi order): the largest difference.
 
+The NMPC runs with its delay setting for Jacobi order: the ``*_jacobi_nmpc`` robustness
+scenarios, in place of the reference NMPC scenarios (whose setting is Gauss-Seidel's).
+
 Run: ``python benchmarks/crosscheck_libcosim.py [--stop-time 20]`` after ``make fmus`` (ecos needs
 ``libtbb.so.12``: ``apt-get install libtbb12``). Prints, per scenario and engine, the largest
 absolute difference over every recorded variable and step (the NMPC's wall times left out)
@@ -18,6 +21,7 @@ from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names
 from stewart_fmu.cosim.ecos_engine import run_ecos
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.robustness import FOLDER
 from stewart_fmu.cosim.ssp import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -29,8 +33,13 @@ def main() -> None:
     parser.add_argument("--stop-time", type=float, default=20.0)
     args = parser.parse_args()
     worst = 0.0
+    folders = []
     for name in scenario_names():
-        folder = REPO / "scenarios" / name
+        trajectory, controller = name.rsplit("_", 1)
+        in_jacobi = f"{FOLDER}/{trajectory}_jacobi_{controller}" if controller == "nmpc" else name
+        folders.append(REPO / "scenarios" / in_jacobi)
+    for folder in folders:
+        name = folder.name
         start = time.perf_counter()
         scenario = load_scenario(folder)
         ours = Master(scenario, "jacobi", progress=False).run(args.stop_time)

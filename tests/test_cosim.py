@@ -20,6 +20,7 @@ from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names, scena
 from stewart_fmu.cosim.host import FMICallException, FmuHost
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import compute_metrics
+from stewart_fmu.cosim.robustness import robustness_names, robustness_xml
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES
@@ -31,8 +32,11 @@ H = 0.01
 
 def _scenario(tmp_path: Path, fmu_dir: Path, name: str, edit: tuple[str, str] | None = None) -> Path:
     """A copy of scenario ``name`` whose components come from ``fmu_dir`` (optionally edited)."""
-    trajectory, controller = name.rsplit("_", 1)
-    text = scenario_xml(trajectory, controller, fmu_folder=str(fmu_dir))
+    if name in robustness_names():
+        text = robustness_xml(name, fmu_folder=str(fmu_dir))
+    else:
+        trajectory, controller = name.rsplit("_", 1)
+        text = scenario_xml(trajectory, controller, fmu_folder=str(fmu_dir))
     if edit is not None:
         assert edit[0] in text
         text = text.replace(*edit)
@@ -163,7 +167,9 @@ def test_missing_scenario_folder_fails_with_one_clear_line(tmp_path: Path, capsy
     assert len(error) == 1 and "SystemStructure.ssd: not found" in error[0]
 
 
-@pytest.mark.parametrize(("name", "seconds"), [("circle_osc_pid", 3.0), ("eight_nmpc", 1.0)])
+# The NMPC with its delay setting for Jacobi order: left at 0 the loop is badly tuned and
+# amplifies the engines' last-digit differences (2.4e-9 after 1 s instead of 1e-11).
+@pytest.mark.parametrize(("name", "seconds"), [("circle_osc_pid", 3.0), ("eight_jacobi_nmpc", 1.0)])
 def test_libcosim_agrees_with_the_master_in_jacobi_order(
     tmp_path: Path, fmu_dir: Path, name: str, seconds: float
 ) -> None:
@@ -178,7 +184,7 @@ def test_libcosim_agrees_with_the_master_in_jacobi_order(
     assert np.ptp(ours["platform.x"]) > 0.01  # the platform moved
 
 
-@pytest.mark.parametrize(("name", "seconds"), [("circle_osc_pid", 2.0), ("circle_osc_nmpc", 1.0)])
+@pytest.mark.parametrize(("name", "seconds"), [("circle_osc_pid", 2.0), ("circle_osc_jacobi_nmpc", 1.0)])
 def test_ecos_agrees_with_the_master_in_jacobi_order(tmp_path: Path, fmu_dir: Path, name: str, seconds: float) -> None:
     # The unchanged scenario folder in ecos (ecospy; its library needs libtbb.so.12, which .ci/run installs).
     try:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import fcntl
 import json
+import math
 import os
 import signal
 import subprocess
@@ -131,8 +132,8 @@ def test_set_fmu_state_is_all_or_nothing_and_refuses_other_fmus_states(fmu_dir: 
         saved = plant.slave.serializeFMUstate(plant.slave.getFMUstate())
         plant.slave.doStep(0.01, 0.01)
         before = plant.get("x", "z", "F1")
-        # A NaN among the saved values: refused, and nothing of it applied.
-        poisoned = saved.replace(b'"F1": 4.0', b'"F1": NaN', 1)
+        # A value of the wrong type among the saved ones: refused, and nothing of it applied.
+        poisoned = saved.replace(b'"F1": 4.0', b'"F1": "4"', 1)
         assert poisoned != saved
         _expect_error(plant, lambda: plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(poisoned)), "F1")
         wrong_type = saved.replace(b'"stroke_limit_is_error": true', b'"stroke_limit_is_error": "yes"', 1)
@@ -147,6 +148,13 @@ def test_set_fmu_state_is_all_or_nothing_and_refuses_other_fmus_states(fmu_dir: 
         assert plant.get("x", "z", "F1") == before
         plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(saved))  # its own state still restores
         assert plant.get("F1") == [4.0]
+        # A NaN the host set (refused only where it is used, by the next step) comes back as it was.
+        plant.set(F1=float("nan"))
+        with_nan = plant.slave.serializeFMUstate(plant.slave.getFMUstate())
+        plant.set(F1=4.0)
+        plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(with_nan))
+        assert math.isnan(plant.get("F1")[0])
+        _expect_error(plant, lambda: plant.slave.doStep(0.02, 0.01), "F1 = nan")
     finally:
         plant.close()
         trajectory.close()
