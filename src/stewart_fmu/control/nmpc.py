@@ -253,16 +253,7 @@ class Nmpc:
             memory = self.memory
             x0 = self._propagate(measured)
 
-        rate = reference[6:]
-        if memory.previous_rate_ref is None:
-            acceleration, jerk = np.zeros(6), np.zeros(6)
-        else:
-            acceleration = (rate - memory.previous_rate_ref) / h
-            known = memory.previous_acceleration_ref
-            jerk = np.zeros(6) if known is None else (acceleration - known) / h
-            memory.previous_acceleration_ref = acceleration
-        memory.previous_rate_ref = rate
-        pose_preview, rate_preview, acceleration_preview = self._preview(reference[:6], rate, acceleration, jerk)
+        pose_preview, rate_preview, acceleration_preview = self._preview(reference)
         hold = self._hold(pose_preview, rate_preview, acceleration_preview)
         own_hold = hold - memory.disturbance  # u_s: what the controller adds to the disturbance
         intervals = self.solver.intervals(memory, x0, own_hold)
@@ -275,10 +266,10 @@ class Nmpc:
         with np.errstate(invalid="ignore", over="ignore"):
             answer = self.solver.solve(memory, x0, intervals, target, own_hold)
         force, status, message = self._apply(x0, answer, intervals.plan, intervals.states)
-        if not s.input_delay:  # the force is in effect at once: it makes the next measurement
-            self._expect(x0, force, answer)
-        if s.input_delay:
+        if s.input_delay:  # the force waits behind the committed ones
             memory.committed = np.vstack([memory.committed[1:], force[None, :]])
+        else:  # the force is in effect at once: it makes the next measurement
+            self._expect(x0, force, answer)
         memory.prepared_for = None
         memory.previous_force = force
         return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
@@ -439,16 +430,24 @@ class Nmpc:
                 f"workspace: leg {i + 1} would be {lengths[i]:.4g} m long; allowed stroke [{low:g}, {high:g}] m"
             )
 
-    def _preview(
-        self, pose: np.ndarray, rate: np.ndarray, acceleration: np.ndarray, jerk: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _preview(self, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference pose, rate and acceleration (N, 6 each) at nodes 1..N, a cubic in time.
 
-        ``acceleration`` is the rate's change over the last sample, so it belongs half a sample
-        back; ``jerk`` (the change of that) moves it to now.
+        From the reference's pose and rate (``reference``, 12) and the rate's last two changes,
+        which it keeps: the acceleration, the rate's change over the last sample, belongs half
+        a sample back; the jerk, the change of that, moves it to now.
         """
-        s = self.settings
-        acceleration = acceleration + 0.5 * s.sample_time * jerk
+        s, memory = self.settings, self.memory
+        h = s.sample_time
+        pose, rate = reference[:6], reference[6:]
+        acceleration, jerk = np.zeros(6), np.zeros(6)
+        if memory.previous_rate_ref is not None:
+            acceleration = (rate - memory.previous_rate_ref) / h
+            if memory.previous_acceleration_ref is not None:
+                jerk = (acceleration - memory.previous_acceleration_ref) / h
+            memory.previous_acceleration_ref = acceleration
+        memory.previous_rate_ref = rate
+        acceleration = acceleration + 0.5 * h * jerk
         ahead = s.sample_time * (np.arange(s.horizon) + 2 * s.input_delay)[:, None]
         return (
             pose + ahead * rate + ahead**2 / 2 * acceleration + ahead**3 / 6 * jerk,
