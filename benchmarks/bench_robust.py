@@ -10,6 +10,7 @@ themselves go through the FMUs: ``stewart-fmu robustness`` (``make robustness``)
 from __future__ import annotations
 
 import argparse
+import timeit
 
 import numpy as np
 from bench_nmpc import closed_loop, compiled_plant_step
@@ -27,33 +28,74 @@ PAPER = NmpcSettings(offset_free=False, bias_correction=True)
 def main(argv: list[str] | None = None) -> None:
     """Print the comparison (see the module's docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=600, help="closed-loop steps per trajectory (default 600)")
+    parser.add_argument("--steps", type=int, default=300, help="closed-loop steps per run (default 300)")
+    parser.add_argument("--rounds", type=int, default=5, help="runs of each controller per trajectory (default 5)")
     args = parser.parse_args(argv)
     library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
     if library is None:
         raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
     functions = NmpcFunctions.load(str(library))
     plant_step = compiled_plant_step()
-    print(f"nominal loop, {args.steps} steps per trajectory; baseline: the paper's NMPC (bias, no disturbance model)")
+    print(
+        f"nominal loop, {args.rounds} runs of {args.steps} steps of each controller per trajectory, alternating; "
+        "baseline: the paper's NMPC (bias, no disturbance model); times: the median of the runs' medians"
+    )
     print(f"  {'trajectory':11s} {'feedback median':>28s} {'with preparation':>28s} {'RMS after 1 s':>30s}")
     feedback_ratios, step_ratios = [], []
     for trajectory in TRAJECTORIES:
-        # Interleaved, so that the VM's drift hits both alike.
-        paper = closed_loop(Nmpc(PAPER, functions=functions), trajectory, args.steps, "paper", plant_step)
-        robust = closed_loop(Nmpc(functions=functions), trajectory, args.steps, "offset-free", plant_step)
-        feedback = np.median(robust["feedback"]) / np.median(paper["feedback"])
-        step = np.median(robust["times"]) / np.median(paper["times"])
+        runs: dict[str, list[dict]] = {"paper": [], "offset-free": []}
+        for round_ in range(args.rounds):  # alternating, so that the VM's drift hits both alike
+            order = ("paper", "offset-free") if round_ % 2 == 0 else ("offset-free", "paper")
+            for name in order:
+                settings = PAPER if name == "paper" else NmpcSettings()
+                runs[name].append(
+                    closed_loop(Nmpc(settings, functions=functions), trajectory, args.steps, name, plant_step)
+                )
+
+        def median_of(name: str, key: str, runs: dict[str, list[dict]] = runs) -> float:
+            return float(np.median([np.median(run[key]) for run in runs[name]]))
+
+        feedback = median_of("offset-free", "feedback") / median_of("paper", "feedback")
+        step = median_of("offset-free", "times") / median_of("paper", "times")
+        rms = runs["offset-free"][0]["rms"] / runs["paper"][0]["rms"]
         feedback_ratios.append(feedback)
         step_ratios.append(step)
         print(
-            f"  {trajectory:11s} {np.median(robust['feedback']) * 1e3:6.3f} ms ({feedback:5.2f} x paper)"
-            f"      {np.median(robust['times']) * 1e3:6.3f} ms ({step:5.2f} x paper)"
-            f"      {robust['rms'] * 1e6:7.3f} um ({robust['rms'] / paper['rms']:5.3f} x paper)"
+            f"  {trajectory:11s} {median_of('offset-free', 'feedback') * 1e3:6.3f} ms ({feedback:5.2f} x paper)"
+            f"      {median_of('offset-free', 'times') * 1e3:6.3f} ms ({step:5.2f} x paper)"
+            f"      {runs['offset-free'][0]['rms'] * 1e6:7.3f} um ({rms:5.3f} x paper)"
         )
     print(
         f"  median over the trajectories: feedback {np.median(feedback_ratios):.2f} x, "
         f"with the preparation {np.median(step_ratios):.2f} x the paper's NMPC"
     )
+    print("what the offset-free NMPC adds per step (mean of 2000 calls on the data of a running loop)")
+    for name, seconds in added_parts(functions, plant_step).items():
+        print(f"  {name:62s} {seconds * 1e6:7.1f} us")
+
+
+def added_parts(functions: NmpcFunctions, plant_step: object) -> dict[str, float]:
+    """Wall time of each part the disturbance model and the delay add, after 50 steps of trajectory II."""
+    controller = Nmpc(functions=functions)
+    closed_loop(controller, "circle_osc", 50, "parts", plant_step)
+    state, force = controller.memory.states[0].copy(), controller.memory.previous_force
+    calls = 2000
+
+    def per_call(action) -> float:
+        return timeit.timeit(action, number=calls) / calls
+
+    saved = controller.snapshot()
+    learn = per_call(lambda: controller._learn(state))
+    controller.restore(saved)
+    return {
+        "feedback: the estimate from the prediction error, prepared ends moved": learn,
+        "feedback, input_delay = 1: the measurement propagated (one RK4 interval)": per_call(
+            lambda: controller._one_interval(state, force)
+        ),
+        "preparation: the pseudo-inverse of the prediction's sensitivity": per_call(
+            lambda: np.linalg.pinv(controller.memory.predicted_sensitivity)
+        ),
+    }
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ _COLUMNS = (
     ("max_abs_force_N", "max |F| (N)", 1.0),
     ("mean_position_error_last_2s_m", "steady error, last 2 s (mm)", 1e3),
     ("recovery_time_s", f"recovery to {RECOVERY_BAND_M * 1e3:g} mm (s)", 1.0),
-    ("step_time_median_s", "NMPC step, median (ms)", 1e3),
+    ("solve_time_median_s", "NMPC feedback, median (ms)", 1e3),
 )
 
 
