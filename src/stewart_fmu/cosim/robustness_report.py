@@ -5,8 +5,8 @@ progress bar, failed runs kept as rows, ``--resume``), their results kept. Then:
 
 - ``robustness.csv`` and ``robustness.md``: one row per trajectory, case and controller,
   with the RMS and the largest position error after 1 s, the largest force, the steady error
-  (the mean over the last 2 s), the recovery time after the push, the controller's median
-  step and how the run ended;
+  (the mean over the last 2 s), the recovery time after the push, the NMPC's median feedback
+  time (the runs share the cores: ``make bench`` times it alone) and how the run ended;
 - ``robustness.png``: the RMS error per case, NMPC against PID, one panel per trajectory;
 - ``robustness_push.png``: the position error around the push, per trajectory.
 """
