@@ -431,11 +431,13 @@ class Nmpc:
             )
 
     def _preview(self, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Reference pose, rate and acceleration (N, 6 each) at nodes 1..N, a cubic in time.
+        """Reference pose, rate and acceleration (N, 6 each) at nodes 1..N, extrapolated in time.
 
-        From the reference's pose and rate (``reference``, 12) and the rate's last two changes,
-        which it keeps: the acceleration, the rate's change over the last sample, belongs half
-        a sample back; the jerk, the change of that, moves it to now.
+        From the reference's pose and rate (``reference``, 12) and the rate's change over the
+        last sample (the acceleration), which it keeps. With ``input_delay`` the preview starts
+        ``2 input_delay`` samples ahead, and it is a cubic: the jerk (the acceleration's change)
+        moves the acceleration, which belongs half a sample back, to now. Without a delay the
+        quadratic tracks better (docs/design.md).
         """
         s, memory = self.settings, self.memory
         h = s.sample_time
@@ -443,7 +445,7 @@ class Nmpc:
         acceleration, jerk = np.zeros(6), np.zeros(6)
         if memory.previous_rate_ref is not None:
             acceleration = (rate - memory.previous_rate_ref) / h
-            if memory.previous_acceleration_ref is not None:
+            if memory.previous_acceleration_ref is not None and s.input_delay:
                 jerk = (acceleration - memory.previous_acceleration_ref) / h
             memory.previous_acceleration_ref = acceleration
         memory.previous_rate_ref = rate

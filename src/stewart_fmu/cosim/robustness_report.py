@@ -87,37 +87,43 @@ def robustness_table(rows: pd.DataFrame) -> pd.DataFrame:
 
 
 def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
-    """The RMS error after 1 s per case, NMPC against PID, one panel per trajectory (log scale; x: failed)."""
+    """The RMS error after 1 s per case, NMPC against PID, one panel per trajectory (log scale; hatched: failed)."""
     rms = _COLUMNS[0][1]
     trajectories = list(dict.fromkeys(table["trajectory"]))
     cases = list(dict.fromkeys(table["case"]))
     controllers = list(dict.fromkeys(table["controller"]))
+    colours = {c: plt.get_cmap("tab10")(i) for i, c in enumerate(controllers)}
     columns = min(2, len(trajectories))
     rows = -(-len(trajectories) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(7 * columns, 4.2 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, columns, figsize=(7 * columns, 4.4 * rows), squeeze=False)
     width = 0.8 / len(controllers)
     for ax, trajectory in zip(axes.flat, trajectories, strict=False):
         part = table[table["trajectory"] == trajectory]
         for k, controller in enumerate(controllers):
             of = part[part["controller"] == controller].set_index("case")
-            positions = np.arange(len(cases)) + (k - (len(controllers) - 1) / 2) * width
-            values = [of[rms].get(case, np.nan) if case in of.index else np.nan for case in cases]
-            bars = ax.bar(positions, values, width, label=controller)
-            for x, case in zip(positions, cases, strict=True):
-                if case in of.index and of.loc[case, "run"] != "completed":
-                    ax.plot(x, 1e-3, "x", color=bars.patches[0].get_facecolor(), ms=10, mew=2)
+            for i, case in enumerate(cases):
+                if case not in of.index:
+                    continue
+                failed = of.loc[case, "run"] != "completed"
+                x = i + (k - (len(controllers) - 1) / 2) * width
+                value = of.loc[case, rms]
+                ax.bar(x, value, width, color=colours[controller], hatch="//" if failed else None, edgecolor="white")
+                if failed:
+                    ax.annotate("failed", (x, value), ha="center", va="bottom", fontsize=7, rotation=90)
         ax.set_yscale("log")
+        low, high = ax.get_ylim()
+        ax.set_ylim(low, high * 6)  # room for the "failed" labels
         ax.set_xticks(np.arange(len(cases)), cases, rotation=25, ha="right", fontsize=8)
         ax.set_ylabel(rms)
         ax.set_title(TRAJECTORIES[trajectory].title if trajectory in TRAJECTORIES else trajectory)
         ax.axhline(0.1, color="grey", lw=0.8, ls="--")
         ax.grid(alpha=0.3, which="both", axis="y")
-        ax.legend(fontsize=8)
     for ax in list(axes.flat)[len(trajectories) :]:
         ax.set_visible(False)
-    return save_figure(
-        fig, path, "Off the nominal case: RMS position error after 1 s (x: the run failed; dashed: 0.1 mm)"
-    )
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours[c]) for c in controllers]
+    fig.legend(handles, controllers, loc="upper right", ncol=len(controllers))
+    title = "Off the nominal case: RMS position error after 1 s (hatched: the run failed; dashed: 0.1 mm)"
+    return save_figure(fig, path, title)
 
 
 def plot_push(rows: pd.DataFrame, out: Path, path: Path) -> Path | None:
