@@ -88,10 +88,10 @@ def main() -> None:
         raise SystemExit(f"error: {fmu_path} not found; run `make fmus` first")
     hosts: list[FmuHost] = []
 
-    def fmu_run() -> Callable[[int], None]:
+    def fmu_run(path: Path = fmu_path) -> Callable[[int], None]:
         if hosts:
             hosts.pop().close()
-        host = FmuHost(fmu_path, "bench")
+        host = FmuHost(path, f"bench_{path.stem}")
         hosts.append(host)
         host.initialize()
         inputs = [host.variables[name].valueReference for name in FORCE_NAMES]
@@ -106,6 +106,11 @@ def main() -> None:
 
     fmu = per_call(None, 150, rounds=3, setup=fmu_run)
     hosts.pop().close()
+    native_path = REPO / "fmus" / "StewartPlatformNative.fmu"
+    native = None
+    if native_path.exists():
+        native = per_call(None, 150, rounds=3, setup=lambda: fmu_run(native_path))
+        hosts.pop().close()
 
     stage_evals = 4 * SUBSTEPS
     print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")
@@ -129,6 +134,13 @@ def main() -> None:
     print(
         f"  FMU through fmpy              {fmu * 1e3:8.3f} ms   {fmu / core:.2f} x core; {fmu / 0.01:.2f} of real time"
     )
+    if native is None:
+        print("  native FMU through fmpy       not built (make fmus builds it where gcc is found)")
+    else:
+        print(
+            f"  native FMU through fmpy       {native * 1e6:8.1f} us   {fmu / native:.1f} x faster than the PythonFMU "
+            f"plant; {native / 0.01:.4f} of real time (set, step and get, fmpy's ctypes calls included)"
+        )
 
 
 if __name__ == "__main__":

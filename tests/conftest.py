@@ -11,9 +11,11 @@ import pytest
 
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.fmu.build import RECIPES, build_fmu
+from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.native.build import build_native
 from stewart_fmu.trajectories import get_trajectory
 
 STEP = 0.01
@@ -36,6 +38,8 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("fmus")
     for recipe in RECIPES.values():
         build_fmu(recipe, folder)
+    if c_compiler() is not None:  # the native plant (C), from the PythonFMU plant's variables
+        build_native(folder / "StewartPlatform.fmu", folder)
     return folder
 
 

@@ -21,7 +21,7 @@ from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_N
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES
 
 FMI2_ERROR = 3
-FMUS = ("StewartPlatform", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC")
+FMUS = ("StewartPlatform", "StewartPlatformNative", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC")
 EXAMPLES = 60
 TRIED: dict[str, int] = {}
 

@@ -181,16 +181,30 @@ def main(argv: list[str] | None = None) -> int:
 
     from fmpy.validation import validate_fmu
 
+    from stewart_fmu.native.build import MODEL_IDENTIFIER as NATIVE
+    from stewart_fmu.native.build import build_native
+
+    everything = [*RECIPES, NATIVE]
     parser = argparse.ArgumentParser(description="Build the stewart-fmu FMUs")
-    parser.add_argument("names", nargs="*", help=f"FMUs to build: {', '.join(RECIPES)} (default: all)")
+    parser.add_argument("names", nargs="*", help=f"FMUs to build: {', '.join(everything)} (default: all)")
     parser.add_argument("--out", type=Path, default=Path("fmus"), help="output folder (default: fmus)")
     args = parser.parse_args(argv)
-    unknown = [name for name in args.names if name not in RECIPES]
+    unknown = [name for name in args.names if name not in everything]
     if unknown:
-        print(f"error: unknown FMU {unknown[0]!r}; allowed: {', '.join(RECIPES)}", file=sys.stderr)
+        print(f"error: unknown FMU {unknown[0]!r}; allowed: {', '.join(everything)}", file=sys.stderr)
         return 2
-    for name in args.names or RECIPES:
-        path = build_fmu(RECIPES[name], args.out)
+    names = args.names or everything
+    if NATIVE in names and "StewartPlatform" not in names and not (args.out / "StewartPlatform.fmu").is_file():
+        names = ["StewartPlatform", *names]  # the native plant's variables come from the PythonFMU plant's
+    for name in names:
+        if name == NATIVE:
+            try:
+                path = build_native(args.out / "StewartPlatform.fmu", args.out)
+            except RuntimeError as error:
+                print(f"warning: {NATIVE}.fmu not built: {error}", file=sys.stderr)
+                continue
+        else:
+            path = build_fmu(RECIPES[name], args.out)
         problems = validate_fmu(str(path))
         if problems:
             print(f"error: {path} fails fmpy validation: {'; '.join(problems)}", file=sys.stderr)

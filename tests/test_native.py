@@ -1,0 +1,199 @@
+"""The native plant FMU (C, no Python at run time) against the PythonFMU plant and in a plain C host."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_xml
+from stewart_fmu.cosim.host import FmuHost
+from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.robustness import robustness_xml
+from stewart_fmu.cosim.run import swap_fmus
+from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
+from stewart_fmu.model.compiled import c_compiler
+from stewart_fmu.model.plant import Plant
+from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, RATE_NAMES, StewartPlatformModel
+
+pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMU needs gcc")
+FMI2_ERROR = 3
+HOST_SOURCE = Path(__file__).parent / "c_host" / "native_host.c"
+
+
+@pytest.fixture(scope="module")
+def native(fmu_dir: Path) -> Path:
+    return fmu_dir / "StewartPlatformNative.fmu"
+
+
+def _described(path: Path) -> dict:
+    return {
+        v.valueReference: (v.name, v.type, v.causality, v.variability, v.initial, v.start, v.unit, v.description)
+        for v in read_model_description(str(path)).modelVariables
+    }
+
+
+def test_native_fmu_is_valid_and_has_the_python_plants_interface(native: Path, fmu_dir: Path) -> None:
+    assert validate_fmu(str(native)) == []
+    assert _described(native) == _described(fmu_dir / "StewartPlatform.fmu")
+    description = read_model_description(str(native))
+    assert description.coSimulation.modelIdentifier == "StewartPlatformNative"
+    assert description.coSimulation.canGetAndSetFMUstate and description.coSimulation.canSerializeFMUstate
+    with zipfile.ZipFile(native) as archive:
+        names = set(archive.namelist())
+    assert {"sources/fmi2_plant.c", "sources/stewart_model.c", "binaries/linux64/StewartPlatformNative.so"} <= names
+    assert not any(name.startswith("resources/") for name in names)  # no Python code, no requirements
+
+
+def test_native_binary_needs_only_libc_and_libm(native: Path, tmp_path: Path) -> None:
+    folder = Path(fmpy.extract(str(native), unzipdir=str(tmp_path / "native")))
+    output = subprocess.run(
+        ["ldd", str(folder / "binaries" / "linux64" / "StewartPlatformNative.so")],
+        text=True,
+        capture_output=True,
+        check=True,
+    ).stdout
+    libraries = {line.split()[0] for line in output.splitlines() if line.strip()}
+    assert libraries - {"linux-vdso.so.1", "/lib64/ld-linux-x86-64.so.2"} == {"libm.so.6", "libc.so.6"}
+
+
+@pytest.mark.parametrize("name", ["circle_osc_nmpc", "circle_osc_sine_nmpc"])
+def test_native_plant_closes_the_nmpc_loop_as_the_python_plant_does(
+    tmp_path: Path, fmu_dir: Path, native: Path, name: str
+) -> None:
+    # Trajectory II with the NMPC for 2 s; the sine case also drives the wrench inputs from 1 s.
+    text = robustness_xml(name, str(fmu_dir)) if "sine" in name else scenario_xml("circle_osc", "nmpc", str(fmu_dir))
+    (tmp_path / name).mkdir()
+    (tmp_path / name / SSD_FILE).write_text(text)
+    python = Master(load_scenario(tmp_path / name), progress=False).run(2.0)
+    scenario = load_scenario(tmp_path / name)
+    swap_fmus(scenario, {"platform": native})
+    ours = Master(scenario, progress=False).run(2.0)
+    columns = [c for c in python.columns if c not in WALL_TIME_COLUMNS]
+    assert list(ours.columns) == list(python.columns)
+    assert np.abs(ours[columns].to_numpy() - python[columns].to_numpy()).max() < 1e-12
+    assert np.ptp(ours["platform.x"]) > 0.01
+
+
+def test_native_plant_refuses_bad_input_and_stays_usable(native: Path) -> None:
+    host = FmuHost(native, "native_bad")
+    try:
+        host.enter_initialization(m_platform=-1.0)
+        with pytest.raises(FMICallException) as raised:
+            host.slave.exitInitializationMode()
+        assert raised.value.status == FMI2_ERROR
+        assert any("m_platform = -1 kg is out of range; allowed range (0, 10000] kg" in m for m in host.errors())
+    finally:
+        host.close()
+    host = FmuHost(native, "native_usable")
+    try:
+        host.initialize()
+        host.set(**dict.fromkeys(FORCE_NAMES, 3.8662))
+        host.set(F2=float("nan"))
+        with pytest.raises(FMICallException):
+            host.slave.doStep(0.0, 0.01)
+        assert any("F2 = nan is not finite" in m for m in host.errors())
+        with pytest.raises(FMICallException):
+            host.set(stroke_limit_is_error=False)  # a fixed parameter, after initialization
+        with pytest.raises(FMICallException):
+            host.slave.setReal([999], [1.0])
+        host.set(F2=3.8662)
+        host.slave.doStep(0.0, 0.01)  # still usable
+        host.set(**dict.fromkeys(FORCE_NAMES, 20.0))
+        before = host.get(*POSE_NAMES)
+        with pytest.raises(FMICallException):
+            for k in range(200):  # pushed up and out of the stroke
+                host.slave.doStep(0.01 * (k + 1), 0.01)
+        assert any("is outside the stroke" in m for m in host.errors())
+        assert host.get(*POSE_NAMES) != before and np.isfinite(host.get(*POSE_NAMES)).all()
+    finally:
+        host.close()
+
+
+def test_native_fmu_state_round_trips_and_refuses_a_foreign_one(native: Path, fmu_dir: Path) -> None:
+    host = FmuHost(native, "native_state")
+    other = FmuHost(fmu_dir / "StewartPlatform.fmu", "python_state")
+    try:
+        host.initialize()
+        other.initialize()
+        host.set(**dict.fromkeys(FORCE_NAMES, 3.9))
+        host.slave.doStep(0.0, 0.01)
+        saved = host.slave.serializeFMUstate(host.slave.getFMUstate())
+        then = host.get(*POSE_NAMES, *RATE_NAMES)
+        host.slave.doStep(0.01, 0.01)
+        assert host.get(*POSE_NAMES, *RATE_NAMES) != then
+        host.slave.setFMUstate(host.slave.deSerializeFMUstate(saved))
+        assert host.get(*POSE_NAMES, *RATE_NAMES) == then
+        foreign = other.slave.serializeFMUstate(other.slave.getFMUstate())
+        with pytest.raises(FMICallException):
+            host.slave.deSerializeFMUstate(foreign)
+        assert any("not a state saved by StewartPlatformNative" in m for m in host.errors())
+    finally:
+        host.close()
+        other.close()
+
+
+def test_a_plain_c_host_runs_it_with_an_empty_environment_and_valgrind_finds_nothing(
+    native: Path, tmp_path: Path
+) -> None:
+    folder = Path(fmpy.extract(str(native), unzipdir=str(tmp_path / "native")))
+    host = tmp_path / "native_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["gcc", "-O1", f"-I{headers}", str(HOST_SOURCE), "-o", str(host), "-ldl", "-lm"], check=True)
+    binary = str(folder / "binaries" / "linux64" / "StewartPlatformNative.so")
+    guid = read_model_description(str(native)).guid
+    run = subprocess.run([str(host), binary, guid], env={}, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    states = {line.split()[0]: np.array(line.split()[1:], dtype=float) for line in run.stdout.splitlines()}
+    # The same steps on the core plant: static forces for 1 s (a), with a 0.2 N push along x (b).
+    for name, push in (("a", 0.0), ("b", 0.2)):
+        plant = Plant(StewartPlatformModel())
+        for _ in range(100):
+            plant.step(np.full(6, 3.8662107), 0.01, [push, 0, 0, 0, 0, 0])
+        assert np.abs(states[name] - plant.state).max() < 1e-12, name
+    if shutil.which("valgrind") is not None:
+        checked = subprocess.run(
+            ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", str(host), binary, guid],
+            env={},
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert checked.returncode == 0, checked.stderr
+
+
+def test_the_source_fmu_builds_from_its_sources_alone(native: Path, tmp_path: Path) -> None:
+    if shutil.which("cmake") is None:
+        pytest.skip("fmpy builds source FMUs with cmake")
+    from fmpy.build import build_platform_binary
+
+    folder = tmp_path / "from_sources"
+    with zipfile.ZipFile(native) as archive:
+        archive.extractall(folder)
+    shutil.rmtree(folder / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(folder.resolve(), tmp_path / "build")
+    rebuilt = tmp_path / "rebuilt.fmu"
+    shutil.make_archive(str(rebuilt.with_suffix("")), "zip", folder)
+    os.replace(rebuilt.with_suffix(".zip"), rebuilt)
+    results = []
+    for fmu in (native, rebuilt):
+        host = FmuHost(fmu, f"native_{fmu.stem}")
+        try:
+            host.initialize(I_pod_axial=0.01)
+            host.set(**dict.fromkeys(FORCE_NAMES, 3.87), Fz_ext=0.1)
+            for k in range(50):
+                host.slave.doStep(0.01 * k, 0.01)
+            results.append(host.get(*POSE_NAMES, *RATE_NAMES))
+        finally:
+            host.close()
+    assert np.abs(np.array(results[0]) - np.array(results[1])).max() < 1e-12
