@@ -1,0 +1,432 @@
+/* The native plant's core (see plant_core.h): the PythonFMU plant's rules, in C.
+ *
+ * The model is CasADi's generated C (stewart_model.c: the RK4 step with the forces and the
+ * wrench held, the leg lengths and rates, the legs at home); plant_variables.h gives every
+ * variable (value reference = index), its start, range and place in the parameter vector.
+ * Bad input is an error with a message naming the variable, its value and the allowed range;
+ * the instance stays usable. No global state: each instance has its own values and memory.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "plant_core.h"
+#include "stewart_model.h"
+
+#define MESSAGE_SIZE 1024
+#define STATE_MAGIC "stewart-fmu native plant state 1"
+
+enum mode { INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED };
+
+typedef struct {
+    double values[N_VARIABLES];   /* Reals, and Booleans as 0 or 1, by value reference */
+    double state[12];             /* [q; q'] */
+    double time;
+    int mode;
+    int have_state;               /* the state was made from valid parameters */
+    double accepted[N_VARIABLES]; /* the parameters last validated */
+} Snapshot;
+
+typedef struct {
+    char magic[sizeof STATE_MAGIC];
+    char guid[sizeof MODEL_GUID];
+    Snapshot snapshot;
+} SavedState;
+
+struct PlantCore {
+    CoreLogger logger;
+    void *environment;
+    int logging;
+    Snapshot now;
+    casadi_real *work;
+    casadi_int *iwork;
+    const casadi_real **arg;
+    casadi_real **res;
+};
+
+/* -- messages ------------------------------------------------------------------------------ */
+static void vlog(PlantCore *core, int status, const char *category, const char *format, va_list args) {
+    char text[MESSAGE_SIZE];
+    /* Warnings and errors reach the host with logging off too (as the PythonFMU FMUs' status shim does). */
+    if (core->logger == NULL || (!core->logging && status < CORE_WARNING)) return;
+    vsnprintf(text, sizeof text, format, args);
+    core->logger(core->environment, status, category, text);
+}
+
+int core_fail(PlantCore *core, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vlog(core, CORE_ERROR, "logStatusError", format, args);
+    va_end(args);
+    return CORE_ERROR;
+}
+
+static void warn(PlantCore *core, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vlog(core, CORE_WARNING, "logStatusWarning", format, args);
+    va_end(args);
+}
+
+/* -- the generated model ---------------------------------------------------------------------- */
+typedef int (*ModelFunction)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+
+static void call(PlantCore *core, ModelFunction f, const double **inputs, int n_in, double **outputs, int n_out) {
+    int k;
+    for (k = 0; k < n_in; ++k) core->arg[k] = inputs[k];
+    for (k = 0; k < n_out; ++k) core->res[k] = outputs[k];
+    f(core->arg, core->res, core->iwork, core->work, 0);
+}
+
+static void parameter_vector(const double *values, double *p) {
+    int k;
+    for (k = 0; k < N_VARIABLES; ++k)
+        if (VARIABLES[k].parameter_index >= 0) p[VARIABLES[k].parameter_index] = values[k];
+}
+
+static void legs_of(PlantCore *core, const double *state, double *lengths, double *rates) {
+    double p[N_PARAMS];
+    const double *in[2] = {state, p};
+    double *out[2] = {lengths, rates};
+    parameter_vector(core->now.values, p);
+    call(core, native_outputs, in, 2, out, 2);
+}
+
+static void publish(PlantCore *core) {
+    double lengths[6], rates[6];
+    int k;
+    legs_of(core, core->now.state, lengths, rates);
+    for (k = 0; k < 12; ++k) core->now.values[VR_STATE + k] = core->now.state[k];
+    for (k = 0; k < 6; ++k) {
+        core->now.values[VR_LEGS + k] = lengths[k];
+        core->now.values[VR_LEG_RATES + k] = rates[k];
+    }
+}
+
+/* -- checks ----------------------------------------------------------------------------------- */
+static int check_range(PlantCore *core, const char *call_name, int vr) {
+    const VariableInfo *v = &VARIABLES[vr];
+    double value = core->now.values[vr];
+    char allowed[160];
+    snprintf(allowed, sizeof allowed, "allowed range %s%g, %g] %s", v->low_open ? "(" : "[", v->low, v->high, v->unit);
+    if (!isfinite(value)) return core_fail(core, "%s: %s = %g is not finite; %s", call_name, v->name, value, allowed);
+    if ((v->low_open ? value <= v->low : value < v->low) || value > v->high)
+        return core_fail(core, "%s: %s = %g %s is out of range; %s", call_name, v->name, value, v->unit, allowed);
+    return CORE_OK;
+}
+
+static int check_parameters(PlantCore *core, const char *call_name) {
+    const double *x = core->now.values;
+    const char *inertia_names[3] = {"I_platform_xx", "I_platform_yy", "I_platform_zz"};
+    double p[N_PARAMS], legs[18], inertia[3], others;
+    const double *in[1] = {p};
+    double *out[1] = {legs};
+    int k;
+    for (k = 0; k < N_VARIABLES; ++k)
+        if (VARIABLES[k].parameter_index >= 0 && VARIABLES[k].type == TYPE_REAL && check_range(core, call_name, k))
+            return CORE_ERROR;
+    if (!(x[VR_L_min] < x[VR_L_max]))
+        return core_fail(core, "%s: L_max = %g m must be greater than L_min = %g m", call_name, x[VR_L_max],
+                         x[VR_L_min]);
+    for (k = 0; k < 2; ++k) {
+        int vr = k == 0 ? VR_d_lower_pod : VR_d_upper_pod;
+        if (x[vr] > x[VR_L_min])
+            return core_fail(core,
+                             "%s: %s = %g m puts the pod's centre of mass beyond the shortest leg; allowed range "
+                             "[0, L_min = %g] m",
+                             call_name, VARIABLES[vr].name, x[vr], x[VR_L_min]);
+    }
+    inertia[0] = x[VR_I_platform_xx], inertia[1] = x[VR_I_platform_yy], inertia[2] = x[VR_I_platform_zz];
+    for (k = 0; k < 3; ++k) {
+        others = inertia[0] + inertia[1] + inertia[2] - inertia[k];
+        if (inertia[k] > others * (1 + 1e-12))
+            return core_fail(core,
+                             "%s: %s = %g kg.m2 breaks the triangle inequality of a rigid body; allowed range "
+                             "(0, %g] kg.m2 (the sum of the other two)",
+                             call_name, inertia_names[k], inertia[k], others);
+    }
+    if (x[VR_I_pod_axial] > 2.0 * x[VR_I_pod_transverse] * (1 + 1e-12))
+        return core_fail(core,
+                         "%s: I_pod_axial = %g kg.m2 is out of range; allowed range [0, %g] kg.m2 (2 "
+                         "I_pod_transverse, the largest a rigid body can have)",
+                         call_name, x[VR_I_pod_axial], 2.0 * x[VR_I_pod_transverse]);
+    parameter_vector(x, p);
+    call(core, native_home_legs, in, 1, out, 1);
+    for (k = 0; k < 6; ++k) {
+        double horizontal = hypot(legs[3 * k], legs[3 * k + 1]);
+        double length = hypot(horizontal, legs[3 * k + 2]);
+        if (horizontal < 1e-9 * (length > 1e-12 ? length : 1e-12))
+            return core_fail(core,
+                             "%s: leg %d is vertical at the home pose, so its universal joint axis (e_z x n0) is "
+                             "undefined; change base_angle_%d, platform_angle_%d or the radii",
+                             call_name, k + 1, k + 1, k + 1);
+    }
+    return CORE_OK;
+}
+
+/* The first leg outside the stroke, or -1. */
+static int outside_stroke(const PlantCore *core, const double *lengths) {
+    int k;
+    for (k = 0; k < 6; ++k)
+        if (!(core->now.values[VR_L_min] <= lengths[k] && lengths[k] <= core->now.values[VR_L_max])) return k;
+    return -1;
+}
+
+#define STROKE_MESSAGE "leg %d (L%d) length %.6g m is outside the stroke [%g, %g] m%s"
+
+static void remember_parameters(PlantCore *core) { memcpy(core->now.accepted, core->now.values, sizeof core->now.values); }
+
+static int parameters_changed(const PlantCore *core) {
+    int k;
+    for (k = 0; k < N_VARIABLES; ++k)
+        if (VARIABLES[k].parameter_index >= 0 && core->now.values[k] != core->now.accepted[k]) return 1;
+    return 0;
+}
+
+/* The state from the initial-state parameters: checked, then published. */
+static int make_state(PlantCore *core, const char *call_name) {
+    double lengths[6], rates[6];
+    int k, leg;
+    if (check_parameters(core, call_name)) return CORE_ERROR;
+    for (k = 0; k < 12; ++k) {
+        double value = core->now.values[VR_INITIAL + k];
+        if (!isfinite(value))
+            return core_fail(core, "%s: %s = %g is not finite; allowed: a finite real number", call_name,
+                             VARIABLES[VR_INITIAL + k].name, value);
+        core->now.state[k] = value;
+    }
+    if (fabs(core->now.state[4]) > MAX_ABS_PITCH)
+        return core_fail(core,
+                         "%s: pitch = %.6g rad is out of range; allowed range [-%.4f, %.4f] rad (Euler angles "
+                         "are singular at 90 deg)",
+                         call_name, core->now.state[4], MAX_ABS_PITCH, MAX_ABS_PITCH);
+    legs_of(core, core->now.state, lengths, rates);
+    leg = outside_stroke(core, lengths);
+    if (leg >= 0)
+        return core_fail(core, "%s: " STROKE_MESSAGE, call_name, leg + 1, leg + 1, lengths[leg],
+                         core->now.values[VR_L_min], core->now.values[VR_L_max], " in the initial state");
+    core->now.have_state = 1;
+    remember_parameters(core);
+    publish(core);
+    return CORE_OK;
+}
+
+/* -- lifecycle ------------------------------------------------------------------------------------ */
+PlantCore *core_new(CoreLogger logger, void *environment, int logging) {
+    PlantCore *core = calloc(1, sizeof *core);
+    casadi_int n[4] = {0, 0, 0, 0}, m[4];
+    int (*work[3])(casadi_int *, casadi_int *, casadi_int *, casadi_int *) = {
+        native_step_work, native_outputs_work, native_home_legs_work};
+    int k, j;
+    if (core == NULL) return NULL;
+    core->logger = logger, core->environment = environment, core->logging = logging;
+    for (k = 0; k < 3; ++k) {
+        work[k](&m[0], &m[1], &m[2], &m[3]);
+        for (j = 0; j < 4; ++j) n[j] = m[j] > n[j] ? m[j] : n[j];
+    }
+    core->arg = calloc(n[0] + 1, sizeof *core->arg);
+    core->res = calloc(n[1] + 1, sizeof *core->res);
+    core->iwork = calloc(n[2] + 1, sizeof *core->iwork);
+    core->work = calloc(n[3] + 1, sizeof *core->work);
+    if (!core->arg || !core->res || !core->iwork || !core->work) {
+        core_free(core);
+        return NULL;
+    }
+    core_reset(core);
+    return core;
+}
+
+void core_free(PlantCore *core) {
+    if (core == NULL) return;
+    free(core->arg), free(core->res), free(core->iwork), free(core->work);
+    free(core);
+}
+
+void core_set_logging(PlantCore *core, int on) { core->logging = on; }
+
+void core_reset(PlantCore *core) {
+    int k;
+    memset(&core->now, 0, sizeof core->now);
+    for (k = 0; k < N_VARIABLES; ++k) core->now.values[k] = VARIABLES[k].start;
+    core->now.mode = INSTANTIATED;
+}
+
+int core_setup(PlantCore *core, double start_time) {
+    if (core->now.mode != INSTANTIATED) return core_fail(core, "setup: only before initialization");
+    core->now.time = start_time;
+    return CORE_OK;
+}
+
+int core_enter_initialization(PlantCore *core, const char *call_name) {
+    if (core->now.mode != INSTANTIATED)
+        return core_fail(core, "%s: only once, after instantiation or a reset", call_name);
+    core->now.mode = INITIALIZATION;
+    return CORE_OK;
+}
+
+int core_exit_initialization(PlantCore *core, const char *call_name) {
+    if (core->now.mode != INITIALIZATION)
+        return core_fail(core, "%s: not in initialization mode (enter it first, once)", call_name);
+    core->now.mode = STEPPING;
+    core->now.have_state = 0;
+    return make_state(core, call_name);
+}
+
+void core_terminate(PlantCore *core) { core->now.mode = TERMINATED; }
+
+double core_time(const PlantCore *core) { return core->now.time; }
+
+/* -- variables -------------------------------------------------------------------------------------- */
+static const char *type_name(int type) {
+    static const char *names[4] = {"Real", "Boolean", "Integer", "String"};
+    return type >= 0 && type < 4 ? names[type] : "?";
+}
+
+int core_check_reference(PlantCore *core, const char *call_name, unsigned vr, int type) {
+    if (vr >= N_VARIABLES)
+        return core_fail(core, "%s: value reference %u is unknown; allowed: 0 .. %d", call_name, vr, N_VARIABLES - 1);
+    if (VARIABLES[vr].type != type)
+        return core_fail(core, "%s: %s (value reference %u) is a %s, not a %s", call_name, VARIABLES[vr].name, vr,
+                         type_name(VARIABLES[vr].type), type_name(type));
+    return CORE_OK;
+}
+
+/* In initialization mode the outputs follow the parameters set so far (for hosts that read them there). */
+static void outputs_in_initialization(PlantCore *core) {
+    CoreLogger logger = core->logger;
+    if (core->now.mode != INITIALIZATION) return;
+    core->logger = NULL; /* a bad value is reported by the exit from initialization, not here */
+    (void)make_state(core, "get");
+    core->logger = logger;
+    core->now.have_state = 0;
+}
+
+int core_get_real(PlantCore *core, const char *call_name, const unsigned *vr, size_t n, double *values) {
+    size_t k;
+    int outputs = 0;
+    for (k = 0; k < n; ++k) {
+        if (core_check_reference(core, call_name, vr[k], TYPE_REAL)) return CORE_ERROR;
+        outputs = outputs || VARIABLES[vr[k]].causality == CAUSALITY_OUTPUT;
+    }
+    if (outputs) outputs_in_initialization(core);
+    for (k = 0; k < n; ++k) values[k] = core->now.values[vr[k]];
+    return CORE_OK;
+}
+
+int core_get_boolean(PlantCore *core, const char *call_name, const unsigned *vr, size_t n, int *values) {
+    size_t k;
+    for (k = 0; k < n; ++k)
+        if (core_check_reference(core, call_name, vr[k], TYPE_BOOLEAN)) return CORE_ERROR;
+    for (k = 0; k < n; ++k) values[k] = core->now.values[vr[k]] != 0.0;
+    return CORE_OK;
+}
+
+static int check_settable(PlantCore *core, const char *call_name, unsigned vr) {
+    const VariableInfo *v = &VARIABLES[vr];
+    if (v->causality == CAUSALITY_OUTPUT)
+        return core_fail(core, "%s: %s is an output; a host may not set it", call_name, v->name);
+    if (v->causality == CAUSALITY_PARAMETER && !v->tunable && core->now.mode >= STEPPING)
+        return core_fail(core, "%s: %s is a fixed parameter; set it before the end of initialization", call_name,
+                         v->name);
+    return CORE_OK;
+}
+
+int core_set_real(PlantCore *core, const char *call_name, const unsigned *vr, size_t n, const double *values) {
+    size_t k;
+    for (k = 0; k < n; ++k)
+        if (core_check_reference(core, call_name, vr[k], TYPE_REAL) || check_settable(core, call_name, vr[k]))
+            return CORE_ERROR;
+    for (k = 0; k < n; ++k) core->now.values[vr[k]] = values[k]; /* checked where they are used */
+    return CORE_OK;
+}
+
+int core_set_boolean(PlantCore *core, const char *call_name, const unsigned *vr, size_t n, const int *values) {
+    size_t k;
+    for (k = 0; k < n; ++k)
+        if (core_check_reference(core, call_name, vr[k], TYPE_BOOLEAN) || check_settable(core, call_name, vr[k]))
+            return CORE_ERROR;
+    for (k = 0; k < n; ++k) core->now.values[vr[k]] = values[k] ? 1.0 : 0.0;
+    return CORE_OK;
+}
+
+/* -- stepping ------------------------------------------------------------------------------------- */
+int core_do_step(PlantCore *core, const char *call_name, double current, double step) {
+    double p[N_PARAMS], forces[6], wrench[6], next[12], lengths[6], rates[6], h, end;
+    const double *in[5] = {next, forces, wrench, p, &h};
+    double *out[1] = {next};
+    char when[64];
+    int k, leg, pieces, finite = 1;
+    if (core->now.mode != STEPPING || !core->now.have_state)
+        return core_fail(core, "%s: the plant is not initialized (the exit from initialization failed or was not "
+                               "called)", call_name);
+    if (!(isfinite(step) && step > 0 && step <= MAX_STEP_SIZE))
+        return core_fail(core, "%s: step size = %.4g s is out of range; allowed: greater than 0 and at most %g s",
+                         call_name, step, MAX_STEP_SIZE);
+    if (parameters_changed(core)) {
+        if (check_parameters(core, call_name)) return CORE_ERROR;
+        remember_parameters(core);
+    }
+    for (k = 0; k < 6; ++k) {
+        forces[k] = core->now.values[VR_FORCES + k];
+        wrench[k] = core->now.values[VR_WRENCH + k];
+        if (!isfinite(forces[k]))
+            return core_fail(core, "%s: %s = %g is not finite; allowed: a finite real number", call_name,
+                             VARIABLES[VR_FORCES + k].name, forces[k]);
+        if (!isfinite(wrench[k]))
+            return core_fail(core, "%s: %s = %g is not finite; allowed: a finite real number", call_name,
+                             VARIABLES[VR_WRENCH + k].name, wrench[k]);
+    }
+    parameter_vector(core->now.values, p);
+    pieces = (int)ceil(step / NOMINAL_STEP - 1e-9);
+    if (pieces < 1) pieces = 1;
+    h = step / pieces;
+    memcpy(next, core->now.state, sizeof next);
+    for (k = 0; k < pieces && finite; ++k) { /* a diverged state is reported below, not integrated on */
+        int j;
+        call(core, native_step, in, 5, out, 1);
+        for (j = 0; j < 12; ++j) finite = finite && isfinite(next[j]);
+    }
+    end = current + step;
+    if (!finite || fabs(next[4]) > MAX_ABS_PITCH)
+        return core_fail(core,
+                         "%s: the plant state left the valid region at t = %.4f s (pitch = %.4g rad, finite = %s); "
+                         "the forces [%.4g, %.4g, %.4g, %.4g, %.4g, %.4g] N drove it away",
+                         call_name, end, next[4], finite ? "True" : "False", forces[0], forces[1], forces[2],
+                         forces[3], forces[4], forces[5]);
+    legs_of(core, next, lengths, rates);
+    snprintf(when, sizeof when, " at t = %.4f s", end);
+    leg = outside_stroke(core, lengths);
+    if (leg >= 0) {
+        if (core->now.values[VR_STROKE_POLICY] != 0.0) /* the state stays as it was */
+            return core_fail(core, "%s: " STROKE_MESSAGE, call_name, leg + 1, leg + 1, lengths[leg],
+                             core->now.values[VR_L_min], core->now.values[VR_L_max], when);
+        warn(core, STROKE_MESSAGE, leg + 1, leg + 1, lengths[leg], core->now.values[VR_L_min],
+             core->now.values[VR_L_max], when);
+    }
+    memcpy(core->now.state, next, sizeof next);
+    core->now.time = end;
+    publish(core);
+    return CORE_OK;
+}
+
+/* -- FMU state -------------------------------------------------------------------------------------- */
+size_t core_state_size(void) { return sizeof(SavedState); }
+
+void core_save(const PlantCore *core, void *state) {
+    SavedState *saved = state;
+    memcpy(saved->magic, STATE_MAGIC, sizeof saved->magic);
+    memcpy(saved->guid, MODEL_GUID, sizeof saved->guid);
+    saved->snapshot = core->now;
+}
+
+int core_check_state(PlantCore *core, const char *call_name, const void *state, size_t size) {
+    const SavedState *saved = state;
+    if (saved == NULL || size != sizeof *saved || memcmp(saved->magic, STATE_MAGIC, sizeof saved->magic) != 0 ||
+        memcmp(saved->guid, MODEL_GUID, sizeof saved->guid) != 0)
+        return core_fail(core, "%s: not a state saved by %s", call_name, MODEL_IDENTIFIER_TEXT);
+    return CORE_OK;
+}
+
+void core_restore(PlantCore *core, const void *state) { core->now = ((const SavedState *)state)->snapshot; }

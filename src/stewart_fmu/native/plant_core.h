@@ -1,0 +1,50 @@
+/* The native plant's core, shared by its FMI 2.0 and FMI 3.0 layers: values, checks, step, state.
+ *
+ * The FMI layers only translate calls and statuses (both standards number OK, Warning, Discard
+ * and Error alike: 0 to 3). Every function that can fail logs why through the instance's logger
+ * and returns CORE_ERROR; the instance stays usable.
+ */
+#ifndef PLANT_CORE_H
+#define PLANT_CORE_H
+
+#include <stddef.h>
+
+#include "plant_variables.h"
+
+enum { CORE_OK = 0, CORE_WARNING = 1, CORE_ERROR = 3 };
+
+/* Receives a message: status (CORE_*), category ("logStatusError", ...), text. */
+typedef void (*CoreLogger)(void *environment, int status, const char *category, const char *text);
+
+typedef struct PlantCore PlantCore;
+
+PlantCore *core_new(CoreLogger logger, void *environment, int logging);
+void core_free(PlantCore *core);
+void core_set_logging(PlantCore *core, int on);
+void core_reset(PlantCore *core);
+
+int core_setup(PlantCore *core, double start_time);
+int core_enter_initialization(PlantCore *core, const char *call);
+int core_exit_initialization(PlantCore *core, const char *call);
+void core_terminate(PlantCore *core);
+double core_time(const PlantCore *core);
+
+/* type: TYPE_REAL or TYPE_BOOLEAN (Booleans are passed as ints 0 or 1). */
+int core_check_reference(PlantCore *core, const char *call, unsigned vr, int type);
+int core_get_real(PlantCore *core, const char *call, const unsigned *vr, size_t n, double *values);
+int core_set_real(PlantCore *core, const char *call, const unsigned *vr, size_t n, const double *values);
+int core_get_boolean(PlantCore *core, const char *call, const unsigned *vr, size_t n, int *values);
+int core_set_boolean(PlantCore *core, const char *call, const unsigned *vr, size_t n, const int *values);
+
+int core_do_step(PlantCore *core, const char *call, double current, double step);
+
+/* FMU state: an opaque block of core_state_size() bytes, serializable as it is. */
+size_t core_state_size(void);
+void core_save(const PlantCore *core, void *state);
+int core_check_state(PlantCore *core, const char *call, const void *state, size_t size);
+void core_restore(PlantCore *core, const void *state);
+
+/* Log a message on the instance's logger (printf format). */
+int core_fail(PlantCore *core, const char *format, ...);
+
+#endif
