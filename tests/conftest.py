@@ -15,7 +15,7 @@ from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import StewartPlatformModel
-from stewart_fmu.native.build import build_native
+from stewart_fmu.native.build import VARIANTS, build_native
 from stewart_fmu.trajectories import get_trajectory
 
 STEP = 0.01
@@ -38,8 +38,9 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("fmus")
     for recipe in RECIPES.values():
         build_fmu(recipe, folder)
-    if c_compiler() is not None:  # the native plant (C), from the PythonFMU plant's variables
-        build_native(folder / "StewartPlatform.fmu", folder)
+    if c_compiler() is not None:  # the native plant (C, FMI 2.0 and 3.0), from the PythonFMU plant's variables
+        for variant in VARIANTS:
+            build_native(folder / "StewartPlatform.fmu", folder, variant)
     return folder
 
 

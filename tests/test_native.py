@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_xml
@@ -23,7 +24,15 @@ from stewart_fmu.cosim.run import swap_fmus
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, RATE_NAMES, StewartPlatformModel
+from stewart_fmu.model.platform import (
+    FORCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    RATE_NAMES,
+    WRENCH_NAMES,
+    StewartPlatformModel,
+)
 
 pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMU needs gcc")
 FMI2_ERROR = 3
@@ -33,6 +42,39 @@ HOST_SOURCE = Path(__file__).parent / "c_host" / "native_host.c"
 @pytest.fixture(scope="module")
 def native(fmu_dir: Path) -> Path:
     return fmu_dir / "StewartPlatformNative.fmu"
+
+
+@pytest.fixture(scope="module")
+def native3(fmu_dir: Path) -> Path:
+    return fmu_dir / "StewartPlatformNative3.fmu"
+
+
+class Fmi3Host:
+    """The FMI 3.0 native plant through fmpy's FMU3Slave, by variable name, its messages kept."""
+
+    def __init__(self, path: Path, name: str) -> None:
+        description = read_model_description(str(path))
+        self.references = {v.name: v.valueReference for v in description.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        self.slave = FMU3Slave(
+            guid=description.guid,
+            unzipDirectory=fmpy.extract(str(path)),
+            modelIdentifier=description.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self.slave.instantiate(
+            logMessage=lambda env, status, category, text: self.messages.append((status, text.decode()))
+        )
+
+    def set(self, **values: float) -> None:
+        self.slave.setFloat64([self.references[n] for n in values], list(values.values()))
+
+    def get(self, *names: str) -> list[float]:
+        return self.slave.getFloat64([self.references[n] for n in names])
+
+    def close(self) -> None:
+        self.slave.terminate()
+        self.slave.freeInstance()
 
 
 def _described(path: Path) -> dict:
@@ -197,3 +239,98 @@ def test_the_source_fmu_builds_from_its_sources_alone(native: Path, tmp_path: Pa
         finally:
             host.close()
     assert np.abs(np.array(results[0]) - np.array(results[1])).max() < 1e-12
+
+
+def test_fmi3_variant_is_valid_and_has_the_python_plants_variables(native3: Path, fmu_dir: Path) -> None:
+    assert validate_fmu(str(native3)) == []
+    python = {v.name: v for v in read_model_description(str(fmu_dir / "StewartPlatform.fmu")).modelVariables}
+    ours = {v.name: v for v in read_model_description(str(native3)).modelVariables}
+    assert set(ours) - set(python) == {"time"}  # FMI 3.0's independent variable
+    for name, variable in python.items():
+        other = ours[name]
+        assert (other.valueReference, other.causality, other.unit, other.description) == (
+            variable.valueReference,
+            variable.causality,
+            variable.unit,
+            variable.description,
+        ), name
+        assert other.type == ("Boolean" if variable.type == "Boolean" else "Float64"), name
+        if variable.causality != "output" and variable.type == "Boolean":
+            assert str(other.start).lower() == str(variable.start).lower(), name
+        elif variable.causality != "output":
+            assert float(other.start) == float(variable.start), name
+    with zipfile.ZipFile(native3) as archive:
+        names = set(archive.namelist())
+    assert {
+        "sources/buildDescription.xml",
+        "sources/fmi3_plant.c",
+        "binaries/x86_64-linux/StewartPlatformNative3.so",
+    } <= names
+
+
+def test_fmi3_variant_replays_the_python_plants_closed_loop(tmp_path: Path, fmu_dir: Path, native3: Path) -> None:
+    # The PythonFMU plant in the NMPC loop with the 1 Hz sine force from 1 s; its recorded inputs
+    # replayed into the FMI 3.0 plant give its recorded outputs at every step.
+    name = "circle_osc_sine_nmpc"
+    (tmp_path / name).mkdir()
+    (tmp_path / name / SSD_FILE).write_text(robustness_xml(name, str(fmu_dir)))
+    frame = Master(load_scenario(tmp_path / name), progress=False).run(2.0)
+    inputs = [f"platform.{n}" for n in FORCE_NAMES + WRENCH_NAMES]
+    outputs = POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES
+    host = Fmi3Host(native3, "replay")
+    try:
+        host.slave.enterInitializationMode()
+        host.slave.exitInitializationMode()
+        got = [host.get(*outputs)]
+        for k in range(len(frame) - 1):
+            host.set(**dict(zip(FORCE_NAMES + WRENCH_NAMES, frame[inputs].to_numpy()[k + 1], strict=True)))
+            host.slave.doStep(0.01 * k, 0.01)
+            got.append(host.get(*outputs))
+    finally:
+        host.close()
+    expected = frame[[f"platform.{n}" for n in outputs]].to_numpy()
+    assert np.abs(np.array(got) - expected).max() < 1e-12
+    assert np.abs(frame[inputs[6:]].to_numpy()).max() > 1.0  # the wrench did act
+
+
+def test_fmi3_variant_refuses_bad_input_and_keeps_its_state(native3: Path) -> None:
+    host = Fmi3Host(native3, "bad3")
+    try:
+        host.slave.enterInitializationMode()
+        host.set(L_max=0.3)  # shorter than L_min
+        with pytest.raises(Exception, match="status 3"):
+            host.slave.exitInitializationMode()
+        assert any("L_max = 0.3 m must be greater than L_min = 0.4 m" in text for _, text in host.messages)
+    finally:
+        host.close()
+    host = Fmi3Host(native3, "usable3")
+    try:
+        host.slave.enterInitializationMode()
+        host.slave.exitInitializationMode()
+        host.set(**dict.fromkeys(FORCE_NAMES, 3.9), Mz_ext=float("inf"))
+        with pytest.raises(Exception, match="status 3"):
+            host.slave.doStep(0.0, 0.01)
+        assert host.messages[-1] == (3, "fmi3DoStep: Mz_ext = inf is not finite; allowed: a finite real number")
+        host.set(Mz_ext=0.0)
+        host.slave.doStep(0.0, 0.01)
+        saved = host.slave.serializeFMUState(host.slave.getFMUState())
+        then = host.get(*POSE_NAMES, *RATE_NAMES, "time")
+        host.slave.doStep(0.01, 0.01)
+        host.slave.setFMUState(host.slave.deserializeFMUState(saved))
+        assert host.get(*POSE_NAMES, *RATE_NAMES, "time") == then
+    finally:
+        host.close()
+
+
+def test_fmi3_source_fmu_builds_from_its_build_description(native3: Path, tmp_path: Path) -> None:
+    if shutil.which("cmake") is None:
+        pytest.skip("fmpy builds source FMUs with cmake")
+    from fmpy.build import build_platform_binary
+
+    folder = tmp_path / "from_sources"
+    with zipfile.ZipFile(native3) as archive:
+        archive.extractall(folder)
+    shutil.rmtree(folder / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(folder.resolve(), tmp_path / "build")
+    assert (folder / "binaries" / "x86_64-linux" / "StewartPlatformNative3.so").is_file()

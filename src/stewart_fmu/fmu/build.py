@@ -181,10 +181,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from fmpy.validation import validate_fmu
 
-    from stewart_fmu.native.build import MODEL_IDENTIFIER as NATIVE
-    from stewart_fmu.native.build import build_native
+    from stewart_fmu.native.build import VARIANTS, build_native
 
-    everything = [*RECIPES, NATIVE]
+    everything = [*RECIPES, *VARIANTS]
     parser = argparse.ArgumentParser(description="Build the stewart-fmu FMUs")
     parser.add_argument("names", nargs="*", help=f"FMUs to build: {', '.join(everything)} (default: all)")
     parser.add_argument("--out", type=Path, default=Path("fmus"), help="output folder (default: fmus)")
@@ -194,14 +193,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: unknown FMU {unknown[0]!r}; allowed: {', '.join(everything)}", file=sys.stderr)
         return 2
     names = args.names or everything
-    if NATIVE in names and "StewartPlatform" not in names and not (args.out / "StewartPlatform.fmu").is_file():
+    native = [name for name in names if name in VARIANTS]
+    if native and "StewartPlatform" not in names and not (args.out / "StewartPlatform.fmu").is_file():
         names = ["StewartPlatform", *names]  # the native plant's variables come from the PythonFMU plant's
     for name in names:
-        if name == NATIVE:
+        if name in VARIANTS:
             try:
-                path = build_native(args.out / "StewartPlatform.fmu", args.out)
+                path = build_native(args.out / "StewartPlatform.fmu", args.out, name)
             except RuntimeError as error:
-                print(f"warning: {NATIVE}.fmu not built: {error}", file=sys.stderr)
+                print(f"warning: {name}.fmu not built: {error}", file=sys.stderr)
                 continue
         else:
             path = build_fmu(RECIPES[name], args.out)

@@ -17,6 +17,7 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -41,10 +42,32 @@ from stewart_fmu.model.platform import (
 )
 
 MODEL_IDENTIFIER = "StewartPlatformNative"
+"""The FMI 2.0 variant's model identifier (and file stem) ..."""
+MODEL_IDENTIFIER_3 = "StewartPlatformNative3"
+"""... and the FMI 3.0 variant's."""
 HERE = Path(__file__).resolve().parent
 MODEL_SOURCE = "stewart_model"
-SOURCES = ("fmi2_plant.c", "plant_core.c", f"{MODEL_SOURCE}.c")
-HAND_WRITTEN = ("fmi2_plant.c", "plant_core.c", "plant_core.h")
+CORE_SOURCES = ("plant_core.c", "plant_core.h")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One FMI version of the native plant: its identifier, FMI layer and binary folder."""
+
+    model_identifier: str
+    layer: str
+    platform: str
+
+    @property
+    def sources(self) -> tuple[str, ...]:
+        """The C files a tool compiles (the headers beside them)."""
+        return (self.layer, "plant_core.c", f"{MODEL_SOURCE}.c")
+
+
+VARIANTS = {
+    MODEL_IDENTIFIER: Variant(MODEL_IDENTIFIER, "fmi2_plant.c", "linux64"),
+    MODEL_IDENTIFIER_3: Variant(MODEL_IDENTIFIER_3, "fmi3_plant.c", "x86_64-linux"),
+}
 _NAMED = (
     "L_min",
     "L_max",
@@ -130,7 +153,7 @@ def variables_header(guid: str, model_identifier: str = MODEL_IDENTIFIER) -> str
         f"#define MAX_ABS_PITCH {MAX_ABS_PITCH_RAD!r}",
         f"#define MAX_STEP_SIZE {float(MAX_STEP_SIZE_S)!r}",
         f"#define NOMINAL_STEP {NOMINAL_STEP_S!r}",
-        "enum { TYPE_REAL, TYPE_BOOLEAN, TYPE_INTEGER, TYPE_STRING };",
+        "enum { TYPE_REAL, TYPE_BOOLEAN, TYPE_INTEGER, TYPE_STRING, TYPE_FLOAT32 };",
         "enum { CAUSALITY_PARAMETER, CAUSALITY_INPUT, CAUSALITY_OUTPUT };",
         *(f"#define {key} {value}" for key, value in indices.items()),
         "typedef struct {",
@@ -150,25 +173,97 @@ def variables_header(guid: str, model_identifier: str = MODEL_IDENTIFIER) -> str
     return "\n".join(lines)
 
 
-def model_description(python_xml: bytes, guid: str) -> bytes:
+def model_description_2(python_xml: bytes, guid: str, variant: Variant) -> bytes:
     """The PythonFMU plant's ``modelDescription.xml`` made this FMU's: identifier, GUID, tool, source files."""
     root = ElementTree.fromstring(python_xml)
-    root.set("modelName", MODEL_IDENTIFIER)
+    root.set("modelName", variant.model_identifier)
     root.set("guid", guid)
     root.set("generationTool", "stewart-fmu (CasADi generated C and an FMI 2.0 layer)")
     cosimulation = root.find("CoSimulation")
-    cosimulation.set("modelIdentifier", MODEL_IDENTIFIER)
+    cosimulation.set("modelIdentifier", variant.model_identifier)
     cosimulation.set("needsExecutionTool", "false")
     cosimulation.set("canNotUseMemoryManagementFunctions", "true")
     files = ElementTree.SubElement(cosimulation, "SourceFiles")
-    for name in SOURCES:
+    for name in variant.sources:
         ElementTree.SubElement(files, "File", name=name)
+    return _xml(root)
+
+
+def _xml(root: ElementTree.Element) -> bytes:
     ElementTree.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="utf-8") + b"\n"
 
 
-def build_native(python_plant: Path, destination: Path) -> Path:
-    """Build ``destination/StewartPlatformNative.fmu`` from the PythonFMU plant FMU ``python_plant``.
+def _text(value: object) -> str:
+    return ("true" if value else "false") if isinstance(value, bool) else repr(float(value))
+
+
+def model_description_3(python_xml: bytes, guid: str, variant: Variant) -> bytes:
+    """The FMI 3.0 ``modelDescription.xml``: the PythonFMU plant's variables, value references and units."""
+    python = ElementTree.fromstring(python_xml)
+    root = ElementTree.Element(
+        "fmiModelDescription",
+        fmiVersion="3.0",
+        modelName=variant.model_identifier,
+        instantiationToken=guid,
+        description=python.get("description", ""),
+        author=python.get("author", ""),
+        generationTool="stewart-fmu (CasADi generated C and an FMI 3.0 layer)",
+        variableNamingConvention="structured",
+    )
+    ElementTree.SubElement(
+        root,
+        "CoSimulation",
+        modelIdentifier=variant.model_identifier,
+        canHandleVariableCommunicationStepSize="true",
+        canGetAndSetFMUState="true",
+        canSerializeFMUState="true",
+        canBeInstantiatedOnlyOncePerProcess="false",
+        hasEventMode="false",
+    )
+    units = ElementTree.SubElement(root, "UnitDefinitions")
+    for unit in sorted({"s"} | {v.unit for v in StewartPlatform.VARIABLES if v.unit}):
+        ElementTree.SubElement(units, "Unit", name=unit)
+    ElementTree.SubElement(root, "DefaultExperiment", startTime="0", stopTime="20", stepSize="0.01")
+    listing = ElementTree.SubElement(root, "ModelVariables")
+    time = {"name": "time", "valueReference": str(len(StewartPlatform.VARIABLES)), "causality": "independent"}
+    ElementTree.SubElement(listing, "Float64", time, variability="continuous", description="Simulation time", unit="s")
+    outputs = []
+    for reference, variable in enumerate(StewartPlatform.VARIABLES):
+        attributes = {"name": variable.name, "valueReference": str(reference), "causality": variable.causality}
+        if variable.causality == "parameter":
+            tunable = variable.tunable or variable.name in PlatformParameters.names()
+            attributes["variability"] = "tunable" if tunable else "fixed"
+        else:
+            attributes["variability"] = "continuous"
+        attributes["description"] = variable.description
+        if variable.causality == "output":
+            outputs.append(reference)
+        else:
+            attributes["start"] = _text(variable.start)
+        if not isinstance(variable.start, bool) and variable.unit:
+            attributes["unit"] = variable.unit
+        ElementTree.SubElement(listing, "Boolean" if isinstance(variable.start, bool) else "Float64", attributes)
+    structure = ElementTree.SubElement(root, "ModelStructure")
+    for reference in outputs:  # outputs change only in fmi3DoStep: they depend on no input directly
+        ElementTree.SubElement(structure, "Output", valueReference=str(reference), dependencies="")
+    for reference in outputs:
+        ElementTree.SubElement(structure, "InitialUnknown", valueReference=str(reference), dependencies="")
+    return _xml(root)
+
+
+def build_description(variant: Variant) -> bytes:
+    """FMI 3.0's ``sources/buildDescription.xml``: what a tool compiles."""
+    root = ElementTree.Element("fmiBuildDescription", fmiVersion="3.0")
+    configuration = ElementTree.SubElement(root, "BuildConfiguration", modelIdentifier=variant.model_identifier)
+    files = ElementTree.SubElement(configuration, "SourceFileSet", language="C99")
+    for name in variant.sources:
+        ElementTree.SubElement(files, "SourceFile", name=name)
+    return _xml(root)
+
+
+def build_native(python_plant: Path, destination: Path, model_identifier: str = MODEL_IDENTIFIER) -> Path:
+    """Build ``destination/<model_identifier>.fmu`` (FMI 2.0 or 3.0) from the PythonFMU plant FMU ``python_plant``.
 
     Raises
     ------
@@ -176,6 +271,7 @@ def build_native(python_plant: Path, destination: Path) -> Path:
         No C compiler, or it failed (its message).
 
     """
+    variant = VARIANTS[model_identifier]
     compiler = c_compiler()
     if compiler is None:
         raise RuntimeError("no C compiler (gcc) found")
@@ -189,39 +285,30 @@ def build_native(python_plant: Path, destination: Path) -> Path:
             generator.add(function)
         generator.generate(f"{sources}/")
         digest = hashlib.sha256((sources / f"{MODEL_SOURCE}.c").read_bytes())
-        for name in HAND_WRITTEN:
+        for name in (variant.layer, *CORE_SOURCES):
             text = (HERE / name).read_text()
             digest.update(text.encode())
             (sources / name).write_text(text)
-        guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"stewart-fmu:{MODEL_IDENTIFIER}:{digest.hexdigest()}"))
-        (sources / "plant_variables.h").write_text(variables_header(guid))
-        library = Path(temp, "binaries", "linux64", f"{MODEL_IDENTIFIER}.so")
+        guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"stewart-fmu:{variant.model_identifier}:{digest.hexdigest()}"))
+        (sources / "plant_variables.h").write_text(variables_header(guid, variant.model_identifier))
+        if variant.layer.startswith("fmi3"):
+            (sources / "buildDescription.xml").write_bytes(build_description(variant))
+            description = model_description_3(python_xml, guid, variant)
+        else:
+            description = model_description_2(python_xml, guid, variant)
+        library = Path(temp, "binaries", variant.platform, f"{variant.model_identifier}.so")
         library.parent.mkdir(parents=True)
         headers = Path(fmpy.__file__).parent / "c-code"
-        result = subprocess.run(
-            [
-                compiler,
-                "-O2",
-                "-shared",
-                "-fPIC",
-                "-fvisibility=default",
-                f"-I{headers}",
-                f"-I{sources}",
-                *(str(sources / name) for name in SOURCES),
-                "-o",
-                str(library),
-                "-lm",
-            ],
-            capture_output=True,
-            text=True,
-        )
+        command = [compiler, "-O2", "-shared", "-fPIC", f"-I{headers}", f"-I{sources}"]
+        command += [*(str(sources / name) for name in variant.sources), "-o", str(library), "-lm"]
+        result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
             raise RuntimeError(f"gcc failed: {result.stderr.strip()}")
         destination.mkdir(parents=True, exist_ok=True)
-        target = destination / f"{MODEL_IDENTIFIER}.fmu"
+        target = destination / f"{variant.model_identifier}.fmu"
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as fmu:
-            fmu.writestr("modelDescription.xml", model_description(python_xml, guid))
-            fmu.write(library, f"binaries/linux64/{MODEL_IDENTIFIER}.so")
+            fmu.writestr("modelDescription.xml", description)
+            fmu.write(library, f"binaries/{variant.platform}/{variant.model_identifier}.so")
             for path in sorted(sources.iterdir()):
                 fmu.write(path, f"sources/{path.name}")
     return target

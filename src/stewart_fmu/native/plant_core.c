@@ -280,8 +280,8 @@ double core_time(const PlantCore *core) { return core->now.time; }
 
 /* -- variables -------------------------------------------------------------------------------------- */
 static const char *type_name(int type) {
-    static const char *names[4] = {"Real", "Boolean", "Integer", "String"};
-    return type >= 0 && type < 4 ? names[type] : "?";
+    static const char *names[5] = {"Real", "Boolean", "Integer", "String", "Float32"};
+    return type >= 0 && type < 5 ? names[type] : "?";
 }
 
 int core_check_reference(PlantCore *core, const char *call_name, unsigned vr, int type) {
