@@ -32,6 +32,7 @@ from stewart_fmu.control.nmpc_baseline import IpoptNmpc, ResidualFunctions
 from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.run import swap_fmus
 from stewart_fmu.cosim.ssp import load_scenario
 from stewart_fmu.fmu.build import COMPILE_CACHE
 from stewart_fmu.model.compiled import compile_function
@@ -216,13 +217,26 @@ def main(argv: list[str] | None = None) -> None:
 
     if not args.no_scenario:
         folder = REPO / "scenarios" / "circle_osc_nmpc"
-        start = time.perf_counter()
-        Master(load_scenario(folder), progress=False).run()
-        wall = time.perf_counter() - start
-        print(
-            f"whole scenario circle_osc_nmpc (20 s, 2000 steps, three FMUs): {wall:.2f} s wall, "
-            f"{20 / wall:.1f} x real time"
-        )
+        native = REPO / "fmus" / "StewartPlatformNative.fmu"
+        plants = {"PythonFMU plant": None, "native plant": native if native.exists() else None}
+        walls = {}
+        for label, plant in plants.items():
+            if label != "PythonFMU plant" and plant is None:
+                print("whole scenario with the native plant: not built (make fmus builds it where gcc is found)")
+                continue
+            scenario = load_scenario(folder)
+            if plant is not None:
+                swap_fmus(scenario, {"platform": plant})
+            start = time.perf_counter()
+            Master(scenario, progress=False).run()
+            walls[label] = wall = time.perf_counter() - start
+            print(
+                f"whole scenario circle_osc_nmpc (20 s, 2000 steps, three FMUs), {label}: {wall:.2f} s wall, "
+                f"{20 / wall:.1f} x real time"
+            )
+        if len(walls) == 2:
+            saved = 1 - walls["native plant"] / walls["PythonFMU plant"]
+            print(f"  the native plant takes {saved:.0%} off the wall time")
 
 
 if __name__ == "__main__":
