@@ -233,6 +233,13 @@ def _export_fmu(args: argparse.Namespace) -> None:
     print(f"wrote {export_container(args.scenario, out)} (run it with: fmpy simulate {out} --stop-time 20)")
 
 
+def _export_ssp(args: argparse.Namespace) -> None:
+    from stewart_fmu.cosim.ssp_archive import export_ssp
+
+    out = args.out or Path("fmus") / f"{args.scenario.resolve().name}.ssp"
+    print(f"wrote {export_ssp(args.scenario, out)} (libcosim, ecos, OMSimulator and `stewart-fmu run {out}` open it)")
+
+
 def _env(args: argparse.Namespace) -> None:
     from stewart_fmu.fmu.python_env import embedding_environment
 
@@ -333,7 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     from stewart_fmu.cosim.master import ENGINES
 
     run = commands.add_parser("run", help="run a scenario with the project's master: results.csv, metrics.json, PNGs")
-    run.add_argument("scenario", type=Path, help="scenario folder, for example scenarios/circle_osc_nmpc")
+    run.add_argument(
+        "scenario", type=Path, help="scenario folder or .ssp archive, for example scenarios/circle_osc_nmpc"
+    )
     run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
     run.add_argument("--engine", choices=ENGINES, default="master", help="co-simulation engine")
     run.add_argument(
@@ -357,6 +366,11 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("scenario", type=Path, help="scenario folder")
     export.add_argument("--out", type=Path, help="FMU to write (default: fmus/<scenario>.fmu)")
     export.set_defaults(run=_export_fmu)
+
+    ssp = commands.add_parser("export-ssp", help="write a scenario as one .ssp archive (the SSD and its FMUs)")
+    ssp.add_argument("scenario", type=Path, help="scenario folder")
+    ssp.add_argument("--out", type=Path, help="archive to write (default: fmus/<scenario>.ssp)")
+    ssp.set_defaults(run=_export_ssp)
 
     _add_study_commands(commands)
 

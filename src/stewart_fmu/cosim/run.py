@@ -67,7 +67,12 @@ def run_scenario_folder(
     raises (:class:`~stewart_fmu.cosim.master.StoppedRunError`). ``fmus`` swaps components' FMUs
     (component name -> FMU file) without editing the SSD (the master engine only).
     """
-    scenario = load_scenario(folder)
+    if Path(folder).suffix == ".ssp" and Path(folder).is_file():
+        from stewart_fmu.cosim.ssp_archive import load_scenario_archive
+
+        scenario = load_scenario_archive(folder)
+    else:
+        scenario = load_scenario(folder)
     if fmus:
         if engine != "master":
             raise ScenarioError(f"--fmu: {engine} reads the FMUs the SSD names; swap them with the master engine")

@@ -17,7 +17,6 @@
 from __future__ import annotations
 
 import importlib
-import os
 import subprocess
 import sys
 import tempfile
@@ -36,14 +35,14 @@ from stewart_fmu.fmu.base import CoreSlave
 from stewart_fmu.fmu.carried_code import copy_carried_code
 from stewart_fmu.fmu.python_env import embedding_environment
 from stewart_fmu.fmu.variables import Variable
-from stewart_fmu.model.compiled import c_compiler
+from stewart_fmu.model.compiled import CACHE_DIR, c_compiler
 
 FMU_DIR = Path(__file__).resolve().parent
 SHIM_SOURCE = FMU_DIR / "status_shim.c"
 RUNTIME_REQUIREMENTS = FMU_DIR / "requirements.txt"
 
 
-COMPILE_CACHE = Path(os.environ.get("STEWART_FMU_CACHE", Path.home() / ".cache" / "stewart-fmu"))
+COMPILE_CACHE = CACHE_DIR
 """Where compiled libraries are kept between builds (set STEWART_FMU_CACHE to move it)."""
 
 

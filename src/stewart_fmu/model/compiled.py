@@ -9,6 +9,7 @@ reused; when it cannot be built or loaded, the caller falls back to the uncompil
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
 import subprocess
 import tempfile
@@ -16,6 +17,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import casadi as ca
+
+CACHE_DIR = Path(os.environ.get("STEWART_FMU_CACHE", Path.home() / ".cache" / "stewart-fmu"))
+"""The project's cache: compiled libraries, unpacked SSP archives (set STEWART_FMU_CACHE to move it)."""
 
 
 def c_compiler() -> str | None:
