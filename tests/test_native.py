@@ -334,3 +334,59 @@ def test_fmi3_source_fmu_builds_from_its_build_description(native3: Path, tmp_pa
     (tmp_path / "build").mkdir()
     build_platform_binary(folder.resolve(), tmp_path / "build")
     assert (folder / "binaries" / "x86_64-linux" / "StewartPlatformNative3.so").is_file()
+
+
+_INPUTS = FORCE_NAMES + WRENCH_NAMES
+_OUTPUTS = POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES
+
+
+@pytest.mark.parametrize("step", [0.01, 0.03])  # one piece, and three chained
+def test_directional_derivatives_are_those_of_the_step(native: Path, step: float) -> None:
+    """d(outputs after a step)/d(inputs) along a seed, against central differences of fmi2DoStep."""
+    host = FmuHost(native, "derivatives")
+    try:
+        host.initialize()
+        host.set(**dict.fromkeys(FORCE_NAMES, 3.9), Fx_ext=0.3, My_ext=-0.05)
+        for k in range(10):
+            host.slave.doStep(step * k, step)
+        inputs = [host.variables[n].valueReference for n in _INPUTS]
+        outputs = [host.variables[n].valueReference for n in _OUTPUTS]
+        seed = np.random.default_rng(2).normal(size=12)
+        derivative = np.array(host.slave.getDirectionalDerivative(outputs, inputs, list(seed)))
+        now, held = host.slave.getFMUstate(), np.array(host.get(*_INPUTS))
+        ends = []
+        for sign in (1, -1):
+            host.slave.setFMUstate(now)
+            host.slave.setReal(inputs, list(held + sign * 1e-4 * seed))
+            host.slave.doStep(10 * step, step)
+            ends.append(np.array(host.get(*_OUTPUTS)))
+        differences = (ends[0] - ends[1]) / 2e-4
+        # (central differences of step 1e-4 are good to about 1e-8 relative here; a wrong chain is off by O(1))
+        assert np.abs(derivative - differences).max() < 1e-7 * np.abs(differences).max()
+        assert np.abs(differences).max() > 1e-3
+        with pytest.raises(FMICallException):  # an input is not an unknown
+            host.slave.getDirectionalDerivative(inputs[:1], inputs, list(seed))
+        assert any("the unknowns must be outputs" in m for m in host.errors())
+    finally:
+        host.close()
+
+
+def test_fmi3_directional_derivatives_equal_the_fmi2_variants(native: Path, native3: Path) -> None:
+    seed = list(np.random.default_rng(3).normal(size=12))
+    two = FmuHost(native, "derivatives2")
+    three = Fmi3Host(native3, "derivatives3")
+    try:
+        two.initialize()
+        three.slave.enterInitializationMode()
+        three.slave.exitInitializationMode()
+        for host in (two, three):
+            host.set(**dict.fromkeys(FORCE_NAMES, 3.9), Fz_ext=0.5)
+            host.slave.doStep(0.0, 0.01)
+        inputs = [three.references[n] for n in _INPUTS]
+        outputs = [three.references[n] for n in _OUTPUTS]
+        assert three.slave.getDirectionalDerivative(outputs, inputs, seed) == two.slave.getDirectionalDerivative(
+            outputs, inputs, seed
+        )
+    finally:
+        two.close()
+        three.close()

@@ -26,7 +26,7 @@ import fmpy
 
 from stewart_fmu.errors import MAX_STEP_SIZE_S
 from stewart_fmu.fmu.stewart_platform_fmu import StewartPlatform
-from stewart_fmu.model.compiled import c_compiler
+from stewart_fmu.model.compiled import CACHE_DIR, c_compiler
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import NOMINAL_STEP_S, rk4_step_function
@@ -82,17 +82,42 @@ _NAMED = (
 
 
 def model_functions() -> list[ca.Function]:
-    """The CasADi functions the C glue calls: ``native_step``, ``native_outputs``, ``native_home_legs``."""
+    """The CasADi functions the core calls.
+
+    ``native_step``, ``native_outputs`` and ``native_home_legs``, and the forward derivatives of
+    the first two in one direction (``fwd1_native_step``, ``fwd1_native_outputs``: CasADi's
+    forward mode, for the directional derivatives of the outputs after a step).
+    """
     model = StewartModel()
     step = rk4_step_function(model.loaded_ode, model.n_params)
     x, force, wrench = ca.MX.sym("x", 12), ca.MX.sym("F", 6), ca.MX.sym("w", 6)
     p, h = ca.MX.sym("p", model.n_params), ca.MX.sym("h")
     q, qd = x[:6], x[6:]
+    native_step = ca.Function("native_step", [x, force, wrench, p, h], [step(x, force, wrench, p, h)])
+    native_outputs = ca.Function("native_outputs", [x, p], [model.leg_lengths(q, p), model.leg_rates(q, qd, p)])
     return [
-        ca.Function("native_step", [x, force, wrench, p, h], [step(x, force, wrench, p, h)]),
-        ca.Function("native_outputs", [x, p], [model.leg_lengths(q, p), model.leg_rates(q, qd, p)]),
+        native_step,
+        native_outputs,
         ca.Function("native_home_legs", [p], [model.leg_vectors(ca.DM(HOME_POSE), p)]),
+        native_step.forward(1),
+        native_outputs.forward(1),
     ]
+
+
+def _compiled_model(compiler: str, source: Path) -> Path:
+    """The generated model compiled to an object file, cached by the source's hash (gcc takes half a minute)."""
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+    target = CACHE_DIR / f"{MODEL_SOURCE}_{digest}.o"
+    if not target.exists():
+        CACHE_DIR.mkdir(parents=True, exist_ok=True)
+        partial = target.with_suffix(".o.partial")
+        result = subprocess.run(
+            [compiler, "-O2", "-fPIC", "-c", str(source), "-o", str(partial)], capture_output=True, text=True
+        )
+        if result.returncode != 0:
+            raise RuntimeError(f"gcc failed on the model: {result.stderr.strip()}")
+        partial.replace(target)
+    return target
 
 
 def _c_string(text: str) -> str:
@@ -183,6 +208,7 @@ def model_description_2(python_xml: bytes, guid: str, variant: Variant) -> bytes
     cosimulation.set("modelIdentifier", variant.model_identifier)
     cosimulation.set("needsExecutionTool", "false")
     cosimulation.set("canNotUseMemoryManagementFunctions", "true")
+    cosimulation.set("providesDirectionalDerivative", "true")
     files = ElementTree.SubElement(cosimulation, "SourceFiles")
     for name in variant.sources:
         ElementTree.SubElement(files, "File", name=name)
@@ -220,6 +246,7 @@ def model_description_3(python_xml: bytes, guid: str, variant: Variant) -> bytes
         canSerializeFMUState="true",
         canBeInstantiatedOnlyOncePerProcess="false",
         hasEventMode="false",
+        providesDirectionalDerivatives="true",
     )
     units = ElementTree.SubElement(root, "UnitDefinitions")
     for unit in sorted({"s"} | {v.unit for v in StewartPlatform.VARIABLES if v.unit}):
@@ -299,8 +326,10 @@ def build_native(python_plant: Path, destination: Path, model_identifier: str = 
         library = Path(temp, "binaries", variant.platform, f"{variant.model_identifier}.so")
         library.parent.mkdir(parents=True)
         headers = Path(fmpy.__file__).parent / "c-code"
+        model = _compiled_model(compiler, sources / f"{MODEL_SOURCE}.c")
         command = [compiler, "-O2", "-shared", "-fPIC", f"-I{headers}", f"-I{sources}"]
-        command += [*(str(sources / name) for name in variant.sources), "-o", str(library), "-lm"]
+        command += [*(str(sources / name) for name in variant.sources if name != f"{MODEL_SOURCE}.c"), str(model)]
+        command += ["-o", str(library), "-lm"]
         result = subprocess.run(command, capture_output=True, text=True)
         if result.returncode != 0:
             raise RuntimeError(f"gcc failed: {result.stderr.strip()}")

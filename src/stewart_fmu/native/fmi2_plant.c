@@ -145,10 +145,12 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return (fmi2Status)core_fail(CORE(c), "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder 0)");
 }
 
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
-                                        const fmi2ValueReference z[], size_t nz, const fmi2Real du[], fmi2Real dz[]) {
-    (void)u, (void)nu, (void)z, (void)nz, (void)du, (void)dz;
-    return (fmi2Status)core_fail(CORE(c), "fmi2GetDirectionalDerivative: not provided");
+/* FMI 2.0 names the unknowns first (z, their references vUnknown_ref) and the knowns second. */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference unknowns[], size_t n_unknowns,
+                                        const fmi2ValueReference knowns[], size_t n_knowns, const fmi2Real seed[],
+                                        fmi2Real sensitivity[]) {
+    return (fmi2Status)core_directional_derivative(CORE(c), "fmi2GetDirectionalDerivative", unknowns, n_unknowns,
+                                                   knowns, n_knowns, seed, sensitivity);
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {

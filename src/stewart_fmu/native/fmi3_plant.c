@@ -242,9 +242,10 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[]
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t n_unknowns,
                                         const fmi3ValueReference knowns[], size_t n_knowns, const fmi3Float64 seed[],
                                         size_t n_seed, fmi3Float64 sensitivity[], size_t n_sensitivity) {
-    (void)unknowns, (void)n_unknowns, (void)knowns, (void)n_knowns, (void)seed, (void)n_seed, (void)sensitivity,
-        (void)n_sensitivity;
-    NOT_HERE(instance);
+    if (n_seed != n_knowns || n_sensitivity != n_unknowns)
+        REFUSE(instance, "the plant's variables are scalars: nSeed must be nKnowns, nSensitivity nUnknowns");
+    return (fmi3Status)core_directional_derivative(CORE(instance), "fmi3GetDirectionalDerivative", unknowns,
+                                                   n_unknowns, knowns, n_knowns, seed, sensitivity);
 }
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t n_unknowns,
                                     const fmi3ValueReference knowns[], size_t n_knowns, const fmi3Float64 seed[],

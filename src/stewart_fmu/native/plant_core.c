@@ -24,6 +24,7 @@ typedef struct {
     double values[N_VARIABLES];   /* Reals, and Booleans as 0 or 1, by value reference */
     double state[12];             /* [q; q'] */
     double time;
+    double last_step;             /* the last step's size (s): the directional derivatives are of such a step */
     int mode;
     int have_state;               /* the state was made from valid parameters */
     double accepted[N_VARIABLES]; /* the parameters last validated */
@@ -217,12 +218,12 @@ static int make_state(PlantCore *core, const char *call_name) {
 PlantCore *core_new(CoreLogger logger, void *environment, int logging) {
     PlantCore *core = calloc(1, sizeof *core);
     casadi_int n[4] = {0, 0, 0, 0}, m[4];
-    int (*work[3])(casadi_int *, casadi_int *, casadi_int *, casadi_int *) = {
-        native_step_work, native_outputs_work, native_home_legs_work};
+    int (*work[5])(casadi_int *, casadi_int *, casadi_int *, casadi_int *) = {
+        native_step_work, native_outputs_work, native_home_legs_work, fwd1_native_step_work, fwd1_native_outputs_work};
     int k, j;
     if (core == NULL) return NULL;
     core->logger = logger, core->environment = environment, core->logging = logging;
-    for (k = 0; k < 3; ++k) {
+    for (k = 0; k < 5; ++k) {
         work[k](&m[0], &m[1], &m[2], &m[3]);
         for (j = 0; j < 4; ++j) n[j] = m[j] > n[j] ? m[j] : n[j];
     }
@@ -250,6 +251,7 @@ void core_reset(PlantCore *core) {
     int k;
     memset(&core->now, 0, sizeof core->now);
     for (k = 0; k < N_VARIABLES; ++k) core->now.values[k] = VARIABLES[k].start;
+    core->now.last_step = NOMINAL_STEP;
     core->now.mode = INSTANTIATED;
 }
 
@@ -352,6 +354,14 @@ int core_set_boolean(PlantCore *core, const char *call_name, const unsigned *vr,
 }
 
 /* -- stepping ------------------------------------------------------------------------------------- */
+/* A step is integrated in pieces of at most the nominal step (the integrator's tuning). */
+static int pieces_of(double step, double *h) {
+    int pieces = (int)ceil(step / NOMINAL_STEP - 1e-9);
+    if (pieces < 1) pieces = 1;
+    *h = step / pieces;
+    return pieces;
+}
+
 int core_do_step(PlantCore *core, const char *call_name, double current, double step) {
     double p[N_PARAMS], forces[6], wrench[6], next[12], lengths[6], rates[6], h, end;
     const double *in[5] = {next, forces, wrench, p, &h};
@@ -379,9 +389,7 @@ int core_do_step(PlantCore *core, const char *call_name, double current, double 
                              VARIABLES[VR_WRENCH + k].name, wrench[k]);
     }
     parameter_vector(core->now.values, p);
-    pieces = (int)ceil(step / NOMINAL_STEP - 1e-9);
-    if (pieces < 1) pieces = 1;
-    h = step / pieces;
+    pieces = pieces_of(step, &h);
     memcpy(next, core->now.state, sizeof next);
     for (k = 0; k < pieces && finite; ++k) { /* a diverged state is reported below, not integrated on */
         int j;
@@ -407,7 +415,65 @@ int core_do_step(PlantCore *core, const char *call_name, double current, double 
     }
     memcpy(core->now.state, next, sizeof next);
     core->now.time = end;
+    core->now.last_step = step;
     publish(core);
+    return CORE_OK;
+}
+
+/* -- directional derivatives --------------------------------------------------------------------- */
+int core_directional_derivative(PlantCore *core, const char *call_name, const unsigned *unknowns, size_t n_unknowns,
+                                const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity) {
+    double p[N_PARAMS], forces[6], wrench[6], x[12], next[12], dx[12], dnext[12], dinputs[12] = {0};
+    double zero_p[N_PARAMS] = {0}, zero = 0.0, dlengths[6], drates[6], h;
+    const double *step_in[5] = {x, forces, wrench, p, &h};
+    double *step_out[1] = {next};
+    const double *fwd_in[11] = {x, forces, wrench, p, &h, NULL, dx, dinputs, dinputs + 6, zero_p, &zero};
+    double *fwd_out[1] = {dnext};
+    const double *out_in[6] = {next, p, NULL, NULL, dx, zero_p};
+    double *out_out[2] = {dlengths, drates};
+    size_t k;
+    int j, piece, pieces;
+    if (core->now.mode != STEPPING || !core->now.have_state)
+        return core_fail(core, "%s: the plant is not initialized", call_name);
+    for (k = 0; k < n_knowns; ++k) {
+        if (knowns[k] >= 12)
+            return core_fail(core, "%s: the knowns must be inputs (F1 .. Mz_ext, value references 0 .. 11); got %u",
+                             call_name, knowns[k]);
+        if (!isfinite(seed[k])) return core_fail(core, "%s: seed %zu = %g is not finite", call_name, k, seed[k]);
+        dinputs[knowns[k]] += seed[k];
+    }
+    for (k = 0; k < n_unknowns; ++k)
+        if (unknowns[k] < VR_STATE || unknowns[k] >= VR_LEG_RATES + 6)
+            return core_fail(core, "%s: the unknowns must be outputs (x .. dL6, value references %d .. %d); got %u",
+                             call_name, VR_STATE, VR_LEG_RATES + 5, unknowns[k]);
+    for (j = 0; j < 6; ++j) {
+        forces[j] = core->now.values[VR_FORCES + j];
+        wrench[j] = core->now.values[VR_WRENCH + j];
+        if (!isfinite(forces[j]) || !isfinite(wrench[j]))
+            return core_fail(core, "%s: the inputs must be finite (%s)", call_name,
+                             VARIABLES[isfinite(forces[j]) ? VR_WRENCH + j : VR_FORCES + j].name);
+    }
+    /* The outputs after a step like the last one (its size), from now, with the inputs held over all its
+       pieces (their seed the same in each): forward mode through the pieces, the state's sensitivity
+       carried from one piece to the next. */
+    parameter_vector(core->now.values, p);
+    pieces = pieces_of(core->now.last_step, &h);
+    memcpy(x, core->now.state, sizeof x);
+    memset(dx, 0, sizeof dx);
+    for (piece = 0; piece < pieces; ++piece) {
+        call(core, native_step, step_in, 5, step_out, 1);
+        call(core, fwd1_native_step, fwd_in, 11, fwd_out, 1);
+        memcpy(x, next, sizeof x);
+        memcpy(dx, dnext, sizeof dx);
+    }
+    memcpy(next, x, sizeof next);
+    call(core, fwd1_native_outputs, out_in, 6, out_out, 2);
+    for (k = 0; k < n_unknowns; ++k) {
+        unsigned vr = unknowns[k];
+        sensitivity[k] = vr < VR_LEGS        ? dx[vr - VR_STATE]
+                         : vr < VR_LEG_RATES ? dlengths[vr - VR_LEGS]
+                                             : drates[vr - VR_LEG_RATES];
+    }
     return CORE_OK;
 }
 

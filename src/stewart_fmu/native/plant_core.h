@@ -38,6 +38,11 @@ int core_set_boolean(PlantCore *core, const char *call, const unsigned *vr, size
 
 int core_do_step(PlantCore *core, const char *call, double current, double step);
 
+/* The derivatives of outputs (x .. dL6) after a step of the last step's size from now, the inputs
+   held, along the seed on inputs (F1 .. Mz_ext): sensitivity = sum over knowns of d unknown/d known * seed. */
+int core_directional_derivative(PlantCore *core, const char *call, const unsigned *unknowns, size_t n_unknowns,
+                                const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity);
+
 /* FMU state: an opaque block of core_state_size() bytes, serializable as it is. */
 size_t core_state_size(void);
 void core_save(const PlantCore *core, void *state);
