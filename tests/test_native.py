@@ -390,3 +390,39 @@ def test_fmi3_directional_derivatives_equal_the_fmi2_variants(native: Path, nati
     finally:
         two.close()
         three.close()
+
+
+def _wine() -> str | None:
+    return shutil.which("wine64") or next((p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
+
+
+@pytest.mark.skipif(
+    shutil.which("x86_64-w64-mingw32-gcc") is None or _wine() is None, reason="needs mingw-w64 and wine"
+)
+def test_the_win64_binary_runs_the_c_host_under_wine_with_the_linux_numbers(native: Path, tmp_path: Path) -> None:
+    folder = Path(fmpy.extract(str(native), unzipdir=str(tmp_path / "native")))
+    dll = folder / "binaries" / "win64" / "StewartPlatformNative.dll"
+    imports = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", str(dll)], capture_output=True, text=True).stdout
+    assert {line.split()[-1] for line in imports.splitlines() if "DLL Name" in line} == {"KERNEL32.dll", "msvcrt.dll"}
+    host = tmp_path / "native_host.exe"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["x86_64-w64-mingw32-gcc", "-O1", f"-I{headers}", str(HOST_SOURCE), "-o", str(host)], check=True)
+    guid = read_model_description(str(native)).guid
+    run = subprocess.run(
+        [_wine(), str(host), str(dll), guid],
+        env={"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    states = {
+        line.split()[0]: np.array(line.split()[1:], dtype=float)
+        for line in run.stdout.splitlines()
+        if line[:2] in ("a ", "b ")
+    }
+    for name, push in (("a", 0.0), ("b", 0.2)):
+        plant = Plant(StewartPlatformModel())
+        for _ in range(100):
+            plant.step(np.full(6, 3.8662107), 0.01, [push, 0, 0, 0, 0, 0])
+        assert np.abs(states[name] - plant.state).max() < 1e-12, name

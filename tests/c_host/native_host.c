@@ -5,7 +5,6 @@
  * restores a saved and serialized state, and prints the final states (%.17g) for the test to
  * compare with the PythonFMU plant. Exits 0 only when every check held.
  */
-#include <dlfcn.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -14,7 +13,21 @@
 
 #include "fmi2Functions.h"
 
-#define LOAD(name) name##TYPE *name = (name##TYPE *)dlsym(library, #name)
+#ifdef _WIN32 /* also built with mingw-w64 for the win64 binary, run under wine */
+#include <windows.h>
+#define OPEN(path) ((void *)LoadLibraryA(path))
+#define SYMBOL(library, name) ((void *)GetProcAddress((HMODULE)(library), name))
+#define CLOSE(library) FreeLibrary((HMODULE)(library))
+#define OPEN_ERROR "LoadLibrary failed"
+#else
+#include <dlfcn.h>
+#define OPEN(path) dlopen(path, RTLD_NOW | RTLD_LOCAL)
+#define SYMBOL(library, name) dlsym(library, name)
+#define CLOSE(library) dlclose(library)
+#define OPEN_ERROR dlerror()
+#endif
+
+#define LOAD(name) name##TYPE *name = (name##TYPE *)SYMBOL(library, #name)
 #define CHECK(condition, ...)                 \
     do {                                      \
         if (!(condition)) {                   \
@@ -50,8 +63,8 @@ int main(int argc, char **argv) {
     size_t size;
     int k, errors;
     CHECK(argc == 3, "usage: native_host BINARY GUID");
-    library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    CHECK(library != NULL, "dlopen: %s", dlerror());
+    library = OPEN(argv[1]);
+    CHECK(library != NULL, "loading %s: %s", argv[1], OPEN_ERROR);
     {
         LOAD(fmi2Instantiate);
         LOAD(fmi2SetupExperiment);
@@ -117,6 +130,6 @@ int main(int argc, char **argv) {
         fmi2Terminate(a), fmi2Terminate(b);
         fmi2FreeInstance(a), fmi2FreeInstance(b);
     }
-    dlclose(library);
+    CLOSE(library);
     return 0;
 }

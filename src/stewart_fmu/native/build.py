@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import shutil
 import subprocess
 import tempfile
 import uuid
@@ -50,13 +51,18 @@ MODEL_SOURCE = "stewart_model"
 CORE_SOURCES = ("plant_core.c", "plant_core.h")
 
 
+WINDOWS_COMPILER = "x86_64-w64-mingw32-gcc"
+"""mingw-w64's cross compiler: where it is found, the FMUs also carry a win64 binary."""
+
+
 @dataclass(frozen=True)
 class Variant:
-    """One FMI version of the native plant: its identifier, FMI layer and binary folder."""
+    """One FMI version of the native plant: its identifier, FMI layer and binary folders (Linux, Windows)."""
 
     model_identifier: str
     layer: str
     platform: str
+    windows_platform: str
 
     @property
     def sources(self) -> tuple[str, ...]:
@@ -65,8 +71,8 @@ class Variant:
 
 
 VARIANTS = {
-    MODEL_IDENTIFIER: Variant(MODEL_IDENTIFIER, "fmi2_plant.c", "linux64"),
-    MODEL_IDENTIFIER_3: Variant(MODEL_IDENTIFIER_3, "fmi3_plant.c", "x86_64-linux"),
+    MODEL_IDENTIFIER: Variant(MODEL_IDENTIFIER, "fmi2_plant.c", "linux64", "win64"),
+    MODEL_IDENTIFIER_3: Variant(MODEL_IDENTIFIER_3, "fmi3_plant.c", "x86_64-linux", "x86_64-windows"),
 }
 _NAMED = (
     "L_min",
@@ -107,17 +113,33 @@ def model_functions() -> list[ca.Function]:
 def _compiled_model(compiler: str, source: Path) -> Path:
     """The generated model compiled to an object file, cached by the source's hash (gcc takes half a minute)."""
     digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-    target = CACHE_DIR / f"{MODEL_SOURCE}_{digest}.o"
+    target = CACHE_DIR / f"{MODEL_SOURCE}_{Path(compiler).name}_{digest}.o"
     if not target.exists():
         CACHE_DIR.mkdir(parents=True, exist_ok=True)
         partial = target.with_suffix(".o.partial")
+        position_independent = [] if compiler == WINDOWS_COMPILER else ["-fPIC"]
         result = subprocess.run(
-            [compiler, "-O2", "-fPIC", "-c", str(source), "-o", str(partial)], capture_output=True, text=True
+            [compiler, "-O2", *position_independent, "-c", str(source), "-o", str(partial)],
+            capture_output=True,
+            text=True,
         )
         if result.returncode != 0:
-            raise RuntimeError(f"gcc failed on the model: {result.stderr.strip()}")
+            raise RuntimeError(f"{compiler} failed on the model: {result.stderr.strip()}")
         partial.replace(target)
     return target
+
+
+def _link(compiler: str, sources: Path, variant: Variant, library: Path) -> None:
+    """Compile the FMI layer and the core with ``compiler`` and link them with the cached model into ``library``."""
+    headers = Path(fmpy.__file__).parent / "c-code"
+    windows = compiler == WINDOWS_COMPILER
+    command = [compiler, "-O2", "-shared", *([] if windows else ["-fPIC"]), f"-I{headers}", f"-I{sources}"]
+    command += [str(sources / name) for name in variant.sources if name != f"{MODEL_SOURCE}.c"]
+    command += [str(_compiled_model(compiler, sources / f"{MODEL_SOURCE}.c")), "-o", str(library), "-lm"]
+    library.parent.mkdir(parents=True, exist_ok=True)
+    result = subprocess.run(command, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"{compiler} failed: {result.stderr.strip()}")
 
 
 def _c_string(text: str) -> str:
@@ -323,21 +345,17 @@ def build_native(python_plant: Path, destination: Path, model_identifier: str = 
             description = model_description_3(python_xml, guid, variant)
         else:
             description = model_description_2(python_xml, guid, variant)
-        library = Path(temp, "binaries", variant.platform, f"{variant.model_identifier}.so")
-        library.parent.mkdir(parents=True)
-        headers = Path(fmpy.__file__).parent / "c-code"
-        model = _compiled_model(compiler, sources / f"{MODEL_SOURCE}.c")
-        command = [compiler, "-O2", "-shared", "-fPIC", f"-I{headers}", f"-I{sources}"]
-        command += [*(str(sources / name) for name in variant.sources if name != f"{MODEL_SOURCE}.c"), str(model)]
-        command += ["-o", str(library), "-lm"]
-        result = subprocess.run(command, capture_output=True, text=True)
-        if result.returncode != 0:
-            raise RuntimeError(f"gcc failed: {result.stderr.strip()}")
+        binaries = {f"binaries/{variant.platform}/{variant.model_identifier}.so": compiler}
+        if shutil.which(WINDOWS_COMPILER) is not None:
+            binaries[f"binaries/{variant.windows_platform}/{variant.model_identifier}.dll"] = WINDOWS_COMPILER
+        for member, tool in binaries.items():
+            _link(tool, sources, variant, Path(temp, member))
         destination.mkdir(parents=True, exist_ok=True)
         target = destination / f"{variant.model_identifier}.fmu"
         with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as fmu:
             fmu.writestr("modelDescription.xml", description)
-            fmu.write(library, f"binaries/{variant.platform}/{variant.model_identifier}.so")
+            for member in binaries:
+                fmu.write(Path(temp, member), member)
             for path in sorted(sources.iterdir()):
                 fmu.write(path, f"sources/{path.name}")
     return target
