@@ -184,6 +184,23 @@ def test_native_fmu_state_round_trips_and_refuses_a_foreign_one(native: Path, fm
         other.close()
 
 
+def _assert_host_ran_the_core_plants_steps(command: list[str], env: dict[str, str]) -> None:
+    """Run the C host (tests/c_host/native_host.c) and compare the states it prints with the core plant's."""
+    run = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    states = {
+        line.split()[0]: np.array(line.split()[1:], dtype=float)
+        for line in run.stdout.splitlines()
+        if line[:2] in ("a ", "b ")
+    }
+    # The same steps on the core plant: static forces for 1 s (a), with a 0.2 N push along x (b).
+    for name, push in (("a", 0.0), ("b", 0.2)):
+        plant = Plant(StewartPlatformModel())
+        for _ in range(100):
+            plant.step(np.full(6, 3.8662107), 0.01, [push, 0, 0, 0, 0, 0])
+        assert np.abs(states[name] - plant.state).max() < 1e-12, name
+
+
 def test_a_plain_c_host_runs_it_with_an_empty_environment_and_valgrind_finds_nothing(
     native: Path, tmp_path: Path
 ) -> None:
@@ -193,15 +210,7 @@ def test_a_plain_c_host_runs_it_with_an_empty_environment_and_valgrind_finds_not
     subprocess.run(["gcc", "-O1", f"-I{headers}", str(HOST_SOURCE), "-o", str(host), "-ldl", "-lm"], check=True)
     binary = str(folder / "binaries" / "linux64" / "StewartPlatformNative.so")
     guid = read_model_description(str(native)).guid
-    run = subprocess.run([str(host), binary, guid], env={}, capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
-    states = {line.split()[0]: np.array(line.split()[1:], dtype=float) for line in run.stdout.splitlines()}
-    # The same steps on the core plant: static forces for 1 s (a), with a 0.2 N push along x (b).
-    for name, push in (("a", 0.0), ("b", 0.2)):
-        plant = Plant(StewartPlatformModel())
-        for _ in range(100):
-            plant.step(np.full(6, 3.8662107), 0.01, [push, 0, 0, 0, 0, 0])
-        assert np.abs(states[name] - plant.state).max() < 1e-12, name
+    _assert_host_ran_the_core_plants_steps([str(host), binary, guid], {})
     if shutil.which("valgrind") is not None:
         checked = subprocess.run(
             ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", str(host), binary, guid],
@@ -408,21 +417,5 @@ def test_the_win64_binary_runs_the_c_host_under_wine_with_the_linux_numbers(nati
     headers = Path(fmpy.__file__).parent / "c-code"
     subprocess.run(["x86_64-w64-mingw32-gcc", "-O1", f"-I{headers}", str(HOST_SOURCE), "-o", str(host)], check=True)
     guid = read_model_description(str(native)).guid
-    run = subprocess.run(
-        [_wine(), str(host), str(dll), guid],
-        env={"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")},
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert run.returncode == 0, run.stderr[-2000:]
-    states = {
-        line.split()[0]: np.array(line.split()[1:], dtype=float)
-        for line in run.stdout.splitlines()
-        if line[:2] in ("a ", "b ")
-    }
-    for name, push in (("a", 0.0), ("b", 0.2)):
-        plant = Plant(StewartPlatformModel())
-        for _ in range(100):
-            plant.step(np.full(6, 3.8662107), 0.01, [push, 0, 0, 0, 0, 0])
-        assert np.abs(states[name] - plant.state).max() < 1e-12, name
+    wine = {"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")}
+    _assert_host_ran_the_core_plants_steps([_wine(), str(host), str(dll), guid], wine)

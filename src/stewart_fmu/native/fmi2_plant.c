@@ -175,51 +175,30 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     return (fmi2Status)core_fail(CORE(c), "fmi2GetStringStatus: no String status");
 }
 
-/* -- FMU state: blocks of core_state_size() bytes ------------------------------------------------- */
+/* -- FMU state (the core's blocks) -------------------------------------------------------------- */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    void *saved = *state != NULL ? *state : malloc(core_state_size());
-    if (saved == NULL) return (fmi2Status)core_fail(CORE(c), "fmi2GetFMUstate: out of memory");
-    core_save(CORE(c), saved);
-    *state = saved;
-    return fmi2OK;
+    return (fmi2Status)core_get_state(CORE(c), "fmi2GetFMUstate", state);
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    if (core_check_state(CORE(c), "fmi2SetFMUstate", state, core_state_size())) return fmi2Error;
-    core_restore(CORE(c), state);
-    return fmi2OK;
+    return (fmi2Status)core_set_state(CORE(c), "fmi2SetFMUstate", state);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
     (void)c;
-    if (state != NULL) {
-        free(*state);
-        *state = NULL;
-    }
+    core_free_state(state);
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    if (core_check_state(CORE(c), "fmi2SerializedFMUstateSize", state, core_state_size())) return fmi2Error;
-    *size = core_state_size();
-    return fmi2OK;
+    return (fmi2Status)core_state_size(CORE(c), "fmi2SerializedFMUstateSize", state, size);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
-    if (core_check_state(CORE(c), "fmi2SerializeFMUstate", state, core_state_size())) return fmi2Error;
-    if (size < core_state_size())
-        return (fmi2Status)core_fail(CORE(c), "fmi2SerializeFMUstate: %zu bytes given, %zu needed", size,
-                                     core_state_size());
-    memcpy(bytes, state, core_state_size());
-    return fmi2OK;
+    return (fmi2Status)core_serialize_state(CORE(c), "fmi2SerializeFMUstate", state, (unsigned char *)bytes, size);
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
-    void *saved;
-    if (core_check_state(CORE(c), "fmi2DeSerializeFMUstate", bytes, size)) return fmi2Error;
-    saved = *state != NULL ? *state : malloc(core_state_size());
-    if (saved == NULL) return (fmi2Status)core_fail(CORE(c), "fmi2DeSerializeFMUstate: out of memory");
-    memcpy(saved, bytes, core_state_size());
-    *state = saved;
-    return fmi2OK;
+    return (fmi2Status)core_deserialize_state(CORE(c), "fmi2DeSerializeFMUstate", (const unsigned char *)bytes, size,
+                                           state);
 }

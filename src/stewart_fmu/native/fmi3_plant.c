@@ -191,51 +191,32 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     NOT_HERE(instance);
 }
 
-/* -- FMU state: blocks of core_state_size() bytes ------------------------------------------------- */
+/* -- FMU state (the core's blocks) -------------------------------------------------------------- */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state) {
-    void *saved = *state != NULL ? *state : malloc(core_state_size());
-    if (saved == NULL) REFUSE(instance, "out of memory");
-    core_save(CORE(instance), saved);
-    *state = saved;
-    return fmi3OK;
+    return (fmi3Status)core_get_state(CORE(instance), "fmi3GetFMUState", state);
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state) {
-    if (core_check_state(CORE(instance), "fmi3SetFMUState", state, core_state_size())) return fmi3Error;
-    core_restore(CORE(instance), state);
-    return fmi3OK;
+    return (fmi3Status)core_set_state(CORE(instance), "fmi3SetFMUState", state);
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state) {
     (void)instance;
-    if (state != NULL) {
-        free(*state);
-        *state = NULL;
-    }
+    core_free_state(state);
     return fmi3OK;
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState state, size_t *size) {
-    if (core_check_state(CORE(instance), "fmi3SerializedFMUStateSize", state, core_state_size())) return fmi3Error;
-    *size = core_state_size();
-    return fmi3OK;
+    return (fmi3Status)core_state_size(CORE(instance), "fmi3SerializedFMUStateSize", state, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
-    if (core_check_state(CORE(instance), "fmi3SerializeFMUState", state, core_state_size())) return fmi3Error;
-    if (size < core_state_size()) REFUSE(instance, "the buffer is smaller than fmi3SerializedFMUStateSize");
-    memcpy(bytes, state, core_state_size());
-    return fmi3OK;
+    return (fmi3Status)core_serialize_state(CORE(instance), "fmi3SerializeFMUState", state, (unsigned char *)bytes, size);
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[], size_t size, fmi3FMUState *state) {
-    void *saved;
-    if (core_check_state(CORE(instance), "fmi3DeserializeFMUState", bytes, size)) return fmi3Error;
-    saved = *state != NULL ? *state : malloc(core_state_size());
-    if (saved == NULL) REFUSE(instance, "out of memory");
-    memcpy(saved, bytes, core_state_size());
-    *state = saved;
-    return fmi3OK;
+    return (fmi3Status)core_deserialize_state(CORE(instance), "fmi3DeserializeFMUState", (const unsigned char *)bytes, size,
+                                           state);
 }
 
 /* -- what a co-simulation FMU without events, clocks or derivatives does not do -------------------- */

@@ -477,17 +477,8 @@ int core_directional_derivative(PlantCore *core, const char *call_name, const un
     return CORE_OK;
 }
 
-/* -- FMU state -------------------------------------------------------------------------------------- */
-size_t core_state_size(void) { return sizeof(SavedState); }
-
-void core_save(const PlantCore *core, void *state) {
-    SavedState *saved = state;
-    memcpy(saved->magic, STATE_MAGIC, sizeof saved->magic);
-    memcpy(saved->guid, MODEL_GUID, sizeof saved->guid);
-    saved->snapshot = core->now;
-}
-
-int core_check_state(PlantCore *core, const char *call_name, const void *state, size_t size) {
+/* -- FMU state: blocks of sizeof(SavedState) bytes, serializable as they are --------------------- */
+static int check_state(PlantCore *core, const char *call_name, const void *state, size_t size) {
     const SavedState *saved = state;
     if (saved == NULL || size != sizeof *saved || memcmp(saved->magic, STATE_MAGIC, sizeof saved->magic) != 0 ||
         memcmp(saved->guid, MODEL_GUID, sizeof saved->guid) != 0)
@@ -495,4 +486,56 @@ int core_check_state(PlantCore *core, const char *call_name, const void *state, 
     return CORE_OK;
 }
 
-void core_restore(PlantCore *core, const void *state) { core->now = ((const SavedState *)state)->snapshot; }
+static SavedState *state_block(PlantCore *core, const char *call_name, void *reuse) {
+    SavedState *block = reuse != NULL ? reuse : malloc(sizeof *block);
+    if (block == NULL) core_fail(core, "%s: out of memory", call_name);
+    return block;
+}
+
+int core_get_state(PlantCore *core, const char *call_name, void **state) {
+    SavedState *saved = state_block(core, call_name, *state);
+    if (saved == NULL) return CORE_ERROR;
+    memcpy(saved->magic, STATE_MAGIC, sizeof saved->magic);
+    memcpy(saved->guid, MODEL_GUID, sizeof saved->guid);
+    saved->snapshot = core->now;
+    *state = saved;
+    return CORE_OK;
+}
+
+int core_set_state(PlantCore *core, const char *call_name, const void *state) {
+    if (check_state(core, call_name, state, sizeof(SavedState))) return CORE_ERROR;
+    core->now = ((const SavedState *)state)->snapshot;
+    return CORE_OK;
+}
+
+void core_free_state(void **state) {
+    if (state == NULL) return;
+    free(*state);
+    *state = NULL;
+}
+
+int core_state_size(PlantCore *core, const char *call_name, const void *state, size_t *size) {
+    if (check_state(core, call_name, state, sizeof(SavedState))) return CORE_ERROR;
+    *size = sizeof(SavedState);
+    return CORE_OK;
+}
+
+int core_serialize_state(PlantCore *core, const char *call_name, const void *state, unsigned char *bytes,
+                         size_t size) {
+    if (check_state(core, call_name, state, sizeof(SavedState))) return CORE_ERROR;
+    if (size < sizeof(SavedState))
+        return core_fail(core, "%s: %zu bytes given, %zu needed", call_name, size, sizeof(SavedState));
+    memcpy(bytes, state, sizeof(SavedState));
+    return CORE_OK;
+}
+
+int core_deserialize_state(PlantCore *core, const char *call_name, const unsigned char *bytes, size_t size,
+                           void **state) {
+    SavedState *saved;
+    if (check_state(core, call_name, bytes, size)) return CORE_ERROR;
+    saved = state_block(core, call_name, *state);
+    if (saved == NULL) return CORE_ERROR;
+    memcpy(saved, bytes, sizeof *saved);
+    *state = saved;
+    return CORE_OK;
+}

@@ -43,11 +43,15 @@ int core_do_step(PlantCore *core, const char *call, double current, double step)
 int core_directional_derivative(PlantCore *core, const char *call, const unsigned *unknowns, size_t n_unknowns,
                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity);
 
-/* FMU state: an opaque block of core_state_size() bytes, serializable as it is. */
-size_t core_state_size(void);
-void core_save(const PlantCore *core, void *state);
-int core_check_state(PlantCore *core, const char *call, const void *state, size_t size);
-void core_restore(PlantCore *core, const void *state);
+/* FMU state: opaque blocks (allocated on a get into a NULL *state), serialized as they are;
+   another FMU's block or bytes are refused. */
+int core_get_state(PlantCore *core, const char *call, void **state);
+int core_set_state(PlantCore *core, const char *call, const void *state);
+void core_free_state(void **state);
+int core_state_size(PlantCore *core, const char *call, const void *state, size_t *size);
+int core_serialize_state(PlantCore *core, const char *call, const void *state, unsigned char *bytes, size_t size);
+int core_deserialize_state(PlantCore *core, const char *call, const unsigned char *bytes, size_t size,
+                           void **state);
 
 /* Log a message on the instance's logger (printf format). */
 int core_fail(PlantCore *core, const char *format, ...);
