@@ -232,7 +232,8 @@ def test_the_source_fmu_builds_from_its_sources_alone(native: Path, tmp_path: Pa
         archive.extractall(folder)
     shutil.rmtree(folder / "binaries")
     (tmp_path / "build").mkdir()
-    build_platform_binary(folder.resolve(), tmp_path / "build")
+    # Debug: gcc -O0 compiles the generated model in seconds (-O2 takes about a minute), the same arithmetic.
+    build_platform_binary(folder.resolve(), tmp_path / "build", configuration="Debug")
     rebuilt = tmp_path / "rebuilt.fmu"
     shutil.make_archive(str(rebuilt.with_suffix("")), "zip", folder)
     os.replace(rebuilt.with_suffix(".zip"), rebuilt)
@@ -341,7 +342,8 @@ def test_fmi3_source_fmu_builds_from_its_build_description(native3: Path, tmp_pa
         archive.extractall(folder)
     shutil.rmtree(folder / "binaries")
     (tmp_path / "build").mkdir()
-    build_platform_binary(folder.resolve(), tmp_path / "build")
+    # Debug: gcc -O0 compiles the generated model in seconds (-O2 takes about a minute), the same arithmetic.
+    build_platform_binary(folder.resolve(), tmp_path / "build", configuration="Debug")
     assert (folder / "binaries" / "x86_64-linux" / "StewartPlatformNative3.so").is_file()
 
 
