@@ -9,12 +9,14 @@ import pandas as pd
 import pytest
 
 from stewart_fmu.cli import main
+from stewart_fmu.model.platform import FORCE_NAMES, WRENCH_NAMES
 
 
 def test_inverse_dynamics_writes_forces_of_trajectory_ii(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["inverse-dynamics", "circle_osc", "--out", str(tmp_path), "--duration", "2"]) == 0
     frame = pd.read_csv(tmp_path / "inverse_dynamics_circle_osc.csv")
-    assert list(frame.columns) == ["time", "F1", "F2", "F3", "F4", "F5", "F6"]
+    assert list(frame.columns) == ["time", *FORCE_NAMES, *WRENCH_NAMES]  # every input of the plant
+    assert not frame[list(WRENCH_NAMES)].to_numpy().any()
     assert len(frame) == 201 and frame["time"].iloc[-1] == pytest.approx(2.0)
     forces = frame.drop(columns="time").to_numpy()
     assert np.all(np.abs(forces) < 20.0)  # the paper's bound holds for the feed-forward alone
@@ -32,5 +34,6 @@ def test_hold_forces_file_has_fmpy_input_layout(tmp_path: Path) -> None:
     out = tmp_path / "forces.csv"
     assert main(["hold-forces", "--out", str(out), "--duration", "1"]) == 0
     frame = pd.read_csv(out)
-    assert list(frame.columns) == ["time", "F1", "F2", "F3", "F4", "F5", "F6"]
+    assert list(frame.columns) == ["time", *FORCE_NAMES, *WRENCH_NAMES]  # every input of the plant
+    assert not frame[list(WRENCH_NAMES)].to_numpy().any()
     assert frame["F1"].mean() == pytest.approx(3.866, abs=0.05)

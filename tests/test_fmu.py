@@ -203,7 +203,8 @@ def test_fmpy_command_line_runs_the_sample_input(plant_fmu: Path, tmp_path: Path
         "--output-file",
         str(output),
     ]
-    subprocess.run(command, check=True, capture_output=True, timeout=300)
+    run = subprocess.run(command, check=True, capture_output=True, text=True, timeout=300)
+    assert "missing input" not in run.stdout + run.stderr  # the sample file has every input
     frame = pd.read_csv(output)
     assert frame["time"].iloc[-1] == pytest.approx(2.0)
     assert len(frame) == 201

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from stewart_fmu.model.platform import FORCE_NAMES, StewartPlatformModel
+from stewart_fmu.model.platform import FORCE_NAMES, WRENCH_NAMES, StewartPlatformModel
 from stewart_fmu.trajectories import Trajectory
 
 
@@ -33,8 +33,10 @@ def hold_forces(model: StewartPlatformModel, pose: np.ndarray, times: np.ndarray
     """Static holding forces at ``pose`` plus a small sine on each leg (N), for open-loop plant runs.
 
     Leg ``i`` gets ``amplitude sin(2 pi t + i)``: a gentle excitation of every mode that keeps the
-    open-loop (unstable) platform inside the stroke for a few seconds.
+    open-loop (unstable) platform inside the stroke for a few seconds. The external wrench columns
+    are zero: the table has every input of the plant, so a host that reads it by name misses none.
     """
     static = model.static_forces(pose)
     forces = static[None, :] + amplitude * np.sin(2 * np.pi * times[:, None] + np.arange(6)[None, :])
-    return pd.DataFrame({"time": times, **dict(zip(FORCE_NAMES, forces.T, strict=True))})
+    wrench = dict.fromkeys(WRENCH_NAMES, np.zeros(len(times)))
+    return pd.DataFrame({"time": times, **dict(zip(FORCE_NAMES, forces.T, strict=True)), **wrench})
