@@ -15,8 +15,7 @@ from stewart_fmu.model.platform import FORCE_NAMES, WRENCH_NAMES
 def test_inverse_dynamics_writes_forces_of_trajectory_ii(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["inverse-dynamics", "circle_osc", "--out", str(tmp_path), "--duration", "2"]) == 0
     frame = pd.read_csv(tmp_path / "inverse_dynamics_circle_osc.csv")
-    assert list(frame.columns) == ["time", *FORCE_NAMES, *WRENCH_NAMES]  # every input of the plant
-    assert not frame[list(WRENCH_NAMES)].to_numpy().any()
+    assert list(frame.columns) == ["time", *FORCE_NAMES]
     assert len(frame) == 201 and frame["time"].iloc[-1] == pytest.approx(2.0)
     forces = frame.drop(columns="time").to_numpy()
     assert np.all(np.abs(forces) < 20.0)  # the paper's bound holds for the feed-forward alone
