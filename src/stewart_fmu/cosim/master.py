@@ -237,7 +237,7 @@ class Master:
         progress: bool = True,
         warn: Callable[[str], None] | None = None,
     ) -> None:
-        algorithm = algorithm or scenario.algorithm or "gauss-seidel"
+        algorithm = scenario.step_order(algorithm)
         if algorithm not in ALGORITHMS:
             raise ScenarioError(f"algorithm = {algorithm!r} is unknown; allowed: {', '.join(ALGORITHMS)}")
         self.scenario = scenario

@@ -82,7 +82,7 @@ def run_scenario_folder(
     if engine != "master" and algorithm not in (None, "jacobi"):
         raise ScenarioError(f"--algorithm {algorithm}: {engine} steps in Jacobi order only")
     label = controller_label(scenario)
-    order = "jacobi" if engine != "master" else algorithm or scenario.algorithm or "gauss-seidel"
+    order = "jacobi" if engine != "master" else scenario.step_order(algorithm)
     warnings = scenario_warnings(scenario, order)
     for message in warnings:
         if warn is not None:

@@ -89,6 +89,10 @@ class Scenario:
     algorithm: str | None = None
     """The step order the scenario is meant for (``gauss-seidel`` or ``jacobi``), None where it names none."""
 
+    def step_order(self, algorithm: str | None = None) -> str:
+        """The step order a run uses: ``algorithm`` when given, else the scenario's, else Gauss-Seidel."""
+        return algorithm or self.algorithm or "gauss-seidel"
+
     def steps_until(self, stop_time: float | None = None) -> int:
         """Number of steps from the start to ``stop_time`` (s; the scenario's by default).
 

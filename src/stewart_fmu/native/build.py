@@ -164,7 +164,7 @@ def variables_header(guid: str, model_identifier: str = MODEL_IDENTIFIER) -> str
         causality = f"CAUSALITY_{variable.causality.upper()}"
         meta = metadata.get(variable.name, {})
         index = parameters.index(variable.name) if variable.name in parameters else -1
-        tunable = 1 if variable.tunable or index >= 0 else 0
+        tunable = int(variable.tunable)
         rows.append(
             f"    {{{_c_string(variable.name)}, {kind}, {causality}, {tunable}, {_c_number(float(variable.start))}, "
             f"{_c_number(meta.get('low', -math.inf))}, {_c_number(meta.get('high', math.inf))}, "
@@ -281,8 +281,7 @@ def model_description_3(python_xml: bytes, guid: str, variant: Variant) -> bytes
     for reference, variable in enumerate(StewartPlatform.VARIABLES):
         attributes = {"name": variable.name, "valueReference": str(reference), "causality": variable.causality}
         if variable.causality == "parameter":
-            tunable = variable.tunable or variable.name in PlatformParameters.names()
-            attributes["variability"] = "tunable" if tunable else "fixed"
+            attributes["variability"] = "tunable" if variable.tunable else "fixed"
         else:
             attributes["variability"] = "continuous"
         attributes["description"] = variable.description
