@@ -183,14 +183,15 @@ class Nmpc:
         self.memory.forget_models()
 
     def set_settings(self, settings: NmpcSettings) -> None:
-        """Change weights, bounds or horizon (a new horizon restarts from a cold plan).
+        """Change weights, bounds or horizon (a new horizon or input delay restarts from a cold plan).
 
         A new sample time relinearises every interval at the next step.
         """
-        horizon_changed = settings.horizon != self.settings.horizon or settings.input_delay != self.settings.input_delay
+        # The plan's length and the committed forces' count are the horizon and the delay.
+        restart = (settings.horizon, settings.input_delay) != (self.settings.horizon, self.settings.input_delay)
         sample_time_changed = settings.sample_time != self.settings.sample_time
         self._build(NmpcProblem(settings, self.params))
-        if horizon_changed:
+        if restart:
             self.reset()
         elif sample_time_changed:
             self.memory.forget_models()
