@@ -54,18 +54,37 @@ def _config(fmu_dir: Path, folder: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.skipif(c_compiler() is None, reason="needs gcc")
-def test_c_host_runs_a_closed_loop_and_exits_cleanly(fmu_dir: Path, tmp_path: Path) -> None:
-    (tmp_path / "config.h").write_text(_config(fmu_dir, tmp_path))
-    host = tmp_path / "host"
+def _build_host(fmu_dir: Path, folder: Path) -> Path:
+    (folder / "config.h").write_text(_config(fmu_dir, folder))
+    host = folder / "host"
     headers = Path(fmpy.__file__).parent / "c-code"
     subprocess.run(
-        [c_compiler(), "-O1", f"-I{headers}", f"-I{tmp_path}", str(HOST_SOURCE), "-o", str(host), "-ldl", "-lm"],
+        [c_compiler(), "-O1", f"-I{headers}", f"-I{folder}", str(HOST_SOURCE), "-o", str(host), "-ldl", "-lm"],
         check=True,
     )
+    return host
+
+
+def _run_clean(*command: str) -> subprocess.CompletedProcess:
     # A clean environment: no LD_PRELOAD, PYTHONHOME or PYTHONPATH; the FMUs find Python themselves.
     environment = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "HOME": os.environ.get("HOME", "/tmp")}
-    result = subprocess.run([str(host)], capture_output=True, text=True, env=environment, timeout=300, check=False)
+    return subprocess.run(list(command), capture_output=True, text=True, env=environment, timeout=300, check=False)
+
+
+@pytest.mark.skipif(c_compiler() is None, reason="needs gcc")
+def test_c_host_runs_a_closed_loop_and_exits_cleanly(fmu_dir: Path, tmp_path: Path) -> None:
+    result = _run_clean(str(_build_host(fmu_dir, tmp_path)))
     assert result.returncode == 0, (result.returncode, result.stdout, result.stderr[-3000:])
     assert "misuse refused 3 of 3; failures 0" in result.stdout
     print(result.stdout.strip())
+
+
+@pytest.mark.skipif(c_compiler() is None, reason="needs gcc")
+def test_calls_after_the_interpreter_is_gone_are_refused_not_a_crash(fmu_dir: Path, tmp_path: Path) -> None:
+    # OMSimulator with a model left alive terminates it from its static destructors at exit,
+    # after the FMUs' Python is finalized: PythonFMU alone crashes there (exit status 139).
+    result = _run_clean(str(_build_host(fmu_dir, tmp_path)), "--leave-alive")
+    assert result.returncode == 0, (result.returncode, result.stdout, result.stderr[-3000:])
+    assert "misuse refused 3 of 3; failures 0" in result.stdout
+    assert "at exit: 6 of 6 terminations refused" in result.stdout
+    assert "fmi2Terminate: refused, the process's Python interpreter has been finalized" in result.stderr

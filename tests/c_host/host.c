@@ -3,6 +3,11 @@
  * loop, trajectory -> PID -> plant for 2 s, then trajectory -> NMPC -> a second plant for 0.2 s.
  * Exits 0 only when every call succeeded and the platforms followed the reference.
  *
+ * With --leave-alive the host does what OMSimulator does with a model left alive: it returns
+ * from main without terminating, and terminates and frees the instances from an exit handler,
+ * which runs after the FMUs' own (registered earlier, so run later), when their Python
+ * interpreter is gone. Each fmi2Terminate must then be refused with fmi2Error, not crash.
+ *
  * The value references, GUIDs and paths come from "config.h", which the test writes from the
  * FMUs' modelDescription.xml (tests/test_c_host.py).
  */
@@ -11,6 +16,7 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "fmi2Functions.h"
 #include "config.h"
@@ -96,9 +102,24 @@ static double position_error(Fmu* trajectory, Fmu* plant)
     return sqrt(pow(pose[0] - reference[0], 2) + pow(pose[1] - reference[1], 2) + pow(pose[2] - reference[2], 2));
 }
 
-int main(void)
+static Fmu* alive[6];
+
+static void terminate_at_exit(void)
 {
-    Fmu trajectory, pid, plant, nmpc, plant2, trajectory2;
+    int refused = 0;
+    for (int i = 0; i < 6; i++) {
+        refused += alive[i]->terminate(alive[i]->c) == fmi2Error;
+        alive[i]->freeInstance(alive[i]->c);
+    }
+    printf("at exit: %d of 6 terminations refused\n", refused);
+    fflush(stdout);
+}
+
+int main(int argc, char** argv)
+{
+    int leave_alive = argc > 1 && strcmp(argv[1], "--leave-alive") == 0;
+    if (leave_alive) atexit(terminate_at_exit); /* before the FMUs register theirs */
+    static Fmu trajectory, pid, plant, nmpc, plant2, trajectory2; /* static: the exit handler uses them */
     const double h = 0.01;
     if (load(&trajectory, TRAJECTORY_BINARY, "trajectory", TRAJECTORY_GUID, TRAJECTORY_RESOURCES)) return 1;
     if (load(&pid, PID_BINARY, "pid", PID_GUID, PID_RESOURCES)) return 1;
@@ -158,6 +179,8 @@ int main(void)
 
     Fmu* all[] = {&trajectory, &pid, &plant, &trajectory2, &nmpc, &plant2};
     for (int i = 0; i < 6; i++) {
+        alive[i] = all[i];
+        if (leave_alive) continue;
         CHECK(all[i]->terminate(all[i]->c));
         all[i]->freeInstance(all[i]->c);
     }

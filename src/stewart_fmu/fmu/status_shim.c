@@ -31,6 +31,12 @@
  * run last registered first), which leaves the later destructors an empty pointer. The shim
  * is linked with -z nodelete, so that the handler stays loaded until exit (and runs then,
  * not when a host unloads the FMU, where a C host's Python would be finalized too early).
+ * A host may still call an instance after that: OMSimulator, left with a live model at exit,
+ * terminates it from its own static destructors, after the interpreter is gone (or, in a
+ * Python host, after Python has finalized itself), and PythonFMU would then crash in
+ * PyGILState_Ensure. So every call first asks the interpreter whether it is still there; if
+ * not, the call is refused with fmi2Error and a message, and fmi2FreeInstance frees only the
+ * shim (the Python object went with the interpreter).
  *
  * Built by `make fmus` (stewart_fmu.fmu.build) with gcc; compiled as the FMU's
  * binaries/linux64/<modelIdentifier>.so.
@@ -65,6 +71,7 @@ typedef struct {
     size_t n_categories;           /* the host's categories (none: all) */
     char** categories;
     fmi2FreeInstanceTYPE* freeInstance;
+    int (*python_initialized)(void); /* Py_IsInitialized of the process's interpreter */
 #define SHIM_SLOT(name) name##TYPE* name;
 #include "status_shim_functions.h"
 #undef SHIM_SLOT
@@ -167,12 +174,24 @@ static void shim_log_error(Shim* shim, const char* format, const char* detail)
                           "logStatusError", format, detail);
 }
 
-/* After fmi2Fatal, PythonFMU has dropped its Python object: a further call would crash the host. */
-static int shim_usable(Shim* shim, const char* call)
+static int shim_python_gone(const Shim* shim)
 {
-    if (!shim->broken) return 1;
+    return shim->python_initialized && !shim->python_initialized();
+}
+
+/* fmi2OK if the instance may be called; else why not, logged, as the status to return. After
+ * fmi2Fatal PythonFMU has dropped its Python object (fmi2Fatal again); after the interpreter's
+ * finalization there is no Python at all (fmi2Error: the call, not the instance, is wrong). */
+static fmi2Status shim_refusal(Shim* shim, const char* call)
+{
+    if (shim_python_gone(shim)) {
+        shim_log_error(shim, "%s: refused, the process's Python interpreter has been finalized (the host called "
+                             "after its exit began); free the instance before the process exits", call);
+        return fmi2Error;
+    }
+    if (!shim->broken) return fmi2OK;
     shim_log_error(shim, "%s: the instance failed fatally before; free it and instantiate a new one", call);
-    return 0;
+    return fmi2Fatal;
 }
 
 const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -189,6 +208,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Shim* shim = (Shim*)calloc(1, sizeof(Shim));
     if (!shim) return NULL;
     shim->freeInstance = (fmi2FreeInstanceTYPE*)dlsym(library, "fmi2FreeInstance");
+    shim->python_initialized = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
 #define SHIM_SLOT(name) shim->name = (name##TYPE*)dlsym(library, #name);
 #include "status_shim_functions.h"
 #undef SHIM_SLOT
@@ -217,7 +237,7 @@ void fmi2FreeInstance(fmi2Component c)
 {
     Shim* shim = (Shim*)c;
     if (!shim) return;
-    shim->freeInstance(shim->inner);
+    if (!shim_python_gone(shim)) shim->freeInstance(shim->inner);
     shim_forget_categories(shim);
     free(shim->name);
     free(shim);
@@ -236,7 +256,8 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
         shim->n_categories = n;
     }
     if (!shim->fmi2SetDebugLogging) return fmi2OK;
-    if (!shim_usable(shim, "fmi2SetDebugLogging")) return fmi2Fatal;
+    fmi2Status refusal = shim_refusal(shim, "fmi2SetDebugLogging");
+    if (refusal != fmi2OK) return refusal;
     shim->error_logged = 0;
     return shim_status(shim, shim->fmi2SetDebugLogging(shim->inner, fmi2True, 0, NULL));
 }
@@ -266,7 +287,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
 {
     Shim* shim = (Shim*)c;
     if (!shim->fmi2DeSerializeFMUstate) return fmi2Error;
-    if (!shim_usable(shim, "fmi2DeSerializeFMUstate")) return fmi2Fatal;
+    fmi2Status refusal = shim_refusal(shim, "fmi2DeSerializeFMUstate");
+    if (refusal != fmi2OK) return refusal;
     if (!b || n < sizeof STATE_PREFIX - 1 || memcmp(b, STATE_PREFIX, sizeof STATE_PREFIX - 1) != 0) {
         shim_log_error(shim, "fmi2DeSerializeFMUstate: %s", "the bytes are not a state saved by " MODEL_IDENTIFIER);
         return fmi2Error;
@@ -291,7 +313,8 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     {                                                                      \
         Shim* shim = (Shim*)c;                                             \
         if (!shim->name) return fmi2Error;                                 \
-        if (!shim_usable(shim, #name)) return fmi2Fatal;                   \
+        fmi2Status refusal = shim_refusal(shim, #name);                    \
+        if (refusal != fmi2OK) return refusal;                             \
         shim->error_logged = 0;                                            \
         return shim_status(shim, shim->name args);                         \
     }
