@@ -32,8 +32,7 @@ from stewart_fmu.control.nmpc_baseline import IpoptNmpc, ResidualFunctions
 from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.run import swap_fmus
-from stewart_fmu.cosim.ssp import load_scenario
+from stewart_fmu.cosim.ssp import load_scenario, swap_fmus
 from stewart_fmu.fmu.build import COMPILE_CACHE
 from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.parameters import PlatformParameters

@@ -1,10 +1,11 @@
-"""Every scenario in libcosim, in ecos and in the project's master (Jacobi order): the largest difference.
+"""Every scenario in libcosim, ecos, OMSimulator and the project's master (Jacobi order): the largest difference.
 
 The NMPC runs with its delay setting for Jacobi order: the ``*_jacobi_nmpc`` robustness
 scenarios, in place of the reference NMPC scenarios (whose setting is Gauss-Seidel's).
 
 Run: ``python benchmarks/crosscheck_libcosim.py [--stop-time 20]`` after ``make fmus`` (ecos needs
-``libtbb.so.12``: ``apt-get install libtbb12``). Prints, per scenario and engine, the largest
+``libtbb.so.12``: ``apt-get install libtbb12``; OMSimulator is left out where it is not found,
+see ``cosim/omsimulator_engine.py``). Prints, per scenario and engine, the largest
 absolute difference over every recorded variable and step (the NMPC's wall times left out)
 and the engines' wall times.
 """
@@ -21,6 +22,7 @@ from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names
 from stewart_fmu.cosim.ecos_engine import run_ecos
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.omsimulator_engine import omsimulator_executable, run_omsimulator
 from stewart_fmu.cosim.robustness import FOLDER
 from stewart_fmu.cosim.ssp import load_scenario
 
@@ -46,7 +48,10 @@ def main() -> None:
         master_wall = time.perf_counter() - start
         ours = ours.iloc[1:].reset_index(drop=True)
         columns = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
-        for engine, run in (("libcosim", run_libcosim), ("ecos", run_ecos)):
+        engines = {"libcosim": run_libcosim, "ecos": run_ecos}
+        if omsimulator_executable() is not None:
+            engines["omsimulator"] = lambda scenario, stop_time, progress: run_omsimulator(scenario, stop_time)
+        for engine, run in engines.items():
             start = time.perf_counter()
             theirs = run(scenario, args.stop_time, progress=False)
             wall = time.perf_counter() - start

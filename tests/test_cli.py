@@ -36,3 +36,14 @@ def test_hold_forces_file_has_fmpy_input_layout(tmp_path: Path) -> None:
     assert list(frame.columns) == ["time", *FORCE_NAMES, *WRENCH_NAMES]  # every input of the plant
     assert not frame[list(WRENCH_NAMES)].to_numpy().any()
     assert frame["F1"].mean() == pytest.approx(3.866, abs=0.05)
+
+
+def test_omsimulator_engine_without_omsimulator_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("STEWART_FMU_OMSIMULATOR", str(tmp_path / "no-such-OMSimulator"))
+    scenario = Path(__file__).parents[1] / "scenarios" / "circle_pid"
+    assert main(["run", str(scenario), "--engine", "omsimulator", "--out", str(tmp_path / "out")]) == 1
+    error = capsys.readouterr().err.strip().splitlines()
+    needs = "error: the omsimulator engine needs OMSimulator: set STEWART_FMU_OMSIMULATOR or put it on the PATH"
+    assert error == [needs]

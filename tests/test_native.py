@@ -20,8 +20,7 @@ from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_xml
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.robustness import robustness_xml
-from stewart_fmu.cosim.run import swap_fmus
-from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
+from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario, swap_fmus
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import (

@@ -14,7 +14,7 @@ from stewart_fmu.cli import main
 from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.robustness import robustness_xml
-from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, load_scenario
+from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, load_scenario, swap_fmus
 from stewart_fmu.cosim.ssp_archive import OMS_NAMESPACE, export_ssp, load_scenario_archive
 
 NAME = "circle_jacobi_nmpc"
@@ -91,3 +91,23 @@ def test_export_ssp_of_a_scenario_whose_fmu_is_missing_fails_in_one_line(tmp_pat
     error = capsys.readouterr().err.strip()
     assert len(error.splitlines()) == 1 and "FMU not found" in error
     assert not (tmp_path / "broken.ssp").exists()
+
+
+def test_export_ssp_packs_a_swapped_fmu_and_the_archive_runs_as_the_swapped_folder(
+    archive: tuple[Path, Path], fmu_dir: Path, tmp_path: Path
+) -> None:
+    native = fmu_dir / "StewartPlatformNative.fmu"
+    if not native.exists():
+        pytest.skip("the native plant needs gcc")
+    folder, _ = archive
+    out = tmp_path / "native.ssp"
+    assert main(["export-ssp", str(folder), "--out", str(out), "--fmu", f"platform={native}"]) == 0
+    with zipfile.ZipFile(out) as ssp:
+        assert "resources/StewartPlatformNative.fmu" in ssp.namelist()
+        assert "resources/StewartPlatform.fmu" not in ssp.namelist()
+    scenario = load_scenario_archive(out)
+    assert scenario.component("platform").source.name == "StewartPlatformNative.fmu"
+    swapped = load_scenario(folder)
+    swap_fmus(swapped, {"platform": native})
+    from_archive = Master(scenario, progress=False).run(SECONDS)
+    assert np.array_equal(_compared(from_archive), _compared(Master(swapped, progress=False).run(SECONDS)))

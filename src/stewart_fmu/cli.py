@@ -150,18 +150,29 @@ def _milli(value: float | None) -> str:
     return "-" if value is None else f"{value * 1e3:.3g}"
 
 
-def _run(args: argparse.Namespace) -> None:
-    from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
-
-    out = args.out or Path("results") / args.scenario.resolve().name
+def _fmu_swaps(args: argparse.Namespace) -> dict[str, Path]:
+    """The ``--fmu COMPONENT=FILE`` options as ``{component: path}``."""
     swaps = {}
     for entry in args.fmu or []:
         name, _, path = entry.partition("=")
         if not name or not path:
             raise StewartError(f"--fmu {entry}; allowed: COMPONENT=FILE.fmu, for example platform=fmus/Other.fmu")
         swaps[name] = Path(path)
+    return swaps
+
+
+def _add_fmu_option(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--fmu", action="append", metavar="COMPONENT=FILE", help="use another FMU for a component (repeatable)"
+    )
+
+
+def _run(args: argparse.Namespace) -> None:
+    from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
+
+    out = args.out or Path("results") / args.scenario.resolve().name
     _, metrics = run_scenario_folder(
-        args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn, args.engine, swaps
+        args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn, args.engine, _fmu_swaps(args)
     )
     summary = (
         f"RMS position error after 1 s {_milli(metrics.get('rms_position_error_after_1s_m'))} mm, "
@@ -237,7 +248,8 @@ def _export_ssp(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.ssp_archive import export_ssp
 
     out = args.out or Path("fmus") / f"{args.scenario.resolve().name}.ssp"
-    print(f"wrote {export_ssp(args.scenario, out)} (libcosim, ecos, OMSimulator and `stewart-fmu run {out}` open it)")
+    written = export_ssp(args.scenario, out, _fmu_swaps(args))
+    print(f"wrote {written} (libcosim, ecos, OMSimulator and `stewart-fmu run {out}` open it)")
 
 
 def _env(args: argparse.Namespace) -> None:
@@ -345,9 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
     run.add_argument("--engine", choices=ENGINES, default="master", help="co-simulation engine")
-    run.add_argument(
-        "--fmu", action="append", metavar="COMPONENT=FILE", help="run a component with another FMU (repeatable)"
-    )
+    _add_fmu_option(run)
     _add_run_options(run)
     run.set_defaults(run=_run)
 
@@ -370,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     ssp = commands.add_parser("export-ssp", help="write a scenario as one .ssp archive (the SSD and its FMUs)")
     ssp.add_argument("scenario", type=Path, help="scenario folder")
     ssp.add_argument("--out", type=Path, help="archive to write (default: fmus/<scenario>.ssp)")
+    _add_fmu_option(ssp)
     ssp.set_defaults(run=_export_ssp)
 
     _add_study_commands(commands)

@@ -20,7 +20,9 @@ from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 
 _FMI_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 """SSP's parameter types, named as FMI 2.0 names the variable types."""
-_NUMERIC = ("Real", "Integer", "Enumeration", "Boolean")
+_NUMERIC = ("Real", "Integer", "Enumeration", "Boolean", "Float64", "Int32")
+"""The types recorded in the results: FMI 2.0's numeric ones and Boolean, and FMI 3.0's Float64
+and Int32 (the native FMI 3.0 plant's, in an engine that runs FMI 3.0)."""
 
 
 def recorded_connectors(spec: ComponentSpec, variables: dict[str, Any]) -> list[str]:

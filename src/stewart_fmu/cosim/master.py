@@ -37,8 +37,8 @@ from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
-ENGINES = ("master", "libcosim", "ecos")
-"""Co-simulation engines a scenario can run in: this master, libcosim or ecos (``run_scenario_folder``)."""
+ENGINES = ("master", "libcosim", "ecos", "omsimulator")
+"""Co-simulation engines a scenario can run in: this master, libcosim, ecos or OMSimulator (``run_scenario_folder``)."""
 
 
 class ComponentCallError(ScenarioError):

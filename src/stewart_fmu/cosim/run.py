@@ -15,7 +15,7 @@ from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import ENGINES, Master, StoppedRunError
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics, has_tracking
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
-from stewart_fmu.cosim.ssp import Scenario, ScenarioError, load_scenario
+from stewart_fmu.cosim.ssp import Scenario, ScenarioError, load_scenario, swap_fmus
 from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
 from stewart_fmu.trajectories import TRAJECTORIES
 
@@ -62,10 +62,10 @@ def run_scenario_folder(
     """Run the scenario in ``folder`` and write its results into ``out``.
 
     ``engine`` is ``"master"`` (the project's, ``algorithm`` gauss-seidel by default or jacobi)
-    or ``"libcosim"`` or ``"ecos"`` (which step in Jacobi order only). A run that fails or is interrupted
-    still writes the rows it made, ``metrics.json`` with the failure and the plots, then
+    or ``"libcosim"``, ``"ecos"`` or ``"omsimulator"`` (which step in Jacobi order only). A run
+    that fails or is interrupted still writes the rows it made, ``metrics.json`` with the failure and the plots, then
     raises (:class:`~stewart_fmu.cosim.master.StoppedRunError`). ``fmus`` swaps components' FMUs
-    (component name -> FMU file) without editing the SSD (the master engine only).
+    (component name -> FMU file) without editing the SSD (not in libcosim or ecos, which read it).
     """
     if Path(folder).suffix == ".ssp" and Path(folder).is_file():
         from stewart_fmu.cosim.ssp_archive import load_scenario_archive
@@ -74,7 +74,7 @@ def run_scenario_folder(
     else:
         scenario = load_scenario(folder)
     if fmus:
-        if engine != "master":
+        if engine in ("libcosim", "ecos"):
             raise ScenarioError(f"--fmu: {engine} reads the FMUs the SSD names; swap them with the master engine")
         swap_fmus(scenario, fmus)
     if engine not in ENGINES:
@@ -95,6 +95,10 @@ def run_scenario_folder(
                 frame = run_libcosim(scenario, stop_time, progress)
             elif engine == "ecos":
                 frame = run_ecos(scenario, stop_time, progress)
+            elif engine == "omsimulator":
+                from stewart_fmu.cosim.omsimulator_engine import run_omsimulator
+
+                frame = run_omsimulator(scenario, stop_time)
             else:
                 master = Master(scenario, order, progress, warn)
                 frame = master.run(stop_time, sink=results.stream)
@@ -110,18 +114,6 @@ def run_scenario_folder(
 def scenario_warnings(scenario: Scenario, algorithm: str) -> list[str]:
     """What will make this run track worse than it could (a controller's delay setting against the step order)."""
     return step_order_warnings(((c.name, c.source.stem, c.parameters) for c in scenario.components), algorithm)
-
-
-def swap_fmus(scenario: Scenario, fmus: dict[str, Path]) -> None:
-    """Use other FMU files for some components (``{component: path}``), checked to exist."""
-    for name, path in fmus.items():
-        component = scenario.component(name)
-        if component is None:
-            names = ", ".join(c.name for c in scenario.components)
-            raise ScenarioError(f"--fmu {name}=...: scenario {scenario.name} has no component {name!r}; it has {names}")
-        if not Path(path).is_file():
-            raise ScenarioError(f"--fmu {name}={path}: no such FMU file")
-        component.source = Path(path).resolve()
 
 
 def controller_label(scenario: Scenario) -> str:

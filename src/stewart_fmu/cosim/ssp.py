@@ -233,3 +233,15 @@ def load_scenario(folder: Path | str) -> Scenario:
                 raise ScenarioError(f"{path}: connection uses {element}.{connector} as an {kind}")
     algorithm = _intended_algorithm(root)
     return Scenario(ssd.system.name or folder.name, folder, components, connections, start, stop, step, algorithm)
+
+
+def swap_fmus(scenario: Scenario, fmus: dict[str, Path]) -> None:
+    """Use other FMU files for some components (``{component: path}``), checked to exist."""
+    for name, path in fmus.items():
+        component = scenario.component(name)
+        if component is None:
+            names = ", ".join(c.name for c in scenario.components)
+            raise ScenarioError(f"--fmu {name}=...: scenario {scenario.name} has no component {name!r}; it has {names}")
+        if not Path(path).is_file():
+            raise ScenarioError(f"--fmu {name}={path}: no such FMU file")
+        component.source = Path(path).resolve()

@@ -16,7 +16,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, Scenario, ScenarioError, load_scenario
+from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, Scenario, ScenarioError, load_scenario, swap_fmus
 from stewart_fmu.model.compiled import CACHE_DIR
 from stewart_fmu.trajectories import TRAJECTORIES
 
@@ -68,8 +68,11 @@ def _openmodelica_master(system: ElementTree.Element, step: float) -> None:
     )
 
 
-def export_ssp(folder: Path, out: Path) -> Path:
+def export_ssp(folder: Path, out: Path, fmus: dict[str, Path] | None = None) -> Path:
     """Write scenario ``folder`` as the archive ``out`` (see the module's docstring); return ``out``.
+
+    ``fmus`` puts other FMU files in for some components (``{component: path}``, as
+    ``stewart-fmu run --fmu`` does), for example the native plant.
 
     Raises
     ------
@@ -78,9 +81,15 @@ def export_ssp(folder: Path, out: Path) -> Path:
 
     """
     scenario = load_scenario(folder)  # checked: the FMUs resolved, the SSD valid
+    swap_fmus(scenario, fmus or {})
+    return write_archive(scenario, out)
+
+
+def write_archive(scenario: Scenario, out: Path) -> Path:
+    """Write a loaded scenario, with its components' FMU files as they are now, as the archive ``out``."""
     for prefix, uri in {**NAMESPACES, "oms": OMS_NAMESPACE}.items():
         ElementTree.register_namespace(prefix, uri)
-    root = ElementTree.parse(Path(folder) / SSD_FILE).getroot()
+    root = ElementTree.parse(scenario.folder / SSD_FILE).getroot()
     files: dict[str, Path] = {}
     for component, spec in zip(root.iter(_element("Component")), scenario.components, strict=True):
         if not spec.source.is_file():

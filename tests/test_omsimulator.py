@@ -1,0 +1,73 @@
+"""The FMUs in OMSimulator (OpenModelica's engine): the same numbers as the master, and a clean exit.
+
+OMSimulator has no wheel; these tests run where it is installed (``$STEWART_FMU_OMSIMULATOR``
+or ``OMSimulator`` on the PATH; a source build takes about ten minutes) and skip elsewhere.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_cosim import H, _scenario
+
+from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS
+from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.omsimulator_engine import omsimulator_executable, run_omsimulator
+from stewart_fmu.cosim.ssp import load_scenario, swap_fmus
+from stewart_fmu.cosim.ssp_archive import write_archive
+
+pytestmark = pytest.mark.skipif(omsimulator_executable() is None, reason="OMSimulator is not installed here")
+
+
+@pytest.mark.parametrize(
+    ("name", "platform", "seconds"),
+    [
+        ("circle_osc_pid", "StewartPlatform", 2.0),
+        ("circle_osc_jacobi_nmpc", "StewartPlatformNative", 1.0),
+        ("eight_jacobi_pid", "StewartPlatformNative3", 2.0),
+    ],
+)
+def test_omsimulator_agrees_with_the_master_in_jacobi_order(
+    tmp_path: Path, fmu_dir: Path, name: str, platform: str, seconds: float
+) -> None:
+    # The FMI 3.0 plant runs in OMSimulator only (the master is FMI 2.0): the FMI 2.0 native
+    # plant, the same core, stands in for it on our side.
+    scenario = load_scenario(_scenario(tmp_path, fmu_dir, name))
+    swap_fmus(scenario, {"platform": fmu_dir / f"{platform}.fmu"})
+    theirs = run_omsimulator(scenario, seconds)
+    ours_scenario = load_scenario(scenario.folder)
+    swap_fmus(ours_scenario, {"platform": fmu_dir / f"{platform.removesuffix('3')}.fmu"})
+    ours = Master(ours_scenario, "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
+    assert list(theirs.columns) == list(ours.columns) and len(theirs) == round(seconds / H)
+    compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
+    assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-11  # measured 5e-13 .. 7e-13
+    assert np.ptp(ours["platform.x"]) > 0.01
+
+
+def test_a_model_left_alive_at_exit_ends_with_an_error_message_not_a_crash(tmp_path: Path, fmu_dir: Path) -> None:
+    # OMSimulator's C API, as a Python program uses it: the model is never deleted, so
+    # OMSimulator terminates it from its static destructors, after Python has finalized.
+    archive = write_archive(load_scenario(_scenario(tmp_path, fmu_dir, "circle_osc_pid")), tmp_path / "pid.ssp")
+    library = omsimulator_executable().resolve().parent.parent / "lib" / "x86_64-linux-gnu" / "libOMSimulator.so"
+    if not library.is_file():
+        pytest.skip(f"no libOMSimulator.so at {library}")
+    program = f"""
+import ctypes
+oms = ctypes.CDLL({str(library)!r})
+name = ctypes.c_char_p()
+assert oms.oms_importFile({str(archive)!r}.encode(), ctypes.byref(name)) == 0
+oms.oms_setStopTime(name.value, ctypes.c_double(0.2))
+assert oms.oms_instantiate(name.value) == 0 and oms.oms_initialize(name.value) == 0
+assert oms.oms_simulate(name.value) == 0
+print("simulated", flush=True)
+"""
+    result = subprocess.run(
+        [sys.executable, "-c", program], capture_output=True, text=True, cwd=tmp_path, timeout=300, check=False
+    )
+    assert result.returncode == 0, (result.returncode, result.stdout[-3000:], result.stderr[-3000:])
+    assert "simulated" in result.stdout
+    assert "fmi2Terminate: refused, the process's Python interpreter has been finalized" in result.stderr
