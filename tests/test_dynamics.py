@@ -60,6 +60,51 @@ def test_coriolis_term_is_eq_10_by_differentiating_the_kinetic_energy() -> None:
             assert np.abs(lagrange).max() > 1e-3  # a state that moves: the term is not zero
 
 
+def test_gravity_is_the_gradient_of_the_potential_energy() -> None:
+    # G is assembled leg by leg in the twist; eq. 11 defines it as dU/dq.
+    import casadi as ca
+
+    from stewart_fmu.model.dynamics import dynamics_expressions
+
+    q, qd, p = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", StewartModel.n_params)
+    terms = dynamics_expressions(q, qd, p)
+    both = ca.Function("both", [q, qd, p], [terms.gravity, ca.gradient(terms.potential, q)])
+    params = PlatformParameters(m_lower_pod=0.3, d_lower_pod=0.12).to_vector()
+    for pose, rates in random_states(20, seed=13):
+        assembled, gradient = (np.asarray(g).ravel() for g in both(pose, rates, params))
+        assert np.abs(assembled - gradient).max() < 1e-12 * np.abs(gradient).max()
+
+
+def test_friction_is_each_joints_friction_through_its_rate_jacobian() -> None:
+    # Q_f = sum (dr/dq')^T f(r) over the 18 joints (SPEC.md section 3), each rate r from the
+    # pose-coordinate kinematics here; the model works it out per leg in leg space.
+    import casadi as ca
+
+    from stewart_fmu.model.dynamics import dynamics_expressions
+    from stewart_fmu.model.friction import smooth_coulomb, spherical_friction_torque
+    from stewart_fmu.model.kinematics import ParameterView, leg_kinematics, platform_angular_velocity
+
+    q, qd, pvec = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", StewartModel.n_params)
+    p = ParameterView(pvec)
+    expected = ca.SX.zeros(6)
+    for leg in leg_kinematics(q, qd, p):
+        rate = ca.jtimes(leg.length, q, qd)
+        force = p.c_prismatic * rate + smooth_coulomb(rate, p.f_coulomb_prismatic, p.v_smooth)
+        expected += ca.gradient(rate, qd) * force
+        for angle_rate in (leg.dtheta1, leg.dtheta2):
+            expected += ca.gradient(angle_rate, qd) * smooth_coulomb(angle_rate, p.tau_coulomb_universal, p.v_smooth)
+        relative = platform_angular_velocity(q, qd) - leg.pod_angular_velocity
+        torque = spherical_friction_torque(relative, p.tau_coulomb_spherical, p.v_smooth)
+        expected += ca.jacobian(relative, qd).T @ torque
+    terms = dynamics_expressions(q, qd, pvec)
+    both = ca.Function("both", [q, qd, pvec], [terms.friction, p.friction * expected])
+    params = PlatformParameters(f_coulomb_prismatic=2.0, tau_coulomb_spherical=0.3).to_vector()
+    for pose, rates in random_states(20, seed=14, speed=0.05):  # slow: inside the Coulomb smoothing too
+        assembled, joints = (np.asarray(f).ravel() for f in both(pose, rates, params))
+        assert np.abs(assembled - joints).max() < 1e-12 * np.abs(joints).max()
+        assert np.abs(joints).max() > 1e-3
+
+
 @pytest.mark.parametrize("loaded", [False, True])
 def test_inverse_then_forward_dynamics_returns_the_acceleration(model: StewartPlatformModel, loaded: bool) -> None:
     rng = np.random.default_rng(6)

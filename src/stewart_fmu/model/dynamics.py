@@ -7,29 +7,39 @@
 (``[v; omega] = E q'``), so ``E^T w`` is the wrench's generalised force by virtual work.
 
 The kinetic energy ``K`` of the platform and of all twelve pods, pod spin included, and the
-potential energy ``U`` are CasADi expressions in ``(q, q')``; ``G = dU/dq`` (eq. 11) follows by
-automatic differentiation. ``M = d2K/dq'2`` (eq. 9) and ``N`` (eq. 10) are evaluated body by
-body, as the same numbers for less arithmetic: for rigid bodies Lagrange's equations of this
-``K`` are Kane's, so ``M q'' + N = sum m J^T a + W^T (I alpha + w x I w)`` over the bodies, with
-the centre's acceleration ``a`` and the angular acceleration ``alpha`` (tests compare both with
-eqs. 9-10 by automatic differentiation of ``K``, to 1e-12).
+potential energy ``U`` are CasADi expressions in ``(q, q')``. ``M = d2K/dq'2`` (eq. 9), ``N``
+(eq. 10), ``G = dU/dq`` (eq. 11) and the friction are the same numbers evaluated for far less
+arithmetic (tests compare them with eqs. 9-11 by automatic differentiation of ``K`` and ``U``,
+to 1e-12):
+
+- For rigid bodies Lagrange's equations are Kane's, in any generalised speeds. Here they are
+  the platform's twist ``nu = [c'; w] = E q'`` (its centre's velocity and angular velocity,
+  in {B}), so every term is ``E^T`` times its twist-space part: ``M = E^T M_nu E`` and
+  ``N = E^T (M_nu E' q' + n_nu)``.
+- A leg's pods and joint friction depend on the leg vector ``l = P - B`` and its rate
+  ``P' = c' + w x r`` alone (``r`` the joint's offset from the centre), so they are worked out
+  in those three coordinates (:mod:`leg_space`) and carried to the twist by
+  ``P' = G nu``, ``G = [1, -[r]x]``: each contributes ``G^T (M_l P'' + N_l)`` with
+  ``P'' = G nu' + w x (w x r)``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
 
-from stewart_fmu.model.friction import friction_terms
 from stewart_fmu.model.kinematics import (
-    LegKinematics,
     ParameterView,
+    UniversalJointFrame,
+    base_joints,
     leg_kinematics,
     platform_angular_velocity,
+    platform_joints_local,
     rotation_matrix,
+    universal_joint_frames,
 )
+from stewart_fmu.model.leg_space import leg_terms
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,16 @@ class DynamicsExpressions:
     wrench_map : casadi.SX
         ``E`` (6x6) with ``[v; omega] = E q'``: the centre's velocity and the angular velocity
         in {B}; an external wrench ``w`` at the centre adds ``E^T w`` to the generalised forces.
+    twist_mass : casadi.SX
+        ``M_nu`` (6x6), the mass matrix in the twist ``nu = E q'``: ``M = E^T M_nu E``.
+    twist_bias : casadi.SX
+        ``n_nu + g_nu + f_nu`` (6): the velocity terms, gravity and friction in the twist, so
+        that ``M_nu nu' + twist_bias = leg_force_map F + w`` with ``nu' = E q'' + E' q'``.
+    twist_rate : casadi.SX
+        ``E' q'`` (6): the twist's rate at ``q'' = 0``.
+    leg_force_map : casadi.SX
+        ``A`` (6x6): column ``i`` is the wrench of a unit force along leg ``i``, ``[n; r x n]``;
+        ``J = A^T E``.
 
     """
 
@@ -71,119 +91,76 @@ class DynamicsExpressions:
     leg_jacobian: ca.SX
     leg_rates: ca.SX
     wrench_map: ca.SX
+    twist_mass: ca.SX
+    twist_bias: ca.SX
+    twist_rate: ca.SX
+    leg_force_map: ca.SX
 
 
-@dataclass(frozen=True)
-class Body:
-    """One rigid body of the platform model: the platform or one of the twelve pods.
+def kinetic_and_potential_energy(q: ca.SX, qd: ca.SX, p: ParameterView) -> tuple[ca.SX, ca.SX]:
+    """``(K, U)`` (J): the platform (in its body frame) and the twelve pods (in {B}, pod spin included).
 
-    Attributes
-    ----------
-    mass : casadi.SX
-        Mass (kg).
-    centre : casadi.SX
-        Centre of mass in {B} (m), a function of ``q``.
-    angular_velocity : casadi.SX
-        Angular velocity (rad/s), linear in ``q'``, in the frame of the inertia.
-    inertia_times : callable
-        ``w -> I w``: the inertia tensor about the centre of mass (kg m^2) times a vector or
-        the columns of a matrix, without forming ``I`` (cheaper for the pods' axisymmetric one).
-    translation, rotation : casadi.SX
-        The velocity Jacobians ``J = d centre/dq`` and ``W = d angular_velocity/dq'`` (3x6): the
-        centre's velocity is ``J q'``, the angular velocity ``W q'``.
-
+    Straight from the bodies' velocities in the pose coordinates: what the tests differentiate
+    to check the equations of motion, and what the energy balance reads.
     """
-
-    mass: ca.SX
-    centre: ca.SX
-    angular_velocity: ca.SX
-    inertia_times: Callable[[ca.SX], ca.SX]
-    translation: ca.SX
-    rotation: ca.SX
-
-
-def _body(
-    q: ca.SX, qd: ca.SX, mass: ca.SX, centre: ca.SX, angular_velocity: ca.SX, inertia_times: Callable[[ca.SX], ca.SX]
-) -> Body:
-    """A :class:`Body` with its velocity Jacobians, built once for the mass matrix and ``N``."""
-    return Body(
-        mass, centre, angular_velocity, inertia_times, ca.jacobian(centre, q), ca.jacobian(angular_velocity, qd)
-    )
-
-
-def bodies(q: ca.SX, qd: ca.SX, p: ParameterView, legs: list[LegKinematics]) -> list[Body]:
-    """The platform (in its body frame) and the twelve pods (in {B}, pod spin included)."""
     rotation = rotation_matrix(q[3], q[4], q[5])
     principal = ca.vertcat(p.I_platform_xx, p.I_platform_yy, p.I_platform_zz)
-    platform = _body(
-        q,
-        qd,
-        p.m_platform,
-        q[0:3],
-        rotation.T @ platform_angular_velocity(q, qd),
-        lambda w: ca.repmat(principal, 1, w.shape[1]) * w,
-    )
-    pods = []
-    for leg in legs:
+    omega_body = rotation.T @ platform_angular_velocity(q, qd)
+    kinetic = 0.5 * p.m_platform * ca.dot(qd[0:3], qd[0:3]) + 0.5 * ca.dot(omega_body, principal * omega_body)
+    potential = p.m_platform * p.gravity * q[2]
+    for leg in leg_kinematics(q, qd, p):
         n = leg.direction
 
         def pod_inertia_times(w: ca.SX, n: ca.SX = n) -> ca.SX:
-            # I = I_t (1 - n n^T) + I_a n n^T: transverse about any axis across the leg, axial along it.
             return p.I_pod_transverse * w + (p.I_pod_axial - p.I_pod_transverse) * n @ (n.T @ w)
 
-        lower = leg.base_joint + p.d_lower_pod * n
-        upper = leg.platform_joint - p.d_upper_pod * n
-        pods += [_body(q, qd, p.m_lower_pod, lower, leg.pod_angular_velocity, pod_inertia_times)]
-        pods += [_body(q, qd, p.m_upper_pod, upper, leg.pod_angular_velocity, pod_inertia_times)]
-    return [platform, *pods]
-
-
-def energies(q: ca.SX, qd: ca.SX, p: ParameterView, parts: list[Body]) -> tuple[ca.SX, ca.SX]:
-    """Kinetic and potential energy ``(K, U)`` (J) of the bodies (:func:`bodies`)."""
-    kinetic, potential = 0, 0
-    for body in parts:
-        v = ca.jtimes(body.centre, q, qd)
-        omega = body.angular_velocity
-        kinetic += 0.5 * body.mass * ca.dot(v, v) + 0.5 * ca.dot(omega, body.inertia_times(omega))
-        potential += body.mass * p.gravity * body.centre[2]
+        omega = leg.pod_angular_velocity
+        for mass, centre in (
+            (p.m_lower_pod, leg.base_joint + p.d_lower_pod * n),
+            (p.m_upper_pod, leg.platform_joint - p.d_upper_pod * n),
+        ):
+            velocity = ca.jtimes(centre, q, qd)
+            kinetic += 0.5 * mass * ca.dot(velocity, velocity) + 0.5 * ca.dot(omega, pod_inertia_times(omega))
+            potential += mass * p.gravity * centre[2]
     return kinetic, potential
 
 
-def mass_matrix(parts: list[Body]) -> ca.SX:
-    """``M = d2K/dq'2`` (6x6), assembled as ``sum m J^T J + W^T I W`` over the bodies (:func:`bodies`).
+def _leg_twist_mass(mass: ca.SX, r: ca.SX) -> ca.SX:
+    """``G^T M_l G`` for ``G = [1, -[r]x]``, by blocks: ``[[M_l, C^T], [C, [r]x C^T]]``, ``C = [r]x M_l``."""
+    across = ca.horzcat(*[ca.cross(r, mass[:, j]) for j in range(3)])  # C
+    corner = ca.horzcat(*[ca.cross(r, across[j, :].T) for j in range(3)])  # [r]x C^T
+    return ca.vertcat(ca.horzcat(mass, across.T), ca.horzcat(across, corner))
 
-    ``K`` is quadratic in ``q'``, so this is its Hessian exactly (tested), for less arithmetic
-    than differentiating ``K`` twice.
+
+def _twist_force(force: ca.SX, r: ca.SX) -> ca.SX:
+    """``G^T f = [f; r x f]``: a force at the joint as a wrench at the centre."""
+    return ca.vertcat(force, ca.cross(r, force))
+
+
+GEOMETRY_SIZE = 5 * 18
+"""Length of :func:`geometry_vector`: the joints and the universal joint frames, 3x6 each."""
+
+
+def geometry_vector(pvec: ca.SX) -> ca.SX:
+    """What depends on the parameters alone: base joints, platform joints in {P}, universal joint frames.
+
+    Columns of 3x6 stacked: ``B_i`` (m), ``P_i`` in {P} (m), then ``u1``, ``u2_home`` and ``n0``.
+    Computed once per step instead of once per evaluation of the dynamics (a tenth of them).
     """
-    mass = ca.SX.zeros(6, 6)
-    for body in parts:
-        translation, rotation = body.translation, body.rotation
-        mass += body.mass * (translation.T @ translation) + rotation.T @ body.inertia_times(rotation)
-    return 0.5 * (mass + mass.T)  # symmetric to the bit
+    p = ParameterView(pvec)
+    frames = universal_joint_frames(p)
+    columns = [base_joints(p), platform_joints_local(p)]
+    columns += [ca.horzcat(*[getattr(f, name) for f in frames]) for name in ("u1", "u2_home", "n0")]
+    return ca.vertcat(*[ca.vec(c) for c in columns])
 
 
-def coriolis_terms(q: ca.SX, qd: ca.SX, parts: list[Body]) -> ca.SX:
-    """``N`` of eq. 10 (6), as Kane's velocity terms over the bodies (:func:`bodies`).
-
-    Eq. 10, ``N = (dM/dt) q' - dK/dq``, is the part of ``d/dt dK/dq' - dK/dq`` without ``q''``.
-    For each rigid body that is ``m J^T (dJ/dt q') + W^T (I (dW/dt q') + w x I w)``: the
-    centre's and the angular acceleration at ``q'' = 0`` (second directional derivatives along
-    ``q'``), and the gyroscopic torque, in the frame of the inertia (the platform's body frame,
-    {B} for the pods, whose axisymmetric inertia turns with their axis). The same numbers as
-    differentiating ``K`` (tested to 1e-12), for far less arithmetic (docs/design.md).
-    """
-    velocity_terms = ca.SX.zeros(6)
-    for body in parts:
-        acceleration = ca.jtimes(ca.jtimes(body.centre, q, qd), q, qd)
-        omega = body.angular_velocity
-        angular_acceleration = ca.jtimes(omega, q, qd)
-        torque = body.inertia_times(angular_acceleration) + ca.cross(omega, body.inertia_times(omega))
-        velocity_terms += body.mass * (body.translation.T @ acceleration) + body.rotation.T @ torque
-    return velocity_terms
+def _unpack_geometry(geometry: ca.SX) -> tuple[ca.SX, ca.SX, list[UniversalJointFrame]]:
+    base, local, u1, u2, n0 = (ca.reshape(geometry[18 * k : 18 * (k + 1)], 3, 6) for k in range(5))
+    return base, local, [UniversalJointFrame(u1[:, i], u2[:, i], n0[:, i]) for i in range(6)]
 
 
-def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpressions:
-    """All terms of the equations of motion, by the Lagrange method.
+def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX, geometry: ca.SX | None = None) -> DynamicsExpressions:
+    """All terms of the equations of motion (see the module: twist space, legs in leg space).
 
     Parameters
     ----------
@@ -191,30 +168,58 @@ def dynamics_expressions(q: ca.SX, qd: ca.SX, pvec: ca.SX) -> DynamicsExpression
         Pose ``[x, y, z, roll, pitch, yaw]`` (m, rad) and its rates (m/s, rad/s), 6x1 each.
     pvec : casadi.SX
         Parameter vector in the order of :meth:`PlatformParameters.names`.
+    geometry : casadi.SX, optional
+        :func:`geometry_vector` of ``pvec`` (a symbol, for a caller that computes it once);
+        computed from ``pvec`` when omitted.
 
     """
     p = ParameterView(pvec)
-    legs = leg_kinematics(q, qd, p)
-    parts = bodies(q, qd, p, legs)
-    kinetic, potential = energies(q, qd, p, parts)
-    mass = mass_matrix(parts)
-    coriolis = coriolis_terms(q, qd, parts)
-    gravity = ca.gradient(potential, q)
-    lengths = ca.vertcat(*[leg.length for leg in legs])
-    jacobian = ca.jacobian(lengths, q)
-    leg_rates = jacobian @ qd
-    friction = friction_terms(q, qd, p, legs, leg_rates)
-    twist = ca.vertcat(qd[0:3], platform_angular_velocity(q, qd))  # linear in q'
+    base, local, frames = _unpack_geometry(geometry_vector(pvec) if geometry is None else geometry)
+    centre_velocity, omega = qd[0:3], platform_angular_velocity(q, qd)
+    twist = ca.vertcat(centre_velocity, omega)  # linear in q'
+    twist_map = ca.jacobian(twist, qd)  # E
+    twist_rate = ca.jtimes(twist, q, qd)  # E' q'
+    rotation = rotation_matrix(q[3], q[4], q[5])
+    inertia = rotation @ ca.diag(ca.vertcat(p.I_platform_xx, p.I_platform_yy, p.I_platform_zz)) @ rotation.T
+    mass = ca.diagcat(p.m_platform * ca.SX.eye(3), inertia)  # M_nu, completed by the legs
+    velocity_terms = ca.vertcat(ca.SX.zeros(3), ca.cross(omega, inertia @ omega))  # n_nu
+    gravity = ca.vertcat(0, 0, p.m_platform * p.gravity, 0, 0, 0)
+    friction = ca.SX.zeros(6)
+    leg_wrenches, lengths = [], []
+    offsets = rotation @ local
+    for i, frame in enumerate(frames):
+        r = offsets[:, i]
+        vector = q[0:3] + r - base[:, i]
+        leg = leg_terms(vector, centre_velocity + ca.cross(omega, r), omega, frame, pvec)
+        mass += _leg_twist_mass(leg.mass, r)
+        velocity_terms += _twist_force(leg.mass @ ca.cross(omega, ca.cross(omega, r)) + leg.velocity_terms, r)
+        gravity += _twist_force(leg.gravity, r)
+        friction += _twist_force(leg.friction, r) + ca.vertcat(ca.SX.zeros(3), leg.platform_torque)
+        length = ca.norm_2(vector)
+        lengths.append(length)
+        leg_wrenches.append(_twist_force(vector / length, r))
+    leg_force_map = ca.horzcat(*leg_wrenches)
+    jacobian = leg_force_map.T @ twist_map  # dL/dq
+    kinetic, potential = kinetic_and_potential_energy(q, qd, p)
+    generalised_friction = twist_map.T @ friction
     return DynamicsExpressions(
         kinetic=kinetic,
         potential=potential,
-        mass_matrix=mass,
-        coriolis=coriolis,
-        gravity=gravity,
-        friction=friction,
-        friction_power=-ca.dot(qd, friction),
-        leg_lengths=lengths,
+        mass_matrix=_symmetric(twist_map.T @ mass @ twist_map),
+        coriolis=twist_map.T @ (mass @ twist_rate + velocity_terms),
+        gravity=twist_map.T @ gravity,
+        friction=generalised_friction,
+        friction_power=-ca.dot(qd, generalised_friction),
+        leg_lengths=ca.vertcat(*lengths),
         leg_jacobian=jacobian,
-        leg_rates=leg_rates,
-        wrench_map=ca.jacobian(twist, qd),
+        leg_rates=jacobian @ qd,
+        wrench_map=twist_map,
+        twist_mass=_symmetric(mass),
+        twist_bias=velocity_terms + gravity + friction,
+        twist_rate=twist_rate,
+        leg_force_map=leg_force_map,
     )
+
+
+def _symmetric(matrix: ca.SX) -> ca.SX:
+    return 0.5 * (matrix + matrix.T)  # symmetric to the bit

@@ -65,6 +65,17 @@ def platform_angular_velocity(q: ca.SX, qd: ca.SX) -> ca.SX:
     )
 
 
+def euler_angle_rates(q: ca.SX, omega: ca.SX) -> ca.SX:
+    """The Euler-angle rates ``[roll', pitch', yaw']`` that give the angular velocity ``omega`` in {B}.
+
+    The inverse of :func:`platform_angular_velocity` (defined while ``cos(pitch) != 0``).
+    """
+    pitch, yaw = q[4], q[5]
+    cy, sy = ca.cos(yaw), ca.sin(yaw)
+    roll_rate = (cy * omega[0] + sy * omega[1]) / ca.cos(pitch)
+    return ca.vertcat(roll_rate, cy * omega[1] - sy * omega[0], omega[2] + ca.sin(pitch) * roll_rate)
+
+
 def _circle_points(radius: ca.SX, angles_deg: list[ca.SX]) -> ca.SX:
     return ca.horzcat(*[radius * ca.vertcat(ca.cos(a * ca.pi / 180), ca.sin(a * ca.pi / 180), 0) for a in angles_deg])
 

@@ -228,7 +228,7 @@ def linearize(
     u = ca.MX.sym("F", 6)
     xdot = functions.ode(x, u, p)
     outputs = ca.vertcat(x, functions.leg_lengths(x[:6], p), functions.leg_rates(x[:6], x[6:], p))
-    after = rk4_step_function(functions.loaded_ode, functions.n_params)(x, u, np.zeros(6), p, step)
+    after = rk4_step_function(functions)(x, u, np.zeros(6), p, step)
     jacobians = ca.Function(
         "linearization",
         [x, u],

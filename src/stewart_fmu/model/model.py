@@ -11,8 +11,8 @@ import functools
 
 import casadi as ca
 
-from stewart_fmu.model.dynamics import dynamics_expressions
-from stewart_fmu.model.kinematics import ParameterView, base_joints, platform_joints
+from stewart_fmu.model.dynamics import GEOMETRY_SIZE, DynamicsExpressions, dynamics_expressions, geometry_vector
+from stewart_fmu.model.kinematics import ParameterView, base_joints, euler_angle_rates, platform_joints
 from stewart_fmu.model.parameters import PlatformParameters
 
 
@@ -36,6 +36,17 @@ def _solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
     for i in reversed(range(n)):
         solution[i] = (forward[i] - sum(lower[k][i] * solution[k] for k in range(i + 1, n))) / lower[i][i]
     return ca.vertcat(*solution)
+
+
+def _acceleration(terms: DynamicsExpressions, q: ca.SX, force: ca.SX, wrench: ca.SX) -> ca.SX:
+    """``q''``, solved in the twist ``nu = E q'`` (dynamics.py).
+
+    ``M_nu nu' = A F + w - bias``, then ``q'' = E^-1 (nu' - E' q')``: no ``E^T`` products, and
+    ``M_nu`` is better conditioned than ``M = E^T M_nu E``.
+    """
+    twist_acceleration = _solve_spd(terms.twist_mass, terms.leg_force_map @ force + wrench - terms.twist_bias)
+    change = twist_acceleration - terms.twist_rate
+    return ca.vertcat(change[0:3], euler_angle_rates(q, change[3:6]))
 
 
 class StewartModel:
@@ -68,6 +79,11 @@ class StewartModel:
         ``(x, F, w, p) -> x'`` with ``x = [q; q']`` and the wrench ``w`` (built at first use).
     ode : casadi.Function
         ``(x, F, p) -> x'`` without a wrench (the prediction models'; built at first use).
+    geometry : casadi.Function
+        ``p -> g``: what depends on the parameters alone (:func:`~stewart_fmu.model.dynamics.geometry_vector`).
+    prepared_loaded_ode : casadi.Function
+        ``(x, F, w, p, g) -> x'``: :attr:`loaded_ode` with ``g = geometry(p)`` given, for an
+        integrator that computes it once per step (built at first use).
 
     """
 
@@ -81,10 +97,7 @@ class StewartModel:
         wrench = ca.SX.sym("w", 6)
         p = ca.SX.sym("p", self.n_params)
         terms = dynamics_expressions(q, qd, p)
-        generalised = (
-            terms.leg_jacobian.T @ force + terms.wrench_map.T @ wrench - terms.coriolis - terms.gravity - terms.friction
-        )
-        acceleration = _solve_spd(terms.mass_matrix, generalised)
+        acceleration = _acceleration(terms, q, force, wrench)
         needed = terms.mass_matrix @ qdd + terms.coriolis + terms.gravity + terms.friction
 
         base, top = base_joints(ParameterView(p)), platform_joints(q, ParameterView(p))
@@ -118,6 +131,26 @@ class StewartModel:
         """
         x, force, wrench, p, xdot = self._ode_expressions
         return ca.Function("loaded_ode", [x, force, wrench, p], [ca.cse(xdot)], ["x", "F", "w", "p"], ["xdot"])
+
+    @functools.cached_property
+    def geometry(self) -> ca.Function:
+        """``p -> g`` (see the class)."""
+        p = ca.SX.sym("p", self.n_params)
+        return ca.Function("geometry", [p], [geometry_vector(p)], ["p"], ["g"])
+
+    @functools.cached_property
+    def prepared_loaded_ode(self) -> ca.Function:
+        """``(x, F, w, p, g) -> x'`` (see the class), built at first use."""
+        q, qd, p = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", self.n_params)
+        force, wrench, geometry = ca.SX.sym("F", 6), ca.SX.sym("w", 6), ca.SX.sym("g", GEOMETRY_SIZE)
+        xdot = ca.vertcat(qd, _acceleration(dynamics_expressions(q, qd, p, geometry), q, force, wrench))
+        return ca.Function(
+            "prepared_loaded_ode",
+            [ca.vertcat(q, qd), force, wrench, p, geometry],
+            [ca.cse(xdot)],
+            ["x", "F", "w", "p", "g"],
+            ["xdot"],
+        )
 
     @functools.cached_property
     def ode(self) -> ca.Function:

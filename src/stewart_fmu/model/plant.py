@@ -37,31 +37,34 @@ STEP_FUNCTION = "rk4_step"
 """Name of the step function (:func:`rk4_step_function`), also in its compiled library."""
 
 
-def rk4_step_function(ode: ca.Function, n_params: int, substeps: int = SUBSTEPS) -> ca.Function:
+def rk4_step_function(functions: StewartModel, substeps: int = SUBSTEPS) -> ca.Function:
     """``(x, F, w, p, h) -> x(t + h)``: ``substeps`` RK4 steps with ``F`` and ``w`` held (a CasADi function).
+
+    The dynamics are :attr:`StewartModel.prepared_loaded_ode` (leg forces and external wrench),
+    with the geometry of the parameters computed once per step.
 
     Parameters
     ----------
-    ode : casadi.Function
-        ``(x, F, w, p) -> x'`` (:attr:`StewartModel.loaded_ode`: leg forces and external wrench).
-    n_params : int
-        Length of the parameter vector.
+    functions : StewartModel
+        The model's functions.
     substeps : int
         Number of RK4 steps of ``h / substeps`` each.
 
     """
+    ode = functions.prepared_loaded_ode
     x = ca.MX.sym("x", 12)
     force = ca.MX.sym("F", 6)
     wrench = ca.MX.sym("w", 6)
-    p = ca.MX.sym("p", n_params)
+    p = ca.MX.sym("p", functions.n_params)
     h = ca.MX.sym("h")
+    geometry = functions.geometry(p)
     dt = h / substeps
     state = x
     for _ in range(substeps):
-        k1 = ode(state, force, wrench, p)
-        k2 = ode(state + dt / 2 * k1, force, wrench, p)
-        k3 = ode(state + dt / 2 * k2, force, wrench, p)
-        k4 = ode(state + dt * k3, force, wrench, p)
+        k1 = ode(state, force, wrench, p, geometry)
+        k2 = ode(state + dt / 2 * k1, force, wrench, p, geometry)
+        k3 = ode(state + dt / 2 * k2, force, wrench, p, geometry)
+        k4 = ode(state + dt * k3, force, wrench, p, geometry)
         state = state + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function(STEP_FUNCTION, [x, force, wrench, p, h], [state], ["x", "F", "w", "p", "h"], ["x_next"])
 
@@ -71,7 +74,7 @@ def compile_step(functions: StewartModel, cache_dir: Path) -> tuple[Path | None,
 
     What the plant FMU ships; :func:`load_step` loads it (see :func:`compile_function`).
     """
-    return compile_function(rk4_step_function(functions.loaded_ode, functions.n_params), cache_dir)
+    return compile_function(rk4_step_function(functions), cache_dir)
 
 
 def load_step(library: Path) -> ca.Function:
@@ -112,7 +115,7 @@ class Plant:
         self.stroke_is_error = stroke_is_error
         self.warn = warn if warn is not None else (lambda message: None)
         if step_function is None:
-            step_function = rk4_step_function(self.model.functions.loaded_ode, self.model.functions.n_params)
+            step_function = rk4_step_function(self.model.functions)
         self._step = step_function
         self.time = 0.0
         self.reset(q0, qd0)

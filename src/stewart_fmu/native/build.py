@@ -95,7 +95,7 @@ def model_functions() -> list[ca.Function]:
     forward mode, for the directional derivatives of the outputs after a step).
     """
     model = StewartModel()
-    step = rk4_step_function(model.loaded_ode, model.n_params)
+    step = rk4_step_function(model)
     x, force, wrench = ca.MX.sym("x", 12), ca.MX.sym("F", 6), ca.MX.sym("w", 6)
     p, h = ca.MX.sym("p", model.n_params), ca.MX.sym("h")
     q, qd = x[:6], x[6:]
