@@ -7,6 +7,7 @@ shared machines drift; the ratios are the figures to compare):
 - core ``Plant.step`` against the 16 ODE evaluations it needs (Python overhead);
 - the compiled step (generated C, as shipped in the FMU) against the uncompiled one;
 - the FMU through fmpy against the core plant;
+- the native plant FMU, through fmpy and its ``fmi2DoStep`` alone from C (``native_step.c``);
 - each against the 10 ms real-time budget of a 100 Hz loop.
 """
 
@@ -14,14 +15,20 @@ from __future__ import annotations
 
 import platform
 import statistics
+import subprocess
+import tempfile
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+import fmpy
 import numpy as np
+from fmpy import read_model_description
 
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.fmu.build import COMPILE_CACHE
+from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.plant import SUBSTEPS, Plant, compile_step, load_step
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, StewartPlatformModel
 
@@ -112,6 +119,8 @@ def main() -> None:
         native = per_call(None, 150, rounds=3, setup=lambda: fmu_run(native_path))
         hosts.pop().close()
 
+    native_c = native_step_in_c(native_path, hold) if native_path.exists() else None
+
     stage_evals = 4 * SUBSTEPS
     print(f"machine: {platform.processor() or platform.machine()}, Python {platform.python_version()}")
     print("model evaluation (CasADi SX virtual machine)")
@@ -141,6 +150,33 @@ def main() -> None:
             f"  native FMU through fmpy       {native * 1e6:8.1f} us   {fmu / native:.1f} x faster than the PythonFMU "
             f"plant; {native / 0.01:.4f} of real time (set, step and get, fmpy's ctypes calls included)"
         )
+    if native_c is not None:
+        print(
+            f"  native fmi2DoStep from C      {native_c * 1e6:8.1f} us   {fmu / native_c:.1f} x faster than the "
+            f"PythonFMU plant through fmpy; {native / native_c:.1f} x less than through fmpy (aim: under 30 us)"
+        )
+
+
+def native_step_in_c(fmu: Path, hold: np.ndarray, steps: int = 1000) -> float | None:
+    """The native FMU's fmi2DoStep timed from C (benchmarks/native_step.c), s per step; None without gcc."""
+    compiler = c_compiler()
+    if compiler is None:
+        return None
+    with tempfile.TemporaryDirectory() as work:
+        folder = Path(work)
+        with zipfile.ZipFile(fmu) as archive:
+            archive.extractall(folder)
+        program = folder / "native_step"
+        headers = Path(fmpy.__file__).parent / "c-code"
+        source = Path(__file__).with_name("native_step.c")
+        subprocess.run([compiler, "-O2", f"-I{headers}", str(source), "-o", str(program), "-ldl"], check=True)
+        binary = folder / "binaries" / "linux64" / f"{fmu.stem}.so"
+        guid = read_model_description(str(fmu)).guid
+        forces = [repr(float(f)) for f in hold]
+        result = subprocess.run([str(program), str(binary), guid, *forces, str(steps)], capture_output=True, text=True)
+        if result.returncode != 0:
+            raise RuntimeError(f"native_step failed: {result.stderr.strip()}")
+        return float(result.stdout) * 1e-6
 
 
 if __name__ == "__main__":
