@@ -125,6 +125,33 @@ def test_native_plant_closes_the_nmpc_loop_as_the_python_plant_does(
     assert np.ptp(ours["platform.x"]) > 0.01
 
 
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"L_max": 0.39999999999},  # below L_min: the cross-field checks print Python's repr
+        {"d_upper_pod": 0.400000001},
+        {"I_platform_xx": 1.23456789},
+        {"I_pod_axial": 0.0250000123},
+        {"m_platform": 12345.678},
+        {"x0": float("nan")},
+    ],
+)
+def test_native_plant_refuses_bad_parameters_with_the_python_plants_message(
+    native: Path, fmu_dir: Path, bad: dict[str, float]
+) -> None:
+    messages = []
+    for fmu in (native, fmu_dir / "StewartPlatform.fmu"):
+        host = FmuHost(fmu, f"messages_{fmu.stem}")
+        try:
+            host.enter_initialization(**bad)
+            with pytest.raises(FMICallException):
+                host.slave.exitInitializationMode()
+            messages.append(host.errors())
+        finally:
+            host.close()
+    assert messages[0] == messages[1] and len(messages[0]) == 1, messages
+
+
 def test_native_plant_refuses_bad_input_and_stays_usable(native: Path) -> None:
     host = FmuHost(native, "native_bad")
     try:

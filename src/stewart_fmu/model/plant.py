@@ -122,6 +122,8 @@ class Plant:
 
     def reset(self, q0: object = HOME_POSE, qd0: object = np.zeros(6), time: float = 0.0) -> None:
         """Set the state; the initial legs must be inside the stroke."""
+        # Named as the initial-state parameters (x0 .. dyaw0), which is what a host set.
+        check_finite(("x0", "y0", "z0", "roll0", "pitch0", "yaw0"), np.asarray(q0, dtype=float).reshape(6))
         pose = self.model.check_pose(q0)
         rates = np.asarray(qd0, dtype=float).reshape(6)
         check_finite(("vx0", "vy0", "vz0", "droll0", "dpitch0", "dyaw0"), rates)

@@ -56,6 +56,37 @@ static void vlog(PlantCore *core, int status, const char *category, const char *
     core->logger(core->environment, status, category, text);
 }
 
+/* x as Python's str(float) writes it, so that messages read as the PythonFMU plant's: the
+ * shortest digits that give x back, fixed notation for exponents -4 .. 15 (".0" when whole),
+ * else d.ddde+XX; "nan", "inf", "-inf". text holds at least 32 characters. */
+static const char *python_float(double x, char *text) {
+    char digits[40], *mantissa = digits;
+    int precision, exponent, n, k, at = 0;
+    if (isnan(x)) return strcpy(text, "nan");
+    if (isinf(x)) return strcpy(text, x > 0 ? "inf" : "-inf");
+    for (precision = 1; precision <= 17; ++precision) {
+        snprintf(digits, sizeof digits, "%.*e", precision - 1, x);
+        if (strtod(digits, NULL) == x) break;
+    }
+    exponent = atoi(strchr(digits, 'e') + 1);
+    if (exponent < -4 || exponent >= 16) return strcpy(text, digits);
+    if (*mantissa == '-') text[at++] = '-', ++mantissa;
+    for (k = 0, n = 0; mantissa[k] != 'e'; ++k)
+        if (mantissa[k] != '.') mantissa[n++] = mantissa[k]; /* the significant digits, in place */
+    if (exponent < 0) {
+        text[at++] = '0', text[at++] = '.';
+        for (k = 1; k < -exponent; ++k) text[at++] = '0';
+        for (k = 0; k < n; ++k) text[at++] = mantissa[k];
+    } else {
+        for (k = 0; k <= exponent; ++k) text[at++] = k < n ? mantissa[k] : '0';
+        text[at++] = '.';
+        if (n <= exponent + 1) text[at++] = '0';
+        for (k = exponent + 1; k < n; ++k) text[at++] = mantissa[k];
+    }
+    text[at] = '\0';
+    return text;
+}
+
 int core_fail(PlantCore *core, const char *format, ...) {
     va_list args;
     va_start(args, format);
@@ -110,9 +141,10 @@ static void publish(PlantCore *core) {
 static int check_range(PlantCore *core, const char *call_name, int vr) {
     const VariableInfo *v = &VARIABLES[vr];
     double value = core->now.values[vr];
-    char allowed[160];
+    char allowed[160], text[32];
     snprintf(allowed, sizeof allowed, "allowed range %s%g, %g] %s", v->low_open ? "(" : "[", v->low, v->high, v->unit);
-    if (!isfinite(value)) return core_fail(core, "%s: %s = %g is not finite; %s", call_name, v->name, value, allowed);
+    if (!isfinite(value))
+        return core_fail(core, "%s: %s = %s is not finite; %s", call_name, v->name, python_float(value, text), allowed);
     if ((v->low_open ? value <= v->low : value < v->low) || value > v->high)
         return core_fail(core, "%s: %s = %g %s is out of range; %s", call_name, v->name, value, v->unit, allowed);
     return CORE_OK;
@@ -122,6 +154,7 @@ static int check_parameters(PlantCore *core, const char *call_name) {
     const double *x = core->now.values;
     const char *inertia_names[3] = {"I_platform_xx", "I_platform_yy", "I_platform_zz"};
     double p[N_PARAMS], legs[18], inertia[3], others;
+    char text[32], other[32];
     const double *in[1] = {p};
     double *out[1] = {legs};
     int k;
@@ -129,30 +162,31 @@ static int check_parameters(PlantCore *core, const char *call_name) {
         if (VARIABLES[k].parameter_index >= 0 && VARIABLES[k].type == TYPE_REAL && check_range(core, call_name, k))
             return CORE_ERROR;
     if (!(x[VR_L_min] < x[VR_L_max]))
-        return core_fail(core, "%s: L_max = %g m must be greater than L_min = %g m", call_name, x[VR_L_max],
-                         x[VR_L_min]);
+        return core_fail(core, "%s: L_max = %s m must be greater than L_min = %s m", call_name,
+                         python_float(x[VR_L_max], text), python_float(x[VR_L_min], other));
     for (k = 0; k < 2; ++k) {
         int vr = k == 0 ? VR_d_lower_pod : VR_d_upper_pod;
         if (x[vr] > x[VR_L_min])
             return core_fail(core,
-                             "%s: %s = %g m puts the pod's centre of mass beyond the shortest leg; allowed range "
-                             "[0, L_min = %g] m",
-                             call_name, VARIABLES[vr].name, x[vr], x[VR_L_min]);
+                             "%s: %s = %s m puts the pod's centre of mass beyond the shortest leg; allowed range "
+                             "[0, L_min = %s] m",
+                             call_name, VARIABLES[vr].name, python_float(x[vr], text),
+                             python_float(x[VR_L_min], other));
     }
     inertia[0] = x[VR_I_platform_xx], inertia[1] = x[VR_I_platform_yy], inertia[2] = x[VR_I_platform_zz];
     for (k = 0; k < 3; ++k) {
         others = inertia[0] + inertia[1] + inertia[2] - inertia[k];
         if (inertia[k] > others * (1 + 1e-12))
             return core_fail(core,
-                             "%s: %s = %g kg.m2 breaks the triangle inequality of a rigid body; allowed range "
-                             "(0, %g] kg.m2 (the sum of the other two)",
-                             call_name, inertia_names[k], inertia[k], others);
+                             "%s: %s = %s kg.m2 breaks the triangle inequality of a rigid body; allowed range "
+                             "(0, %s] kg.m2 (the sum of the other two)",
+                             call_name, inertia_names[k], python_float(inertia[k], text), python_float(others, other));
     }
     if (x[VR_I_pod_axial] > 2.0 * x[VR_I_pod_transverse] * (1 + 1e-12))
         return core_fail(core,
-                         "%s: I_pod_axial = %g kg.m2 is out of range; allowed range [0, %g] kg.m2 (2 "
+                         "%s: I_pod_axial = %s kg.m2 is out of range; allowed range [0, %g] kg.m2 (2 "
                          "I_pod_transverse, the largest a rigid body can have)",
-                         call_name, x[VR_I_pod_axial], 2.0 * x[VR_I_pod_transverse]);
+                         call_name, python_float(x[VR_I_pod_axial], text), 2.0 * x[VR_I_pod_transverse]);
     parameter_vector(x, p);
     call(core, native_home_legs, in, 1, out, 1);
     for (k = 0; k < 6; ++k) {
@@ -189,13 +223,14 @@ static int parameters_changed(const PlantCore *core) {
 /* The state from the initial-state parameters: checked, then published. */
 static int make_state(PlantCore *core, const char *call_name) {
     double lengths[6], rates[6];
+    char text[32];
     int k, leg;
     if (check_parameters(core, call_name)) return CORE_ERROR;
     for (k = 0; k < 12; ++k) {
         double value = core->now.values[VR_INITIAL + k];
         if (!isfinite(value))
-            return core_fail(core, "%s: %s = %g is not finite; allowed: a finite real number", call_name,
-                             VARIABLES[VR_INITIAL + k].name, value);
+            return core_fail(core, "%s: %s = %s is not finite; allowed: a finite real number", call_name,
+                             VARIABLES[VR_INITIAL + k].name, python_float(value, text));
         core->now.state[k] = value;
     }
     if (fabs(core->now.state[4]) > MAX_ABS_PITCH)
@@ -366,7 +401,7 @@ int core_do_step(PlantCore *core, const char *call_name, double current, double 
     double p[N_PARAMS], forces[6], wrench[6], next[12], lengths[6], rates[6], h, end;
     const double *in[5] = {next, forces, wrench, p, &h};
     double *out[1] = {next};
-    char when[64];
+    char when[64], text[32];
     int k, leg, pieces, finite = 1;
     if (core->now.mode != STEPPING || !core->now.have_state)
         return core_fail(core, "%s: the plant is not initialized (the exit from initialization failed or was not "
@@ -382,11 +417,11 @@ int core_do_step(PlantCore *core, const char *call_name, double current, double 
         forces[k] = core->now.values[VR_FORCES + k];
         wrench[k] = core->now.values[VR_WRENCH + k];
         if (!isfinite(forces[k]))
-            return core_fail(core, "%s: %s = %g is not finite; allowed: a finite real number", call_name,
-                             VARIABLES[VR_FORCES + k].name, forces[k]);
+            return core_fail(core, "%s: %s = %s is not finite; allowed: a finite real number", call_name,
+                             VARIABLES[VR_FORCES + k].name, python_float(forces[k], text));
         if (!isfinite(wrench[k]))
-            return core_fail(core, "%s: %s = %g is not finite; allowed: a finite real number", call_name,
-                             VARIABLES[VR_WRENCH + k].name, wrench[k]);
+            return core_fail(core, "%s: %s = %s is not finite; allowed: a finite real number", call_name,
+                             VARIABLES[VR_WRENCH + k].name, python_float(wrench[k], text));
     }
     parameter_vector(core->now.values, p);
     pieces = pieces_of(step, &h);
