@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from stewart_fmu.control.nmpc import Nmpc
+from stewart_fmu.cosim.host import FMICallException, FmuHost
 from stewart_fmu.fmu.build import RECIPES, build_fmu
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.model import StewartModel
@@ -54,6 +55,25 @@ def nmpc_functions():
     functions = NmpcFunctions.build()
     library, message = compile_function(functions.all(), COMPILE_CACHE, LIBRARY_NAME)
     return NmpcFunctions.load(str(library)) if library is not None else functions
+
+
+FMI2_ERROR = 3
+"""fmi2Error, the status of a refused call."""
+
+
+def expect_fmi2_error(host: FmuHost, call: Callable[[], object], *words: str) -> str:
+    """Run ``call``, which must fail with fmi2Error and log an error holding every one of ``words``.
+
+    Only the messages the call itself logged count; they are returned, joined by `` | ``.
+    """
+    seen = len(host.messages)
+    with pytest.raises(FMICallException) as raised:
+        call()
+    assert raised.value.status == FMI2_ERROR, host.messages[seen:]
+    logged = " | ".join(text for status, text in host.messages[seen:] if status >= FMI2_ERROR)
+    for word in words:
+        assert word in logged, (word, logged)
+    return logged
 
 
 def without_member(fmu: Path, member: str, folder: Path) -> Path:

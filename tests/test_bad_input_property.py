@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 import pytest
+from conftest import FMI2_ERROR
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings
@@ -20,7 +21,6 @@ from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_NAMES
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES
 
-FMI2_ERROR = 3
 FMUS = ("StewartPlatform", "StewartPlatformNative", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC")
 EXAMPLES = 60
 TRIED: dict[str, int] = {}

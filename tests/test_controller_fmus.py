@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import without_member
+from conftest import expect_fmi2_error, without_member
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -28,7 +28,6 @@ from stewart_fmu.model.platform import (
 from stewart_fmu.signals.sensors import CHANNELS
 from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
 
-FMI2_ERROR = 3
 CONTRACT = {
     "Trajectory": ((), REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES),
     "PID": (REFERENCE_POSE_NAMES + LEG_NAMES + LEG_RATE_NAMES, FORCE_NAMES),
@@ -77,14 +76,14 @@ def test_trajectory_fmu_outputs_the_reference(fmu_dir: Path) -> None:
 
 
 def test_unknown_trajectory_is_fmi2_error_listing_the_names_and_host_goes_on(fmu_dir: Path) -> None:
-    from fmpy.fmi1 import FMICallException
 
     bad = FmuHost(fmu_dir / "Trajectory.fmu", "bad_reference")
     try:
-        with pytest.raises(FMICallException) as raised:
-            bad.initialize(trajectory="square")
-        assert raised.value.status == FMI2_ERROR
-        assert any("trajectory = 'square' is unknown; allowed: circle, circle_osc" in m for m in bad.errors())
+        expect_fmi2_error(
+            bad,
+            lambda: bad.initialize(trajectory="square"),
+            "trajectory = 'square' is unknown; allowed: circle, circle_osc",
+        )
     finally:
         bad.close()
     good = FmuHost(fmu_dir / "Trajectory.fmu", "good_reference")
@@ -156,27 +155,21 @@ def test_nmpc_fmu_without_compiled_library_warns_and_gives_the_same_forces(fmu_d
     ],
 )
 def test_bad_controller_parameter_is_fmi2_error(fmu_dir: Path, fmu: str, parameters: dict, words: str) -> None:
-    from fmpy.fmi1 import FMICallException
 
     host = FmuHost(fmu_dir / f"{fmu}.fmu", f"bad_{fmu}")
     try:
-        with pytest.raises(FMICallException):
-            host.initialize(**parameters)
-        assert any(words in message for message in host.errors()), host.messages
+        expect_fmi2_error(host, lambda: host.initialize(**parameters), words)
     finally:
         host.close()
 
 
 def test_nan_input_to_the_nmpc_is_fmi2_error_naming_it(fmu_dir: Path) -> None:
-    from fmpy.fmi1 import FMICallException
 
     host = FmuHost(fmu_dir / "NMPC.fmu", "nmpc_nan")
     try:
         host.initialize(horizon=5)
         host.set(**{**_nmpc_inputs(0), "droll": float("nan")})
-        with pytest.raises(FMICallException):
-            host.slave.doStep(0.0, 0.01)
-        assert any("droll = nan" in message for message in host.errors())
+        expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01), "droll = nan")
         host.set(**_nmpc_inputs(0))
         host.slave.doStep(0.0, 0.01)  # the instance goes on
     finally:
@@ -195,15 +188,12 @@ def test_nan_input_to_the_nmpc_is_fmi2_error_naming_it(fmu_dir: Path) -> None:
 def test_nmpc_rejects_a_reference_outside_the_workspace_and_a_wrong_step(
     fmu_dir: Path, changes: dict, step: float, words: str
 ) -> None:
-    from fmpy.fmi1 import FMICallException
 
     host = FmuHost(fmu_dir / "NMPC.fmu", "nmpc_bad_step")
     try:
         host.initialize(horizon=5)
         host.set(**{**_nmpc_inputs(0), **changes})
-        with pytest.raises(FMICallException):
-            host.slave.doStep(0.0, step)
-        assert any(words in message for message in host.errors()), host.errors()
+        expect_fmi2_error(host, lambda: host.slave.doStep(0.0, step), words)
     finally:
         host.close()
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import nmpc_closed_loop
+from conftest import expect_fmi2_error, nmpc_closed_loop
 
 from stewart_fmu.cli import main
 from stewart_fmu.control.nmpc import Nmpc
@@ -17,7 +17,7 @@ from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.controllers import PID_SCENARIO_KD
 from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names, scenario_xml
-from stewart_fmu.cosim.host import FMICallException, FmuHost
+from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import compute_metrics
 from stewart_fmu.cosim.robustness import robustness_names, robustness_xml
@@ -287,8 +287,8 @@ def test_trajectory_is_selectable_by_number_in_hosts_without_string_parameters(f
     host = FmuHost(fmu_dir / "Trajectory.fmu", "trajectory 9")
     try:
         host.enter_initialization(trajectory_number=9)
-        with pytest.raises(FMICallException):
-            host.slave.exitInitializationMode()
-        assert "trajectory_number = 9 is out of range; allowed range [0, 4]" in " ".join(host.errors())
+        expect_fmi2_error(
+            host, host.slave.exitInitializationMode, "trajectory_number = 9 is out of range; allowed range [0, 4]"
+        )
     finally:
         host.close()

@@ -13,7 +13,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import without_member
+from conftest import FMI2_ERROR, expect_fmi2_error, without_member
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -23,7 +23,6 @@ from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
-FMI2_ERROR = 3
 
 
 @pytest.fixture(scope="module")
@@ -103,22 +102,12 @@ def test_fmu_trajectory_equals_core_plant(plant_fmu: Path, loaded: bool) -> None
     assert np.max(np.abs(np.array(core_states)[-1, :6] - [0, 0, 0.5, 0, 0, 0])) > 1e-4  # it did move
 
 
-def _expect_error(host: FmuHost, call, *words: str) -> str:
-    with pytest.raises(FMICallException) as failure:
-        call()
-    assert failure.value.status == FMI2_ERROR, host.messages
-    text = " | ".join(host.errors())
-    for word in words:
-        assert word in text, text
-    return text
-
-
 def test_nan_force_is_fmi2_error_naming_the_input_and_host_goes_on(plant_fmu: Path) -> None:
     host = FmuHost(plant_fmu, "nan")
     try:
         host.initialize()
         host.set(F2=float("nan"))
-        _expect_error(host, lambda: host.slave.doStep(0.0, 0.01), "F2", "finite")
+        expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01), "F2", "finite")
         assert host.get("z") == [0.5]  # the state was not lost
         host.set(F2=3.8662)
         host.slave.doStep(0.0, 0.01)  # the same instance goes on with good input
@@ -147,8 +136,8 @@ def test_bad_parameter_is_fmi2_error_at_initialization(plant_fmu: Path, paramete
         host.slave.setupExperiment(startTime=0.0)
         host.slave.enterInitializationMode()
         host.set(**parameters)
-        _expect_error(host, host.slave.exitInitializationMode, *words)
-        _expect_error(host, lambda: host.slave.doStep(0.0, 0.01), "not initialized")
+        expect_fmi2_error(host, host.slave.exitInitializationMode, *words)
+        expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01), "not initialized")
     finally:
         host.close()
 
@@ -264,7 +253,7 @@ def test_tunable_parameter_takes_effect_and_is_checked_mid_run(plant_fmu: Path) 
             host.slave.doStep(0.01, 0.01)
         assert heavy.get("vz")[0] < light.get("vz")[0] - 1e-3  # the heavier platform sinks faster
         heavy.set(m_platform=-2.0)
-        _expect_error(heavy, lambda: heavy.slave.doStep(0.02, 0.01), "m_platform = -2 kg is out of range")
+        expect_fmi2_error(heavy, lambda: heavy.slave.doStep(0.02, 0.01), "m_platform = -2 kg is out of range")
     finally:
         heavy.close()
         light.close()
@@ -276,6 +265,6 @@ def test_rejected_tunable_parameter_stays_rejected(plant_fmu: Path) -> None:
         host.initialize()
         host.set(**dict.fromkeys(FORCE_NAMES, 3.8662), m_platform=-2.0)
         for k in range(2):  # every step refuses it, not only the first
-            _expect_error(host, lambda k=k: host.slave.doStep(k * 0.01, 0.01), "m_platform = -2 kg")
+            expect_fmi2_error(host, lambda k=k: host.slave.doStep(k * 0.01, 0.01), "m_platform = -2 kg")
     finally:
         host.close()

@@ -20,15 +20,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import expect_fmi2_error
 
 from stewart_fmu.cli import main
 from stewart_fmu.cosim.catalogue import scenario_xml
-from stewart_fmu.cosim.host import FMICallException, FmuHost
+from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.results_folder import LOCK_FILE
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.model.platform import FORCE_NAMES
 
-FMI2_ERROR = 3
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -41,16 +41,6 @@ def _strict_json(path: Path) -> dict:
     return json.loads(path.read_text(), parse_constant=refuse)
 
 
-def _expect_error(host: FmuHost, action, *words: str) -> None:
-    seen = len(host.messages)
-    with pytest.raises(FMICallException) as raised:
-        action()
-    assert raised.value.status == FMI2_ERROR
-    logged = " ".join(text for status, text in host.messages[seen:] if status >= FMI2_ERROR)
-    for word in words:
-        assert word in logged, (word, logged)
-
-
 def _references(host: FmuHost, *names: str) -> list[int]:
     return [host.variables[name].valueReference for name in names]
 
@@ -61,23 +51,23 @@ def test_errors_are_fmi2_error_with_their_message_whether_logging_is_on_or_off(f
     plant = FmuHost(fmu_dir / "StewartPlatform.fmu", "plant_bad_mass", logging_on=logging_on)
     try:
         plant.enter_initialization(m_platform=-1.0)
-        _expect_error(plant, plant.slave.exitInitializationMode, "m_platform = -1 kg is out of range")
+        expect_fmi2_error(plant, plant.slave.exitInitializationMode, "m_platform = -1 kg is out of range")
     finally:
         plant.close()
     plant = FmuHost(fmu_dir / "StewartPlatform.fmu", "plant_nan", logging_on=logging_on)
     try:
         plant.initialize()
         plant.set(F1=float("nan"))
-        _expect_error(plant, lambda: plant.slave.doStep(0.0, 0.01), "F1 = nan is not finite")
+        expect_fmi2_error(plant, lambda: plant.slave.doStep(0.0, 0.01), "F1 = nan is not finite")
         plant.set(F1=3.866)
-        _expect_error(plant, lambda: plant.slave.doStep(0.0, -0.01), "step size = -0.01 s is out of range")
+        expect_fmi2_error(plant, lambda: plant.slave.doStep(0.0, -0.01), "step size = -0.01 s is out of range")
         plant.slave.doStep(0.0, 0.01)  # and it goes on
     finally:
         plant.close()
     trajectory = FmuHost(fmu_dir / "Trajectory.fmu", "square", logging_on=logging_on)
     try:
         trajectory.enter_initialization(trajectory="square")
-        _expect_error(trajectory, trajectory.slave.exitInitializationMode, "'square' is unknown")
+        expect_fmi2_error(trajectory, trajectory.slave.exitInitializationMode, "'square' is unknown")
     finally:
         trajectory.close()
 
@@ -90,17 +80,17 @@ def test_bad_calls_are_fmi2_error_and_the_instance_stays_usable(fmu_dir: Path, l
         host.initialize()
         host.set(**dict.fromkeys(FORCE_NAMES, 3.866))
         x, stroke, x0 = _references(host, "x", "stroke_limit_is_error", "x0")
-        _expect_error(host, lambda: slave.getReal([99999]), "value reference 99999 is unknown")
-        _expect_error(host, lambda: slave.getString([x]), "x (value reference", "is a Real, not a String")
-        _expect_error(host, lambda: slave.getInteger([x]), "not a Integer")
-        _expect_error(host, lambda: slave.setReal([stroke], [1.0]), "is a Boolean, not a Real")
-        _expect_error(host, lambda: slave.setBoolean([x], [True]), "is a Real, not a Boolean")
-        _expect_error(host, lambda: slave.setReal([x], [0.1]), "x is an output")
+        expect_fmi2_error(host, lambda: slave.getReal([99999]), "value reference 99999 is unknown")
+        expect_fmi2_error(host, lambda: slave.getString([x]), "x (value reference", "is a Real, not a String")
+        expect_fmi2_error(host, lambda: slave.getInteger([x]), "not a Integer")
+        expect_fmi2_error(host, lambda: slave.setReal([stroke], [1.0]), "is a Boolean, not a Real")
+        expect_fmi2_error(host, lambda: slave.setBoolean([x], [True]), "is a Real, not a Boolean")
+        expect_fmi2_error(host, lambda: slave.setReal([x], [0.1]), "x is an output")
         # FMI 2.0 allows fixed parameters only until initialization ends; it used to be accepted and ignored.
-        _expect_error(host, lambda: slave.setReal([x0], [0.1]), "x0 is a fixed parameter")
+        expect_fmi2_error(host, lambda: slave.setReal([x0], [0.1]), "x0 is a fixed parameter")
         assert slave.getReal([x0]) == [0.0]
         # A huge step used to integrate for ever.
-        _expect_error(host, lambda: slave.doStep(0.0, 1e300), "at most 1 s")
+        expect_fmi2_error(host, lambda: slave.doStep(0.0, 1e300), "at most 1 s")
         good = slave.serializeFMUstate(slave.getFMUstate())
         for junk in (
             b"",
@@ -110,7 +100,7 @@ def test_bad_calls_are_fmi2_error_and_the_instance_stays_usable(fmu_dir: Path, l
             good[:-1] + b', "big": ' + b"9" * 5000 + b"}",
             b"[" * 100_000,
         ):
-            _expect_error(
+            expect_fmi2_error(
                 host, lambda junk=junk: slave.deSerializeFMUstate(junk), "not a state saved by StewartPlatform"
             )
         # All of that left it working: it steps, and its own state round-trips.
@@ -135,16 +125,18 @@ def test_set_fmu_state_is_all_or_nothing_and_refuses_other_fmus_states(fmu_dir: 
         # A value of the wrong type among the saved ones: refused, and nothing of it applied.
         poisoned = saved.replace(b'"F1": 4.0', b'"F1": "4"', 1)
         assert poisoned != saved
-        _expect_error(plant, lambda: plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(poisoned)), "F1")
+        expect_fmi2_error(plant, lambda: plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(poisoned)), "F1")
         wrong_type = saved.replace(b'"stroke_limit_is_error": true', b'"stroke_limit_is_error": "yes"', 1)
         assert wrong_type != saved
-        _expect_error(plant, lambda: plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(wrong_type)), "stroke")
+        expect_fmi2_error(plant, lambda: plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(wrong_type)), "stroke")
         assert plant.get("x", "z", "F1") == before
         # Another FMU's state (as an object in memory, and as bytes) is refused too.
         other = trajectory.slave.getFMUstate()
-        _expect_error(plant, lambda: plant.slave.setFMUstate(other), "saved by a 'Trajectory' FMU")
+        expect_fmi2_error(plant, lambda: plant.slave.setFMUstate(other), "saved by a 'Trajectory' FMU")
         foreign = trajectory.slave.serializeFMUstate(other)
-        _expect_error(plant, lambda: plant.slave.deSerializeFMUstate(foreign), "not a state saved by StewartPlatform")
+        expect_fmi2_error(
+            plant, lambda: plant.slave.deSerializeFMUstate(foreign), "not a state saved by StewartPlatform"
+        )
         assert plant.get("x", "z", "F1") == before
         plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(saved))  # its own state still restores
         assert plant.get("F1") == [4.0]
@@ -154,7 +146,7 @@ def test_set_fmu_state_is_all_or_nothing_and_refuses_other_fmus_states(fmu_dir: 
         plant.set(F1=4.0)
         plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(with_nan))
         assert math.isnan(plant.get("F1")[0])
-        _expect_error(plant, lambda: plant.slave.doStep(0.02, 0.01), "F1 = nan")
+        expect_fmi2_error(plant, lambda: plant.slave.doStep(0.02, 0.01), "F1 = nan")
     finally:
         plant.close()
         trajectory.close()

@@ -11,8 +11,8 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+from conftest import expect_fmi2_error
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
@@ -34,7 +34,6 @@ from stewart_fmu.model.platform import (
 )
 
 pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMU needs gcc")
-FMI2_ERROR = 3
 HOST_SOURCE = Path(__file__).parent / "c_host" / "native_host.c"
 
 
@@ -144,22 +143,19 @@ def test_native_plant_refuses_bad_parameters_with_the_python_plants_message(
         host = FmuHost(fmu, f"messages_{fmu.stem}")
         try:
             host.enter_initialization(**bad)
-            with pytest.raises(FMICallException):
-                host.slave.exitInitializationMode()
-            messages.append(host.errors())
+            messages.append(expect_fmi2_error(host, host.slave.exitInitializationMode))
         finally:
             host.close()
-    assert messages[0] == messages[1] and len(messages[0]) == 1, messages
+    assert messages[0] == messages[1] and messages[0] and " | " not in messages[0], messages
 
 
 def test_native_plant_refuses_bad_input_and_stays_usable(native: Path) -> None:
     host = FmuHost(native, "native_bad")
     try:
         host.enter_initialization(m_platform=-1.0)
-        with pytest.raises(FMICallException) as raised:
-            host.slave.exitInitializationMode()
-        assert raised.value.status == FMI2_ERROR
-        assert any("m_platform = -1 kg is out of range; allowed range (0, 10000] kg" in m for m in host.errors())
+        expect_fmi2_error(
+            host, host.slave.exitInitializationMode, "m_platform = -1 kg is out of range; allowed range (0, 10000] kg"
+        )
     finally:
         host.close()
     host = FmuHost(native, "native_usable")
@@ -167,21 +163,20 @@ def test_native_plant_refuses_bad_input_and_stays_usable(native: Path) -> None:
         host.initialize()
         host.set(**dict.fromkeys(FORCE_NAMES, 3.8662))
         host.set(F2=float("nan"))
-        with pytest.raises(FMICallException):
-            host.slave.doStep(0.0, 0.01)
-        assert any("F2 = nan is not finite" in m for m in host.errors())
-        with pytest.raises(FMICallException):
-            host.set(stroke_limit_is_error=False)  # a fixed parameter, after initialization
-        with pytest.raises(FMICallException):
-            host.slave.setReal([999], [1.0])
+        expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01), "F2 = nan is not finite")
+        # a fixed parameter after initialization; an unknown value reference
+        expect_fmi2_error(host, lambda: host.set(stroke_limit_is_error=False), "stroke_limit_is_error")
+        expect_fmi2_error(host, lambda: host.slave.setReal([999], [1.0]), "999")
         host.set(F2=3.8662)
         host.slave.doStep(0.0, 0.01)  # still usable
         host.set(**dict.fromkeys(FORCE_NAMES, 20.0))
         before = host.get(*POSE_NAMES)
-        with pytest.raises(FMICallException):
+
+        def push_out() -> None:
             for k in range(200):  # pushed up and out of the stroke
                 host.slave.doStep(0.01 * (k + 1), 0.01)
-        assert any("is outside the stroke" in m for m in host.errors())
+
+        expect_fmi2_error(host, push_out, "is outside the stroke")
         assert host.get(*POSE_NAMES) != before and np.isfinite(host.get(*POSE_NAMES)).all()
     finally:
         host.close()
@@ -202,9 +197,9 @@ def test_native_fmu_state_round_trips_and_refuses_a_foreign_one(native: Path, fm
         host.slave.setFMUstate(host.slave.deSerializeFMUstate(saved))
         assert host.get(*POSE_NAMES, *RATE_NAMES) == then
         foreign = other.slave.serializeFMUstate(other.slave.getFMUstate())
-        with pytest.raises(FMICallException):
-            host.slave.deSerializeFMUstate(foreign)
-        assert any("not a state saved by StewartPlatformNative" in m for m in host.errors())
+        expect_fmi2_error(
+            host, lambda: host.slave.deSerializeFMUstate(foreign), "not a state saved by StewartPlatformNative"
+        )
     finally:
         host.close()
         other.close()
@@ -401,9 +396,11 @@ def test_directional_derivatives_are_those_of_the_step(native: Path, step: float
         # (central differences of step 1e-4 are good to about 1e-8 relative here; a wrong chain is off by O(1))
         assert np.abs(derivative - differences).max() < 1e-7 * np.abs(differences).max()
         assert np.abs(differences).max() > 1e-3
-        with pytest.raises(FMICallException):  # an input is not an unknown
-            host.slave.getDirectionalDerivative(inputs[:1], inputs, list(seed))
-        assert any("the unknowns must be outputs" in m for m in host.errors())
+        expect_fmi2_error(  # an input is not an unknown
+            host,
+            lambda: host.slave.getDirectionalDerivative(inputs[:1], inputs, list(seed)),
+            "the unknowns must be outputs",
+        )
     finally:
         host.close()
 

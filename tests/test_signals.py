@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import expect_fmi2_error
 
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.errors import ParameterError
@@ -14,7 +15,6 @@ from stewart_fmu.signals.disturbance import DisturbanceSettings, WrenchDisturban
 from stewart_fmu.signals.sensors import CHANNELS, Sensors, SensorSettings
 
 STEP = 0.01
-FMI2_ERROR = 3
 
 
 def _wrenches(settings: DisturbanceSettings, steps: int) -> np.ndarray:
@@ -170,14 +170,9 @@ def test_sensors_fmu_gives_the_core_measurement(fmu_dir: Path) -> None:
 
 
 def test_a_bad_sensor_setting_is_an_fmi2_error_naming_it(fmu_dir: Path) -> None:
-    from fmpy.fmi1 import FMICallException
-
     host = FmuHost(fmu_dir / "Sensors.fmu", "bad_sensors")
     try:
         host.enter_initialization(noise_leg=-1.0)
-        with pytest.raises(FMICallException) as raised:
-            host.slave.exitInitializationMode()
-        assert raised.value.status == FMI2_ERROR
-        assert any("noise_leg = -1" in message for message in host.errors())
+        expect_fmi2_error(host, host.slave.exitInitializationMode, "noise_leg = -1")
     finally:
         host.close()
