@@ -27,6 +27,34 @@ def c_compiler() -> str | None:
     return shutil.which("gcc") or shutil.which("cc")
 
 
+class CompileError(RuntimeError):
+    """The C compiler failed; the message holds the start of what it printed."""
+
+
+def compile_cached(
+    compiler: str, flags: Sequence[str], source: Path, cache_dir: Path, stem: str, suffix: str
+) -> tuple[Path, bool]:
+    """``compiler flags source -o cache_dir/<stem>_<hash of source><suffix>``, unless that file is there already.
+
+    Returns the file and whether it was compiled now. The output is written under a
+    ``.partial`` name and renamed into place, so that a concurrent build never loads half a
+    file. Raises :class:`CompileError`.
+    """
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+    target = cache_dir / f"{stem}_{digest}{suffix}"
+    if target.exists():
+        return target, False
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    partial = target.with_name(target.name + ".partial")
+    result = subprocess.run(
+        [compiler, *flags, str(source), "-o", str(partial)], capture_output=True, text=True, check=False
+    )
+    if result.returncode != 0:
+        raise CompileError(f"{Path(compiler).name} failed: {result.stderr.strip()[:500]}")
+    partial.replace(target)
+    return target, True
+
+
 def compile_function(
     function: ca.Function | Sequence[ca.Function], cache_dir: Path, name: str | None = None
 ) -> tuple[Path | None, str]:
@@ -58,22 +86,11 @@ def compile_function(
             generator.add(item)
         generator.generate(f"{temp}/")
         source = Path(temp) / f"{name}.c"
-        digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-        library = cache_dir / f"{name}_{digest}.so"
-        if library.exists():
-            return library, f"reused {library}"
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        partial = library.with_suffix(".so.partial")
-        result = subprocess.run(
-            [compiler, "-O1", "-shared", "-fPIC", str(source), "-o", str(partial)],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        if result.returncode != 0:
-            return None, f"gcc failed: {result.stderr.strip()[:500]}"
-        partial.replace(library)  # atomic: a concurrent build never loads half a library
-    return library, f"compiled {library}"
+        try:
+            library, built = compile_cached(compiler, ["-O1", "-shared", "-fPIC"], source, cache_dir, name, ".so")
+        except CompileError as error:
+            return None, str(error)
+    return library, f"{'compiled' if built else 'reused'} {library}"
 
 
 def load_compiled(name: str, library: Path) -> ca.Function:

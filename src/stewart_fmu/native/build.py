@@ -27,7 +27,7 @@ import fmpy
 
 from stewart_fmu.errors import MAX_STEP_SIZE_S
 from stewart_fmu.fmu.stewart_platform_fmu import StewartPlatform
-from stewart_fmu.model.compiled import CACHE_DIR, c_compiler
+from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import NOMINAL_STEP_S, rk4_step_function
@@ -112,21 +112,12 @@ def model_functions() -> list[ca.Function]:
 
 def _compiled_model(compiler: str, source: Path) -> Path:
     """The generated model compiled to an object file, cached by the source's hash (gcc takes half a minute)."""
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
-    target = CACHE_DIR / f"{MODEL_SOURCE}_{Path(compiler).name}_{digest}.o"
-    if not target.exists():
-        CACHE_DIR.mkdir(parents=True, exist_ok=True)
-        partial = target.with_suffix(".o.partial")
-        position_independent = [] if compiler == WINDOWS_COMPILER else ["-fPIC"]
-        result = subprocess.run(
-            [compiler, "-O2", *position_independent, "-c", str(source), "-o", str(partial)],
-            capture_output=True,
-            text=True,
-        )
-        if result.returncode != 0:
-            raise RuntimeError(f"{compiler} failed on the model: {result.stderr.strip()}")
-        partial.replace(target)
-    return target
+    position_independent = [] if compiler == WINDOWS_COMPILER else ["-fPIC"]
+    stem = f"{MODEL_SOURCE}_{Path(compiler).name}"
+    try:
+        return compile_cached(compiler, ["-O2", *position_independent, "-c"], source, CACHE_DIR, stem, ".o")[0]
+    except CompileError as error:
+        raise RuntimeError(f"the model: {error}") from None
 
 
 def _link(compiler: str, sources: Path, variant: Variant, library: Path) -> None:
