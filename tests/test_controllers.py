@@ -368,6 +368,12 @@ def test_interval_sensitivities_match_finite_differences_of_the_rk4_interval() -
     exact = np.array(columns).T
     # Frozen-Jacobian transition: exact to O(h^2). The stiff smoothed-Coulomb terms (h lambda ~ -1)
     # make A and B differ by 2.7e-2 and 3.0e-2 of their largest entries here: an inexact
-    # Gauss-Newton Jacobian only, since the defects use the exact RK4 step.
+    # Gauss-Newton Jacobian (the defects use the exact RK4 step).
     assert np.abs(a - exact[:, :12]).max() < 5e-2 * np.abs(exact[:, :12]).max()
     assert np.abs(b - exact[:, 12:]).max() < 5e-2 * np.abs(exact[:, 12:]).max()
+    assert np.abs(a - exact[:, :12]).max() > 1e-3 * np.abs(exact[:, :12]).max()
+    # RK4's own transition (what a converged first step uses): exact, to the differences' error.
+    x_next, a_exact, b_exact = (np.asarray(m) for m in functions.exact_stage(x, u, p, H))
+    assert np.array_equal(x_next, np.asarray(functions.stage(x, u, p, H)[0]))
+    assert np.abs(a_exact - exact[:, :12]).max() < 1e-8 * np.abs(exact[:, :12]).max()
+    assert np.abs(b_exact - exact[:, 12:]).max() < 1e-8 * np.abs(exact[:, 12:]).max()

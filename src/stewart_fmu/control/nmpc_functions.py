@@ -7,8 +7,11 @@ differentiated with the acceleration ``a`` held, so ``d q''/d(x, u) = M^-1 dR/d(
 ODE evaluations, where differentiating the RK4 step itself costs 100). The continuous Jacobian
 at the interval's start is turned into the interval's transition matrices by the fourth-order
 Taylor series, which is exactly RK4's transition for the frozen linearisation. The defects are
-exact (the nonlinear RK4 step), so this inexact Jacobian changes the Gauss-Newton step only,
-not the solution it converges to.
+exact (the nonlinear RK4 step), so the plan stays feasible; but the inexact Jacobian moves the
+point the iteration converges to away from the optimum, by up to a few newtons in a step that
+starts from rest (where friction's ``tanh`` bends the dynamics within an interval). A converged
+solve (a first step) therefore uses ``exact_stage``: the chain rule through RK4's four slopes,
+with the ODE's Jacobian at each (four of those and the ODE's four evaluations).
 """
 
 from __future__ import annotations
@@ -37,6 +40,10 @@ class NmpcFunctions:
     stage : casadi.Function
         ``(x, u, p, h) -> (x_next, A, B)``: one RK4 interval of length ``h`` (s) with the
         forces ``u`` (N) held, and its transition matrices ``A`` (12x12) and ``B`` (12x6).
+    exact_stage : casadi.Function
+        The same as ``stage`` with RK4's own transition matrices (the chain rule through its
+        four slopes, from the ODE's Jacobian at each): about three times the cost, and what a
+        converged solve needs, since the frozen ones move the optimum.
     interval : casadi.Function
         ``(x, u, p, h) -> x_next``: the same RK4 interval alone (a third of the cost).
     legs : casadi.Function
@@ -51,6 +58,7 @@ class NmpcFunctions:
     """
 
     stage: ca.Function
+    exact_stage: ca.Function
     interval: ca.Function
     legs: ca.Function
     hold: ca.Function
@@ -69,7 +77,6 @@ class NmpcFunctions:
         x = ca.SX.sym("x", 12)
         u = ca.SX.sym("u", 6)
         p = ca.SX.sym("p", model.n_params)
-        h = ca.SX.sym("h")
         q, qd = x[:6], x[6:]
 
         held = ca.SX.sym("a", 6)
@@ -82,25 +89,11 @@ class NmpcFunctions:
         d_acceleration = ca.horzcat(*[_solve_spd(terms.mass_matrix, d_residual[:, j]) for j in range(18)])
         continuous = ca.vertcat(ca.horzcat(ca.SX.zeros(6, 6), ca.SX.eye(6), ca.SX.zeros(6, 6)), d_acceleration)
         a_c, b_c = continuous[:, :12], continuous[:, 12:]
-        # RK4's transition for the frozen linearisation: with S = sum_{k=1..4} h^k A^(k-1) / k!,
-        # A_d = I + S A (exp(h A) to fourth order) and B_d = S B.
-        eye = ca.SX.eye(12)
-        power = eye
-        series = ca.SX.zeros(12, 12)
-        factor = 1.0
-        for order in range(1, 5):
-            series = series + h**order / factor * power
-            power = power @ a_c
-            factor *= order + 1
-        # Common subexpression elimination: the same numbers, a third fewer instructions.
-        linearise = ca.Function(
-            "nmpc_linearise",
-            [x, u, held, p, h],
-            ca.cse([eye + series @ a_c, series @ b_c]),
-            ["x", "u", "a", "p", "h"],
-            ["A", "B"],
+        # The ODE's Jacobian (exact where the held acceleration is the ODE's); common
+        # subexpression elimination: the same numbers, a third fewer instructions.
+        ode_jacobian = ca.Function(
+            "nmpc_ode_jacobian", [x, u, held, p], ca.cse([a_c, b_c]), ["x", "u", "a", "p"], ["A", "B"]
         )
-
         # The RK4 step calls the ODE four times rather than inlining it: its compiled code is a
         # quarter as long and each call reuses it (faster from a cold cache: docs/design.md).
         xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("p", model.n_params), ca.MX.sym("h")
@@ -111,10 +104,12 @@ class NmpcFunctions:
         x_next = xm + hm / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         names = ["x", "u", "p", "h"]
         interval = ca.Function("nmpc_interval", [xm, um, pm, hm], [x_next], names, ["x_next"])
-        transition, input_matrix = linearise(xm, um, k1[6:], pm, hm)
+        transition, input_matrix = _frozen_transition(*ode_jacobian(xm, um, k1[6:], pm), hm)
         stage = ca.Function(
             "nmpc_stage", [xm, um, pm, hm], [x_next, transition, input_matrix], names, ["x_next", "A", "B"]
         )
+
+        exact_stage = _exact_stage(model, ode_jacobian, names)
 
         legs = ca.Function("nmpc_legs", [x, p], [terms.leg_lengths, terms.leg_jacobian], ["x", "p"], ["L", "J"])
 
@@ -130,6 +125,7 @@ class NmpcFunctions:
         )
         return cls(
             stage=stage,
+            exact_stage=exact_stage,
             interval=interval,
             legs=legs,
             hold=hold,
@@ -142,3 +138,43 @@ class NmpcFunctions:
     def load(cls, library: str) -> NmpcFunctions:
         """Load the functions from a compiled library (RuntimeError if it cannot)."""
         return cls(*(ca.external(f"nmpc_{field.name}", library) for field in dataclasses.fields(cls)))
+
+
+def _frozen_transition(a_c: ca.MX, b_c: ca.MX, h: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """RK4's transition matrices for the ODE linearised at the interval's start and frozen.
+
+    With ``S = sum_{k=1..4} h^k A_c^(k-1) / k!``, ``A_d = I + S A_c`` (``exp(h A_c)`` to fourth
+    order) and ``B_d = S B_c``.
+    """
+    power, series, factor = ca.MX.eye(12), ca.MX.zeros(12, 12), 1.0
+    for order in range(1, 5):
+        series = series + h**order / factor * power
+        power = power @ a_c
+        factor *= order + 1
+    return ca.MX.eye(12) + series @ a_c, series @ b_c
+
+
+def _exact_stage(model: StewartModel, ode_jacobian: ca.Function, names: list[str]) -> ca.Function:
+    """``(x, u, p, h) -> (x_next, A, B)``: one RK4 interval and its exact transition matrices.
+
+    Each slope ``k_i = f(x_i, u)`` has the derivative ``J(x_i) dx_i/d(x, u)`` plus ``[0, B_c(x_i)]``
+    with ``J = [A_c, B_c]`` the ODE's Jacobian at its stage state ``x_i``.
+    """
+    x, u, p, h = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("p", model.n_params), ca.MX.sym("h")
+    start = ca.horzcat(ca.MX.eye(12), ca.MX.zeros(12, 6))  # d x / d(x, u)
+    slopes, derivatives = [], []
+    stage_state, stage_derivative = x, start
+    for weight in (0.5, 0.5, 1.0, None):
+        slope = model.ode(stage_state, u, p)
+        a_c, b_c = ode_jacobian(stage_state, u, slope[6:], p)
+        derivative = a_c @ stage_derivative + ca.horzcat(ca.MX.zeros(12, 12), b_c)
+        slopes.append(slope)
+        derivatives.append(derivative)
+        if weight is not None:
+            stage_state = x + weight * h * slope
+            stage_derivative = start + weight * h * derivative
+    x_next = x + h / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
+    total = start + h / 6 * (derivatives[0] + 2 * derivatives[1] + 2 * derivatives[2] + derivatives[3])
+    return ca.Function(
+        "nmpc_exact_stage", [x, u, p, h], [x_next, total[:, :12], total[:, 12:]], names, ["x_next", "A", "B"]
+    )
