@@ -166,19 +166,6 @@ def _count_linearised_intervals(controller: Nmpc) -> list[int]:
     return counts
 
 
-def test_prepared_first_step_linearises_like_an_ordinary_step(nmpc_functions: NmpcFunctions) -> None:
-    state, (pose, rate, _) = np.r_[HOME, np.zeros(6)], get_trajectory("circle").evaluate(0.01)
-    cold, prepared = Nmpc(functions=nmpc_functions), Nmpc(functions=nmpc_functions)
-    prepared.prepare(state, pose[0], rate[0])
-    cold_counts, prepared_counts = _count_linearised_intervals(cold), _count_linearised_intervals(prepared)
-    for controller in (cold, prepared):
-        assert controller.step(state, pose[0], rate[0]).status == STATUS_SOLVED
-    assert sum(cold_counts) == cold.settings.horizon  # a cold step linearises every interval
-    assert sum(prepared_counts) == 1  # the prepared one only the first, from the measurement
-    prepared.prepare_next()
-    assert sum(prepared_counts) == prepared.settings.relinearise  # and the preparation the others in turn
-
-
 def test_preparing_the_next_step_ahead_gives_the_same_forces(nmpc_functions: NmpcFunctions) -> None:
     # The preparation phase needs no measurement: done after each step or left to the next one
     # (which then does it first), the same numbers; the step that had it prepared does less.
@@ -225,23 +212,46 @@ def test_new_weights_after_the_preparation_take_effect_at_the_next_step(nmpc_fun
     assert np.abs(forces[0] - kept).max() > 1e-4  # the new weights changed the forces (by 3.6e-4 N)
 
 
-def test_prepared_first_step_tracks_like_a_cold_start(nmpc_functions: NmpcFunctions) -> None:
-    cold = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150)
-    prepared = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 150, prepare=True)
-    assert np.all(prepared["status"] == STATUS_SOLVED) and np.all(np.abs(prepared["forces"]) <= 20.0)
-    rms_cold, rms_prepared = (np.sqrt(np.mean(run["errors"][100:] ** 2)) for run in (cold, prepared))
-    assert abs(rms_prepared / rms_cold - 1) < 0.02  # measured -0.5 %
-    # A better first guess (the prepared step's solution), then the same solution.
-    assert np.abs(cold["forces"][0] - prepared["forces"][0]).max() > 0.1  # measured 1.1 N
-    assert np.abs(cold["forces"][100:] - prepared["forces"][100:]).max() < 1e-2  # measured 2.7e-3 N
+@pytest.mark.parametrize("trajectory", ["circle", "circle_osc"])
+def test_prepared_and_cold_first_steps_agree_over_the_first_second(
+    nmpc_functions: NmpcFunctions, trajectory: str
+) -> None:
+    # A host that sets the inputs in initialization mode (the NMPC FMU prepares its first step
+    # from them) and one that does not: in Gauss-Seidel order the first step's reference is a
+    # sample later than the initial one, so the preparation is not used, and the cold first
+    # step converges to the same plan. Before, it took one Gauss-Newton step (the prepared one
+    # two): F1 -20 against -17.57 N on the circle, poses up to 1.44 mm apart.
+    runs = [nmpc_closed_loop(Nmpc(functions=nmpc_functions), trajectory, 100, prepare=p) for p in (True, False)]
+    assert np.all(runs[0]["status"] == STATUS_SOLVED)
+    assert np.abs(runs[0]["forces"] - runs[1]["forces"]).max() < 1e-6  # N (measured: equal)
+    assert np.abs(runs[0]["poses"] - runs[1]["poses"]).max() < 1e-6  # m, rad
 
 
-def test_preparation_for_another_state_is_dropped(nmpc_functions: NmpcFunctions) -> None:
-    state, (pose, rate, _) = np.r_[HOME, np.zeros(6)], get_trajectory("circle").evaluate(0.01)
+def test_first_step_solved_ahead_is_used_for_exactly_its_inputs(nmpc_functions: NmpcFunctions) -> None:
+    # In Jacobi order the first step's inputs are the initial ones: the prepared result is
+    # returned without a QP, and it is the cold step's result.
+    state, (pose, rate, _) = np.r_[HOME, np.zeros(6)], get_trajectory("eight").evaluate(0.0)
+    cold = Nmpc(functions=nmpc_functions).step(state, pose[0], rate[0])
     prepared = Nmpc(functions=nmpc_functions)
-    prepared.prepare(state + 1e-3, pose[0], rate[0])
+    prepared.prepare(state, pose[0], rate[0])
+    qp_calls = []
+    solve_qp = prepared.solver.qp.solve
+    prepared.solver.qp.solve = lambda *args: qp_calls.append(1) or solve_qp(*args)
     first = prepared.step(state, pose[0], rate[0])
-    assert np.array_equal(first.force, Nmpc(functions=nmpc_functions).step(state, pose[0], rate[0]).force)
+    assert not qp_calls
+    assert np.array_equal(first.force, cold.force) and first.iterations == cold.iterations > 1
+    prepared.step(state, pose[0], rate[0])
+    assert len(qp_calls) == 1  # the next step is an ordinary real-time iteration
+    # Other inputs, or new settings since the preparation: the first step is solved cold.
+    heavier = NmpcSettings(Q_x=1.2e5, Q_y=1.2e5, Q_z=1.2e5)
+    for change in ("state", "settings"):
+        other = Nmpc(functions=nmpc_functions)
+        other.prepare(state, pose[0], rate[0])
+        if change == "settings":
+            other.set_settings(heavier)
+        moved = state + (1e-9 if change == "state" else 0.0)
+        fresh = Nmpc(heavier if change == "settings" else None, functions=nmpc_functions)
+        assert np.array_equal(other.step(moved, pose[0], rate[0]).force, fresh.step(moved, pose[0], rate[0]).force)
 
 
 def test_riccati_recursion_gives_the_least_squares_minimiser(nmpc_functions: NmpcFunctions) -> None:

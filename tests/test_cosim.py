@@ -23,8 +23,8 @@ from stewart_fmu.cosim.metrics import compute_metrics
 from stewart_fmu.cosim.robustness import robustness_names, robustness_xml
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES
-from stewart_fmu.trajectories import get_trajectory
+from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, RATE_NAMES
+from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
 H = 0.01
@@ -97,19 +97,51 @@ def test_master_equals_an_in_process_loop_of_the_same_cores(short_runs: dict[str
     assert np.abs(master - np.array(poses)).max() < 1e-9
 
 
-def test_master_sets_the_initial_inputs_in_initialization_mode(
+def test_master_forces_are_those_of_a_core_loop_prepared_or_not(
     short_runs: dict[str, pd.DataFrame], nmpc_functions: NmpcFunctions
 ) -> None:
-    # The NMPC FMU prepares its first step from the inputs it holds when it leaves
-    # initialization: the master's forces are those of a core loop prepared from the initial
-    # values, not those of a cold one.
+    # The master sets the initial inputs in initialization mode, and the NMPC FMU prepares its
+    # first step from them; a first step is solved to convergence, so its forces are the same
+    # either way (before, one Gauss-Newton step cold, two prepared: 1.1 N apart).
     master = short_runs["nmpc"][[f"controller.{name}" for name in FORCE_NAMES]].to_numpy()[1:]
-    loops = {
-        prepared: nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 20, prepare=prepared)["forces"]
-        for prepared in (True, False)
+    for prepared in (True, False):
+        loop = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 20, prepare=prepared)["forces"]
+        assert np.abs(master[:20] - loop).max() < 1e-6  # compiled against uncompiled plant step
+
+
+def test_a_host_that_sets_no_initial_inputs_gets_the_masters_results(tmp_path: Path, fmu_dir: Path) -> None:
+    # A plain loop over the FMUs that sets inputs only after leaving initialization mode (as the
+    # FMU Manipulation Toolbox's container does): the NMPC's first step starts cold there. It
+    # used to start at F1 = -20 N instead of -17.57 N, its poses up to 1.44 mm from the master's.
+    steps = 100
+    master = Master(load_scenario(_scenario(tmp_path, fmu_dir, "circle_nmpc")), progress=False).run(steps * H)
+    hosts = {
+        name: FmuHost(fmu_dir / f"{fmu}.fmu", name)
+        for name, fmu in (("trajectory", "Trajectory"), ("controller", "NMPC"), ("platform", "StewartPlatform"))
     }
-    assert np.abs(master[:20] - loops[True]).max() < 1e-6  # compiled against uncompiled plant step
-    assert np.abs(master[:20] - loops[False]).max() > 0.1
+    try:
+        hosts["trajectory"].initialize(trajectory="circle")
+        hosts["controller"].initialize()
+        hosts["platform"].initialize()
+        references = [*REFERENCE_POSE_NAMES, *REFERENCE_RATE_NAMES]
+        measured = [*POSE_NAMES, *RATE_NAMES]
+        forces, poses = [], []
+        for k in range(steps):  # Gauss-Seidel: trajectory, controller, plant
+            hosts["trajectory"].slave.doStep(k * H, H)
+            hosts["controller"].set(**dict(zip(references, hosts["trajectory"].get(*references), strict=True)))
+            hosts["controller"].set(**dict(zip(measured, hosts["platform"].get(*measured), strict=True)))
+            hosts["controller"].slave.doStep(k * H, H)
+            forces.append(hosts["controller"].get(*FORCE_NAMES))
+            hosts["platform"].set(**dict(zip(FORCE_NAMES, forces[-1], strict=True)))
+            hosts["platform"].slave.doStep(k * H, H)
+            poses.append(hosts["platform"].get(*POSE_NAMES))
+    finally:
+        for host in hosts.values():
+            host.close()
+    expected_forces = master[[f"controller.{name}" for name in FORCE_NAMES]].to_numpy()[1:]
+    expected_poses = master[[f"platform.{name}" for name in POSE_NAMES]].to_numpy()[1:]
+    assert np.abs(np.array(forces) - expected_forces).max() < 1e-6  # N
+    assert np.abs(np.array(poses) - expected_poses).max() < 1e-6  # m, rad
 
 
 def test_jacobi_order_delays_the_loop_by_one_step(tmp_path: Path, fmu_dir: Path) -> None:

@@ -12,10 +12,13 @@ from stewart_fmu.control.nmpc import STATUS_SOLVED, Nmpc
 from stewart_fmu.control.nmpc_baseline import IpoptNmpc, ResidualFunctions
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.control.rti import RealTimeIteration
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.platform import HOME_POSE
+from stewart_fmu.trajectories import get_trajectory
 
-HORIZON = 4  # IPOPT runs in CasADi's virtual machine here: seconds per step at this horizon
+HORIZON = 8  # IPOPT runs in CasADi's virtual machine here: seconds per step at this horizon
+BENCHMARK_HORIZON = 4
 BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_nmpc.py"
 
 
@@ -40,26 +43,31 @@ def test_residual_derivatives_match_finite_differences(derivatives: ResidualFunc
         assert np.allclose(hessian[:, j], (grad_plus - grad_minus) / (2 * step), rtol=1e-5, atol=1e-5)
 
 
-def test_ipopt_and_the_real_time_iteration_solve_the_same_problem(
-    nmpc_functions: NmpcFunctions, derivatives: ResidualFunctions
+class _OneIteration(RealTimeIteration):
+    """The real-time iteration with a first step of one Gauss-Newton step (as before it converged)."""
+
+    solve_converged = RealTimeIteration.solve
+
+
+@pytest.mark.parametrize("trajectory", ["circle", "eight"])
+def test_a_first_step_converges_to_the_solution_ipopt_finds(
+    nmpc_functions: NmpcFunctions, derivatives: ResidualFunctions, trajectory: str
 ) -> None:
-    # A 1 mm step of the reference from rest: no bound is active and the problem nearly linear,
-    # so the real-time iteration's first Gauss-Newton step lands close to IPOPT's converged
-    # solution (its frozen-Jacobian sensitivities are 3 % off). A weight, bound or model that
-    # differed between the two would move the forces by tens of percent of their change.
+    # From rest, with the reference already moving (the circle's forces at their bounds): the
+    # friction's tanh bends the dynamics within an interval, so one Gauss-Newton step with the
+    # frozen sensitivities lands newtons away from the solution, and iterating it converges to
+    # a point that is not the optimum. The first step, iterated with RK4's exact sensitivities,
+    # is IPOPT's solution of the same problem (exact Hessians, to convergence).
     settings = NmpcSettings(horizon=HORIZON, relinearise=HORIZON)
     state = np.r_[HOME_POSE, np.zeros(6)]
-    reference = HOME_POSE + [0.001, 0, 0, 0, 0, 0]
-    ipopt = IpoptNmpc(settings, functions=nmpc_functions, derivatives=derivatives)
-    converged = ipopt.step(state, reference, np.zeros(6))
-    iteration = Nmpc(settings, functions=nmpc_functions).step(state, reference, np.zeros(6))
-    hold = np.asarray(
-        nmpc_functions.hold(HOME_POSE, np.zeros(6), np.zeros(6), PlatformParameters().to_vector())
-    ).ravel()
-    change = np.abs(converged.force - hold).max()
-    assert converged.status == STATUS_SOLVED and ipopt.solver.iterations[-1] > 1
-    assert change > 0.3  # N: the step asks for real force
-    assert 0 < np.abs(converged.force - iteration.force).max() < 0.08 * change  # measured 0.044 (0.023 of 0.53 N)
+    pose, rate, _ = get_trajectory(trajectory).evaluate(0.01)
+    ipopt = IpoptNmpc(settings, functions=nmpc_functions, derivatives=derivatives, tolerance=1e-10)
+    optimum = ipopt.step(state, pose[0], rate[0])
+    first = Nmpc(settings, functions=nmpc_functions).step(state, pose[0], rate[0])
+    one_step = Nmpc(settings, functions=nmpc_functions, solver=_OneIteration).step(state, pose[0], rate[0])
+    assert optimum.status == first.status == STATUS_SOLVED and first.iterations > 1 and not first.message
+    assert np.abs(first.force - optimum.force).max() < 1e-5  # N (measured 6e-8 and 1e-10)
+    assert np.abs(one_step.force - optimum.force).max() > 0.3  # measured 3.9 and 0.51 N
 
 
 def test_benchmark_prints_its_tables(capsys: pytest.CaptureFixture[str]) -> None:
@@ -67,7 +75,7 @@ def test_benchmark_prints_its_tables(capsys: pytest.CaptureFixture[str]) -> None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     module.main(
-        ["--steps", "2", "--horizon", str(HORIZON), "--quality", "eight", "--uncompiled-steps", "1"]
+        ["--steps", "2", "--horizon", str(BENCHMARK_HORIZON), "--quality", "eight", "--uncompiled-steps", "1"]
         + ["--interpreted-baseline", "--no-scenario"]
     )
     out = capsys.readouterr().out

@@ -48,10 +48,13 @@ plan, the other intervals' end states and sensitivities, the leg lengths at the 
 nodes, the Riccati equation over the other stages). A step that finds it not done does it
 first, with the same numbers.
 
-First step: a cold step costs several ordinary ones (every interval linearised and the terminal
-weight's Riccati equation solved). :meth:`Nmpc.prepare`, given the initial state and reference
-before the first measurement is due (the NMPC FMU calls it when it leaves initialization mode),
-does that work ahead, so that the first step is an ordinary feedback phase.
+First step: with no plan to start from, a first step (after a reset, too) starts cold and
+iterates the SQP step, every interval linearised exactly, until the plan converges
+(:meth:`RealTimeIteration.solve_converged`): its forces are the problem's solution and depend on
+its inputs alone, so every host gets the same ones whatever it did before. That costs tens of
+ordinary steps; :meth:`Nmpc.prepare`, given the initial state and reference before the first
+measurement is due (the NMPC FMU calls it when it leaves initialization mode), does it ahead,
+and a first step with exactly those inputs then returns its result at once.
 """
 
 from __future__ import annotations
@@ -83,9 +86,6 @@ STATUS_FALLBACK = 1
 _REFERENCE_NAMES = tuple(f"{name}_ref" for name in (*POSE_NAMES, *RATE_NAMES))
 MAX_REFERENCE_RATE = 10.0
 """Largest reference rate accepted (m/s, rad/s): far above any reachable motion of the platform."""
-PREPARED_STATE_TOLERANCE = 1e-6
-"""How far (m, rad, m/s, rad/s) the first measured state may lie from the prepared one for the
-preparation to be used; beyond it the first step starts cold."""
 
 SolverFactory = Callable[[NmpcFunctions, NmpcProblem], NmpcSolver]
 """Makes a solver of a problem (per setting): :class:`RealTimeIteration` by default."""
@@ -105,7 +105,9 @@ class NmpcStep:
         Wall time of the feedback phase, from the call to the force (s); it includes the
         preparation when the caller left that to the step (see :meth:`Nmpc.prepare_next`).
     message : str
-        Why the QP failed (empty when solved).
+        Why the QP failed, or why a first step's plan is not converged (empty otherwise).
+    iterations : int
+        QPs solved: 1, but for a first step, iterated until its plan converged.
 
     """
 
@@ -113,6 +115,21 @@ class NmpcStep:
     status: int
     solve_time: float
     message: str = ""
+    iterations: int = 1
+
+
+@dataclass(frozen=True)
+class PreparedStep:
+    """A first step solved ahead by :meth:`Nmpc.prepare`: its inputs, the memory it left, its result."""
+
+    inputs: np.ndarray
+    """The measured state and the reference pose and rate it was solved for (24)."""
+    memory: NmpcMemory
+    result: NmpcStep
+
+    def answers(self, measured: np.ndarray, reference: np.ndarray) -> bool:
+        """Whether a first step given ``measured`` (12) and ``reference`` (12) is this one."""
+        return bool(np.array_equal(self.inputs, np.concatenate([measured, reference])))
 
 
 class Nmpc:
@@ -150,6 +167,7 @@ class Nmpc:
         self._stage_one = BufferedFunction(self.functions.stage)
         self._leg_measurement = LegMeasurement(self.functions.legs)
         self.memory = NmpcMemory()
+        self._prepared: PreparedStep | None = None
         self._build(NmpcProblem(settings or NmpcSettings(), params or PlatformParameters()))
         self.reset()
 
@@ -179,6 +197,7 @@ class Nmpc:
     def set_parameters(self, params: PlatformParameters) -> None:
         """Change the prediction model's parameters (takes effect at the next step)."""
         self.problem = self.solver.problem = dataclasses.replace(self.problem, params=params)
+        self._prepared = None
         self.memory.terminal_weight = None
         self.memory.forget_models()
 
@@ -191,6 +210,7 @@ class Nmpc:
         restart = (settings.horizon, settings.input_delay) != (self.settings.horizon, self.settings.input_delay)
         sample_time_changed = settings.sample_time != self.settings.sample_time
         self._build(NmpcProblem(settings, self.params))
+        self._prepared = None
         if restart:
             self.reset()
         elif sample_time_changed:
@@ -199,8 +219,9 @@ class Nmpc:
             self.memory.next.forget_riccati()
 
     def reset(self) -> None:
-        """Forget the plan, bias, disturbance, previous samples and terminal weight (a cold start next)."""
+        """Forget the plan, bias, disturbance, previous samples, terminal weight and preparation (a cold start next)."""
         self.memory = NmpcMemory(committed=np.zeros((self.settings.input_delay, 6)))
+        self._prepared = None
 
     # -- state -----------------------------------------------------------------------------
     def snapshot(self) -> dict:
@@ -210,6 +231,7 @@ class Nmpc:
     def restore(self, snapshot: dict) -> None:
         """Go back to a :meth:`snapshot` (taken with the same horizon)."""
         self.memory = NmpcMemory.from_snapshot(snapshot, self.settings.horizon)
+        self._prepared = None
 
     # -- the control step --------------------------------------------------------------
     def step(self, state: object, pose_ref: object, rate_ref: object, step_size: float | None = None) -> NmpcStep:
@@ -245,15 +267,17 @@ class Nmpc:
                 "step it at its sample time (or set sample_time)"
             )
         self._check_reference(reference)
+        prepared, self._prepared = self._prepared, None
+        if prepared is not None and prepared.answers(measured, reference):
+            self.memory = prepared.memory
+            return dataclasses.replace(prepared.result, solve_time=time.perf_counter() - start)
         self.solver.prepare_next(self.memory)  # when the caller did not (before learning, as if it had)
         self._learn(measured)
         x0 = self._propagate(measured)
         memory = self.memory
-        if memory.prepared_for is not None and np.max(np.abs(x0 - memory.prepared_for)) > PREPARED_STATE_TOLERANCE:
-            self.reset()  # prepared for another state: start cold
-            memory = self.memory
-            x0 = self._propagate(measured)
-
+        # A first step starts cold and is solved to convergence: its forces are the problem's,
+        # and depend on its inputs alone (not on a preparation or its guess).
+        first = memory.previous_force is None
         pose_preview, rate_preview, acceleration_preview = self._preview(reference)
         hold = self._hold(pose_preview, rate_preview, acceleration_preview)
         own_hold = hold - memory.disturbance  # u_s: what the controller adds to the disturbance
@@ -265,21 +289,27 @@ class Nmpc:
         # Non-finite intermediate numbers (a diverging prediction) fail the bound checks and then
         # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
         with np.errstate(invalid="ignore", over="ignore"):
-            answer = self.solver.solve(memory, x0, intervals, target, own_hold)
+            solve = self.solver.solve_converged if first else self.solver.solve
+            answer = solve(memory, x0, intervals, target, own_hold)
         force, status, message = self._apply(x0, answer, intervals.plan, intervals.states)
         if s.input_delay:  # the force waits behind the committed ones
             memory.committed = np.vstack([memory.committed[1:], force[None, :]])
         else:  # the force is in effect at once: it makes the next measurement
             self._expect(x0, force, answer)
-        memory.prepared_for = None
         memory.previous_force = force
-        return NmpcStep(force=force, status=status, solve_time=time.perf_counter() - start, message=message)
+        return NmpcStep(
+            force=force,
+            status=status,
+            solve_time=time.perf_counter() - start,
+            message=message,
+            iterations=answer.iterations,
+        )
 
     def state_from_legs(self, lengths: object, rates: object) -> np.ndarray:
         """The measured ``[q; q']`` from leg lengths (m) and rates (m/s), by forward kinematics.
 
-        Newton's method starts from the pose predicted for this measurement (the prepared or
-        the first state before any prediction, home before anything); see
+        Newton's method starts from the pose predicted for this measurement (home before any
+        prediction); see
         :class:`~stewart_fmu.control.leg_measurement.LegMeasurement`.
 
         Raises
@@ -289,8 +319,8 @@ class Nmpc:
 
         """
         memory = self.memory
-        guess = memory.predicted_state if memory.predicted_state is not None else memory.prepared_for
-        return self._leg_measurement.state(lengths, rates, self.p, None if guess is None else guess[:6])
+        guess = None if memory.predicted_state is None else memory.predicted_state[:6]
+        return self._leg_measurement.state(lengths, rates, self.p, guess)
 
     def _learn(self, measured: np.ndarray) -> None:
         """The bias and the disturbance estimate from the error of the last one-step prediction."""
@@ -368,18 +398,14 @@ class Nmpc:
         return time.perf_counter() - start
 
     def prepare(self, state: object, pose_ref: object, rate_ref: object) -> None:
-        """Do a cold first step ahead, from the state and reference expected at the first step.
+        """Solve the first step ahead, for the state and reference expected at the first step.
 
-        A cold step costs several ordinary ones: every interval is linearised, the Riccati
-        equation solved, and code and memory touched for the first time. This one runs it on
-        ``state`` and the reference and keeps what it made (sensitivities, terminal weight, the
-        solved plan as the first step's starting guess, prepared as by :meth:`prepare_next`
-        but not shifted) and none of its history (previous force, reference rate, predicted
-        pose). Call it before the first :meth:`step`, for example with the initial values when
-        leaving initialization; once the controller has stepped it does nothing. The first
-        step uses the preparation when its measured state is within
-        :data:`PREPARED_STATE_TOLERANCE` of ``state``, as an ordinary real-time iteration;
-        otherwise it starts cold.
+        A first step costs many ordinary ones: it starts cold and is iterated to convergence.
+        This runs it now on ``state`` and the reference and keeps its forces and the memory it
+        leaves; a first :meth:`step` given exactly these inputs (and no new settings or
+        parameters in between) returns them at once, any other starts cold: the same forces
+        either way. Call it before the first step, for example with the initial values when
+        leaving initialization; once the controller has stepped it does nothing.
 
         Parameters
         ----------
@@ -394,17 +420,14 @@ class Nmpc:
             An input is NaN or infinite, or the reference is unreachable or too fast.
 
         """
-        if self.memory.plan is not None and self.memory.prepared_for is None:
+        if self.memory.previous_force is not None:
             return
         self.reset()
-        self.step(state, pose_ref, rate_ref)
+        result = self.step(state, pose_ref, rate_ref)
+        inputs = np.concatenate([np.ravel(state), np.ravel(pose_ref), np.ravel(rate_ref)]).astype(float)
         memory = self.memory
-        memory.previous_force = memory.previous_rate_ref = memory.previous_acceleration_ref = None
-        memory.predicted_state = memory.predicted_sensitivity = memory.predicted_inverse = None
-        memory.bias, memory.disturbance = np.zeros(6), np.zeros(6)
-        memory.committed = np.zeros_like(memory.committed)
-        memory.prepared_for = memory.states[0].copy()
-        self.solver.prepare_next(memory, shift=False)  # the first step is for the same sample
+        self.reset()
+        self._prepared = PreparedStep(inputs, memory, result)
 
     def _check_reference(self, reference: np.ndarray) -> None:
         """Reject reference rates beyond :data:`MAX_REFERENCE_RATE` and unreachable reference poses."""
@@ -492,7 +515,7 @@ class Nmpc:
         if answer.forces is not None:
             memory.plan = answer.forces.reshape(self.settings.horizon, 6)
             memory.states = np.vstack([x0[None, :], answer.predicted])
-            return memory.plan[0].copy(), STATUS_SOLVED, ""
+            return memory.plan[0].copy(), STATUS_SOLVED, answer.message
         # Apply the shifted previous plan (clipped to the bounds) and keep it as the plan. Where
         # that plan is not finite (no plan yet and unusable data), hold the previous force (zero
         # before the first one): the output is always a finite force within the bounds.

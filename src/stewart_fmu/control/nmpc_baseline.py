@@ -248,7 +248,7 @@ class IpoptSolver:
         stage_hessian = ca.diagcat(*ca.horzsplit(blocks, 24))
         return ca.hessian(rest, opti.x)[0] + select.T @ stage_hessian @ select
 
-    def prepare_next(self, memory: NmpcMemory, shift: bool = True) -> None:
+    def prepare_next(self, memory: NmpcMemory) -> None:
         """Nothing to prepare: IPOPT solves the whole problem at each step."""
 
     def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
@@ -257,6 +257,12 @@ class IpoptSolver:
     def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
         """The points to start IPOPT from; it needs no linearisation."""
         return self.shooting.at_points(*self.shooting.points(memory, x0, hold))
+
+    def solve_converged(
+        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+    ) -> QpAnswer:
+        """As :meth:`solve`: every step is solved to convergence."""
+        return self.solve(memory, x0, intervals, target, hold)
 
     def solve(
         self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray

@@ -65,19 +65,14 @@ class NmpcMemory:
     """... and ``B`` (N, 12, 6)."""
     cursor: np.ndarray = field(default_factory=lambda: np.array(0))
     """The interval last relinearised in turn (1 .. N-1)."""
-    prepared_for: np.ndarray | None = None
-    """The state that :meth:`Nmpc.prepare` ran the first step from; None once a step has used it."""
     next: ShootingIntervals | None = None
     """The next step's intervals, prepared; they go with the models, which the preparation has
     already shifted, and are dropped only together with them."""
 
     def forget_models(self) -> None:
         """Drop the intervals' transition matrices and the preparation (all are linearised at the next step)."""
-        if self.prepared_for is not None:  # a prepared plan goes with its models
-            self.plan = self.states = None
         self.model_a = self.model_b = None
         self.cursor = np.array(0)
-        self.prepared_for = None
         self.next = None
 
     def snapshot(self) -> dict[str, Any]:

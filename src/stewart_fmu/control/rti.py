@@ -10,15 +10,22 @@ from the measurement, and :meth:`RealTimeIteration.solve`).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Protocol
 
 import numpy as np
 
+from stewart_fmu.control.anderson import AndersonMixing
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import NmpcProblem
 from stewart_fmu.control.shooting import Shooting, ShootingIntervals
 from stewart_fmu.control.staged_qp import QpAnswer, StagedQp
+
+CONVERGED_CHANGE = 1e-10
+"""The largest change of a force (N) or predicted state (SI) at which a converging solve stops."""
+MAX_ITERATIONS = 100
+"""The most QPs a converging solve runs."""
 
 
 class NmpcSolver(Protocol):
@@ -26,8 +33,8 @@ class NmpcSolver(Protocol):
 
     problem: NmpcProblem
 
-    def prepare_next(self, memory: NmpcMemory, shift: bool = True) -> None:
-        """Do the next step's work that needs no measurement (``shift``: for the next sample)."""
+    def prepare_next(self, memory: NmpcMemory) -> None:
+        """Do the next step's work that needs no measurement."""
 
     def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
         """The disturbance estimate changed by ``change`` (6, N) since the preparation."""
@@ -39,6 +46,11 @@ class NmpcSolver(Protocol):
         self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
     ) -> QpAnswer:
         """The step's forces and predicted states, or why not."""
+
+    def solve_converged(
+        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+    ) -> QpAnswer:
+        """As :meth:`solve`, iterated until the plan is the problem's solution (a first step)."""
 
 
 class RealTimeIteration:
@@ -66,17 +78,14 @@ class RealTimeIteration:
     def problem(self, problem: NmpcProblem) -> None:
         self.shooting.problem = self.qp.problem = problem
 
-    def prepare_next(self, memory: NmpcMemory, shift: bool = True) -> None:
-        """Prepare the intervals of the next sample (``shift``) or of the same one again."""
+    def prepare_next(self, memory: NmpcMemory) -> None:
+        """Prepare the intervals of the next sample."""
         if memory.next is not None or memory.plan is None or memory.model_a is None:
             return  # prepared already, or nothing to start from (the next step linearises every interval)
-        if shift:
-            for model in (memory.model_a, memory.model_b):
-                model[:-1] = model[1:]  # interval j + 1 of this step is interval j of the next
-            plan = np.vstack([memory.plan[1:], memory.plan[-1:]])  # the new last interval: a copy of the old
-            states = np.vstack([memory.states[1:], memory.states[-1:]])  # row 0: replaced by the measurement
-        else:
-            plan, states = memory.plan, memory.states.copy()
+        for model in (memory.model_a, memory.model_b):
+            model[:-1] = model[1:]  # interval j + 1 of this step is interval j of the next
+        plan = np.vstack([memory.plan[1:], memory.plan[-1:]])  # the new last interval: a copy of the old
+        states = np.vstack([memory.states[1:], memory.states[-1:]])  # row 0: replaced by the measurement
         memory.next = intervals = self.shooting.linearise_others(memory, plan, states)
         if memory.terminal_weight is not None:
             intervals.values, intervals.gains, intervals.inverses = self.qp.riccati_matrices(
@@ -105,3 +114,40 @@ class RealTimeIteration:
     ) -> QpAnswer:
         """The staged QP from the intervals' linearisation points."""
         return self.qp.solve(memory, x0, intervals, target, hold)
+
+    def solve_converged(
+        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+    ) -> QpAnswer:
+        """SQP iterations from ``intervals`` until the plan and its states are a fixed point.
+
+        Every iteration after the first relinearises every interval at the last iterate, so the
+        fixed point is the problem's solution (an inexact model would move it); Anderson mixing
+        (:mod:`anderson`) makes the iteration converge where plain Gauss-Newton steps circle it.
+        It stops when no force (N) nor predicted state (m, rad, m/s, rad/s) moves by more than
+        :data:`CONVERGED_CHANGE`, after :data:`MAX_ITERATIONS` QPs, or at a failed QP (then with
+        the last solved answer, or the failure if there is none). The intervals' models are
+        those of the last QP's linearisation point.
+        """
+        n = self.problem.settings.horizon
+        mixing = AndersonMixing()
+        answer = self.qp.solve(memory, x0, intervals, target, hold)
+        iterate = np.concatenate([intervals.plan.ravel(), intervals.states[1:].ravel()])
+        iterations = 1
+        while answer.forces is not None:
+            image = np.concatenate([answer.forces, answer.predicted.ravel()])
+            change = float(np.max(np.abs(image - iterate)))
+            if change <= CONVERGED_CHANGE:
+                return dataclasses.replace(answer, iterations=iterations)
+            if iterations == MAX_ITERATIONS:
+                message = f"the first plan did not converge in {iterations} iterations (last change {change:.3g})"
+                return dataclasses.replace(answer, iterations=iterations, message=message)
+            iterate = mixing.next(iterate, image)
+            plan, states = iterate[: 6 * n].reshape(n, 6), iterate[6 * n :].reshape(n, 12)
+            intervals = self.shooting.linearise_every(memory, plan, np.vstack([x0[None, :], states]), exact=True)
+            trial = self.qp.solve(memory, x0, intervals, target, hold)
+            iterations += 1
+            if trial.forces is None:  # keep the last solved plan (the models are then one iterate on)
+                message = f"iteration {iterations} of the first plan failed ({trial.message}): kept the one before"
+                return dataclasses.replace(answer, iterations=iterations, message=message)
+            answer = trial
+        return answer

@@ -72,6 +72,7 @@ class Shooting:
         self.fresh = min(problem.settings.relinearise, n)
         # Linearised intervals: all of them (cold), the first (feedback), the others in turn (preparation).
         self.stage_all = BufferedFunction(functions.stage.map(n))
+        self.stage_exact = BufferedFunction(functions.exact_stage.map(n))  # (a converging solve's)
         self.stage_first = BufferedFunction(functions.stage)
         self.stage_others = BufferedFunction(functions.stage.map(self.fresh - 1))
         self.interval_map = BufferedFunction(functions.interval.map(n - self.fresh)) if self.fresh < n else None
@@ -97,16 +98,13 @@ class Shooting:
     def points(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Forces (N, 6) and states (N + 1, 12) to linearise at, from ``x0``, when none were prepared.
 
-        The plan as :meth:`Nmpc.prepare` left it, the shifted plan, or without a plan a
-        rollout of ``hold`` (clipped to the bounds).
+        The shifted plan, or without a plan a rollout of ``hold`` (clipped to the bounds).
         """
         s = self.problem.settings
         if memory.plan is None:
             plan = np.clip(hold, s.F_min, s.F_max)
             rolled = self.run_interval(self.rollout, x0[None, :], plan, memory.disturbance)[0]
             return plan, np.vstack([x0[None, :], rolled.T])
-        if memory.prepared_for is not None:
-            return memory.plan, np.vstack([x0[None, :], memory.states[1:]])
         plan = np.vstack([memory.plan[1:], memory.plan[-1:]])
         return plan, np.vstack([x0[None, :], memory.states[2:], memory.states[-1:]])
 
@@ -141,10 +139,19 @@ class Shooting:
         Copying the first interval's sensitivities to the rest instead drove a leg out of its
         stroke with a 1 N per step force-change bound.
         """
+        return self.linearise_every(memory, *self.points(memory, x0, hold))
+
+    def linearise_every(
+        self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray, exact: bool = False
+    ) -> ShootingIntervals:
+        """Every interval at ``plan`` (N, 6) and ``states`` (N + 1, 12): end states and fresh models.
+
+        ``exact``: RK4's own transition matrices rather than the frozen linearisation's.
+        """
         n = self.problem.settings.horizon
         memory.model_a, memory.model_b = np.empty((n, 12, 12)), np.empty((n, 12, 6))
-        intervals = self.at_points(*self.points(memory, x0, hold))
-        self.linearise(memory, intervals, np.arange(n), self.stage_all)
+        intervals = self.at_points(plan, states)
+        self.linearise(memory, intervals, np.arange(n), self.stage_exact if exact else self.stage_all)
         return intervals
 
     def linearise_first(self, memory: NmpcMemory, intervals: ShootingIntervals, x0: np.ndarray) -> ShootingIntervals:

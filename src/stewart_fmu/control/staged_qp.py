@@ -33,6 +33,8 @@ class QpAnswer:
     forces: np.ndarray | None
     predicted: np.ndarray | None
     message: str = ""
+    iterations: int = 1
+    """How many QPs (SQP iterations) the step solved."""
 
 
 def _reverse(matrix: ca.MX, width: int) -> ca.MX:

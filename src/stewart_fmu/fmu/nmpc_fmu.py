@@ -150,7 +150,7 @@ class NMPC(CoreSlave):
         values.update(zip(DISTURBANCE_NAMES, (float(d) for d in core.memory.disturbance), strict=True))
         values[_SOLVE_TIME] = result.solve_time
         values[_STATUS] = int(result.status)
-        if result.status:
+        if result.message:  # the QP failed, or a first step's plan did not converge
             self.log(result.message, Fmi2Status.warning)
         # The forces are set: what is left of this step is the next one's preparation.
         values[_PREPARATION_TIME] = core.prepare_next()
