@@ -6,8 +6,11 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
+import fmpy
 import numpy as np
 import pytest
+from fmpy import read_model_description
+from fmpy.fmi3 import FMU3Slave
 
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.cosim.host import FMICallException, FmuHost
@@ -74,6 +77,34 @@ def expect_fmi2_error(host: FmuHost, call: Callable[[], object], *words: str) ->
     for word in words:
         assert word in logged, (word, logged)
     return logged
+
+
+class Fmi3Host:
+    """The FMI 3.0 native plant through fmpy's FMU3Slave, by variable name, its messages kept."""
+
+    def __init__(self, path: Path, name: str) -> None:
+        description = read_model_description(str(path))
+        self.references = {v.name: v.valueReference for v in description.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        self.slave = FMU3Slave(
+            guid=description.guid,
+            unzipDirectory=fmpy.extract(str(path)),
+            modelIdentifier=description.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
+        self.slave.instantiate(
+            logMessage=lambda env, status, category, text: self.messages.append((status, text.decode()))
+        )
+
+    def set(self, **values: float) -> None:
+        self.slave.setFloat64([self.references[n] for n in values], list(values.values()))
+
+    def get(self, *names: str) -> list[float]:
+        return self.slave.getFloat64([self.references[n] for n in names])
+
+    def close(self) -> None:
+        self.slave.terminate()
+        self.slave.freeInstance()
 
 
 def without_member(fmu: Path, member: str, folder: Path) -> Path:

@@ -2,7 +2,8 @@
 
 Whatever comes in, each FMU either steps and gives finite outputs, or answers fmi2Error with a
 logged message; it never crashes its host (that would end this process), never answers
-fmi2Fatal, and the next instance still works.
+fmi2Fatal, and the next instance still works. The FMI 3.0 native plant gets the same cases
+through fmpy's FMU3Slave.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import math
 from pathlib import Path
 
 import pytest
-from conftest import FMI2_ERROR
+from conftest import FMI2_ERROR, Fmi3Host
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from hypothesis import HealthCheck, given, settings
@@ -120,6 +121,54 @@ def test_random_bad_input_gives_finite_outputs_or_a_clean_fmi2_error(fmu: str, u
     finally:
         host.close()
     assert TRIED[fmu] >= EXAMPLES
+
+
+FMI3_ERROR = 3
+
+
+def test_fmi3_native_plant_gives_finite_outputs_or_a_clean_fmi3_error(fmu_dir: Path) -> None:
+    # The same cases through fmpy's FMU3Slave (its Float64 parameters: the host sets Float64s).
+    path = fmu_dir / "StewartPlatformNative3.fmu"
+    variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
+    real_variables = {n: v for n, v in variables.items() if v.type == "Float64"}
+    outputs = [n for n, v in variables.items() if v.causality == "output"]
+    outcomes = []
+
+    def steps_or_refuses(host: Fmi3Host, case: tuple[dict, dict, float, bool]) -> str:
+        parameters, inputs, step, inputs_first = case
+        values = {**dict.fromkeys(FORCE_NAMES, _HOME_INPUTS[FORCE_NAMES[0]]), **inputs}
+        try:
+            host.slave.enterInitializationMode()
+            host.set(**parameters)
+            if inputs_first:
+                host.set(**values)
+            host.slave.exitInitializationMode()
+            if not inputs_first:
+                host.set(**values)
+            host.slave.doStep(0.0, step)
+        except FMICallException as error:
+            assert error.status == FMI3_ERROR, (error.status, host.messages)  # never fmi3Fatal
+            assert any(status == FMI3_ERROR and text for status, text in host.messages), host.messages
+            return "refused"
+        assert all(math.isfinite(value) for value in host.get(*outputs)), host.get(*outputs)
+        return "stepped"
+
+    @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
+    @given(case=_case(real_variables))
+    def run(case: tuple[dict, dict, float, bool]) -> None:
+        host = Fmi3Host(path, "fuzz3")
+        try:
+            outcomes.append(steps_or_refuses(host, case))
+        finally:
+            host.close()
+
+    run()
+    assert len(outcomes) >= EXAMPLES and {"refused", "stepped"} <= set(outcomes)  # both ways were taken
+    host = Fmi3Host(path, "after_fuzz3")  # and the next instance still works
+    try:
+        assert steps_or_refuses(host, ({}, {}, 0.01, False)) == "stepped"
+    finally:
+        host.close()
 
 
 # -- call sequences: every get and set type on any value reference, state bytes, calls out of order --

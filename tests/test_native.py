@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import subprocess
@@ -12,13 +11,9 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from conftest import expect_fmi2_error
+from conftest import Fmi3Host, expect_fmi2_error
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_xml
 from stewart_fmu.cosim.host import FmuHost
@@ -49,34 +44,6 @@ def native(fmu_dir: Path) -> Path:
 @pytest.fixture(scope="module")
 def native3(fmu_dir: Path) -> Path:
     return fmu_dir / "StewartPlatformNative3.fmu"
-
-
-class Fmi3Host:
-    """The FMI 3.0 native plant through fmpy's FMU3Slave, by variable name, its messages kept."""
-
-    def __init__(self, path: Path, name: str) -> None:
-        description = read_model_description(str(path))
-        self.references = {v.name: v.valueReference for v in description.modelVariables}
-        self.messages: list[tuple[int, str]] = []
-        self.slave = FMU3Slave(
-            guid=description.guid,
-            unzipDirectory=fmpy.extract(str(path)),
-            modelIdentifier=description.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
-        self.slave.instantiate(
-            logMessage=lambda env, status, category, text: self.messages.append((status, text.decode()))
-        )
-
-    def set(self, **values: float) -> None:
-        self.slave.setFloat64([self.references[n] for n in values], list(values.values()))
-
-    def get(self, *names: str) -> list[float]:
-        return self.slave.getFloat64([self.references[n] for n in names])
-
-    def close(self) -> None:
-        self.slave.terminate()
-        self.slave.freeInstance()
 
 
 def _described(path: Path) -> dict:
@@ -359,65 +326,6 @@ def test_fmi3_variant_refuses_bad_input_and_keeps_its_state(native3: Path) -> No
         host.slave.doStep(0.01, 0.01)
         host.slave.setFMUState(host.slave.deserializeFMUState(saved))
         assert host.get(*POSE_NAMES, *RATE_NAMES, "time") == then
-    finally:
-        host.close()
-
-
-_FMI3_REALS = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.floats(-1.0, 1.0),
-    st.sampled_from([0.0, -0.0, 1e-300, 1e300, 0.3, 0.56, 20.0, -20.0]),
-)
-
-
-@st.composite
-def _fmi3_case(draw: st.DrawFn, variables: dict) -> tuple[dict, dict, float]:
-    """Up to three Float64 parameters and four inputs at random values, and a random step."""
-    parameters = sorted(n for n, v in variables.items() if v.causality == "parameter" and v.type == "Float64")
-    inputs = sorted(n for n, v in variables.items() if v.causality == "input")
-    chosen = draw(st.lists(st.sampled_from(parameters), max_size=3, unique=True))
-    driven = draw(st.lists(st.sampled_from(inputs), max_size=4, unique=True))
-    step = draw(st.sampled_from([0.01, 0.005, 0.0, -0.01, math.nan, math.inf, 1e-9]))
-    return {n: draw(_FMI3_REALS) for n in chosen}, {n: draw(_FMI3_REALS) for n in driven}, step
-
-
-def test_fmi3_variant_gives_finite_outputs_or_a_clean_fmi3_error(native3: Path) -> None:
-    # The FMI 3.0 twin of the bad-input property test (which hosts FMI 2.0 FMUs).
-    variables = {v.name: v for v in read_model_description(str(native3)).modelVariables}
-    outputs = [n for n, v in variables.items() if v.causality == "output"]
-    tried = []
-
-    @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
-    @given(case=_fmi3_case(variables))
-    def run(case: tuple[dict, dict, float]) -> None:
-        parameters, inputs, step = case
-        host = Fmi3Host(native3, "fuzz3")
-        try:
-            try:
-                host.slave.enterInitializationMode()
-                host.set(**parameters)
-                host.slave.exitInitializationMode()
-                host.set(**{**dict.fromkeys(FORCE_NAMES, 3.866), **inputs})
-                host.slave.doStep(0.0, step)
-            except FMICallException as error:
-                assert error.status == 3, (error.status, host.messages)  # fmi3Error, never fmi3Fatal
-                assert any(status == 3 and text for status, text in host.messages), host.messages
-                tried.append("refused")
-                return
-            assert all(math.isfinite(value) for value in host.get(*outputs))
-            tried.append("stepped")
-        finally:
-            host.close()
-
-    run()
-    assert len(tried) >= 60 and {"refused", "stepped"} <= set(tried)  # both ways were taken
-    host = Fmi3Host(native3, "after_fuzz3")  # and the next instance still works
-    try:
-        host.slave.enterInitializationMode()
-        host.slave.exitInitializationMode()
-        host.set(**dict.fromkeys(FORCE_NAMES, 3.866))
-        host.slave.doStep(0.0, 0.01)
-        assert all(math.isfinite(value) for value in host.get(*outputs))
     finally:
         host.close()
 
