@@ -96,6 +96,15 @@ class Fmi3Host:
             logMessage=lambda env, status, category, text: self.messages.append((status, text.decode()))
         )
 
+    def enter_initialization(self, **parameters: float) -> None:
+        """Enter initialization mode and set ``parameters`` there (as :meth:`FmuHost.enter_initialization`)."""
+        self.slave.enterInitializationMode()
+        self.set(**parameters)
+
+    def errors(self) -> list[str]:
+        """Messages logged with status fmi3Error or worse."""
+        return [text for status, text in self.messages if status >= 3]
+
     def set(self, **values: float) -> None:
         self.slave.setFloat64([self.references[n] for n in values], list(values.values()))
 

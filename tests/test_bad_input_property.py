@@ -79,27 +79,33 @@ def _case(draw: st.DrawFn, variables: dict) -> tuple[dict, dict, float, bool]:
     return parameter_values, input_values, draw(_STEPS), draw(st.booleans())
 
 
-def _check(fmu: str, unzipped: dict, case: tuple[dict, dict, float, bool]) -> None:
-    path, folder, variables = unzipped[fmu]
+def _steps_or_refuses(host: FmuHost | Fmi3Host, case: tuple[dict, dict, float, bool], variables: dict) -> str:
+    """Run ``case`` on a fresh instance: "stepped" with finite outputs, or "refused" with an error logged."""
     parameters, inputs, step, inputs_first = case
-    TRIED[fmu] = TRIED.get(fmu, 0) + 1
-    host = FmuHost(Path(path), f"fuzz_{fmu}", unzip_dir=folder)
     values = {**_sensible_inputs(variables), **inputs}
     try:
-        try:
-            host.enter_initialization(**parameters)
-            if inputs_first:
-                host.set(**values)
-            host.slave.exitInitializationMode()
-            if not inputs_first:
-                host.set(**values)
-            host.slave.doStep(0.0, step)
-        except FMICallException as error:
-            assert error.status == FMI2_ERROR, (error.status, host.messages)
-            assert host.errors(), "an fmi2Error must come with a logged message"
-            return
-        outputs = [n for n, v in variables.items() if v.causality == "output" and v.type == "Real"]
-        assert all(math.isfinite(value) for value in host.get(*outputs)), host.get(*outputs)
+        host.enter_initialization(**parameters)
+        if inputs_first:
+            host.set(**values)
+        host.slave.exitInitializationMode()
+        if not inputs_first:
+            host.set(**values)
+        host.slave.doStep(0.0, step)
+    except FMICallException as error:
+        assert error.status == FMI2_ERROR, (error.status, host.messages)  # fmi3Error is 3 as well
+        assert any(host.errors()), "an error status must come with a logged message"
+        return "refused"
+    outputs = [n for n, v in variables.items() if v.causality == "output" and v.type in ("Real", "Float64")]
+    assert all(math.isfinite(value) for value in host.get(*outputs)), host.get(*outputs)
+    return "stepped"
+
+
+def _check(fmu: str, unzipped: dict, case: tuple[dict, dict, float, bool]) -> None:
+    path, folder, variables = unzipped[fmu]
+    TRIED[fmu] = TRIED.get(fmu, 0) + 1
+    host = FmuHost(Path(path), f"fuzz_{fmu}", unzip_dir=folder)
+    try:
+        _steps_or_refuses(host, case, variables)
     finally:
         host.close()
 
@@ -123,42 +129,18 @@ def test_random_bad_input_gives_finite_outputs_or_a_clean_fmi2_error(fmu: str, u
     assert TRIED[fmu] >= EXAMPLES
 
 
-FMI3_ERROR = 3
-
-
 def test_fmi3_native_plant_gives_finite_outputs_or_a_clean_fmi3_error(fmu_dir: Path) -> None:
     # The same cases through fmpy's FMU3Slave (its Float64 parameters: the host sets Float64s).
     path = fmu_dir / "StewartPlatformNative3.fmu"
     variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
-    real_variables = {n: v for n, v in variables.items() if v.type == "Float64"}
-    outputs = [n for n, v in variables.items() if v.causality == "output"]
     outcomes = []
 
-    def steps_or_refuses(host: Fmi3Host, case: tuple[dict, dict, float, bool]) -> str:
-        parameters, inputs, step, inputs_first = case
-        values = {**dict.fromkeys(FORCE_NAMES, _HOME_INPUTS[FORCE_NAMES[0]]), **inputs}
-        try:
-            host.slave.enterInitializationMode()
-            host.set(**parameters)
-            if inputs_first:
-                host.set(**values)
-            host.slave.exitInitializationMode()
-            if not inputs_first:
-                host.set(**values)
-            host.slave.doStep(0.0, step)
-        except FMICallException as error:
-            assert error.status == FMI3_ERROR, (error.status, host.messages)  # never fmi3Fatal
-            assert any(status == FMI3_ERROR and text for status, text in host.messages), host.messages
-            return "refused"
-        assert all(math.isfinite(value) for value in host.get(*outputs)), host.get(*outputs)
-        return "stepped"
-
     @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
-    @given(case=_case(real_variables))
+    @given(case=_case({n: v for n, v in variables.items() if v.type == "Float64"}))
     def run(case: tuple[dict, dict, float, bool]) -> None:
         host = Fmi3Host(path, "fuzz3")
         try:
-            outcomes.append(steps_or_refuses(host, case))
+            outcomes.append(_steps_or_refuses(host, case, variables))
         finally:
             host.close()
 
@@ -166,7 +148,7 @@ def test_fmi3_native_plant_gives_finite_outputs_or_a_clean_fmi3_error(fmu_dir: P
     assert len(outcomes) >= EXAMPLES and {"refused", "stepped"} <= set(outcomes)  # both ways were taken
     host = Fmi3Host(path, "after_fuzz3")  # and the next instance still works
     try:
-        assert steps_or_refuses(host, ({}, {}, 0.01, False)) == "stepped"
+        assert _steps_or_refuses(host, ({}, {}, 0.01, False), variables) == "stepped"
     finally:
         host.close()
 
