@@ -22,7 +22,9 @@ import pandas as pd
 from stewart_fmu.cosim.ssp import ScenarioError
 
 LOCK_FILE = ".stewart-fmu.lock"
-FLOAT_FORMAT = "%.12g"
+FLOAT_FORMAT = None
+"""Numbers as Python's ``repr`` writes them: the shortest text that reads back as the same float
+(pandas 3 reads it back exactly), so no time or value is rounded, at any magnitude."""
 
 
 def strict_json(value: Any) -> Any:
