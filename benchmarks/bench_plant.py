@@ -30,7 +30,8 @@ from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.fmu.build import COMPILE_CACHE
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.plant import SUBSTEPS, Plant, compile_step, load_step
-from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, StewartPlatformModel
+from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, POSE_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -102,7 +103,7 @@ def main() -> None:
         hosts.append(host)
         host.initialize()
         inputs = [host.variables[name].valueReference for name in FORCE_NAMES]
-        outputs = [host.variables[name].valueReference for name in ("x", "y", "z", "roll", "pitch", "yaw")]
+        outputs = [host.variables[name].valueReference for name in POSE_NAMES]
 
         def fmu_step(k: int) -> None:
             host.slave.setReal(inputs, list(forces_at(k, hold)))

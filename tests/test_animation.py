@@ -13,7 +13,8 @@ from stewart_fmu.animation import PlatformAnimation
 from stewart_fmu.cli import main
 from stewart_fmu.cosim.catalogue import scenario_xml
 from stewart_fmu.cosim.ssp import SSD_FILE
-from stewart_fmu.model.platform import POSE_NAMES, StewartPlatformModel
+from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.names import POSE_NAMES
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from stewart_fmu.cosim.host import FmuHost
-from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_NAMES
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES
+from stewart_fmu.model.platform import HOME_POSE
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES, REFERENCE_POSE_NAMES
 
 FMUS = ("StewartPlatform", "StewartPlatformNative", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC")
 EXAMPLES = 60

@@ -12,8 +12,15 @@ from fmpy import extract, read_model_description
 
 from stewart_fmu.controllers import PID_SCENARIO_KD
 from stewart_fmu.model.compiled import c_compiler
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
+from stewart_fmu.names import (
+    FORCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    RATE_NAMES,
+    REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
+)
 
 HOST_SOURCE = Path(__file__).parent / "c_host" / "host.c"
 

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from stewart_fmu.cli import main
-from stewart_fmu.model.platform import FORCE_NAMES, WRENCH_NAMES
+from stewart_fmu.names import FORCE_NAMES, WRENCH_NAMES
 
 
 def test_inverse_dynamics_writes_forces_of_trajectory_ii(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -16,17 +16,19 @@ from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.pid import PidSettings
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.platform import (
+from stewart_fmu.model.platform import HOME_POSE
+from stewart_fmu.names import (
     FORCE_NAMES,
-    HOME_POSE,
     LEG_NAMES,
     LEG_RATE_NAMES,
+    PLANT_OUTPUT_NAMES,
     POSE_NAMES,
     RATE_NAMES,
+    REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
     WRENCH_NAMES,
 )
-from stewart_fmu.signals.sensors import CHANNELS
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
+from stewart_fmu.trajectories import get_trajectory
 
 CONTRACT = {
     "Trajectory": ((), REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES),
@@ -36,7 +38,7 @@ CONTRACT = {
         FORCE_NAMES + ("solve_time", "preparation_time", "status") + tuple(f"Fd{i}" for i in range(1, 7)),
     ),
     "Disturbance": ((), WRENCH_NAMES),
-    "Sensors": (CHANNELS, tuple(f"{name}_measured" for name in CHANNELS)),
+    "Sensors": (PLANT_OUTPUT_NAMES, tuple(f"{name}_measured" for name in PLANT_OUTPUT_NAMES)),
 }
 
 

@@ -23,8 +23,8 @@ from stewart_fmu.cosim.metrics import compute_metrics
 from stewart_fmu.cosim.robustness import robustness_names, robustness_xml
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, RATE_NAMES
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, get_trajectory
+from stewart_fmu.names import FORCE_NAMES, POSE_NAMES, RATE_NAMES, REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
+from stewart_fmu.trajectories import get_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
 H = 0.01

@@ -20,7 +20,7 @@ from fmpy.validation import validate_fmu
 from stewart_fmu.cosim.host import FMICallException, FmuHost
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 

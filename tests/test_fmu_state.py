@@ -9,8 +9,15 @@ import pytest
 
 from stewart_fmu.controllers import PID_SCENARIO_KD
 from stewart_fmu.cosim.host import FmuHost
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
+from stewart_fmu.names import (
+    FORCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    RATE_NAMES,
+    REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
+)
 
 H = 0.01
 

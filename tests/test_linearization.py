@@ -14,7 +14,8 @@ from stewart_fmu.cli import main
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, POSE_NAMES, RATE_NAMES, StewartPlatformModel
+from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, POSE_NAMES, RATE_NAMES
 
 STATE = POSE_NAMES + RATE_NAMES
 

@@ -27,7 +27,7 @@ from stewart_fmu.cosim.catalogue import scenario_xml
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.results_folder import LOCK_FILE
 from stewart_fmu.cosim.ssp import SSD_FILE
-from stewart_fmu.model.platform import FORCE_NAMES
+from stewart_fmu.names import FORCE_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -22,15 +22,8 @@ from stewart_fmu.cosim.robustness import robustness_xml
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario, swap_fmus
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.plant import Plant
-from stewart_fmu.model.platform import (
-    FORCE_NAMES,
-    LEG_NAMES,
-    LEG_RATE_NAMES,
-    POSE_NAMES,
-    RATE_NAMES,
-    WRENCH_NAMES,
-    StewartPlatformModel,
-)
+from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
 
 pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMU needs gcc")
 HOST_SOURCE = Path(__file__).parent / "c_host" / "native_host.c"

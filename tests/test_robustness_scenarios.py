@@ -15,7 +15,7 @@ from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.robustness import CASES, FOLDER, robustness_names, robustness_xml
 from stewart_fmu.cosim.run import run_scenario_folder
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
-from stewart_fmu.model.platform import FORCE_NAMES
+from stewart_fmu.names import FORCE_NAMES
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -10,9 +10,10 @@ from conftest import expect_fmi2_error
 
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.errors import ParameterError
-from stewart_fmu.model.platform import HOME_POSE, WRENCH_NAMES, StewartPlatformModel
+from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
+from stewart_fmu.names import PLANT_OUTPUT_NAMES, WRENCH_NAMES
 from stewart_fmu.signals.disturbance import DisturbanceSettings, WrenchDisturbance
-from stewart_fmu.signals.sensors import CHANNELS, Sensors, SensorSettings
+from stewart_fmu.signals.sensors import Sensors, SensorSettings
 
 STEP = 0.01
 
@@ -152,15 +153,15 @@ def test_sensors_fmu_gives_the_core_measurement(fmu_dir: Path) -> None:
     rng = np.random.default_rng(6)
     inputs = [_true_channels(rng) for _ in range(10)]
     host = FmuHost(fmu_dir / "Sensors.fmu", "sensors")
-    measured = [f"{name}_measured" for name in CHANNELS]
+    measured = [f"{name}_measured" for name in PLANT_OUTPUT_NAMES]
     try:
         host.enter_initialization(**bindings)
-        host.set(**dict(zip(CHANNELS, inputs[0], strict=True)))
+        host.set(**dict(zip(PLANT_OUTPUT_NAMES, inputs[0], strict=True)))
         assert host.get(*measured) == list(inputs[0])  # in initialization: the inputs, without noise
         host.slave.exitInitializationMode()
         got = []
         for k, values in enumerate(inputs):
-            host.set(**dict(zip(CHANNELS, values, strict=True)))
+            host.set(**dict(zip(PLANT_OUTPUT_NAMES, values, strict=True)))
             host.slave.doStep(k * STEP, STEP)
             got.append(host.get(*measured))
     finally:

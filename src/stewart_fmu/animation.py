@@ -21,7 +21,8 @@ from matplotlib import animation  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
 from stewart_fmu.errors import ResultsError  # noqa: E402
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, POSE_NAMES, StewartPlatformModel  # noqa: E402
+from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
 
 COLOURINGS = ("force", "stroke")
 

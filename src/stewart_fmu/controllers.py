@@ -11,8 +11,15 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from stewart_fmu.model.platform import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
+from stewart_fmu.names import (
+    DISTURBANCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    RATE_NAMES,
+    REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
+)
 
 PID_SCENARIO_KD = 25.0
 """Derivative gain (N s/m) that the PID scenarios bind.
@@ -91,7 +98,7 @@ CONTROLLERS: dict[str, ControllerKind] = {
                 ("solve_time", "Real"),
                 ("preparation_time", "Real"),
                 ("status", "Integer"),
-                *((f"Fd{i}", "Real") for i in range(1, 7)),
+                *((name, "Real") for name in DISTURBANCE_NAMES),
             ),
             leg_encoder_bindings={"legs_only": True},
             delay_parameter="input_delay",

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from stewart_fmu.model.platform import FORCE_NAMES, WRENCH_NAMES, StewartPlatformModel
+from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, WRENCH_NAMES
 from stewart_fmu.trajectories import Trajectory
 
 

@@ -14,7 +14,8 @@ import pandas as pd  # noqa: E402
 
 from stewart_fmu.controllers import timed_controller  # noqa: E402
 from stewart_fmu.errors import ResultsError  # noqa: E402
-from stewart_fmu.model.platform import FORCE_NAMES, HOME_POSE, LEG_NAMES, POSE_NAMES  # noqa: E402
+from stewart_fmu.model.platform import HOME_POSE
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
 
 
 def _columns(frame: pd.DataFrame, names: tuple[str, ...]) -> list[str]:

@@ -14,11 +14,8 @@ import numpy as np
 
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import HOME_HEIGHT_M
-from stewart_fmu.model.platform import POSE_NAMES, RATE_NAMES
 
-REFERENCE_POSE_NAMES = tuple(f"{name}_ref" for name in POSE_NAMES)
 """FMU names of the reference pose (SPEC.md section 6): ``x_ref`` .. ``yaw_ref``."""
-REFERENCE_RATE_NAMES = tuple(f"{name}_ref" for name in RATE_NAMES)
 """FMU names of the reference rates: ``vx_ref`` .. ``dyaw_ref``."""
 
 _AMPLITUDE_X = 0.07

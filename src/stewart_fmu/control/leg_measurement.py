@@ -13,7 +13,8 @@ import numpy as np
 
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.errors import ParameterError, check_finite
-from stewart_fmu.model.platform import HOME_POSE, LEG_NAMES, LEG_RATE_NAMES, MAX_ABS_PITCH_RAD
+from stewart_fmu.model.platform import HOME_POSE, MAX_ABS_PITCH_RAD
+from stewart_fmu.names import LEG_NAMES, LEG_RATE_NAMES
 
 NEWTON_TOLERANCE = 1e-12
 """Largest leg-length residual (m) of the pose returned."""

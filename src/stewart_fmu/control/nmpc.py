@@ -77,7 +77,7 @@ from stewart_fmu.control.rti import NmpcSolver, RealTimeIteration
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.platform import POSE_NAMES, RATE_NAMES, RATE_UNITS
+from stewart_fmu.names import POSE_NAMES, RATE_NAMES, RATE_UNITS
 
 STATUS_SOLVED = 0
 STATUS_FALLBACK = 1

@@ -17,10 +17,9 @@ import numpy as np
 
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import declare, validate_declared
+from stewart_fmu.names import POSE_NAMES
 
 _PER_DEG2 = (180.0 / math.pi) ** 2
-_POSE = ("x", "y", "z", "roll", "pitch", "yaw")
-_POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
 
 
 def _weight(default: float, unit: str, what: str) -> float:
@@ -148,7 +147,7 @@ class NmpcSettings:
         validate_declared(self)
         if not self.F_min < self.F_max:
             raise ParameterError(f"F_max = {self.F_max} N must be greater than F_min = {self.F_min} N")
-        for name in _POSE:
+        for name in POSE_NAMES:
             low, high = getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
             if not low < high:
                 raise ParameterError(f"{name}_max = {high} must be greater than {name}_min = {low}")
@@ -162,7 +161,7 @@ class NmpcSettings:
     @functools.cached_property
     def Q(self) -> np.ndarray:
         """Diagonal of Q (1/m^2, 1/rad^2)."""
-        return self._array("Q_{}", _POSE)
+        return self._array("Q_{}", POSE_NAMES)
 
     @functools.cached_property
     def R(self) -> np.ndarray:
@@ -177,9 +176,9 @@ class NmpcSettings:
     @functools.cached_property
     def pose_lower(self) -> np.ndarray:
         """Soft lower bounds of the pose (m, rad)."""
-        return self._array("{}_min", _POSE)
+        return self._array("{}_min", POSE_NAMES)
 
     @functools.cached_property
     def pose_upper(self) -> np.ndarray:
         """Soft upper bounds of the pose (m, rad)."""
-        return self._array("{}_max", _POSE)
+        return self._array("{}_max", POSE_NAMES)

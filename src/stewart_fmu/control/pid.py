@@ -18,7 +18,8 @@ import numpy as np
 
 from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import declare, validate_declared
-from stewart_fmu.model.platform import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, StewartPlatformModel
+from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.names import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES
 
 _REFERENCE_NAMES = tuple(f"{name}_ref" for name in POSE_NAMES)
 MEASUREMENT_MARGIN = 2.0

@@ -15,15 +15,25 @@ from xml.etree import ElementTree
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
 from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError, value_type
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
-from stewart_fmu.signals.sensors import CHANNELS as SENSOR_CHANNELS
-from stewart_fmu.signals.sensors import MEASURED_SUFFIX
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, TRAJECTORIES
+from stewart_fmu.names import (
+    CONTROLLER,
+    DISTURBANCE,
+    FORCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    MEASURED_SUFFIX,
+    PLANT_OUTPUT_NAMES,
+    PLATFORM,
+    POSE_NAMES,
+    RATE_NAMES,
+    REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
+    SENSORS,
+    TRAJECTORY,
+    WRENCH_NAMES,
+)
+from stewart_fmu.trajectories import TRAJECTORIES
 
-TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
-"""Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
-DISTURBANCE, SENSORS = "disturbance", "sensors"
-"""The optional components: an external wrench on the plant, sensors between plant and controller."""
 WALL_TIME_COLUMNS = tuple(sorted({f"{CONTROLLER}.{name}" for kind in CONTROLLERS.values() for name in kind.wall_times}))
 """Recorded controller outputs that are wall times, not results (no two runs agree on them)."""
 ALGORITHM_ANNOTATION = "org.stewart-fmu"
@@ -79,7 +89,7 @@ class LoopSpec:
         kind = self.kind
         if self.sensors:
             measurement = [
-                *((PLATFORM, name, SENSORS, name) for name in SENSOR_CHANNELS),
+                *((PLATFORM, name, SENSORS, name) for name in PLANT_OUTPUT_NAMES),
                 *((SENSORS, f"{name}{MEASURED_SUFFIX}", CONTROLLER, name) for name in self.measured),
             ]
         else:

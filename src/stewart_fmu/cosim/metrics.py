@@ -8,8 +8,7 @@ import numpy as np
 import pandas as pd
 
 from stewart_fmu.controllers import ControllerKind, timed_controller
-from stewart_fmu.cosim.catalogue import CONTROLLER, DISTURBANCE, PLATFORM, TRAJECTORY
-from stewart_fmu.model.platform import FORCE_NAMES, POSE_NAMES, WRENCH_NAMES
+from stewart_fmu.names import CONTROLLER, DISTURBANCE, FORCE_NAMES, PLATFORM, POSE_NAMES, TRAJECTORY, WRENCH_NAMES
 
 TRANSIENT_S = 1.0
 """Metrics "after 1 s" leave out the initial transient (s)."""

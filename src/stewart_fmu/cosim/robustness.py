@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from stewart_fmu.controllers import CONTROLLERS
-from stewart_fmu.cosim.catalogue import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS, LoopSpec, system_xml
+from stewart_fmu.cosim.catalogue import LoopSpec, system_xml
 from stewart_fmu.cosim.ssp import SSD_FILE
+from stewart_fmu.names import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS
 from stewart_fmu.trajectories import TRAJECTORIES
 
 FOLDER = "robustness"

@@ -9,13 +9,13 @@ from pathlib import Path
 import pandas as pd
 
 from stewart_fmu.controllers import CONTROLLERS, controller_for_fmu, step_order_warnings
-from stewart_fmu.cosim.catalogue import CONTROLLER
 from stewart_fmu.cosim.ecos_engine import run_ecos
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import ENGINES, Master, StoppedRunError
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M, compute_metrics, has_tracking
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError, load_scenario, swap_fmus
+from stewart_fmu.names import CONTROLLER
 from stewart_fmu.plots import plot_errors, plot_forces, plot_path_3d, plot_tracking
 from stewart_fmu.trajectories import TRAJECTORIES
 

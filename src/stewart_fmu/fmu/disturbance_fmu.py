@@ -10,7 +10,7 @@ from typing import Any
 
 from stewart_fmu.fmu.base import CoreSlave
 from stewart_fmu.fmu.variables import DeclaredGroup, Variable, declared_variables, group
-from stewart_fmu.model.platform import WRENCH_NAMES, WRENCH_UNITS
+from stewart_fmu.names import WRENCH_NAMES, WRENCH_UNITS
 from stewart_fmu.signals.disturbance import DisturbanceSettings, WrenchDisturbance
 
 

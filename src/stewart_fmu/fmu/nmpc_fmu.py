@@ -27,7 +27,8 @@ from stewart_fmu.fmu.variables import (
 )
 from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.model.platform import (
+from stewart_fmu.names import (
+    DISTURBANCE_NAMES,
     FORCE_NAMES,
     LEG_NAMES,
     LEG_RATE_NAMES,
@@ -35,15 +36,14 @@ from stewart_fmu.model.platform import (
     POSE_UNITS,
     RATE_NAMES,
     RATE_UNITS,
+    REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
 )
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
 
 _SOLVE_TIME = "solve_time"
 _PREPARATION_TIME = "preparation_time"
 _STATUS = "status"
 _MEASURED = (*POSE_NAMES, *RATE_NAMES)
-DISTURBANCE_NAMES = tuple(f"Fd{i}" for i in range(1, 7))
-"""Outputs: the estimated leg-force disturbance (N)."""
 
 
 def _variables() -> list[Variable]:

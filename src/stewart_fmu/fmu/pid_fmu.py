@@ -17,8 +17,8 @@ from stewart_fmu.fmu.variables import (
     platform_parameter_variables,
 )
 from stewart_fmu.model.parameters import GEOMETRY_NAMES, PlatformParameters
-from stewart_fmu.model.platform import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_UNITS, StewartPlatformModel
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES
+from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_UNITS, REFERENCE_POSE_NAMES
 
 
 def _variables() -> list[Variable]:

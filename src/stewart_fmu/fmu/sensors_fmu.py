@@ -13,18 +13,18 @@ from typing import Any
 
 from stewart_fmu.fmu.base import CoreSlave
 from stewart_fmu.fmu.variables import DeclaredGroup, Variable, declared_variables, group
-from stewart_fmu.model.platform import POSE_UNITS, RATE_UNITS
-from stewart_fmu.signals.sensors import CHANNELS, MEASURED_SUFFIX, SensorSettings
+from stewart_fmu.names import MEASURED_SUFFIX, PLANT_OUTPUT_NAMES, POSE_UNITS, RATE_UNITS
 from stewart_fmu.signals.sensors import Sensors as Measurement
+from stewart_fmu.signals.sensors import SensorSettings
 
-MEASURED = tuple(f"{name}{MEASURED_SUFFIX}" for name in CHANNELS)
+MEASURED = tuple(f"{name}{MEASURED_SUFFIX}" for name in PLANT_OUTPUT_NAMES)
 """The outputs, one per input channel."""
 _UNITS = (*POSE_UNITS, *RATE_UNITS, *["m"] * 6, *["m/s"] * 6)
 
 
 def _variables() -> list[Variable]:
     return [
-        *group(CHANNELS, "input", _UNITS, "True value of {name} (the plant's output)"),
+        *group(PLANT_OUTPUT_NAMES, "input", _UNITS, "True value of {name} (the plant's output)"),
         *group(MEASURED, "output", _UNITS, "Measured value ({name}): noise, resolution and delay applied"),
         *declared_variables(SensorSettings, tunable=False),
     ]
@@ -49,9 +49,9 @@ class Sensors(CoreSlave):
     def _outputs_in_initialization(self) -> None:
         """In initialization mode the outputs follow the inputs as they are set (no noise yet)."""
         if self._initializing:
-            self.values.update({out: self.values[name] for name, out in zip(CHANNELS, MEASURED, strict=True)})
+            self.values.update({out: self.values[name] for name, out in zip(PLANT_OUTPUT_NAMES, MEASURED, strict=True)})
 
     def _step_core(self, core: Measurement, current_time: float, step_size: float) -> None:
         """Measure the inputs set for this step."""
-        measured = core.measure([self.values[name] for name in CHANNELS], step_size)
+        measured = core.measure([self.values[name] for name in PLANT_OUTPUT_NAMES], step_size)
         self.values.update(zip(MEASURED, (float(v) for v in measured), strict=True))

@@ -19,9 +19,9 @@ from stewart_fmu.fmu.variables import DeclaredGroup, Variable, group, platform_p
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant, compile_step, load_step
-from stewart_fmu.model.platform import (
+from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
+from stewart_fmu.names import (
     FORCE_NAMES,
-    HOME_POSE,
     LEG_NAMES,
     LEG_RATE_NAMES,
     POSE_NAMES,
@@ -30,7 +30,6 @@ from stewart_fmu.model.platform import (
     RATE_UNITS,
     WRENCH_NAMES,
     WRENCH_UNITS,
-    StewartPlatformModel,
 )
 
 _INITIAL_POSE = tuple(f"{name}0" for name in POSE_NAMES)

@@ -10,8 +10,8 @@ from typing import Any
 from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.fmu.base import CoreSlave
 from stewart_fmu.fmu.variables import Variable, group
-from stewart_fmu.model.platform import POSE_UNITS, RATE_UNITS
-from stewart_fmu.trajectories import REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES, TRAJECTORIES, get_trajectory
+from stewart_fmu.names import POSE_UNITS, RATE_UNITS, REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
+from stewart_fmu.trajectories import TRAJECTORIES, get_trajectory
 from stewart_fmu.trajectories import Trajectory as Reference
 
 _NAME = "trajectory"

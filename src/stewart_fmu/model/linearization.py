@@ -16,17 +16,8 @@ import casadi as ca
 import numpy as np
 
 from stewart_fmu.model.plant import rk4_step_function
-from stewart_fmu.model.platform import (
-    FORCE_NAMES,
-    LEG_NAMES,
-    LEG_RATE_NAMES,
-    POSE_NAMES,
-    RATE_NAMES,
-    StewartPlatformModel,
-)
-
-STATE_NAMES = POSE_NAMES + RATE_NAMES
-OUTPUT_NAMES = POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES
+from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, PLANT_OUTPUT_NAMES, POSE_NAMES, STATE_NAMES
 
 
 @dataclass(frozen=True)
@@ -65,7 +56,7 @@ class LinearModel:
     y0: np.ndarray
     state_names: tuple[str, ...] = STATE_NAMES
     input_names: tuple[str, ...] = FORCE_NAMES
-    output_names: tuple[str, ...] = OUTPUT_NAMES
+    output_names: tuple[str, ...] = PLANT_OUTPUT_NAMES
 
     def modes(self) -> list[Mode]:
         """The eigenvalues of ``A``, fastest growing first."""

@@ -19,14 +19,8 @@ import numpy as np
 from stewart_fmu.errors import IntegrationError, StrokeError, check_finite, check_step_size
 from stewart_fmu.model.compiled import compile_function, load_compiled
 from stewart_fmu.model.model import StewartModel
-from stewart_fmu.model.platform import (
-    FORCE_NAMES,
-    HOME_POSE,
-    MAX_ABS_PITCH_RAD,
-    WRENCH_NAMES,
-    ZERO_WRENCH,
-    StewartPlatformModel,
-)
+from stewart_fmu.model.platform import HOME_POSE, MAX_ABS_PITCH_RAD, ZERO_WRENCH, StewartPlatformModel
+from stewart_fmu.names import FORCE_NAMES, WRENCH_NAMES
 
 NOMINAL_STEP_S = 0.01
 """Communication step the integrator is tuned for (s); longer steps are split into these."""

@@ -14,6 +14,7 @@ import numpy as np
 from stewart_fmu.errors import KinematicsError, ParameterError, StrokeError, check_finite
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import HOME_HEIGHT_M, PlatformParameters
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
 
 if TYPE_CHECKING:
     from stewart_fmu.model.linearization import LinearModel
@@ -21,16 +22,6 @@ if TYPE_CHECKING:
 HOME_POSE = np.array([0.0, 0.0, HOME_HEIGHT_M, 0.0, 0.0, 0.0])
 """Home pose ``[x, y, z, roll, pitch, yaw]`` (m, rad)."""
 
-POSE_NAMES = ("x", "y", "z", "roll", "pitch", "yaw")
-RATE_NAMES = ("vx", "vy", "vz", "droll", "dpitch", "dyaw")
-POSE_UNITS = ("m", "m", "m", "rad", "rad", "rad")
-RATE_UNITS = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
-FORCE_NAMES = tuple(f"F{i}" for i in range(1, 7))
-LEG_NAMES = tuple(f"L{i}" for i in range(1, 7))
-LEG_RATE_NAMES = tuple(f"dL{i}" for i in range(1, 7))
-WRENCH_NAMES = ("Fx_ext", "Fy_ext", "Fz_ext", "Mx_ext", "My_ext", "Mz_ext")
-"""An external wrench on the platform centre, in {B}: force (N) and moment (N m)."""
-WRENCH_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
 ZERO_WRENCH = np.zeros(6)
 ZERO_WRENCH.flags.writeable = False
 

@@ -31,16 +31,8 @@ from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, comp
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import NOMINAL_STEP_S, rk4_step_function
-from stewart_fmu.model.platform import (
-    FORCE_NAMES,
-    HOME_POSE,
-    LEG_NAMES,
-    LEG_RATE_NAMES,
-    MAX_ABS_PITCH_RAD,
-    POSE_NAMES,
-    RATE_NAMES,
-    WRENCH_NAMES,
-)
+from stewart_fmu.model.platform import HOME_POSE, MAX_ABS_PITCH_RAD
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
 
 MODEL_IDENTIFIER = "StewartPlatformNative"
 """The FMI 2.0 variant's model identifier (and file stem) ..."""

@@ -15,7 +15,7 @@ import numpy as np
 
 from stewart_fmu.errors import check_step_size
 from stewart_fmu.model.parameters import declare, validate_declared
-from stewart_fmu.model.platform import WRENCH_NAMES, WRENCH_UNITS
+from stewart_fmu.names import WRENCH_NAMES, WRENCH_UNITS
 
 PROFILES = ("none", "step", "sine", "random")
 """The profiles, by their number (the ``profile`` parameter)."""

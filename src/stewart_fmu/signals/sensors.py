@@ -17,11 +17,8 @@ import numpy as np
 
 from stewart_fmu.errors import check_finite, check_step_size
 from stewart_fmu.model.parameters import declare, validate_declared
-from stewart_fmu.model.platform import LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES
+from stewart_fmu.names import PLANT_OUTPUT_NAMES
 
-CHANNELS = (*POSE_NAMES, *RATE_NAMES, *LEG_NAMES, *LEG_RATE_NAMES)
-"""The measured channels, in this order (the Sensors FMU's inputs; its outputs add :data:`MEASURED_SUFFIX`)."""
-MEASURED_SUFFIX = "_measured"
 _LEGS = slice(12, 18)
 _LEG_RATES = slice(18, 24)
 
@@ -90,7 +87,7 @@ class Sensors:
         repeated.
         """
         dt = check_step_size(dt)
-        values = check_finite(CHANNELS, true_values).copy()
+        values = check_finite(PLANT_OUTPUT_NAMES, true_values).copy()
         s = self.settings
         noisy = self._deviations > 0
         if noisy.any():  # (no draw at all without noise: exact pass-through)
