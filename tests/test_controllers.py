@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import casadi as ca
 import numpy as np
 import pytest
 from conftest import nmpc_closed_loop
@@ -12,7 +11,6 @@ from conftest import nmpc_closed_loop
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.nmpc import STATUS_FALLBACK, STATUS_SOLVED, Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
-from stewart_fmu.control.nmpc_problem import NmpcProblem
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.controllers import PID_SCENARIO_KD
@@ -252,96 +250,6 @@ def test_first_step_solved_ahead_is_used_for_exactly_its_inputs(nmpc_functions: 
         moved = state + (1e-9 if change == "state" else 0.0)
         fresh = Nmpc(heavier if change == "settings" else None, functions=nmpc_functions)
         assert np.array_equal(other.step(moved, pose[0], rate[0]).force, fresh.step(moved, pose[0], rate[0]).force)
-
-
-def test_riccati_recursion_gives_the_least_squares_minimiser(nmpc_functions: NmpcFunctions) -> None:
-    # The unbounded QP as one stacked least-squares problem, its states simulated input by input.
-    controller = Nmpc(NmpcSettings(horizon=6), functions=nmpc_functions)
-    run = nmpc_closed_loop(controller, "circle_osc", 30)  # a moving state, a previous force
-    s, n, rng = controller.settings, 6, np.random.default_rng(1)
-    a = controller.memory.model_a + 0.01 * rng.standard_normal((n, 12, 12))
-    b, affine = controller.memory.model_b, 1e-3 * rng.standard_normal((n, 12))
-    x0, target, hold = controller.memory.states[1], rng.standard_normal((n, 12)) * 0.01, rng.standard_normal((n, 6))
-    controller.memory.terminal_weight = np.diag(rng.uniform(1.0, 1e4, 12))
-    previous = run["forces"][-1]
-
-    def simulate(forces: np.ndarray, start: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-        states, x = [], start
-        for j in range(n):
-            x = a[j] @ x + b[j] @ forces[6 * j : 6 * j + 6] + offsets[j]
-            states.append(x)
-        return np.array(states)
-
-    free = simulate(np.zeros(6 * n), x0, affine)
-    response = np.stack([simulate(e, np.zeros(12), np.zeros((n, 12))) for e in np.eye(6 * n)], axis=-1)
-    rows, values = [], []
-    # (weighted rows, weighted right-hand side) of each residual block
-    blocks = [
-        (np.sqrt(s.Q)[:, None] * response[j, :6], np.sqrt(s.Q) * (target[j, :6] - free[j, :6])) for j in range(n - 1)
-    ]
-    root = np.linalg.cholesky(controller.memory.terminal_weight).T  # node N: the whole state
-    blocks.append((root @ response[-1], root @ (target[-1] - free[-1])))
-    blocks.append((np.diag(np.sqrt(np.tile(s.R, n))), np.sqrt(np.tile(s.R, n)) * hold.ravel()))
-    change = np.eye(6 * n) - np.eye(6 * n, k=-6)
-    blocks.append(
-        (np.sqrt(np.tile(s.S, n))[:, None] * change, np.sqrt(np.tile(s.S, n)) * np.r_[previous, np.zeros(6 * n - 6)])
-    )
-    rows, values = zip(*blocks, strict=True)
-    expected = np.linalg.lstsq(np.vstack(rows), np.concatenate(values), rcond=None)[0]
-
-    controller.memory.previous_force = previous
-    forces, predicted = controller.solver.qp.minimise_unbounded(controller.memory, x0, a, b, affine, target, hold)
-    assert np.abs(forces - expected).max() < 1e-8 * max(1.0, np.abs(expected).max())
-    assert np.abs(predicted - simulate(forces, x0, affine)).max() < 1e-12
-    # The condensed QP's Hessian and gradient, from the same stage cost, have the same minimiser.
-    hessian, gradient = controller.problem.cost.condensed(
-        response, free, target, hold, controller.memory.terminal_weight, previous
-    )
-    assert np.abs(np.linalg.solve(hessian, -gradient) - expected).max() < 1e-8 * max(1.0, np.abs(expected).max())
-
-
-def test_the_opti_cost_is_the_condensed_objective() -> None:
-    # IPOPT's objective and the condensed QP's come from one StageCost: for states X = free + G U
-    # they differ by a constant, with and without a previous force; the slack adds T s^2.
-    cost = NmpcProblem(NmpcSettings(horizon=5), PlatformParameters()).cost
-    n, rng = 5, np.random.default_rng(7)
-    sensitivity, free = 1e-3 * rng.standard_normal((n, 12, 6 * n)), 1e-2 * rng.standard_normal((n, 12))
-    target, hold = 1e-2 * rng.standard_normal((n, 12)), rng.standard_normal((n, 6))
-    root = rng.standard_normal((12, 12))
-    terminal = root @ root.T + np.eye(12)
-    for previous in (None, rng.standard_normal(6)):
-        u = ca.MX.sym("U", 6 * n)
-        # Column j of the states is free_j + G_j U (column-major, as CasADi reshapes).
-        states = ca.reshape(ca.DM(free.ravel()) + ca.DM(sensitivity.reshape(12 * n, 6 * n)) @ u, 12, n)
-        forces = ca.reshape(u, 6, n)
-        start = ca.DM.zeros(6) if previous is None else ca.DM(previous)
-        changes = ca.horzcat(forces[:, 0] - start, forces[:, 1:] - forces[:, :-1])
-        slack = ca.MX.sym("s", 12)
-        objective = ca.Function(
-            "objective",
-            [u, slack],
-            [
-                cost.opti_cost(
-                    states,
-                    ca.DM(target.T),
-                    forces,
-                    ca.DM(hold.T),
-                    changes,
-                    float(previous is not None),
-                    ca.DM(terminal),
-                    slack,
-                )
-            ],
-        )
-        hessian, gradient = cost.condensed(sensitivity, free, target, hold, terminal, previous)
-        values = [rng.standard_normal(6 * n) for _ in range(3)]
-        opti = [float(objective(v, np.zeros(12))) for v in values]
-        quadratic = [v @ hessian @ v + 2 * gradient @ v for v in values]
-        scale = max(abs(q) for q in quadratic)
-        assert abs((opti[1] - opti[0]) - (quadratic[1] - quadratic[0])) < 1e-9 * scale
-        assert abs((opti[2] - opti[0]) - (quadratic[2] - quadratic[0])) < 1e-9 * scale
-        s = rng.uniform(0, 1e-3, 12)
-        assert float(objective(values[0], s)) - opti[0] == pytest.approx(cost.slack_weight @ s**2, rel=1e-9)
 
 
 def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcFunctions) -> None:

@@ -16,18 +16,26 @@ only on the dynamics and the weights, so the real-time iteration prepares them b
 measurement; its vectors ``w_j``, ``k_j`` depend on the targets and the offsets and are left
 to the feedback, at a fifteenth of the cost.
 
-The stages are CasADi functions, compiled with the NMPC's other functions and run over the
-horizon with ``mapaccum`` (the backward passes are fed the stages in reverse order).
+The stage cost is read from the problem's declaration (:mod:`nmpc_problem`): each cost term
+``||C_x x + C_u u + C_v u_prev - target||^2_W`` adds its part to the stage's quadratic, so the
+weights of every term of one stage come in as one vector ``w`` and the targets as the stage's
+reference state and ``u_s``. The stages are CasADi functions, compiled with the NMPC's other
+functions and run over the horizon with ``mapaccum`` (the backward passes are fed the stages
+in reverse order).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import casadi as ca
+import numpy as np
 
-from stewart_fmu.model.model import _solve_spd
+from stewart_fmu.control.nmpc_problem import FORCE_SIZE, STATE_SIZE, CostTerm
+from stewart_fmu.model.model import solve_spd
 
-STATE = 12
-FORCES = 6
+STATE = STATE_SIZE
+FORCES = FORCE_SIZE
 AUGMENTED = STATE + FORCES
 
 
@@ -36,77 +44,115 @@ def _augmented(a: ca.SX, b: ca.SX) -> tuple[ca.SX, ca.SX]:
     return ca.diagcat(a, ca.SX(FORCES, FORCES)), ca.vertcat(b, ca.SX.eye(FORCES))
 
 
-def backward_matrix_stage() -> ca.Function:
-    """``(W, A, B, on, q, r, s) -> (W_prev, K, H_inv)``: one stage of the Riccati equation backward.
+def _sparse(matrix: np.ndarray) -> ca.DM:
+    """A constant matrix whose zeros are structural (so CasADi forms no product with them)."""
+    return ca.sparsify(ca.DM(matrix))
+
+
+def _term_maps(term: CostTerm) -> tuple[ca.DM, ca.DM]:
+    """A term's map on ``z = [x; u_prev]`` and on ``u``: ``C_z = [C_x, C_v]`` (m x 18), ``C_u`` (m x 6)."""
+    quantity = term.quantity
+    return _sparse(np.hstack([quantity.c_x, quantity.c_v])), _sparse(quantity.c_u)
+
+
+def weight_count(terms: Sequence[CostTerm]) -> int:
+    """Entries of a stage's stacked weight vector ``w``: every term's rows."""
+    return sum(term.quantity.size for term in terms)
+
+
+def _split(weights: ca.SX, terms: Sequence[CostTerm]) -> list[ca.SX]:
+    """``w`` cut into each term's weights."""
+    parts, offset = [], 0
+    for term in terms:
+        parts.append(weights[offset : offset + term.quantity.size])
+        offset += term.quantity.size
+    return parts
+
+
+def backward_matrix_stage(terms: Sequence[CostTerm]) -> ca.Function:
+    """``(W, A, B, w) -> (W_prev, K, H_inv)``: one stage of the Riccati equation backward.
 
     ``W`` (18x18) is the quadratic part of the value function after the stage; ``A`` (12x12)
-    and ``B`` (12x6) the stage's dynamics; ``on`` (1 or 0) whether the stage's node carries the
-    pose cost (not the measured node 0); ``q``, ``r``, ``s`` the diagonals of Q (1/m^2,
-    1/rad^2), R and S (1/N^2; s = 0 makes the change free). ``K`` (6x18) is the feedback gain,
-    ``u = K z + k``, and ``H_inv`` (6x6) the inverse of the stage's Hessian in ``u``, which
-    :func:`backward_vector_stage` needs. None of it depends on the targets, the forces that
-    hold the reference or the offsets ``c``: it can be prepared before the measurement.
+    and ``B`` (12x6) the stage's dynamics; ``w`` the weights of the cost ``terms`` at this
+    stage, stacked in their order (zero where a term is left out: the measured node's, a free
+    first change). ``K`` (6x18) is the feedback gain, ``u = K z + k``, and ``H_inv`` (6x6) the
+    inverse of the stage's Hessian in ``u``, which :func:`backward_vector_stage` needs. None of
+    it depends on the targets or the offsets ``c``: it can be prepared before the measurement.
+    The terms' weights on ``u`` must make that Hessian positive definite (R > 0).
     """
     value = ca.SX.sym("W", AUGMENTED, AUGMENTED)
     a = ca.SX.sym("A", STATE, STATE)
     b = ca.SX.sym("B", STATE, FORCES)
-    on = ca.SX.sym("on")
-    q, r, s = (ca.SX.sym(name, FORCES) for name in ("q", "r", "s"))
+    weights = ca.SX.sym("w", weight_count(terms))
     dynamics, inputs = _augmented(a, b)
-    change_weight = ca.diag(s)
-    # The stage cost's quadratic part in z and u: the pose at this node, u^T R u, (u - v)^T S (u - v).
-    cost_zz = ca.diagcat(ca.diag(on * q), ca.SX(6, 6), change_weight)
-    cost_zu = ca.vertcat(ca.SX(STATE, FORCES), -change_weight)
+    # The stage cost's quadratic part in z and u, term by term, in the declaration's order.
+    cost_zz, cost_zu, cost_uu = ca.SX(AUGMENTED, AUGMENTED), ca.SX(AUGMENTED, FORCES), ca.SX(FORCES, FORCES)
+    for term, weight in zip(terms, _split(weights, terms), strict=True):
+        on_z, on_u = _term_maps(term)
+        weighted_z, weighted_u = ca.diag(weight) @ on_z, ca.diag(weight) @ on_u
+        cost_zz += on_z.T @ weighted_z
+        cost_zu += on_z.T @ weighted_u
+        cost_uu += on_u.T @ weighted_u
     value_inputs = value @ inputs
-    h_uu = ca.diag(r) + change_weight + inputs.T @ value_inputs
+    h_uu = cost_uu + inputs.T @ value_inputs
     h_zu = cost_zu + dynamics.T @ value_inputs
     h_zz = cost_zz + dynamics.T @ value @ dynamics
-    # H_uu is positive definite (R > 0): an unrolled Cholesky solve per column.
+    # An unrolled Cholesky solve per column.
     right = ca.horzcat(h_zu.T, ca.SX.eye(FORCES))
-    solved = ca.horzcat(*[_solve_spd(h_uu, right[:, j]) for j in range(AUGMENTED + FORCES)])
+    solved = ca.horzcat(*[solve_spd(h_uu, right[:, j]) for j in range(AUGMENTED + FORCES)])
     gain, inverse = -solved[:, :AUGMENTED], solved[:, AUGMENTED:]
     previous_value = h_zz + h_zu @ gain
     previous_value = 0.5 * (previous_value + previous_value.T)  # symmetric to rounding
     return ca.Function(
         "nmpc_lq_matrix",
-        [value, a, b, on, q, r, s],
+        [value, a, b, weights],
         ca.cse([previous_value, gain, 0.5 * (inverse + inverse.T)]),
-        ["W", "A", "B", "on", "q", "r", "s"],
+        ["W", "A", "B", "w"],
         ["W_prev", "K", "H_inv"],
     )
 
 
-def backward_vector_stage() -> ca.Function:
-    """``(w, W, K, H_inv, A, B, c, t, on, u_s, q, r) -> (w_prev, k)``: the value function's linear part backward.
+def backward_vector_stage(terms: Sequence[CostTerm]) -> ca.Function:
+    """``(w_after, W, K, H_inv, A, B, c, x_ref, u_s, w) -> (w_prev, k)``: the value function's linear part backward.
 
-    ``w`` (18) is the linear part of the value function after the stage and ``W``, ``K``,
+    ``w_after`` (18) is the linear part of the value function after the stage and ``W``, ``K``,
     ``H_inv`` what :func:`backward_matrix_stage` gave for the stage; ``c`` (12) the stage's
-    offset, ``t`` (6) the pose target at its node, ``u_s`` (6) the forces that hold the
-    reference (N). ``k`` (6) is the stage's feedforward force. About a fifteenth of the
-    matrix stage's operations.
+    offset; ``x_ref`` (12) the reference state at its node (the pose less the bias) and ``u_s``
+    (6) the forces that hold the reference (N): each tracking term's target is its map of them;
+    ``w`` the terms' weights as for the matrix stage. ``k`` (6) is the stage's feedforward
+    force. About a fifteenth of the matrix stage's operations.
     """
-    linear = ca.SX.sym("w", AUGMENTED)
+    linear = ca.SX.sym("w_after", AUGMENTED)
     value = ca.SX.sym("W", AUGMENTED, AUGMENTED)
     gain = ca.SX.sym("K", FORCES, AUGMENTED)
     inverse = ca.SX.sym("H_inv", FORCES, FORCES)
     a = ca.SX.sym("A", STATE, STATE)
     b = ca.SX.sym("B", STATE, FORCES)
     c = ca.SX.sym("c", STATE)
-    target = ca.SX.sym("t", FORCES)
-    on = ca.SX.sym("on")
+    reference = ca.SX.sym("x_ref", STATE)
     hold = ca.SX.sym("u_s", FORCES)
-    q, r = (ca.SX.sym(name, FORCES) for name in ("q", "r"))
+    weights = ca.SX.sym("w", weight_count(terms))
     dynamics, inputs = _augmented(a, b)
+    # The stage cost's linear part: -C^T W target for each term that tracks the reference.
+    cost_z, cost_u = ca.SX(AUGMENTED, 1), ca.SX(FORCES, 1)
+    for term, weight in zip(terms, _split(weights, terms), strict=True):
+        if not term.tracks:
+            continue
+        on_z, on_u = _term_maps(term)
+        target = _sparse(term.quantity.c_x) @ reference + _sparse(term.quantity.c_u) @ hold
+        weighted = weight * target
+        cost_z += -(on_z.T @ weighted)
+        cost_u += -(on_u.T @ weighted)
     after = value[:, :STATE] @ c + linear
-    h_u = -r * hold + inputs.T @ after
-    h_z = ca.vertcat(-on * q * target, ca.SX(AUGMENTED - FORCES, 1)) + dynamics.T @ after
+    h_u = cost_u + inputs.T @ after
+    h_z = cost_z + dynamics.T @ after
     feedforward = -inverse @ h_u
     # h_zu k = -h_zu H^-1 h_u = K^T h_u
     return ca.Function(
         "nmpc_lq_vector",
-        [linear, value, gain, inverse, a, b, c, target, on, hold, q, r],
+        [linear, value, gain, inverse, a, b, c, reference, hold, weights],
         ca.cse([h_z + gain.T @ h_u, feedforward]),
-        ["w", "W", "K", "H_inv", "A", "B", "c", "t", "on", "u_s", "q", "r"],
+        ["w_after", "W", "K", "H_inv", "A", "B", "c", "x_ref", "u_s", "w"],
         ["w_prev", "k"],
     )
 

@@ -70,7 +70,7 @@ from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.leg_measurement import LegMeasurement
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
-from stewart_fmu.control.nmpc_problem import NmpcProblem
+from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, FORCE_CHANGES, Bound, CostTerm, NmpcProblem
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.riccati import solve_dare
 from stewart_fmu.control.rti import NmpcSolver, RealTimeIteration
@@ -146,6 +146,10 @@ class Nmpc:
     solver : callable, optional
         Makes the solver of the problem, ``solver(functions, problem)``; the real-time
         iteration by default (the IPOPT baseline is another).
+    cost_terms, bounds : tuple, optional
+        The problem's declaration (:mod:`~stewart_fmu.control.nmpc_problem`): eqs. 15-17 by
+        default; another adds or drops a term or a bound (its Riccati stages are then built
+        uncompiled).
 
     Attributes
     ----------
@@ -160,6 +164,8 @@ class Nmpc:
         params: PlatformParameters | None = None,
         functions: NmpcFunctions | None = None,
         solver: SolverFactory = RealTimeIteration,
+        cost_terms: tuple[CostTerm, ...] = COST_TERMS,
+        bounds: tuple[Bound, ...] = BOUNDS,
     ) -> None:
         self.functions = functions or NmpcFunctions.build()
         self._make_solver = solver
@@ -168,7 +174,7 @@ class Nmpc:
         self._leg_measurement = LegMeasurement(self.functions.legs)
         self.memory = NmpcMemory()
         self._prepared: PreparedStep | None = None
-        self._build(NmpcProblem(settings or NmpcSettings(), params or PlatformParameters()))
+        self._build(NmpcProblem(settings or NmpcSettings(), params or PlatformParameters(), cost_terms, bounds))
         self.reset()
 
     # -- configuration -----------------------------------------------------------------
@@ -209,7 +215,7 @@ class Nmpc:
         # The plan's length and the committed forces' count are the horizon and the delay.
         restart = (settings.horizon, settings.input_delay) != (self.settings.horizon, self.settings.input_delay)
         sample_time_changed = settings.sample_time != self.settings.sample_time
-        self._build(NmpcProblem(settings, self.params))
+        self._build(dataclasses.replace(self.problem, settings=settings))
         self._prepared = None
         if restart:
             self.reset()
@@ -336,7 +342,8 @@ class Nmpc:
             if inverse is None:  # (the preparation makes it when the caller runs it)
                 inverse = np.linalg.pinv(memory.predicted_sensitivity)
             as_force = inverse @ error  # least squares: the constant force that explains the error best
-            limit = s.F_max - s.F_min  # no estimate beyond what the actuators could cancel
+            low, high = self.problem.force_range
+            limit = high - low  # no estimate beyond what the actuators could cancel
             estimate = np.clip(memory.disturbance + s.disturbance_gain * as_force, -limit, limit)
             self.solver.disturbance_changed(memory, estimate - memory.disturbance)
             memory.disturbance = estimate
@@ -498,12 +505,12 @@ class Nmpc:
         solution (for example a prediction model that no force can control).
         """
         s = self.settings
-        state_weight = self.problem.cost.state_weight.copy()
+        state_weight = self.problem.state_weight.copy()
         if not s.terminal_cost:
             return state_weight
         _, a, b = self.functions.stage(np.concatenate([pose, rate]), force, self.p, s.sample_time)
         try:
-            return solve_dare(np.asarray(a), np.asarray(b), state_weight, np.diag(s.R))
+            return solve_dare(np.asarray(a), np.asarray(b), state_weight, self.problem.force_weight)
         except np.linalg.LinAlgError:
             return state_weight
 
@@ -519,11 +526,11 @@ class Nmpc:
         # Apply the shifted previous plan (clipped to the bounds) and keep it as the plan. Where
         # that plan is not finite (no plan yet and unusable data), hold the previous force (zero
         # before the first one): the output is always a finite force within the bounds.
-        s = self.settings
         previous = memory.previous_force if memory.previous_force is not None else np.zeros(6)
         force = plan[0] if np.all(np.isfinite(plan[0])) else previous
-        force = np.clip(force, s.F_min, s.F_max)
-        if memory.previous_force is not None:
-            force = np.clip(force, memory.previous_force - s.dF_max, memory.previous_force + s.dF_max)
+        force = np.clip(force, *self.problem.force_range)
+        change = self.problem.hard_range(FORCE_CHANGES)
+        if memory.previous_force is not None and change is not None:
+            force = np.clip(force, memory.previous_force + change[0], memory.previous_force + change[1])
         memory.plan, memory.states = plan, states
         return force, STATUS_FALLBACK, f"{answer.message}: applied the shifted previous plan"

@@ -1,7 +1,7 @@
 """The textbook baseline of the NMPC: the same problem written with CasADi's ``Opti``, solved by IPOPT.
 
 :class:`IpoptSolver` is another solver of the same :class:`NmpcProblem` (its objective from the
-same :class:`StageCost`); the controller around it is :class:`~stewart_fmu.control.nmpc.Nmpc`'s
+same declaration); the controller around it is :class:`~stewart_fmu.control.nmpc.Nmpc`'s
 (reference checks and preview, bias, ``u_s``, terminal weight, warm start from the shifted
 plan), so the two differ only in how the optimal control problem of eq. 15 is solved: here by direct multiple shooting
 (states, forces and the accelerations of RK4's stages as variables, the implicit dynamics
@@ -21,7 +21,7 @@ import numpy as np
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
-from stewart_fmu.control.nmpc_problem import NmpcProblem
+from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, Bound, CostTerm, NmpcProblem, StageMap
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.shooting import Shooting, ShootingIntervals
 from stewart_fmu.control.staged_qp import QpAnswer
@@ -143,7 +143,8 @@ class IpoptSolver:
         s = problem.settings
         n, h = s.horizon, s.sample_time
         opti = ca.Opti()
-        states, forces, slack = opti.variable(12, n + 1), opti.variable(6, n), opti.variable(12)
+        states, forces = opti.variable(12, n + 1), opti.variable(6, n)
+        slack = opti.variable(problem.slack_weight.size)
         accelerations = opti.variable(6, 4 * n)  # of RK4's four stages in each interval
         x0, target, hold = opti.parameter(12), opti.parameter(12, n), opti.parameter(6, n)
         previous, changes_first = opti.parameter(6), opti.parameter()
@@ -170,23 +171,14 @@ class IpoptSolver:
         opti.subject_to(states[:, 0] == x0)
         opti.subject_to(ca.vec(states[:, 1:] - ca.horzcat(*ends)) == 0)
 
-        # Element-wise constraints on vectors (Opti reads a matrix inequality as a semidefinite one).
-        opti.subject_to(opti.bounded(s.F_min, ca.vec(forces), s.F_max))
-        changes = ca.horzcat(forces[:, 0] - previous, forces[:, 1:] - forces[:, :-1])
-        # The first change is bounded and weighted only when there is a previous force.
-        opti.subject_to(opti.bounded(-s.dF_max, ca.vec(changes[:, 1:]), s.dF_max))
-        first_bound = s.dF_max + 1e6 * (1 - changes_first)
-        opti.subject_to(opti.bounded(-first_bound, changes[:, 0], first_bound))
+        # The forces before each interval: the previous force (zero and free without one), then the plan's.
+        before = ca.horzcat(previous, forces[:, :-1])
+        horizon = OptiHorizon(states, forces, before, bias, changes_first, slack, p)
         opti.subject_to(slack >= 0)
-        pose = states[:6, 1:] + ca.repmat(bias, 1, n)
-        opti.subject_to(ca.vec(pose - ca.repmat(ca.DM(s.pose_lower) - slack[:6], 1, n)) >= 0)
-        opti.subject_to(ca.vec(ca.repmat(ca.DM(s.pose_upper) + slack[:6], 1, n) - pose) >= 0)
-        lengths = ca.horzcat(*[self._model.leg_lengths(states[:6, j + 1], p) for j in range(n)])
-        opti.subject_to(ca.vec(lengths - ca.repmat(problem.params.L_min - slack[6:], 1, n)) >= 0)
-        opti.subject_to(ca.vec(ca.repmat(problem.params.L_max + slack[6:], 1, n) - lengths) >= 0)
-
-        cost = problem.cost.opti_cost(states[:, 1:], target, forces, hold, changes, changes_first, terminal, slack)
-        opti.minimize(cost)
+        for bound in problem.bounds:
+            for constraint in bound_constraints(opti, problem, bound, horizon, self._model.leg_lengths):
+                opti.subject_to(constraint)
+        opti.minimize(opti_cost(problem, states[:, 1:], target, forces, hold, before, changes_first, terminal, slack))
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", opti.ng)
         hessian = self._lagrangian_hessian(opti, stages, residuals, lam_f, lam_g, n)
         opti.solver(
@@ -282,8 +274,8 @@ class IpoptSolver:
         opti.set_value(v["disturbance"], memory.disturbance)
         opti.set_value(v["p"], self.problem.p)
         opti.set_initial(v["states"], states.T)
-        opti.set_initial(v["forces"], np.clip(plan, s.F_min, s.F_max).T)
-        opti.set_initial(v["slack"], np.zeros(12))
+        opti.set_initial(v["forces"], np.clip(plan, *self.problem.force_range).T)
+        opti.set_initial(v["slack"], np.zeros(self.problem.slack_weight.size))
         if self._accelerations is not None and memory.plan is not None:
             opti.set_initial(v["accelerations"], np.hstack([self._accelerations[:, 4:], self._accelerations[:, -4:]]))
         else:  # no solution yet: the stage accelerations from the rollout's velocity changes
@@ -293,12 +285,108 @@ class IpoptSolver:
         solution = opti.solve_limited()  # a failure is reported by the stats, not raised
         stats = solution.stats()
         self.iterations.append(int(stats.get("iter_count", -1)))
-        forces = np.clip(np.asarray(solution.value(v["forces"])).T, s.F_min, s.F_max)
+        forces = np.clip(np.asarray(solution.value(v["forces"])).T, *self.problem.force_range)
         if not stats.get("success", False) or not np.all(np.isfinite(forces)):
             return QpAnswer(None, None, f"IPOPT failed ({stats.get('return_status', 'unknown')})")
         self._multipliers = np.asarray(solution.value(opti.lam_g)).ravel()
         self._accelerations = np.asarray(solution.value(v["accelerations"]))
         return QpAnswer(forces.ravel(), np.asarray(solution.value(v["states"])).T[1:])
+
+
+FIRST_STAGE_FREEDOM = 1e6
+"""How far a bound on the previous force is widened at stage 0 when there is none (its units)."""
+
+
+@dataclass(frozen=True)
+class OptiHorizon:
+    """The ``Opti`` problem's symbols over the horizon that the declared bounds read."""
+
+    states: ca.MX
+    """The states at nodes 0..N (12 x N + 1)."""
+    forces: ca.MX
+    """The forces (6 x N) ..."""
+    before: ca.MX
+    """... and the force before each interval (6 x N): the previous force, then the plan's."""
+    bias: ca.MX
+    """The pose's bias (6)."""
+    changes_first: ca.MX
+    """1 with a previous force, else 0."""
+    slack: ca.MX
+    """The soft bounds' slacks."""
+    p: ca.MX
+    """The model's parameter vector."""
+
+    def values(self, quantity: StageMap) -> ca.MX:
+        """A map over the horizon (m x N): of the states at nodes 1..N (the pose with the bias), or of the forces."""
+        n = self.forces.shape[1]
+        if quantity.on_state:
+            offset = ca.repmat(ca.vertcat(self.bias, ca.DM.zeros(6)), 1, n)
+            return ca.DM(quantity.c_x) @ (self.states[:, 1:] + offset)
+        return ca.DM(quantity.c_u) @ self.forces + ca.DM(quantity.c_v) @ self.before
+
+
+def bound_constraints(
+    opti: ca.Opti, problem: NmpcProblem, bound: Bound, horizon: OptiHorizon, leg_lengths: ca.Function
+) -> list[ca.MX]:
+    """One declared bound as element-wise ``Opti`` constraints (vectors: Opti reads a matrix as semidefinite).
+
+    A hard bound is one double-sided constraint per entry, a soft one two one-sided ones with
+    its slack. ``leg_lengths`` is ``(q, p) -> L``, SX, so that IPOPT differentiates it.
+    """
+    n = horizon.forces.shape[1]
+    low, high = (ca.repmat(ca.DM(v), 1, n) for v in problem.limits(bound))
+    if bound.quantity is None:  # the leg lengths at nodes 1..N
+        values = ca.horzcat(*[leg_lengths(horizon.states[:6, j + 1], horizon.p) for j in range(n)])
+    else:
+        values = horizon.values(bound.quantity)
+    if bound.soft:
+        offset = sum(b.size for b in problem.soft_bounds[: problem.soft_bounds.index(bound)])
+        widening = ca.repmat(horizon.slack[offset : offset + bound.size], 1, n)
+        return [ca.vec(values - (low - widening)) >= 0, ca.vec((high + widening) - values) >= 0]
+    if bound.quantity.on_previous:  # no previous force: stage 0 is free
+        free = FIRST_STAGE_FREEDOM * (1 - horizon.changes_first)
+        return [
+            opti.bounded(ca.vec(low[:, 1:]), ca.vec(values[:, 1:]), ca.vec(high[:, 1:])),
+            opti.bounded(low[:, 0] - free, values[:, 0], high[:, 0] + free),
+        ]
+    return [opti.bounded(ca.vec(low), ca.vec(values), ca.vec(high))]
+
+
+def opti_cost(
+    problem: NmpcProblem,
+    states: ca.MX,
+    target: ca.MX,
+    forces: ca.MX,
+    hold: ca.MX,
+    before: ca.MX,
+    changes_first: ca.MX | float,
+    terminal: ca.MX,
+    slack: ca.MX,
+) -> ca.MX:
+    """The declared objective as a CasADi expression of ``Opti`` variables and parameters.
+
+    ``states`` (12 x N) are the predicted states at nodes 1..N and ``target`` (12 x N) the
+    reference there (the pose less the bias); ``forces``, ``hold`` (``u_s``) and ``before`` (the
+    force before each interval, the previous force first) 6 x N; ``changes_first`` 1 or 0
+    (whether there is a previous force); ``terminal`` the 12x12 weight ``P``; ``slack`` the
+    soft bounds' slacks.
+    """
+    n = forces.shape[1]
+    error = states - target
+    cost = 0
+    for term, weight in zip(problem.cost_terms, problem.term_weights, strict=True):
+        quantity = term.quantity
+        if quantity.on_state:  # nodes 1..N-1 (node N has the terminal weight)
+            values = ca.DM(quantity.c_x) @ (error[:, :-1] if term.tracks else states[:, :-1])
+            weights = ca.repmat(ca.DM(weight), 1, n - 1)
+        else:
+            values = ca.DM(quantity.c_u) @ (forces - hold if term.tracks else forces) + ca.DM(quantity.c_v) @ before
+            weights = ca.repmat(ca.DM(weight), 1, n)
+            if quantity.on_previous:  # stage 0 only with a previous force
+                weights = ca.horzcat(changes_first * weights[:, 0], weights[:, 1:])
+        cost += ca.sum1(ca.sum2(weights * values**2))
+    cost += error[:, -1].T @ terminal @ error[:, -1]
+    return cost + ca.sum1(ca.DM(problem.slack_weight) * slack**2)
 
 
 def IpoptNmpc(  # noqa: N802 - reads as the controller it makes
@@ -308,6 +396,8 @@ def IpoptNmpc(  # noqa: N802 - reads as the controller it makes
     derivatives: ResidualFunctions | None = None,
     tolerance: float = 1e-8,
     ipopt_options: dict | None = None,
+    cost_terms: tuple[CostTerm, ...] = COST_TERMS,
+    bounds: tuple[Bound, ...] = BOUNDS,
 ) -> Nmpc:
     """An :class:`Nmpc` whose solver is :class:`IpoptSolver` (arguments as for both); its ``solver.iterations``."""
 
@@ -317,4 +407,4 @@ def IpoptNmpc(  # noqa: N802 - reads as the controller it makes
         derivatives = made._derivatives  # built once, reused when the settings change
         return made
 
-    return Nmpc(settings, params, functions, solver)
+    return Nmpc(settings, params, functions, solver, cost_terms, bounds)

@@ -22,8 +22,9 @@ from dataclasses import dataclass
 import casadi as ca
 
 from stewart_fmu.control import lq_steps
+from stewart_fmu.control.nmpc_problem import COST_TERMS
 from stewart_fmu.model.dynamics import dynamics_expressions
-from stewart_fmu.model.model import StewartModel, _solve_spd
+from stewart_fmu.model.model import StewartModel, solve_spd
 
 LIBRARY_NAME = "nmpc_functions"
 """Name of the compiled library."""
@@ -86,7 +87,7 @@ class NmpcFunctions:
         inertial = ca.jtimes(ca.gradient(terms.kinetic, qd), qd, held)
         residual = terms.leg_jacobian.T @ u - terms.coriolis - terms.gravity - terms.friction - inertial
         d_residual = ca.jacobian(residual, ca.vertcat(x, u))
-        d_acceleration = ca.horzcat(*[_solve_spd(terms.mass_matrix, d_residual[:, j]) for j in range(18)])
+        d_acceleration = ca.horzcat(*[solve_spd(terms.mass_matrix, d_residual[:, j]) for j in range(18)])
         continuous = ca.vertcat(ca.horzcat(ca.SX.zeros(6, 6), ca.SX.eye(6), ca.SX.zeros(6, 6)), d_acceleration)
         a_c, b_c = continuous[:, :12], continuous[:, 12:]
         # The ODE's Jacobian (exact where the held acceleration is the ODE's); common
@@ -129,8 +130,8 @@ class NmpcFunctions:
             interval=interval,
             legs=legs,
             hold=hold,
-            lq_matrix=lq_steps.backward_matrix_stage(),
-            lq_vector=lq_steps.backward_vector_stage(),
+            lq_matrix=lq_steps.backward_matrix_stage(COST_TERMS),
+            lq_vector=lq_steps.backward_vector_stage(COST_TERMS),
             lq_forward=lq_steps.forward_stage(),
         )
 

@@ -100,9 +100,8 @@ class Shooting:
 
         The shifted plan, or without a plan a rollout of ``hold`` (clipped to the bounds).
         """
-        s = self.problem.settings
         if memory.plan is None:
-            plan = np.clip(hold, s.F_min, s.F_max)
+            plan = np.clip(hold, *self.problem.force_range)
             rolled = self.run_interval(self.rollout, x0[None, :], plan, memory.disturbance)[0]
             return plan, np.vstack([x0[None, :], rolled.T])
         plan = np.vstack([memory.plan[1:], memory.plan[-1:]])

@@ -16,7 +16,7 @@ from stewart_fmu.model.kinematics import ParameterView, base_joints, euler_angle
 from stewart_fmu.model.parameters import PlatformParameters
 
 
-def _solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
+def solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
     """Solve ``matrix x = rhs`` for a symmetric positive definite 6x6 matrix, unrolled.
 
     A symbolic Cholesky factorisation: a few hundred operations, no symbolic inverse, and far
@@ -44,7 +44,7 @@ def _acceleration(terms: DynamicsExpressions, q: ca.SX, force: ca.SX, wrench: ca
     ``M_nu nu' = A F + w - bias``, then ``q'' = E^-1 (nu' - E' q')``: no ``E^T`` products, and
     ``M_nu`` is better conditioned than ``M = E^T M_nu E``.
     """
-    twist_acceleration = _solve_spd(terms.twist_mass, terms.leg_force_map @ force + wrench - terms.twist_bias)
+    twist_acceleration = solve_spd(terms.twist_mass, terms.leg_force_map @ force + wrench - terms.twist_bias)
     change = twist_acceleration - terms.twist_rate
     return ca.vertcat(change[0:3], euler_angle_rates(q, change[3:6]))
 
