@@ -18,12 +18,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from stewart_fmu.control.intervals import ShootingIntervals
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, Bound, CostTerm, NmpcProblem, StageMap
 from stewart_fmu.control.nmpc_settings import NmpcSettings
-from stewart_fmu.control.shooting import Shooting, ShootingIntervals
+from stewart_fmu.control.shooting import Shooting
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.model.dynamics import dynamics_expressions
 from stewart_fmu.model.model import StewartModel

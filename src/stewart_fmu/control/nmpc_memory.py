@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from stewart_fmu.control.intervals import ShootingIntervals
 from stewart_fmu.errors import ParameterError
-
-if TYPE_CHECKING:
-    from stewart_fmu.control.shooting import ShootingIntervals
 
 
 def _plain(array: np.ndarray | None) -> list | None:
@@ -89,8 +87,6 @@ class NmpcMemory:
     @classmethod
     def from_snapshot(cls, snapshot: dict[str, Any], horizon: int) -> NmpcMemory:
         """The memory of a :meth:`snapshot` taken with ``horizon`` intervals (ParameterError otherwise)."""
-        from stewart_fmu.control.shooting import ShootingIntervals  # (shooting imports this module)
-
         plan = snapshot["plan"]
         if plan is not None and len(plan) != horizon:
             raise ParameterError(f"the saved NMPC state has horizon {len(plan)}, the controller {horizon}")

@@ -16,10 +16,11 @@ from typing import Protocol
 import numpy as np
 
 from stewart_fmu.control.anderson import AndersonMixing
+from stewart_fmu.control.intervals import ShootingIntervals
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import NmpcProblem
-from stewart_fmu.control.shooting import Shooting, ShootingIntervals
+from stewart_fmu.control.shooting import Shooting
 from stewart_fmu.control.staged_qp import QpAnswer, StagedQp
 
 CONVERGED_CHANGE = 1e-10

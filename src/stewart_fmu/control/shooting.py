@@ -5,53 +5,19 @@ but only two intervals get fresh transition matrices per step: the first (from t
 state) and, in turn, ``relinearise - 1`` others (the cursor); the rest keep theirs from an
 earlier step, shifted along with the plan (interval ``j + 1`` of the last step covers the time
 of interval ``j`` of this one). Like the frozen Jacobian within an interval, that changes the
-Gauss-Newton step, not the point it converges to.
+Gauss-Newton step and, a little, the point it would converge to; a converging solve (a first
+step) relinearises every interval with RK4's exact sensitivities.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from stewart_fmu.control.buffered import BufferedFunction
+from stewart_fmu.control.intervals import ShootingIntervals
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import NmpcProblem
-
-
-@dataclass
-class ShootingIntervals:
-    """One step's shooting intervals at their linearisation points (what the preparation makes).
-
-    Their transition matrices are the memory's ``model_a`` and ``model_b``.
-    """
-
-    plan: np.ndarray
-    """Forces (N, 6) to linearise at (N)."""
-    states: np.ndarray
-    """States (N + 1, 12) to linearise at; row 0 is the measured state once the step has it."""
-    ends: np.ndarray
-    """Each interval's end state (N, 12), the nonlinear RK4 step; row 0 once the step has it."""
-    lengths: np.ndarray
-    """Leg lengths (N, 6) at nodes 1..N (m)."""
-    leg_jacobians: np.ndarray
-    """Their Jacobians ``dL/dq`` (N, 6, 6)."""
-    values: np.ndarray | None = None
-    """The Riccati equation at nodes 1..N-1: the value ``W`` (18 x 18 (N - 1)),"""
-    gains: np.ndarray | None = None
-    """... the gains ``K`` (6 x 18 (N - 1)) ..."""
-    inverses: np.ndarray | None = None
-    """... and ``H_inv`` (6 x 6 (N - 1)); None until prepared (and after new weights)."""
-
-    @property
-    def riccati(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """``(values, gains, inverses)``, or None when not prepared."""
-        return None if self.values is None else (self.values, self.gains, self.inverses)
-
-    def forget_riccati(self) -> None:
-        """Drop the prepared Riccati matrices (they were made with other weights)."""
-        self.values = self.gains = self.inverses = None
 
 
 class Shooting:

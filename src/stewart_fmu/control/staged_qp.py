@@ -24,10 +24,10 @@ import numpy as np
 from stewart_fmu.control import lq_steps
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.condensing import BoundRows, CondensedQp, NodePoints, condense
+from stewart_fmu.control.intervals import ShootingIntervals
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import COST_TERMS, FORCES, NmpcProblem
-from stewart_fmu.control.shooting import ShootingIntervals
 
 
 @dataclass(frozen=True)
