@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from stewart_fmu.cli import main
+from stewart_fmu.cli import build_parser, main
 from stewart_fmu.names import FORCE_NAMES, WRENCH_NAMES
 
 
@@ -47,3 +47,12 @@ def test_omsimulator_engine_without_omsimulator_is_one_line(
     error = capsys.readouterr().err.strip().splitlines()
     needs = "error: the omsimulator engine needs OMSimulator: set STEWART_FMU_OMSIMULATOR or put it on the PATH"
     assert error == [needs]
+
+
+def test_linearize_stays_an_alias_of_linearise() -> None:
+    parser = build_parser()
+    british, american = (
+        parser.parse_args(["linearise", "--pose", *"0 0 0.5 0 0 0".split()]),
+        parser.parse_args(["linearize", "--pose", *"0 0 0.5 0 0 0".split()]),
+    )
+    assert british.run is american.run and british.pose == american.pose

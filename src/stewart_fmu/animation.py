@@ -112,7 +112,7 @@ class PlatformAnimation:
         self.motions = [RunMotion(f, self.times) for f in runs.values()]
         peak = max(float(np.abs(m.forces).max()) for m in self.motions)
         self._force_scale = Normalize(-max(peak, 1e-9), max(peak, 1e-9))
-        self._colormap = plt.get_cmap("coolwarm")
+        self._colour_map = plt.get_cmap("coolwarm")
         self._build()
 
     # -- the picture -----------------------------------------------------------------------
@@ -167,17 +167,17 @@ class PlatformAnimation:
                 }
             )
         mappable = plt.cm.ScalarMappable(
-            norm=self._force_scale if self.colour == "force" else Normalize(0, 1), cmap=self._colormap
+            norm=self._force_scale if self.colour == "force" else Normalize(0, 1), cmap=self._colour_map
         )
         label = "leg force (N)" if self.colour == "force" else "distance to a stroke end (0: at the end)"
         self.figure.colorbar(mappable, ax=[v for v in self.figure.axes if v.name == "3d"], shrink=0.7, label=label)
 
     def _leg_colours(self, motion: RunMotion, k: int) -> list:
         if self.colour == "force":
-            return [self._colormap(self._force_scale(f)) for f in motion.forces[k]]
+            return [self._colour_map(self._force_scale(f)) for f in motion.forces[k]]
         low, high = self.model.params.L_min, self.model.params.L_max
         margin = np.minimum(motion.lengths[k] - low, high - motion.lengths[k]) / (0.5 * (high - low))
-        return [self._colormap(1.0 - float(np.clip(m, 0.0, 1.0))) for m in margin]
+        return [self._colour_map(1.0 - float(np.clip(m, 0.0, 1.0))) for m in margin]
 
     def draw(self, k: int) -> list:
         """Draw frame ``k``; returns the artists it changed."""

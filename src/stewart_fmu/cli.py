@@ -100,10 +100,10 @@ def _animate(args: argparse.Namespace) -> None:
     print(f"wrote {path}: {frames} frames at {args.fps:g} frames/s")
 
 
-def _linearize(args: argparse.Namespace) -> None:
+def _linearise(args: argparse.Namespace) -> None:
     import dataclasses
 
-    from stewart_fmu.model.linearization import linearize
+    from stewart_fmu.model.linearisation import linearise
     from stewart_fmu.model.parameters import PlatformParameters
     from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
     from stewart_fmu.plots import plot_bode
@@ -120,7 +120,7 @@ def _linearize(args: argparse.Namespace) -> None:
             raise StewartError(f"--forces {' '.join(args.forces)}; allowed: static, or six forces in N") from None
     else:
         raise StewartError(f"--forces {' '.join(args.forces)}; allowed: static, or six forces in N")
-    linear = linearize(model, pose, np.zeros(6) if args.rates is None else args.rates, forces)
+    linear = linearise(model, pose, np.zeros(6) if args.rates is None else args.rates, forces)
     args.out.mkdir(parents=True, exist_ok=True)
     written = linear.save(args.out)
     modes = linear.modes()
@@ -270,7 +270,7 @@ def _add_run_options(command: argparse.ArgumentParser) -> None:
 
 
 def _add_study_commands(commands: argparse._SubParsersAction) -> None:
-    """The commands that study runs: animate, linearize, sweep."""
+    """The commands that study runs: animate, linearise, sweep."""
     movie = commands.add_parser("animate", help="a 3-D movie of a run (MP4 or GIF), or of two side by side")
     movie.add_argument(
         "run_dir", type=Path, metavar="RUN_DIR", help="a run's folder (with results.csv), e.g. results/circle_osc_nmpc"
@@ -285,7 +285,9 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     movie.add_argument("--no-progress", action="store_true", help="no progress bar")
     movie.set_defaults(run=_animate)
 
-    linear = commands.add_parser("linearize", help="the linear model at an operating point: A, B, C, D, modes, Bode")
+    linear = commands.add_parser(
+        "linearise", aliases=["linearize"], help="the linear model at an operating point: A, B, C, D, modes, Bode"
+    )
     linear.add_argument("--pose", type=float, nargs=6, metavar="Q", help="x y z roll pitch yaw (m, rad; default home)")
     linear.add_argument("--rates", type=float, nargs=6, metavar="QD", help="their rates (m/s, rad/s; default 0)")
     linear.add_argument(
@@ -293,7 +295,7 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     )
     linear.add_argument("--friction", choices=("on", "off"), default="on", help="joint friction in the model")
     linear.add_argument("--out", type=Path, default=Path("results") / "linear", help="output folder")
-    linear.set_defaults(run=_linearize)
+    linear.set_defaults(run=_linearise)
 
     sweep = commands.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask (sweeps/*.toml)")
     sweep.add_argument("sweep", type=Path, help="sweep file (TOML), for example sweeps/payload.toml")

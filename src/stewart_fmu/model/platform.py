@@ -7,7 +7,6 @@ of :class:`PlatformParameters` and checks its inputs, so that bad input gives a 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,9 +14,6 @@ from stewart_fmu.errors import KinematicsError, ParameterError, StrokeError, che
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import HOME_HEIGHT_M, PlatformParameters
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
-
-if TYPE_CHECKING:
-    from stewart_fmu.model.linearization import LinearModel
 
 HOME_POSE = np.array([0.0, 0.0, HOME_HEIGHT_M, 0.0, 0.0, 0.0])
 """Home pose ``[x, y, z, roll, pitch, yaw]`` (m, rad)."""
@@ -203,18 +199,6 @@ class StewartPlatformModel:
         if np.linalg.cond(jacobian) > 1e12:
             raise KinematicsError(f"inverse dynamics at a singular pose q = {pose}: J is not invertible")
         return np.linalg.solve(jacobian.T, tau)
-
-    def linearize(
-        self, pose: object = HOME_POSE, rates: object = np.zeros(6), forces: object | None = None, step: float = 0.01
-    ) -> LinearModel:
-        """The exact linear model at ``pose`` and ``rates`` with ``forces`` (N; static by default).
-
-        See :func:`stewart_fmu.model.linearization.linearize`: ``A, B, C, D``, the discrete
-        model over ``step`` (s), modes, ranks, frequency response, files, python-control.
-        """
-        from stewart_fmu.model.linearization import linearize
-
-        return linearize(self, pose, rates, forces, step)
 
     def static_forces(self, q: object) -> np.ndarray:
         """Leg forces (N) that hold the platform at rest at pose ``q``."""

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from stewart_fmu.model.plant import rk4_step_function
-from stewart_fmu.model.platform import StewartPlatformModel
+from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, PLANT_OUTPUT_NAMES, POSE_NAMES, STATE_NAMES
 
 
@@ -199,9 +199,9 @@ def _krylov_rank(a: np.ndarray, b: np.ndarray) -> int:
     return int(np.linalg.matrix_rank(np.hstack(blocks), tol=1e-9))
 
 
-def linearize(
+def linearise(
     model: StewartPlatformModel,
-    pose: object,
+    pose: object = HOME_POSE,
     rates: object = np.zeros(6),
     forces: object | None = None,
     step: float = 0.01,
@@ -221,7 +221,7 @@ def linearize(
     outputs = ca.vertcat(x, functions.leg_lengths(x[:6], p), functions.leg_rates(x[:6], x[6:], p))
     after = rk4_step_function(functions)(x, u, np.zeros(6), p, step)
     jacobians = ca.Function(
-        "linearization",
+        "linearisation",
         [x, u],
         [
             ca.jacobian(xdot, x),

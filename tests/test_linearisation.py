@@ -12,6 +12,7 @@ from scipy.io import loadmat
 
 from stewart_fmu.cli import main
 from stewart_fmu.cosim.host import FmuHost
+from stewart_fmu.model.linearisation import linearise
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
@@ -22,14 +23,14 @@ STATE = POSE_NAMES + RATE_NAMES
 
 @pytest.fixture(scope="module")
 def home(model: StewartPlatformModel):
-    return model.linearize()
+    return linearise(model)
 
 
 def test_discrete_and_continuous_models_match_finite_differences(model: StewartPlatformModel) -> None:
     # At a moving, tilted state with forces other than the static ones.
     pose, rates = np.array([0.02, -0.01, 0.52, 0.05, -0.03, 0.1]), np.array([0.1, 0.05, -0.02, 0.2, -0.1, 0.3])
     forces = model.static_forces(pose) + np.array([1.0, -0.5, 0.3, 0.0, 0.8, -1.2])
-    linear = model.linearize(pose, rates, forces)
+    linear = linearise(model, pose, rates, forces)
     x0 = np.concatenate([pose, rates])
 
     def step(x: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -99,11 +100,11 @@ def test_discrete_model_predicts_the_plant_fmus_step_for_a_small_force(home, fmu
 
 
 def test_friction_off_changes_the_damping_and_the_files_hold_the_model(tmp_path: Path, capsys) -> None:
-    frictionless = StewartPlatformModel(dataclasses.replace(PlatformParameters(), friction=False)).linearize()
+    frictionless = linearise(StewartPlatformModel(dataclasses.replace(PlatformParameters(), friction=False)))
     # Without friction the tipping modes are a pair +-sigma (no damping to split them).
     reals = sorted(m.eigenvalue.real for m in frictionless.modes())
     assert reals[-1] == pytest.approx(-reals[0], rel=1e-6)
-    assert main(["linearize", "--friction", "off", "--out", str(tmp_path)]) == 0
+    assert main(["linearise", "--friction", "off", "--out", str(tmp_path)]) == 0
     saved = np.load(tmp_path / "linear_model.npz")
     assert np.allclose(saved["A"], frictionless.a) and list(saved["states"]) == list(STATE)
     assert np.allclose(loadmat(tmp_path / "linear_model.mat")["Bd"], frictionless.b_discrete)
