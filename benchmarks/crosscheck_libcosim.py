@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names
 from stewart_fmu.cosim.ecos_engine import run_ecos
 from stewart_fmu.cosim.libcosim_engine import run_libcosim
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.omsimulator_engine import omsimulator_executable, run_omsimulator
-from stewart_fmu.cosim.robustness import FOLDER
 from stewart_fmu.cosim.ssp import load_scenario
+from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS, scenario_names
+from stewart_fmu.studies.robustness import FOLDER
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -9,12 +9,12 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from stewart_fmu.animation import PlatformAnimation
 from stewart_fmu.cli import main
-from stewart_fmu.cosim.catalogue import scenario_xml
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import POSE_NAMES
+from stewart_fmu.studies.animation import PlatformAnimation
+from stewart_fmu.studies.catalogue import scenario_xml
 
 
 @pytest.fixture(scope="module")

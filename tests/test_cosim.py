@@ -16,14 +16,14 @@ from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.controllers import PID_SCENARIO_KD
-from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_names, scenario_xml
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import compute_metrics
-from stewart_fmu.cosim.robustness import robustness_names, robustness_xml
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.names import FORCE_NAMES, POSE_NAMES, RATE_NAMES, REFERENCE_POSE_NAMES, REFERENCE_RATE_NAMES
+from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS, scenario_names, scenario_xml
+from stewart_fmu.studies.robustness import robustness_names, robustness_xml
 from stewart_fmu.trajectories import get_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
@@ -269,7 +269,7 @@ def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
 
 
 def test_two_plants_with_different_masses_in_one_run_stay_independent(tmp_path: Path, fmu_dir: Path) -> None:
-    from stewart_fmu.cosim.catalogue import LoopSpec, system_xml
+    from stewart_fmu.studies.catalogue import LoopSpec, system_xml
 
     def write(name: str, loops: list[LoopSpec]) -> Path:
         folder = tmp_path / name

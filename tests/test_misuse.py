@@ -23,11 +23,11 @@ import pytest
 from conftest import expect_fmi2_error
 
 from stewart_fmu.cli import main
-from stewart_fmu.cosim.catalogue import scenario_xml
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.results_folder import LOCK_FILE
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.names import FORCE_NAMES
+from stewart_fmu.studies.catalogue import scenario_xml
 
 REPO = Path(__file__).resolve().parents[1]
 

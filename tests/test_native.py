@@ -15,15 +15,15 @@ from conftest import Fmi3Host, expect_fmi2_error
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS, scenario_xml
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.robustness import robustness_xml
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario, swap_fmus
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_NAMES, RATE_NAMES, WRENCH_NAMES
+from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS, scenario_xml
+from stewart_fmu.studies.robustness import robustness_xml
 
 pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMU needs gcc")
 HOST_SOURCE = Path(__file__).parent / "c_host" / "native_host.c"

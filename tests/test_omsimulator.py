@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from test_cosim import H, _scenario
 
-from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.omsimulator_engine import omsimulator_executable, run_omsimulator
 from stewart_fmu.cosim.ssp import load_scenario, swap_fmus
 from stewart_fmu.cosim.ssp_archive import write_archive
+from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
 
 pytestmark = pytest.mark.skipif(omsimulator_executable() is None, reason="OMSimulator is not installed here")
 

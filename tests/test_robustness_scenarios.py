@@ -10,12 +10,12 @@ import pandas as pd
 import pytest
 
 from stewart_fmu.cli import main
-from stewart_fmu.cosim.catalogue import scenario_xml
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.robustness import CASES, FOLDER, robustness_names, robustness_xml
 from stewart_fmu.cosim.run import run_scenario_folder
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.names import FORCE_NAMES
+from stewart_fmu.studies.catalogue import scenario_xml
+from stewart_fmu.studies.robustness import CASES, FOLDER, robustness_names, robustness_xml
 
 REPO = Path(__file__).resolve().parents[1]
 

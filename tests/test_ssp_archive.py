@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from stewart_fmu.cli import main
-from stewart_fmu.cosim.catalogue import WALL_TIME_COLUMNS
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.robustness import robustness_xml
 from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, load_scenario, swap_fmus
 from stewart_fmu.cosim.ssp_archive import OMS_NAMESPACE, export_ssp, load_scenario_archive
+from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
+from stewart_fmu.studies.robustness import robustness_xml
 
 NAME = "circle_jacobi_nmpc"
 SECONDS = 0.5

@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 from stewart_fmu.cli import main
-from stewart_fmu.cosim.catalogue import scenario_xml
 from stewart_fmu.cosim.ssp import SSD_FILE
+from stewart_fmu.studies.catalogue import scenario_xml
 from stewart_fmu.sweep.check import check_sweep
 from stewart_fmu.sweep.runner import ROWS, run_sweep
 from stewart_fmu.sweep.spec import SweepError, load_sweep

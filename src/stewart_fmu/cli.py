@@ -30,7 +30,7 @@ def _times(duration: float, step: float) -> np.ndarray:
 def _inverse_dynamics(args: argparse.Namespace) -> None:
     from stewart_fmu.feedforward import feedforward_forces
     from stewart_fmu.model.platform import StewartPlatformModel
-    from stewart_fmu.plots import plot_leg_forces
+    from stewart_fmu.studies.figures import plot_leg_forces
     from stewart_fmu.trajectories import get_trajectory
 
     trajectory = get_trajectory(args.trajectory)
@@ -66,7 +66,7 @@ def _read_csv(path: Path) -> pd.DataFrame:
 
 
 def _plot_plant(args: argparse.Namespace) -> None:
-    from stewart_fmu.plots import plot_plant_run
+    from stewart_fmu.studies.figures import plot_plant_run
 
     results = _read_csv(args.results)
     if args.inputs is not None:
@@ -80,7 +80,7 @@ def _plot_plant(args: argparse.Namespace) -> None:
 
 
 def _animate(args: argparse.Namespace) -> None:
-    from stewart_fmu.animation import animate_runs
+    from stewart_fmu.studies.animation import animate_runs
 
     runs = {}
     for folder in [args.run_dir, *([args.compare] if args.compare else [])]:
@@ -106,7 +106,7 @@ def _linearise(args: argparse.Namespace) -> None:
     from stewart_fmu.model.linearisation import linearise
     from stewart_fmu.model.parameters import PlatformParameters
     from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
-    from stewart_fmu.plots import plot_bode
+    from stewart_fmu.studies.figures import plot_bode
 
     params = dataclasses.replace(PlatformParameters(), friction=args.friction == "on")
     model = StewartPlatformModel(params)
@@ -186,7 +186,7 @@ def _run(args: argparse.Namespace) -> None:
 
 
 def _compare(args: argparse.Namespace) -> None:
-    from stewart_fmu.cosim.run import compare
+    from stewart_fmu.studies.comparison import compare
 
     table = compare(
         args.scenarios, args.out, args.stop_time, args.algorithm, not args.no_progress, _warn, not args.no_movies
@@ -217,7 +217,7 @@ def _sweep(args: argparse.Namespace) -> None:
 def _robustness(args: argparse.Namespace) -> None:
     import time
 
-    from stewart_fmu.cosim.robustness_report import robustness_sweep, run_robustness
+    from stewart_fmu.studies.robustness_report import robustness_sweep, run_robustness
     from stewart_fmu.sweep.spec import SweepError
 
     if args.workers is not None and args.workers < 1:
@@ -231,9 +231,10 @@ def _robustness(args: argparse.Namespace) -> None:
 
 
 def _write_scenarios(args: argparse.Namespace) -> None:
-    from stewart_fmu.cosim.catalogue import write_scenarios
+    from stewart_fmu.studies.catalogue import write_scenarios
+    from stewart_fmu.studies.robustness import write_robustness_scenarios
 
-    for path in write_scenarios(args.out):
+    for path in [*write_scenarios(args.out), *write_robustness_scenarios(args.out)]:
         print(f"wrote {path}")
 
 

@@ -1,6 +1,6 @@
 """The controller FMUs, each described once: what the scenarios wire, record and bind, and how it is built.
 
-The scenario catalogue (:mod:`stewart_fmu.cosim.catalogue`), the metrics, the plots, the
+The scenario catalogue (:mod:`stewart_fmu.studies.catalogue`), the metrics, the plots, the
 command line and the FMU build all read :data:`CONTROLLERS`. A new controller FMU is its core,
 its adapter and one row here.
 """

@@ -21,9 +21,8 @@ from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
-from stewart_fmu.cosim.catalogue import value_text
 from stewart_fmu.cosim.components import describe_component
-from stewart_fmu.cosim.ssp import load_scenario
+from stewart_fmu.cosim.ssp import load_scenario, value_text
 
 _CONFIG = "resources/container.json"
 

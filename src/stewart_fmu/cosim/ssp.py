@@ -4,7 +4,7 @@
 SSP schema) and adds what that reader leaves out: the ``DefaultExperiment`` (start and stop
 time, and the step from the ``osp:FixedStepAlgorithm`` annotation that libcosim reads too) and
 the parameter values typed. Nothing here knows the project's own scenarios
-(:mod:`stewart_fmu.cosim.catalogue`).
+(:mod:`stewart_fmu.studies.catalogue`).
 """
 
 from __future__ import annotations
@@ -63,6 +63,11 @@ class ComponentSpec:
 def value_type(value: Any) -> str:
     """The SSP type of a Python value: ``Boolean``, ``Integer``, ``String``, else ``Real``."""
     return {bool: "Boolean", int: "Integer", str: "String"}.get(type(value), "Real")
+
+
+def value_text(value: Any) -> str:
+    """A parameter value as SSP and FMI XML write it (``true``/``false`` for booleans)."""
+    return str(value).lower() if isinstance(value, bool) else str(value)
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from stewart_fmu.plots import save_figure  # noqa: E402
+from stewart_fmu.cosim.run_figures import save_figure  # noqa: E402
 from stewart_fmu.sweep.spec import Sweep  # noqa: E402
 
 _METRICS = (

@@ -24,9 +24,10 @@ import pandas as pd  # noqa: E402
 
 from stewart_fmu.controllers import CONTROLLERS  # noqa: E402
 from stewart_fmu.cosim.metrics import RECOVERY_BAND_M, tracking_errors  # noqa: E402
-from stewart_fmu.cosim.robustness import CASES, FOLDER, PUSH_START_S, robustness_names, split_name  # noqa: E402
-from stewart_fmu.cosim.run import RESULTS_FILE, markdown_table  # noqa: E402
-from stewart_fmu.plots import save_figure  # noqa: E402
+from stewart_fmu.cosim.run import RESULTS_FILE
+from stewart_fmu.cosim.run_figures import save_figure  # noqa: E402
+from stewart_fmu.studies.robustness import CASES, FOLDER, PUSH_START_S, robustness_names, split_name  # noqa: E402
+from stewart_fmu.studies.tables import markdown_table  # noqa: E402
 from stewart_fmu.sweep.runner import KEPT, run_sweep  # noqa: E402
 from stewart_fmu.sweep.spec import Sweep, SweepError, sweep_runs  # noqa: E402
 from stewart_fmu.trajectories import TRAJECTORIES  # noqa: E402

@@ -14,7 +14,7 @@ from typing import Any
 from xml.etree import ElementTree
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
-from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError, value_type
+from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError, value_text, value_type
 from stewart_fmu.names import (
     CONTROLLER,
     DISTURBANCE,
@@ -120,11 +120,6 @@ def _connector(parent: ElementTree.Element, name: str, kind: str, kind_type: str
     ElementTree.SubElement(connector, f"{{{NAMESPACES['ssc']}}}{kind_type}")
 
 
-def value_text(value: Any) -> str:
-    """A parameter value as SSP and FMI XML write it (``true``/``false`` for booleans)."""
-    return str(value).lower() if isinstance(value, bool) else str(value)
-
-
 def _add_loop(elements: ElementTree.Element, wires: list, loop: LoopSpec, fmu_folder: str) -> None:
     ssd, ssv = (f"{{{NAMESPACES[k]}}}" for k in ("ssd", "ssv"))
     kind = loop.kind
@@ -221,12 +216,7 @@ def scenario_names() -> list[str]:
 
 
 def write_scenarios(folder: Path) -> list[Path]:
-    """Write the eight reference scenarios into ``folder/<name>/SystemStructure.ssd``, and the robustness ones.
-
-    The robustness scenarios go into ``folder/robustness/`` (:mod:`stewart_fmu.cosim.robustness`).
-    """
-    from stewart_fmu.cosim.robustness import write_robustness_scenarios  # (it builds on this module)
-
+    """Write the eight reference scenarios into ``folder/<name>/SystemStructure.ssd``."""
     written = []
     for name in scenario_names():
         trajectory, controller = name.rsplit("_", 1)
@@ -234,4 +224,4 @@ def write_scenarios(folder: Path) -> list[Path]:
         target.parent.mkdir(parents=True, exist_ok=True)
         target.write_text(scenario_xml(trajectory, controller))
         written.append(target)
-    return written + write_robustness_scenarios(folder)
+    return written

@@ -5,7 +5,7 @@ an external wrench (a step, a sine), sensor noise on leg encoders, a leg-encoder
 measurement, or the Jacobi step order. The scenarios ``<trajectory>_<case>_<controller>`` are
 written beside the reference ones, in ``scenarios/robustness/``; ``stewart-fmu robustness``
 runs them all as one sweep and writes the table and figures
-(:mod:`stewart_fmu.cosim.robustness_report`).
+(:mod:`stewart_fmu.studies.robustness_report`).
 
 For a fair comparison, the PID of every case saturates at the NMPC's force bound with its
 anti-windup (the reference PID scenarios are the paper's, unsaturated).
@@ -18,9 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from stewart_fmu.controllers import CONTROLLERS
-from stewart_fmu.cosim.catalogue import LoopSpec, system_xml
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.names import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS
+from stewart_fmu.studies.catalogue import LoopSpec, system_xml
 from stewart_fmu.trajectories import TRAJECTORIES
 
 FOLDER = "robustness"

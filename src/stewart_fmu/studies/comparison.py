@@ -1,0 +1,78 @@
+"""``stewart-fmu compare``: the eight reference scenarios, NMPC against PID: table, figures and movies."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+from stewart_fmu.controllers import CONTROLLERS
+from stewart_fmu.cosim.run import run_scenario_folder
+from stewart_fmu.cosim.run_figures import plot_errors, plot_tracking
+from stewart_fmu.studies.animation import animate_runs
+from stewart_fmu.studies.tables import markdown_table
+from stewart_fmu.trajectories import TRAJECTORIES
+
+_TABLE_METRICS = (
+    ("rms_position_error_after_1s_m", "RMS position error after 1 s (mm)", 1e3),
+    ("max_position_error_after_1s_m", "max position error after 1 s (mm)", 1e3),
+    ("rms_orientation_error_rad", "RMS orientation error (mrad)", 1e3),
+    ("max_abs_force_N", "max abs F (N)", 1.0),
+    ("settling_time_s", "settling time (s)", 1.0),
+    ("solve_time_median_s", "median feedback time (ms)", 1e3),
+    ("solve_time_max_s", "max feedback time (ms)", 1e3),
+    ("step_time_median_s", "median feedback + preparation (ms)", 1e3),
+    ("step_time_max_s", "max feedback + preparation (ms)", 1e3),
+)
+
+
+def comparison_table(metrics: dict[str, dict]) -> pd.DataFrame:
+    """One row per scenario (trajectory, controller), the metrics in display units."""
+    rows = []
+    for name, values in metrics.items():
+        trajectory, controller = name.rsplit("_", 1)
+        row = {"trajectory": trajectory, "controller": CONTROLLERS[controller].label}
+        for key, label, scale in _TABLE_METRICS:
+            value = values.get(key)
+            row[label] = None if value is None else value * scale
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def compare(
+    scenarios: Path,
+    out: Path,
+    stop_time: float | None = None,
+    algorithm: str | None = None,
+    progress: bool = True,
+    warn: Callable[[str], None] | None = None,
+    movies: bool = True,
+) -> pd.DataFrame:
+    """Run all eight scenarios, write each one's results and the NMPC-against-PID table, figures and movies.
+
+    Writes ``out/<scenario>/...`` (as :func:`run_scenario_folder`), ``out/comparison.md``,
+    ``out/comparison.csv``, and per trajectory ``out/compare_<trajectory>.png`` (tracking per
+    axis, NMPC against PID: the paper's Figs. 5, 8, 10, 11) and
+    ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9), and with ``movies``
+    ``out/compare_<trajectory>.mp4``, the platform moving under each controller side by side.
+    """
+    metrics: dict[str, dict] = {}
+    for trajectory in TRAJECTORIES:
+        runs = {}
+        for controller in CONTROLLERS.values():
+            name = f"{trajectory}_{controller.name}"
+            frame, metrics[name] = run_scenario_folder(
+                scenarios / name, out / name, stop_time, algorithm, progress, warn
+            )
+            runs[controller.label] = frame
+        title = TRAJECTORIES[trajectory].title
+        plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
+        plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)
+        plot_errors(runs, out / f"compare_{trajectory}_errors.png", f"Trajectory {title}: tracking errors")
+        if movies:
+            animate_runs(runs, out / f"compare_{trajectory}.mp4", progress, fps=15.0, trail=True)
+    table = comparison_table(metrics)
+    table.to_csv(out / "comparison.csv", index=False)
+    (out / "comparison.md").write_text(markdown_table(table))
+    return table
