@@ -56,3 +56,18 @@ def test_linearize_stays_an_alias_of_linearise() -> None:
         parser.parse_args(["linearize", "--pose", *"0 0 0.5 0 0 0".split()]),
     )
     assert british.run is american.run and british.pose == american.pose
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--engine", "libcosim", "--algorithm", "gauss-seidel"], "--algorithm gauss-seidel: libcosim steps in jacobi"),
+        (["--engine", "ecos", "--fmu", "platform=x.fmu"], "--fmu: ecos reads the FMUs the SSD names"),
+    ],
+)
+def test_each_engine_refuses_what_it_cannot_do(
+    tmp_path: Path, capsys: pytest.CaptureFixture, options: list[str], message: str
+) -> None:
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "circle_pid"
+    assert main(["run", str(scenario), "--out", str(tmp_path / "out"), *options]) == 1
+    assert capsys.readouterr().err.strip().startswith(f"error: {message}")

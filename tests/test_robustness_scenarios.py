@@ -12,6 +12,7 @@ import pytest
 from stewart_fmu.cli import main
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.run import run_scenario_folder
+from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.names import FORCE_NAMES
 from stewart_fmu.studies.catalogue import scenario_xml
@@ -60,13 +61,12 @@ def test_leg_encoders_only_give_the_same_loop_as_the_measured_pose(tmp_path: Pat
 def test_a_jacobi_run_with_the_delay_setting_at_zero_warns(tmp_path: Path, fmu_dir: Path) -> None:
     folder = _write(tmp_path, "circle_nmpc", scenario_xml("circle", "nmpc", str(fmu_dir)))
     warnings: list[str] = []
-    _, metrics = run_scenario_folder(folder, tmp_path / "out", 0.2, "jacobi", False, warnings.append)
+    _, metrics = run_scenario_folder(folder, tmp_path / "out", RunOptions(0.2, "jacobi", False, warnings.append))
     assert len(warnings) == 1 and "input_delay = 0" in warnings[0] and "bind input_delay = 1" in warnings[0]
     assert metrics["warnings"] == warnings
     quiet: list[str] = []
-    _, metrics = run_scenario_folder(
-        _robustness(tmp_path, fmu_dir, "circle_jacobi_nmpc"), tmp_path / "quiet", 0.2, None, False, quiet.append
-    )
+    scenario = _robustness(tmp_path, fmu_dir, "circle_jacobi_nmpc")
+    _, metrics = run_scenario_folder(scenario, tmp_path / "quiet", RunOptions(0.2, None, False, quiet.append))
     assert quiet == [] and "warnings" not in metrics
 
 

@@ -12,12 +12,16 @@ import shlex
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from stewart_fmu.errors import ResultsError, StewartError
 from stewart_fmu.trajectories import TRAJECTORIES
+
+if TYPE_CHECKING:  # (the commands import what they run when they run: a fast --help)
+    from stewart_fmu.cosim.run_options import RunOptions
 
 
 def _times(duration: float, step: float) -> np.ndarray:
@@ -151,9 +155,9 @@ def _milli(value: float | None) -> str:
 
 
 def _fmu_swaps(args: argparse.Namespace) -> dict[str, Path]:
-    """The ``--fmu COMPONENT=FILE`` options as ``{component: path}``."""
+    """The ``--fmu COMPONENT=FILE`` options as ``{component: path}`` (none for a command without ``--fmu``)."""
     swaps = {}
-    for entry in args.fmu or []:
+    for entry in getattr(args, "fmu", None) or []:
         name, _, path = entry.partition("=")
         if not name or not path:
             raise StewartError(f"--fmu {entry}; allowed: COMPONENT=FILE.fmu, for example platform=fmus/Other.fmu")
@@ -167,13 +171,18 @@ def _add_fmu_option(command: argparse.ArgumentParser) -> None:
     )
 
 
+def _run_options(args: argparse.Namespace, engine: str = "master") -> RunOptions:
+    """A run's options from the command line."""
+    from stewart_fmu.cosim.run_options import RunOptions
+
+    return RunOptions(args.stop_time, args.algorithm, not args.no_progress, _warn, engine, _fmu_swaps(args))
+
+
 def _run(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
 
     out = args.out or Path("results") / args.scenario.resolve().name
-    _, metrics = run_scenario_folder(
-        args.scenario, out, args.stop_time, args.algorithm, not args.no_progress, _warn, args.engine, _fmu_swaps(args)
-    )
+    _, metrics = run_scenario_folder(args.scenario, out, _run_options(args, args.engine))
     summary = (
         f"RMS position error after 1 s {_milli(metrics.get('rms_position_error_after_1s_m'))} mm, "
         f"max |F| {metrics.get('max_abs_force_N', float('nan')):.3g} N"
@@ -188,9 +197,7 @@ def _run(args: argparse.Namespace) -> None:
 def _compare(args: argparse.Namespace) -> None:
     from stewart_fmu.studies.comparison import compare
 
-    table = compare(
-        args.scenarios, args.out, args.stop_time, args.algorithm, not args.no_progress, _warn, not args.no_movies
-    )
+    table = compare(args.scenarios, args.out, _run_options(args), not args.no_movies)
     print(table.to_string(index=False))
     print(f"wrote {args.out / 'comparison.md'}, {args.out / 'comparison.csv'} and figures")
 
@@ -352,14 +359,19 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--out", type=Path, help="PNG to write (default: beside the CSV)")
     plot.set_defaults(run=_plot_plant)
 
-    from stewart_fmu.cosim.master import ENGINES
+    from stewart_fmu.cosim.engines import ENGINES
 
     run = commands.add_parser("run", help="run a scenario with the project's master: results.csv, metrics.json, PNGs")
     run.add_argument(
         "scenario", type=Path, help="scenario folder or .ssp archive, for example scenarios/circle_osc_nmpc"
     )
     run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
-    run.add_argument("--engine", choices=ENGINES, default="master", help="co-simulation engine")
+    run.add_argument(
+        "--engine",
+        choices=list(ENGINES),
+        default="master",
+        help="co-simulation engine: " + "; ".join(f"{e.name}: {e.description}" for e in ENGINES.values()),
+    )
     _add_fmu_option(run)
     _add_run_options(run)
     run.set_defaults(run=_run)

@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from stewart_fmu.cosim.components import describe_component, recorded_connectors
 from stewart_fmu.cosim.master import FailedRunError, Master
+from stewart_fmu.cosim.run_options import Engine, RunOptions, Sink
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError
 
 
@@ -80,3 +81,11 @@ def run_ecos(scenario: Scenario, stop_time: float | None = None, progress: bool 
         simulation.terminate()
         simulation.free()
     return pd.DataFrame(table, columns=columns)
+
+
+def _run(scenario: Scenario, order: str, options: RunOptions, sink: Sink | None) -> pd.DataFrame:
+    return run_ecos(scenario, options.stop_time, options.progress)
+
+
+ENGINE = Engine("ecos", "ecos (ecospy), needs libtbb.so.12", ("jacobi",), swaps_fmus=False, run=_run)
+"""ecos reads the SSD itself, so it runs the FMUs the SSD names."""

@@ -16,6 +16,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from stewart_fmu.cosim.master import FailedRunError, Master
+from stewart_fmu.cosim.run_options import Engine, RunOptions, Sink
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError
 
 _NANOSECONDS = 1_000_000_000
@@ -87,3 +88,11 @@ def run_libcosim(scenario: Scenario, stop_time: float | None = None, progress: b
             table[k] = row
             bar.update()
     return pd.DataFrame(table, columns=columns)[ordered]  # the master's column order
+
+
+def _run(scenario: Scenario, order: str, options: RunOptions, sink: Sink | None) -> pd.DataFrame:
+    return run_libcosim(scenario, options.stop_time, options.progress)
+
+
+ENGINE = Engine("libcosim", "the Open Simulation Platform's engine", ("jacobi",), swaps_fmus=False, run=_run)
+"""libcosim reads the SSD itself, so it runs the FMUs the SSD names."""

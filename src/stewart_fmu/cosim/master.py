@@ -34,11 +34,11 @@ from tqdm import tqdm
 
 from stewart_fmu.cosim.components import describe_component, recorded_connectors
 from stewart_fmu.cosim.host import FmuHost
+from stewart_fmu.cosim.run_options import Engine, RunOptions, Sink
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
-ENGINES = ("master", "libcosim", "ecos", "omsimulator")
-"""Co-simulation engines a scenario can run in: this master, libcosim, ecos or OMSimulator (``run_scenario_folder``)."""
+"""The master's step orders (the first is its default)."""
 
 
 class ComponentCallError(ScenarioError):
@@ -417,8 +417,8 @@ class Master:
                 self.warn(f"{component.spec.name} at t = {time:.4g} s: {text}")
 
 
-def run_scenario(
-    scenario: Scenario, stop_time: float | None = None, algorithm: str | None = None, progress: bool = True
-) -> pd.DataFrame:
-    """Run ``scenario`` with the project's master (see :class:`Master`)."""
-    return Master(scenario, algorithm, progress).run(stop_time)
+def _run(scenario: Scenario, order: str, options: RunOptions, sink: Sink | None) -> pd.DataFrame:
+    return Master(scenario, order, options.progress, options.warn).run(options.stop_time, sink=sink)
+
+
+ENGINE = Engine("master", "the project's master algorithm (fmpy)", ALGORITHMS, swaps_fmus=True, run=_run)

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import scipy.io
 
 from stewart_fmu.cosim.components import describe_component, recorded_connectors
 from stewart_fmu.cosim.master import FailedRunError
+from stewart_fmu.cosim.run_options import Engine, RunOptions, Sink
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError
 from stewart_fmu.cosim.ssp_archive import write_archive
 
@@ -44,6 +44,8 @@ def read_result_file(path: Path) -> pd.DataFrame:
     Every row of ``data_2`` (the signals over time) and of ``data_1`` (the constants, repeated)
     becomes a column named as in the file, sign included (``dataInfo``'s negative index).
     """
+    import scipy.io  # (only this engine needs SciPy)
+
     content = scipy.io.loadmat(str(path), chars_as_strings=False)
     names = ["".join(column).rstrip() for column in np.asarray(content["name"]).T]
     info = np.asarray(content["dataInfo"])
@@ -117,3 +119,11 @@ def _rows(scenario: Scenario, table: pd.DataFrame, steps: int) -> pd.DataFrame:
     if missing:
         raise ScenarioError(f"scenario {scenario.name}: OMSimulator's results lack {', '.join(missing)}")
     return first.reset_index()[columns].iloc[1 : steps + 1].reset_index(drop=True).astype(float)
+
+
+def _run(scenario: Scenario, order: str, options: RunOptions, sink: Sink | None) -> pd.DataFrame:
+    return run_omsimulator(scenario, options.stop_time)
+
+
+ENGINE = Engine("omsimulator", "OpenModelica's OMSimulator (built from source)", ("jacobi",), swaps_fmus=True, run=_run)
+"""OMSimulator gets the archive of the scenario as loaded, swapped FMUs included."""

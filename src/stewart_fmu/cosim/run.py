@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
 
 from stewart_fmu.controllers import controller_for_fmu, step_order_warnings
-from stewart_fmu.cosim.ecos_engine import run_ecos
-from stewart_fmu.cosim.libcosim_engine import run_libcosim
-from stewart_fmu.cosim.master import ENGINES, Master, StoppedRunError
+from stewart_fmu.cosim.engines import engine
+from stewart_fmu.cosim.master import StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics, has_tracking
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
 from stewart_fmu.cosim.run_figures import plot_errors, plot_forces, plot_path_3d, plot_tracking
-from stewart_fmu.cosim.ssp import Scenario, ScenarioError, load_scenario, swap_fmus
+from stewart_fmu.cosim.run_options import RunOptions
+from stewart_fmu.cosim.ssp import Scenario, load_scenario, swap_fmus
+from stewart_fmu.cosim.ssp_archive import load_scenario_archive
 from stewart_fmu.names import CONTROLLER
 
 RESULTS_FILE = "results.csv"
@@ -48,59 +48,37 @@ def write_run(
     return strict_json(metrics)
 
 
-def run_scenario_folder(
-    folder: Path,
-    out: Path,
-    stop_time: float | None = None,
-    algorithm: str | None = None,
-    progress: bool = True,
-    warn: Callable[[str], None] | None = None,
-    engine: str = "master",
-    fmus: dict[str, Path] | None = None,
-) -> tuple[pd.DataFrame, dict]:
-    """Run the scenario in ``folder`` and write its results into ``out``.
+def load_any_scenario(path: Path) -> Scenario:
+    """The scenario of a folder (its SystemStructure.ssd) or of an ``.ssp`` archive."""
+    if Path(path).suffix == ".ssp" and Path(path).is_file():
+        return load_scenario_archive(path)
+    return load_scenario(path)
 
-    ``engine`` is ``"master"`` (the project's, ``algorithm`` gauss-seidel by default or jacobi)
-    or ``"libcosim"``, ``"ecos"`` or ``"omsimulator"`` (which step in Jacobi order only). A run
-    that fails or is interrupted still writes the rows it made, ``metrics.json`` with the failure and the plots, then
-    raises (:class:`~stewart_fmu.cosim.master.StoppedRunError`). ``fmus`` swaps components' FMUs
-    (component name -> FMU file) without editing the SSD (not in libcosim or ecos, which read it).
+
+def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = None) -> tuple[pd.DataFrame, dict]:
+    """Run the scenario in ``folder`` (or an ``.ssp`` archive) as ``options`` say and write its results into ``out``.
+
+    The engine is one of :data:`~stewart_fmu.cosim.engines.ENGINES`, with its own step orders
+    and whether it takes swapped FMUs. A run that fails or is interrupted still writes the rows
+    it made, ``metrics.json`` with the failure and the plots, then raises
+    (:class:`~stewart_fmu.cosim.master.StoppedRunError`).
     """
-    if Path(folder).suffix == ".ssp" and Path(folder).is_file():
-        from stewart_fmu.cosim.ssp_archive import load_scenario_archive
-
-        scenario = load_scenario_archive(folder)
-    else:
-        scenario = load_scenario(folder)
-    if fmus:
-        if engine in ("libcosim", "ecos"):
-            raise ScenarioError(f"--fmu: {engine} reads the FMUs the SSD names; swap them with the master engine")
-        swap_fmus(scenario, fmus)
-    if engine not in ENGINES:
-        raise ScenarioError(f"engine = {engine!r} is unknown; allowed: {', '.join(ENGINES)}")
-    if engine != "master" and algorithm not in (None, "jacobi"):
-        raise ScenarioError(f"--algorithm {algorithm}: {engine} steps in Jacobi order only")
+    options = options or RunOptions()
+    runner = engine(options.engine)
+    runner.check(options)
+    scenario = load_any_scenario(folder)
+    swap_fmus(scenario, options.fmus)
     label = controller_label(scenario)
-    order = "jacobi" if engine != "master" else scenario.step_order(algorithm)
+    order = runner.step_order(scenario, options.algorithm)
     warnings = scenario_warnings(scenario, order)
     for message in warnings:
-        if warn is not None:
-            warn(message)
+        if options.warn is not None:
+            options.warn(message)
         else:
             print(f"warning: {message}", file=sys.stderr)
     with ResultsFolder(out, RESULTS_FILE) as results:
         try:
-            if engine == "libcosim":
-                frame = run_libcosim(scenario, stop_time, progress)
-            elif engine == "ecos":
-                frame = run_ecos(scenario, stop_time, progress)
-            elif engine == "omsimulator":
-                from stewart_fmu.cosim.omsimulator_engine import run_omsimulator
-
-                frame = run_omsimulator(scenario, stop_time)
-            else:
-                master = Master(scenario, order, progress, warn)
-                frame = master.run(stop_time, sink=results.stream)
+            frame = runner.run(scenario, order, options, results.stream)
         except StoppedRunError as stopped:
             results.finish(stopped.frame)
             write_run(stopped.frame, out, scenario.name, label, stopped.failure(), warnings)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -10,6 +9,7 @@ import pandas as pd
 from stewart_fmu.controllers import CONTROLLERS
 from stewart_fmu.cosim.run import run_scenario_folder
 from stewart_fmu.cosim.run_figures import plot_errors, plot_tracking
+from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.studies.animation import animate_runs
 from stewart_fmu.studies.tables import markdown_table
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -40,38 +40,30 @@ def comparison_table(metrics: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def compare(
-    scenarios: Path,
-    out: Path,
-    stop_time: float | None = None,
-    algorithm: str | None = None,
-    progress: bool = True,
-    warn: Callable[[str], None] | None = None,
-    movies: bool = True,
-) -> pd.DataFrame:
+def compare(scenarios: Path, out: Path, options: RunOptions | None = None, movies: bool = True) -> pd.DataFrame:
     """Run all eight scenarios, write each one's results and the NMPC-against-PID table, figures and movies.
 
-    Writes ``out/<scenario>/...`` (as :func:`run_scenario_folder`), ``out/comparison.md``,
-    ``out/comparison.csv``, and per trajectory ``out/compare_<trajectory>.png`` (tracking per
-    axis, NMPC against PID: the paper's Figs. 5, 8, 10, 11) and
-    ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9), and with ``movies``
-    ``out/compare_<trajectory>.mp4``, the platform moving under each controller side by side.
+    Writes ``out/<scenario>/...`` (as :func:`run_scenario_folder`, with ``options``),
+    ``out/comparison.md``, ``out/comparison.csv``, and per trajectory
+    ``out/compare_<trajectory>.png`` (tracking per axis, NMPC against PID: the paper's Figs. 5,
+    8, 10, 11) and ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9), and with
+    ``movies`` ``out/compare_<trajectory>.mp4``, the platform moving under each controller side
+    by side.
     """
+    options = options or RunOptions()
     metrics: dict[str, dict] = {}
     for trajectory in TRAJECTORIES:
         runs = {}
         for controller in CONTROLLERS.values():
             name = f"{trajectory}_{controller.name}"
-            frame, metrics[name] = run_scenario_folder(
-                scenarios / name, out / name, stop_time, algorithm, progress, warn
-            )
+            frame, metrics[name] = run_scenario_folder(scenarios / name, out / name, options)
             runs[controller.label] = frame
         title = TRAJECTORIES[trajectory].title
         plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
         plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)
         plot_errors(runs, out / f"compare_{trajectory}_errors.png", f"Trajectory {title}: tracking errors")
         if movies:
-            animate_runs(runs, out / f"compare_{trajectory}.mp4", progress, fps=15.0, trail=True)
+            animate_runs(runs, out / f"compare_{trajectory}.mp4", options.progress, fps=15.0, trail=True)
     table = comparison_table(metrics)
     table.to_csv(out / "comparison.csv", index=False)
     (out / "comparison.md").write_text(markdown_table(table))
