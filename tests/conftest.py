@@ -14,7 +14,8 @@ from fmpy.fmi3 import FMU3Slave
 
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.cosim.host import FMICallException, FmuHost
-from stewart_fmu.fmu.build import RECIPES, build_fmu
+from stewart_fmu.fmu.build import build_fmu
+from stewart_fmu.fmu.recipes import RECIPES
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.plant import Plant

@@ -139,7 +139,7 @@ def _linearise(args: argparse.Namespace) -> None:
 
 
 def _build_fmus(args: argparse.Namespace) -> None:
-    from stewart_fmu.fmu.build import main as build_main
+    from stewart_fmu.make_fmus import main as build_main
 
     if build_main([*args.names, "--out", str(args.out)]) != 0:
         raise StewartError("FMU build failed (see above)")

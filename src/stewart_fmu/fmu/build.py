@@ -16,13 +16,11 @@
 
 from __future__ import annotations
 
-import importlib
 import subprocess
 import sys
 import tempfile
 import zipfile
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 from xml.dom import minidom
 from xml.etree import ElementTree
@@ -30,10 +28,9 @@ from xml.etree import ElementTree
 import fmpy
 from pythonfmu.builder import FmuBuilder
 
-from stewart_fmu.controllers import CONTROLLERS
-from stewart_fmu.fmu.base import CoreSlave
 from stewart_fmu.fmu.carried_code import copy_carried_code
 from stewart_fmu.fmu.python_env import embedding_environment
+from stewart_fmu.fmu.recipes import RECIPES, FmuRecipe
 from stewart_fmu.fmu.variables import Variable
 from stewart_fmu.model.compiled import CACHE_DIR, c_compiler
 
@@ -45,34 +42,6 @@ RUNTIME_REQUIREMENTS = FMU_DIR / "requirements.txt"
 COMPILE_CACHE = CACHE_DIR
 """Where compiled libraries are kept between builds (set STEWART_FMU_CACHE to move it)."""
 
-
-@dataclass(frozen=True)
-class FmuRecipe:
-    """One FMU: its model identifier and the adapter module whose class it exports."""
-
-    model_identifier: str
-    module: str
-
-    @property
-    def script(self) -> Path:
-        """The adapter's source file (PythonFMU's script)."""
-        return FMU_DIR / f"{self.module.rsplit('.', 1)[-1]}.py"
-
-    def adapter(self) -> type[CoreSlave]:
-        """The adapter class (named as the model identifier)."""
-        return getattr(importlib.import_module(self.module), self.model_identifier)
-
-
-RECIPES: dict[str, FmuRecipe] = {
-    recipe.model_identifier: recipe
-    for recipe in (
-        FmuRecipe("StewartPlatform", "stewart_fmu.fmu.stewart_platform_fmu"),
-        FmuRecipe("Trajectory", "stewart_fmu.fmu.trajectory_fmu"),
-        FmuRecipe("Disturbance", "stewart_fmu.fmu.disturbance_fmu"),
-        FmuRecipe("Sensors", "stewart_fmu.fmu.sensors_fmu"),
-        *(FmuRecipe(kind.model_identifier, f"stewart_fmu.fmu.{kind.adapter}") for kind in CONTROLLERS.values()),
-    )
-}
 
 ADAPTER_MODULES = tuple(recipe.module for recipe in RECIPES.values())
 """What every FMU's code is made of (see :mod:`stewart_fmu.fmu.carried_code` for why all of them)."""
@@ -172,45 +141,3 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
             for resource, path in recipe.adapter().compiled_libraries(COMPILE_CACHE).items():
                 out.write(path, f"resources/{resource}")
     return target
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Build every FMU (or those named) into ``fmus/``; validate each with fmpy."""
-    import argparse
-
-    from fmpy.validation import validate_fmu
-
-    from stewart_fmu.native.build import VARIANTS, build_native
-
-    everything = [*RECIPES, *VARIANTS]
-    parser = argparse.ArgumentParser(description="Build the stewart-fmu FMUs")
-    parser.add_argument("names", nargs="*", help=f"FMUs to build: {', '.join(everything)} (default: all)")
-    parser.add_argument("--out", type=Path, default=Path("fmus"), help="output folder (default: fmus)")
-    args = parser.parse_args(argv)
-    unknown = [name for name in args.names if name not in everything]
-    if unknown:
-        print(f"error: unknown FMU {unknown[0]!r}; allowed: {', '.join(everything)}", file=sys.stderr)
-        return 2
-    names = args.names or everything
-    native = [name for name in names if name in VARIANTS]
-    if native and "StewartPlatform" not in names and not (args.out / "StewartPlatform.fmu").is_file():
-        names = ["StewartPlatform", *names]  # the native plant's variables come from the PythonFMU plant's
-    for name in names:
-        if name in VARIANTS:
-            try:
-                path = build_native(args.out / "StewartPlatform.fmu", args.out, name)
-            except RuntimeError as error:
-                print(f"warning: {name}.fmu not built: {error}", file=sys.stderr)
-                continue
-        else:
-            path = build_fmu(RECIPES[name], args.out)
-        problems = validate_fmu(str(path))
-        if problems:
-            print(f"error: {path} fails fmpy validation: {'; '.join(problems)}", file=sys.stderr)
-            return 1
-        print(f"built {path} (fmpy validate: no problems)")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -15,6 +15,7 @@ from xml.etree import ElementTree
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
 from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError, value_text, value_type
+from stewart_fmu.fmu.recipes import RECIPES
 from stewart_fmu.names import (
     CONTROLLER,
     DISTURBANCE,
@@ -38,12 +39,8 @@ WALL_TIME_COLUMNS = tuple(sorted({f"{CONTROLLER}.{name}" for kind in CONTROLLERS
 """Recorded controller outputs that are wall times, not results (no two runs agree on them)."""
 ALGORITHM_ANNOTATION = "org.stewart-fmu"
 """Type of the DefaultExperiment annotation that names the step order a scenario is meant for."""
-_FMUS = {
-    TRAJECTORY: "Trajectory",
-    DISTURBANCE: "Disturbance",
-    SENSORS: "Sensors",
-    PLATFORM: "StewartPlatform",
-}
+_FMUS = {recipe.component: recipe.model_identifier for recipe in RECIPES.values() if recipe.role != "controller"}
+"""Each component's FMU (the controller's comes from its row of the controller table)."""
 
 
 @dataclass(frozen=True)
