@@ -10,6 +10,7 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from fmpy.fmi2 import fmi2Error
 from fmpy.fmi3 import FMU3Slave
 
 from stewart_fmu.control.nmpc import Nmpc
@@ -61,8 +62,8 @@ def nmpc_functions():
     return NmpcFunctions.load(str(library)) if library is not None else functions
 
 
-FMI2_ERROR = 3
-"""fmi2Error, the status of a refused call."""
+FMI2_ERROR = fmi2Error
+"""The status of a refused call (fmi3Error has the same number)."""
 
 
 def expect_fmi2_error(host: FmuHost, call: Callable[[], object], *words: str) -> str:
@@ -104,7 +105,7 @@ class Fmi3Host:
 
     def errors(self) -> list[str]:
         """Messages logged with status fmi3Error or worse."""
-        return [text for status, text in self.messages if status >= 3]
+        return [text for status, text in self.messages if status >= FMI2_ERROR]
 
     def set(self, **values: float) -> None:
         self.slave.setFloat64([self.references[n] for n in values], list(values.values()))

@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 from conftest import FMI2_ERROR, expect_fmi2_error, without_member
 from fmpy import read_model_description
+from fmpy.fmi2 import fmi2Warning
 from fmpy.validation import validate_fmu
 
 from stewart_fmu.cosim.host import FMICallException, FmuHost
@@ -172,7 +173,7 @@ def test_stroke_as_warning_when_asked(plant_fmu: Path) -> None:
         for k in range(40):
             host.slave.doStep(k * 0.01, 0.01)
         assert max(host.get(*LEG_NAMES)) > 0.75
-        assert any(status == 1 and "stroke" in text for status, text in host.messages)
+        assert any(status == fmi2Warning and "stroke" in text for status, text in host.messages)
     finally:
         host.close()
 

@@ -17,6 +17,8 @@ from fmpy.fmi2 import (
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2Error,
+    fmi2Warning,
 )
 from fmpy.logging import addLoggerProxy
 
@@ -66,11 +68,11 @@ class FmuHost:
 
     def errors(self) -> list[str]:
         """Messages logged with status fmi2Error or worse."""
-        return [text for status, text in self.messages if status >= 3]
+        return [text for status, text in self.messages if status >= fmi2Error]
 
     def warnings(self) -> list[str]:
         """Messages logged with status fmi2Warning."""
-        return [text for status, text in self.messages if status == 1]
+        return [text for status, text in self.messages if status == fmi2Warning]
 
     def set(self, **values: Any) -> None:
         """Set variables by name (Real, Integer, Boolean or String, as the FMU declares them)."""

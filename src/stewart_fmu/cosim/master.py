@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import fmi2Discard, fmi2OK, fmi2Warning
 from tqdm import tqdm
 
 from stewart_fmu.cosim.components import describe_component, recorded_connectors
@@ -406,14 +407,14 @@ class Master:
                 component.spec.name,
                 time,
             ) from None
-        if isinstance(result, int) and result != 0:
+        if isinstance(result, int) and result != fmi2OK:
             raise ComponentCallError(
                 f"scenario {self.scenario.name}: {component.spec.name} {call} returned status {result}",
                 component.spec.name,
                 time,
             )
         for status, text in component.host.messages[seen:]:
-            if status in (1, 2):  # fmi2Warning, fmi2Discard
+            if status in (fmi2Warning, fmi2Discard):
                 self.warn(f"{component.spec.name} at t = {time:.4g} s: {text}")
 
 

@@ -75,14 +75,12 @@ class StewartModel:
         ``(q, q', F, w, p) -> q''`` under leg forces ``F`` and an external wrench ``w``.
     generalised_force : casadi.Function
         ``(q, q', q'', p) -> tau = M q'' + N + G + Q_f``, what ``J^T F + E^T w`` must be.
-    loaded_ode : casadi.Function
-        ``(x, F, w, p) -> x'`` with ``x = [q; q']`` and the wrench ``w`` (built at first use).
     ode : casadi.Function
         ``(x, F, p) -> x'`` without a wrench (the prediction models'; built at first use).
     geometry : casadi.Function
         ``p -> g``: what depends on the parameters alone (:func:`~stewart_fmu.model.dynamics.geometry_vector`).
     prepared_loaded_ode : casadi.Function
-        ``(x, F, w, p, g) -> x'``: :attr:`loaded_ode` with ``g = geometry(p)`` given, for an
+        ``(x, F, w, p, g) -> x'`` with ``x = [q; q']``, the wrench ``w`` and ``g = geometry(p)`` given, for an
         integrator that computes it once per step (built at first use).
 
     """
@@ -121,16 +119,6 @@ class StewartModel:
             "generalised_force", [q, qd, qdd, p], [needed], ["q", "qd", "qdd", "p"], ["tau"]
         )
         self._ode_expressions = (ca.vertcat(q, qd), force, wrench, p, ca.vertcat(qd, acceleration))
-
-    @functools.cached_property
-    def loaded_ode(self) -> ca.Function:
-        """``(x, F, w, p) -> x'`` with ``x = [q; q']`` and the external wrench ``w``, built at first use.
-
-        Its common subexpression elimination (a third fewer instructions, the same numbers) takes
-        0.2 s, which the users that run a compiled step or only the kinematics need not pay.
-        """
-        x, force, wrench, p, xdot = self._ode_expressions
-        return ca.Function("loaded_ode", [x, force, wrench, p], [ca.cse(xdot)], ["x", "F", "w", "p"], ["xdot"])
 
     @functools.cached_property
     def geometry(self) -> ca.Function:

@@ -107,8 +107,6 @@ class StewartPlatformModel:
             self.check_stroke(lengths, f" at pose q = {np.array2string(pose, precision=4)}")
         return lengths
 
-    inverse_kinematics = leg_lengths
-
     def joints(self, q: object) -> tuple[np.ndarray, np.ndarray]:
         """Base and platform joint centres in {B} at pose ``q``: two 3x6 arrays, a joint per column (m)."""
         base, top = self.functions.joints(self.check_pose(q), self.p)
