@@ -20,6 +20,7 @@ from stewart_fmu.studies.catalogue import scenario_xml
 from stewart_fmu.sweep.check import check_sweep
 from stewart_fmu.sweep.runner import ROWS, run_sweep
 from stewart_fmu.sweep.spec import SweepError, load_sweep
+from stewart_fmu.sweep.task import STATUS_COMPLETED
 
 # Wall times differ from run to run; everything else is deterministic.
 _WALL = {
@@ -85,7 +86,7 @@ def test_local_cluster_sweep_equals_single_runs_and_keeps_failed_runs_as_rows(
     assert len(frame) == 4 and set(frame["worker"]) and (frame["attempts"] == 1).all()
     failed = frame[frame["status"] == "failed"]
     assert set(failed["controller.kd"]) == {1.0} and failed["error"].str.contains("outside the stroke").all()
-    assert (frame[frame["status"] == "ok"]["controller.kd"] == 25.0).all()
+    assert (frame[frame["status"] == STATUS_COMPLETED]["controller.kd"] == 25.0).all()
     # The same runs one at a time through `stewart-fmu run` give the same metrics, exactly.
     for run in sweep.runs:
         values = dict(run.values)
@@ -97,7 +98,7 @@ def test_local_cluster_sweep_equals_single_runs_and_keeps_failed_runs_as_rows(
         status = main(["run", str(folder), "--stop-time", "1.5", "--no-progress", "--out", str(folder / "out")])
         metrics = json.loads((folder / "out" / "metrics.json").read_text())
         row = frame[frame["run_id"] == run.run_id].iloc[0]
-        assert (status == 0) == (row["status"] == "ok")
+        assert (status == 0) == (row["status"] == STATUS_COMPLETED)
         for key, value in metrics.items():
             if key in _WALL or key == "failure":
                 continue
@@ -206,7 +207,7 @@ def test_real_scheduler_and_a_worker_killed_mid_sweep(fmu_dir: Path, tmp_path: P
         assert sweep.returncode == 0, stderr[-3000:]
         assert killed is not None, "no worker was caught mid-run"
         frame = pd.read_csv(out / "runs.csv")
-        assert len(frame) == 6 and frame["run_id"].is_unique and (frame["status"] == "ok").all()
+        assert len(frame) == 6 and frame["run_id"].is_unique and (frame["status"] == STATUS_COMPLETED).all()
         # Retried on another worker, and counted (a run the killed worker had finished but not yet
         # reported is run again too).
         assert frame.loc[frame["run_id"] == killed, "attempts"].item() == 2

@@ -226,13 +226,14 @@ def _robustness(args: argparse.Namespace) -> None:
 
     from stewart_fmu.studies.robustness_report import robustness_sweep, run_robustness
     from stewart_fmu.sweep.spec import SweepError
+    from stewart_fmu.sweep.task import STATUS_COMPLETED
 
     if args.workers is not None and args.workers < 1:
         raise SweepError(f"--workers {args.workers}; allowed: 1 or more")
     start = time.perf_counter()
     sweep = robustness_sweep(args.scenarios, args.stop_time, args.trajectory, args.case)
     table = run_robustness(sweep, args.out, args.workers, args.resume, not args.no_progress)
-    failed = int((table["run"] != "completed").sum())
+    failed = int((table["run"] != STATUS_COMPLETED).sum())
     elapsed = time.perf_counter() - start
     print(f"{len(table)} runs ({failed} failed) in {elapsed:.0f} s; the table is {args.out / 'robustness.md'}")
 

@@ -30,6 +30,7 @@ from stewart_fmu.studies.robustness import CASES, FOLDER, PUSH_START_S, robustne
 from stewart_fmu.studies.tables import markdown_table  # noqa: E402
 from stewart_fmu.sweep.runner import KEPT, run_sweep  # noqa: E402
 from stewart_fmu.sweep.spec import Sweep, SweepError, sweep_runs  # noqa: E402
+from stewart_fmu.sweep.task import STATUS_COMPLETED
 from stewart_fmu.trajectories import TRAJECTORIES  # noqa: E402
 
 _COLUMNS = (
@@ -76,8 +77,8 @@ def robustness_table(rows: pd.DataFrame) -> pd.DataFrame:
             "trajectory": trajectory,
             "case": CASES[case].title,
             "controller": CONTROLLERS[controller].label,
-            "run": "completed"
-            if row["status"] == "ok"
+            "run": STATUS_COMPLETED
+            if row["status"] == STATUS_COMPLETED
             else f"failed at {row.get('failure_time_s', float('nan')):.2f} s",
         }
         for key, label, scale in _COLUMNS:
@@ -105,7 +106,7 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
             for i, case in enumerate(cases):
                 if case not in of.index:
                     continue
-                failed = of.loc[case, "run"] != "completed"
+                failed = of.loc[case, "run"] != STATUS_COMPLETED
                 x = i + (k - (len(controllers) - 1) / 2) * width
                 value = of.loc[case, rms]
                 ax.bar(x, value, width, color=colours[controller], hatch="//" if failed else None, edgecolor="white")

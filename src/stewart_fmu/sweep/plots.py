@@ -18,6 +18,7 @@ import pandas as pd  # noqa: E402
 
 from stewart_fmu.cosim.run_figures import save_figure  # noqa: E402
 from stewart_fmu.sweep.spec import Sweep  # noqa: E402
+from stewart_fmu.sweep.task import STATUS_COMPLETED
 
 _METRICS = (
     ("rms_position_error_after_1s_m", "RMS position error after 1 s (mm)", 1e3, True),
@@ -39,12 +40,12 @@ def _against_one(frame: pd.DataFrame, parameter: str, path: Path, title: str) ->
     for ax, (column, label, scale, log) in zip(axes[:, 0], metrics, strict=True):
         for scenario, runs in frame.groupby("scenario", sort=False):
             runs = runs.sort_values(parameter)
-            ok = runs[runs["status"] == "ok"]
+            ok = runs[runs["status"] == STATUS_COMPLETED]
             trajectory, controller = (scenario.rsplit("_", 1) + [""])[:2]
             style = {"nmpc": "-", "pid": "--"}.get(controller, ":")
             colour = colours[trajectory]
             ax.plot(ok[parameter], scale * ok[column], style, color=colour, marker="o", ms=4, label=scenario)
-            for value in runs.loc[runs["status"] != "ok", parameter]:
+            for value in runs.loc[runs["status"] != STATUS_COMPLETED, parameter]:
                 ax.axvline(value, color=colour, lw=0.8, ls=":", alpha=0.8)
         if log:
             ax.set_yscale("log")
@@ -73,7 +74,7 @@ def _heat_maps(frame: pd.DataFrame, first: str, second: str, path: Path, title: 
 
 def _distributions(frame: pd.DataFrame, path: Path, title: str) -> Path:
     metrics = _present(frame)
-    ok = frame[frame["status"] == "ok"]
+    ok = frame[frame["status"] == STATUS_COMPLETED]
     scenarios = list(dict.fromkeys(frame["scenario"]))
     fig, axes = plt.subplots(len(metrics), 2, figsize=(11, 3.2 * len(metrics)), squeeze=False)
     for row, (column, label, scale, log) in enumerate(metrics):
@@ -93,7 +94,7 @@ def _distributions(frame: pd.DataFrame, path: Path, title: str) -> Path:
         for ax in axes[row]:
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    failed = int((frame["status"] != "ok").sum())
+    failed = int((frame["status"] != STATUS_COMPLETED).sum())
     return save_figure(fig, path, f"{title} ({len(ok)} runs, {failed} failed)")
 
 

@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from stewart_fmu.cosim.results_folder import ResultsFolder, write_json
 from stewart_fmu.sweep.spec import Run, Sweep, SweepError
-from stewart_fmu.sweep.task import STATUS_ERROR, STATUS_FAILED, STATUS_OK, run_one, run_row
+from stewart_fmu.sweep.task import STATUS_COMPLETED, STATUS_ERROR, STATUS_FAILED, run_one, run_row
 
 ROWS, ATTEMPTS, KEPT = "rows", "attempts", "runs"
 
@@ -209,6 +209,6 @@ def gather(sweep: Sweep, out: Path) -> pd.DataFrame:
 
 def sweep_summary(frame: pd.DataFrame, elapsed: float) -> str:
     """One line: runs, failures, retried runs, wall time."""
-    failed = int((frame["status"] != STATUS_OK).sum()) if len(frame) else 0
+    failed = int((frame["status"] != STATUS_COMPLETED).sum()) if len(frame) else 0
     retried = int((frame["attempts"] > 1).sum()) if "attempts" in frame else 0
     return f"{len(frame)} runs, {failed} failed, {retried} retried, in {elapsed:.1f} s"

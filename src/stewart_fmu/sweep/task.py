@@ -21,7 +21,7 @@ from stewart_fmu.cosim.ssp import load_scenario
 from stewart_fmu.errors import StewartError
 from stewart_fmu.sweep.spec import Run
 
-STATUS_OK, STATUS_FAILED, STATUS_ERROR = "ok", "failed", "error"
+STATUS_COMPLETED, STATUS_FAILED, STATUS_ERROR = "completed", "failed", "error"
 """A run's status: it ran to its stop time; an FMU refused or a leg left the stroke; a bug (a traceback)."""
 
 
@@ -57,7 +57,7 @@ def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None =
             scenario.component(component).bind(variable, value)
         try:
             frame = Master(scenario, progress=False).run(stop_time)
-            row.update(status=STATUS_OK, error="")
+            row.update(status=STATUS_COMPLETED, error="")
         except StoppedRunError as stopped:
             frame, failure = stopped.frame, stopped.failure()
             row.update(status=STATUS_FAILED, error=str(stopped), failure_time_s=stopped.time)
