@@ -220,7 +220,7 @@ class Master:
     Parameters
     ----------
     scenario : Scenario
-        What to run (see :func:`stewart_fmu.cosim.scenario.load_scenario`).
+        What to run (see :func:`stewart_fmu.cosim.ssp.load_scenario`).
     algorithm : str, optional
         ``"gauss-seidel"`` or ``"jacobi"``; by default the one the scenario names, else
         Gauss-Seidel.
