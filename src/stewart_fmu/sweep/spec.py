@@ -55,9 +55,13 @@ class Run:
 
     @property
     def run_id(self) -> str:
-        """An id from the scenario and the values (the same run has the same id in every sweep)."""
-        text = json.dumps([Path(self.scenario).name, [[k, v] for k, v in self.values]], sort_keys=True)
-        return f"{Path(self.scenario).name}-{hashlib.sha1(text.encode()).hexdigest()[:10]}"
+        """An id from the scenario's folder and the values: the same run has the same id in every sweep.
+
+        The folder's whole path counts, so two scenarios of one name in different folders are
+        two runs; the name leads the id to make it readable.
+        """
+        text = json.dumps([self.scenario, [[k, v] for k, v in self.values]], sort_keys=True)
+        return f"{Path(self.scenario).name}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
 @dataclass
@@ -217,4 +221,13 @@ def sweep_runs(sweep: Sweep) -> list[Run]:
             for draw in draws:
                 values = {**dict(zip(names, point, strict=True)), **draw}
                 runs.append(Run(scenario, tuple(values.items()), len(runs)))
+    seen: dict[str, Run] = {}
+    for run in runs:  # one row file per run id: a repeated run would overwrite another's
+        if run.run_id in seen:
+            values = ", ".join(f"{k} = {v!r}" for k, v in run.values) or "no values"
+            raise SweepError(
+                f"{sweep.path}: runs {seen[run.run_id].index + 1} and {run.index + 1} are the same run "
+                f"({run.scenario} with {values}); list each scenario and grid value once"
+            )
+        seen[run.run_id] = run
     return runs
