@@ -236,8 +236,24 @@ def load_scenario(folder: Path | str) -> Scenario:
                 raise ScenarioError(f"{path}: connection uses {element}.{connector}, which no component declares")
             if declared[(element, connector)] != kind:
                 raise ScenarioError(f"{path}: connection uses {element}.{connector} as an {kind}")
+    sources: dict[tuple[str, str], Connection] = {}
+    for connection in connections:  # one value per input: a second connection would silently win
+        end = (connection.end_element, connection.end_connector)
+        if end in sources:
+            first = sources[end]
+            raise ScenarioError(
+                f"{path}: input {'.'.join(end)} has two connections, from "
+                f"{first.start_element}.{first.start_connector} and "
+                f"{connection.start_element}.{connection.start_connector}; connect each input once"
+            )
+        sources[end] = connection
     algorithm = _intended_algorithm(root)
     return Scenario(ssd.system.name or folder.name, folder, components, connections, start, stop, step, algorithm)
+
+
+def scenario_inputs(scenario: Scenario) -> list[Path]:
+    """The files a scenario is read from: its SSD and its components' FMUs (what no output may replace)."""
+    return [scenario.folder / SSD_FILE, *(component.source for component in scenario.components)]
 
 
 def swap_fmus(scenario: Scenario, fmus: dict[str, Path]) -> None:
