@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import signal
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from stewart_fmu.errors import ResultsError, StewartError
+from stewart_fmu.files import refuse_overwriting, write_text_atomically
 from stewart_fmu.trajectories import TRAJECTORIES
 
 if TYPE_CHECKING:  # (the commands import what they run when they run: a fast --help)
@@ -41,7 +44,7 @@ def _inverse_dynamics(args: argparse.Namespace) -> None:
     frame = feedforward_forces(StewartPlatformModel(), trajectory, _times(args.duration, args.step))
     args.out.mkdir(parents=True, exist_ok=True)
     csv = args.out / f"inverse_dynamics_{trajectory.name}.csv"
-    frame.to_csv(csv, index=False)
+    write_text_atomically(csv, frame.to_csv(index=False))
     png = plot_leg_forces(
         frame,
         args.out / f"inverse_dynamics_{trajectory.name}.png",
@@ -57,7 +60,7 @@ def _hold_forces(args: argparse.Namespace) -> None:
 
     frame = hold_forces(StewartPlatformModel(), HOME_POSE, _times(args.duration, args.step), args.amplitude)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    frame.to_csv(args.out, index=False, float_format="%.10g")
+    write_text_atomically(args.out, frame.to_csv(index=False))  # exact: the shortest repr of each number
     print(f"wrote {args.out}")
 
 
@@ -79,6 +82,7 @@ def _plot_plant(args: argparse.Namespace) -> None:
         results["time"], inputs["time"] = results["time"].round(9), inputs["time"].round(9)
         results = results.merge(inputs, on="time", how="left", suffixes=("", ".input"))
     out = args.out or args.results.with_suffix(".png")
+    refuse_overwriting(out, [args.results, *([args.inputs] if args.inputs is not None else [])])
     plot_plant_run(results, out, f"StewartPlatform.fmu: {args.results.name}")
     print(f"wrote {out}")
 
@@ -86,11 +90,12 @@ def _plot_plant(args: argparse.Namespace) -> None:
 def _animate(args: argparse.Namespace) -> None:
     from stewart_fmu.studies.animation import animate_runs
 
-    runs = {}
-    for folder in [args.run_dir, *([args.compare] if args.compare else [])]:
+    runs, folders = {}, [args.run_dir, *([args.compare] if args.compare else [])]
+    out = args.out or args.run_dir / "platform.mp4"
+    refuse_overwriting(out, [folder / "results.csv" for folder in folders])
+    for folder in folders:
         label = folder.resolve().name
         runs[label if label not in runs else f"{label} (2)"] = _read_csv(folder / "results.csv")
-    out = args.out or args.run_dir / "platform.mp4"
     path, frames = animate_runs(
         runs,
         out,
@@ -406,16 +411,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM outside a run (which stops between steps itself): unwinds like Ctrl-C, leaving no half-written file."""
+
+
+def _terminate(number: int, frame: object) -> None:
+    raise _Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status."""
-    args = build_parser().parse_args(argv)
-    run: Callable[[argparse.Namespace], None] = args.run
+    previous = (
+        signal.signal(signal.SIGTERM, _terminate) if threading.current_thread() is threading.main_thread() else None
+    )
     try:
+        args = build_parser().parse_args(argv)
+        run: Callable[[argparse.Namespace], None] = args.run
         run(args)
     except (StewartError, OSError) as error:  # the user's input or files; anything else is a bug: its traceback shows
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         print(f"error: {message}", file=sys.stderr)
         return getattr(error, "exit_status", 1)  # an interrupted run: 128 + the signal
+    except KeyboardInterrupt:
+        print("error: interrupted by SIGINT", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except _Terminated:
+        print("error: interrupted by SIGTERM", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0
 
 

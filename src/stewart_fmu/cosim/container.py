@@ -22,7 +22,8 @@ from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
 from stewart_fmu.cosim.components import describe_component
-from stewart_fmu.cosim.ssp import load_scenario, value_text
+from stewart_fmu.cosim.ssp import load_scenario, scenario_inputs, value_text
+from stewart_fmu.files import atomic_path, refuse_overwriting
 
 _CONFIG = "resources/container.json"
 
@@ -41,6 +42,7 @@ def export_container(folder: Path, output: Path) -> Path:
     """Write the scenario in ``folder`` as one co-simulation FMU at ``output``."""
     scenario = load_scenario(folder)
     scenario.require_fmus()
+    refuse_overwriting(output, scenario_inputs(scenario))
     components, variables = {}, {}
     for spec in scenario.components:
         variables[spec.name] = describe_component(scenario, spec)  # readable, bindings of the right type
@@ -97,7 +99,11 @@ def export_container(folder: Path, output: Path) -> Path:
         unzipped = Path(temp) / "unzipped"
         unzipped.mkdir()  # fmpy removes and re-creates it
         create_container_fmu(configuration, unzipped, raw)
-        with zipfile.ZipFile(raw) as source, zipfile.ZipFile(output, "w", zipfile.ZIP_DEFLATED) as target:
+        with (
+            atomic_path(output) as written,
+            zipfile.ZipFile(raw) as source,
+            zipfile.ZipFile(written, "w", zipfile.ZIP_DEFLATED) as target,
+        ):
             for item in source.infolist():
                 data = source.read(item)
                 if item.filename == _CONFIG:

@@ -20,6 +20,7 @@ from typing import IO, Any
 import pandas as pd
 
 from stewart_fmu.cosim.ssp import ScenarioError
+from stewart_fmu.files import write_text_atomically
 
 LOCK_FILE = ".stewart-fmu.lock"
 FLOAT_FORMAT = None
@@ -38,19 +39,9 @@ def strict_json(value: Any) -> Any:
     return value
 
 
-def write_atomically(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, renamed into place."""
-    temporary = path.with_name(f".{path.name}.tmp")
-    with open(temporary, "w", encoding="utf-8") as file:
-        file.write(text)
-        file.flush()
-        os.fsync(file.fileno())
-    os.replace(temporary, path)
-
-
 def write_json(path: Path, data: Any) -> None:
     """Strict JSON (no NaN), written atomically."""
-    write_atomically(path, json.dumps(strict_json(data), indent=2, allow_nan=False) + "\n")
+    write_text_atomically(path, json.dumps(strict_json(data), indent=2, allow_nan=False) + "\n")
 
 
 class ResultsFolder:
@@ -108,7 +99,7 @@ class ResultsFolder:
             self._stream = None
             os.replace(self.partial, self.results)
         elif frame is not None:
-            write_atomically(self.results, frame.to_csv(index=False, float_format=FLOAT_FORMAT))
+            write_text_atomically(self.results, frame.to_csv(index=False, float_format=FLOAT_FORMAT))
 
     def __exit__(self, *exc: object) -> None:
         if self._stream is not None:  # an error before finish() (a full disk): keep the .partial file as it is

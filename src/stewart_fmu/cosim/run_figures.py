@@ -14,6 +14,7 @@ import pandas as pd  # noqa: E402
 
 from stewart_fmu.controllers import timed_controller  # noqa: E402
 from stewart_fmu.cosim.metrics import tracking_errors  # noqa: E402
+from stewart_fmu.files import atomic_path
 from stewart_fmu.names import FORCE_NAMES
 
 _AXES_CM = (("x", "x (cm)", 0.0), ("y", "y (cm)", 0.0), ("z", "z - 50 (cm)", 0.5))
@@ -23,7 +24,8 @@ def save_figure(fig: plt.Figure, path: Path, title: str, dpi: float = 120) -> Pa
     """Give ``fig`` its title, lay it out, write it to ``path`` (PNG) and close it."""
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    with atomic_path(path) as temporary:
+        fig.savefig(temporary, dpi=dpi)
     plt.close(fig)
     return path
 

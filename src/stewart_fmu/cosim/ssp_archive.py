@@ -16,7 +16,16 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, Scenario, ScenarioError, load_scenario, swap_fmus
+from stewart_fmu.cosim.ssp import (
+    NAMESPACES,
+    SSD_FILE,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    scenario_inputs,
+    swap_fmus,
+)
+from stewart_fmu.files import atomic_path, refuse_overwriting
 from stewart_fmu.model.compiled import CACHE_DIR
 from stewart_fmu.trajectories import TRAJECTORIES
 
@@ -82,6 +91,7 @@ def export_ssp(folder: Path, out: Path, fmus: dict[str, Path] | None = None) -> 
     """
     scenario = load_scenario(folder)  # checked: the FMUs resolved, the SSD valid
     swap_fmus(scenario, fmus or {})
+    refuse_overwriting(out, scenario_inputs(scenario))
     return write_archive(scenario, out)
 
 
@@ -102,13 +112,10 @@ def write_archive(scenario: Scenario, out: Path) -> Path:
     _openmodelica_master(root.find(_element("System")), scenario.step_size)
     ElementTree.indent(root)
     text = '<?xml version="1.0" encoding="UTF-8"?>\n' + ElementTree.tostring(root, encoding="unicode") + "\n"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(out.name + ".partial")
-    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+    with atomic_path(out) as partial, zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr(SSD_FILE, text)
         for name, path in sorted(files.items()):
             archive.write(path, f"{RESOURCES}/{name}")
-    partial.replace(out)
     return out
 
 

@@ -28,6 +28,7 @@ from xml.etree import ElementTree
 import fmpy
 from pythonfmu.builder import FmuBuilder
 
+from stewart_fmu.files import atomic_path
 from stewart_fmu.fmu.carried_code import copy_carried_code
 from stewart_fmu.fmu.python_env import embedding_environment
 from stewart_fmu.fmu.recipes import RECIPES, FmuRecipe
@@ -126,7 +127,11 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
                 "errors will reach the host as fmi2Discard/fmi2Fatal",
                 file=sys.stderr,
             )
-        with zipfile.ZipFile(raw) as source, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as out:
+        with (
+            atomic_path(target) as written,
+            zipfile.ZipFile(raw) as source,
+            zipfile.ZipFile(written, "w", zipfile.ZIP_DEFLATED) as out,
+        ):
             for item in source.infolist():
                 data = source.read(item)
                 name = item.filename

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from stewart_fmu.files import atomic_path
+
 CACHE_DIR = Path(os.environ.get("STEWART_FMU_CACHE", Path.home() / ".cache" / "stewart-fmu"))
 """The project's cache: compiled libraries, unpacked SSP archives (set STEWART_FMU_CACHE to move it)."""
 
@@ -37,21 +39,19 @@ def compile_cached(
     """``compiler flags source -o cache_dir/<stem>_<hash of source><suffix>``, unless that file is there already.
 
     Returns the file and whether it was compiled now. The output is written under a
-    ``.partial`` name and renamed into place, so that a concurrent build never loads half a
+    temporary name and renamed into place, so that a concurrent build never loads half a
     file. Raises :class:`CompileError`.
     """
     digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
     target = cache_dir / f"{stem}_{digest}{suffix}"
     if target.exists():
         return target, False
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    partial = target.with_name(target.name + ".partial")
-    result = subprocess.run(
-        [compiler, *flags, str(source), "-o", str(partial)], capture_output=True, text=True, check=False
-    )
-    if result.returncode != 0:
-        raise CompileError(f"{Path(compiler).name} failed: {result.stderr.strip()[:500]}")
-    partial.replace(target)
+    with atomic_path(target) as partial:  # a unique name: concurrent builds do not share it
+        result = subprocess.run(
+            [compiler, *flags, str(source), "-o", str(partial)], capture_output=True, text=True, check=False
+        )
+        if result.returncode != 0:
+            raise CompileError(f"{Path(compiler).name} failed: {result.stderr.strip()[:500]}")
     return target, True
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from stewart_fmu.files import atomic_path
 from stewart_fmu.model.plant import rk4_step_function
 from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, PLANT_OUTPUT_NAMES, POSE_NAMES, STATE_NAMES
@@ -143,13 +144,15 @@ class LinearModel:
         """Write ``linear_model.npz``, ``linear_model.mat`` (with SciPy), a CSV per matrix and ``modes.csv``."""
         folder.mkdir(parents=True, exist_ok=True)
         written = [folder / "linear_model.npz"]
-        np.savez(written[0], **self.arrays())
+        with atomic_path(written[0]) as temporary:
+            np.savez(temporary, **self.arrays())
         try:
             from scipy.io import savemat
         except ImportError:
             pass
         else:
-            savemat(folder / "linear_model.mat", {k: v for k, v in self.arrays().items()})
+            with atomic_path(folder / "linear_model.mat") as temporary:
+                savemat(temporary, {k: v for k, v in self.arrays().items()})
             written.append(folder / "linear_model.mat")
         rows = {
             "A": self.state_names,
@@ -176,14 +179,14 @@ class LinearModel:
             ("Bd", self.b_discrete),
         ):
             path = folder / f"{name}.csv"
-            with open(path, "w", newline="") as file:
+            with atomic_path(path) as temporary, open(temporary, "w", newline="") as file:
                 writer = csv.writer(file)
                 writer.writerow(["", *columns[name]])
                 for label, row in zip(rows[name], matrix, strict=True):
-                    writer.writerow([label, *(f"{v:.12g}" for v in row)])
+                    writer.writerow([label, *(repr(float(v)) for v in row)])  # exact: the shortest repr
             written.append(path)
         modes = self.modes_table()
-        with open(folder / "modes.csv", "w", newline="") as file:
+        with atomic_path(folder / "modes.csv") as temporary, open(temporary, "w", newline="") as file:
             writer = csv.DictWriter(file, fieldnames=list(modes[0]))
             writer.writeheader()
             writer.writerows({k: f"{v:.6g}" for k, v in row.items()} for row in modes)

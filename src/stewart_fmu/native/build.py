@@ -26,6 +26,7 @@ import casadi as ca
 import fmpy
 
 from stewart_fmu.errors import MAX_STEP_SIZE_S
+from stewart_fmu.files import atomic_path
 from stewart_fmu.fmu.stewart_platform_fmu import StewartPlatform
 from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached
 from stewart_fmu.model.model import StewartModel
@@ -334,7 +335,7 @@ def build_native(python_plant: Path, destination: Path, model_identifier: str = 
             _link(tool, sources, variant, Path(temp, member))
         destination.mkdir(parents=True, exist_ok=True)
         target = destination / f"{variant.model_identifier}.fmu"
-        with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as fmu:
+        with atomic_path(target) as written, zipfile.ZipFile(written, "w", zipfile.ZIP_DEFLATED) as fmu:
             fmu.writestr("modelDescription.xml", description)
             for member in binaries:
                 fmu.write(Path(temp, member), member)

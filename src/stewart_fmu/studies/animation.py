@@ -21,6 +21,7 @@ from matplotlib import animation  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
 from stewart_fmu.errors import ResultsError  # noqa: E402
+from stewart_fmu.files import atomic_path
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
 
@@ -225,10 +226,12 @@ class PlatformAnimation:
             writer = animation.PillowWriter(fps=self.fps)
         else:
             raise ResultsError(f"{path}: {suffix or 'no suffix'} is unknown; allowed: .mp4, .gif")
-        path.parent.mkdir(parents=True, exist_ok=True)
         movie = animation.FuncAnimation(self.figure, self.draw, frames=len(self.times), blit=False)
-        movie.save(str(path), writer=writer, dpi=dpi, progress_callback=progress)
-        plt.close(self.figure)
+        try:
+            with atomic_path(path) as temporary:  # an interrupted movie leaves the old file, not a truncated one
+                movie.save(str(temporary), writer=writer, dpi=dpi, progress_callback=progress)
+        finally:
+            plt.close(self.figure)
         return path
 
 

@@ -15,6 +15,7 @@ from xml.etree import ElementTree
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
 from stewart_fmu.cosim.ssp import NAMESPACES, SSD_FILE, ScenarioError, value_text, value_type
+from stewart_fmu.files import write_text_atomically
 from stewart_fmu.fmu.recipes import RECIPES
 from stewart_fmu.names import (
     CONTROLLER,
@@ -189,7 +190,9 @@ def system_xml(
             endElement=end,
             endConnector=end_name,
         )
-    experiment = ElementTree.SubElement(root, f"{ssd}DefaultExperiment", startTime="0", stopTime=f"{stop_time:g}")
+    stop = float(stop_time)
+    stop_text = str(int(stop)) if stop.is_integer() and abs(stop) < 2**53 else repr(stop)  # exact, "20" for 20 s
+    experiment = ElementTree.SubElement(root, f"{ssd}DefaultExperiment", startTime="0", stopTime=stop_text)
     annotations = ElementTree.SubElement(experiment, f"{ssd}Annotations")
     annotation = ElementTree.SubElement(annotations, f"{ssc}Annotation", type="com.opensimulationplatform")
     # libcosim reads the step from osp:Algorithm/osp:FixedStepAlgorithm in this annotation.
@@ -219,6 +222,6 @@ def write_scenarios(folder: Path) -> list[Path]:
         trajectory, controller = name.rsplit("_", 1)
         target = folder / name / SSD_FILE
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(scenario_xml(trajectory, controller))
+        write_text_atomically(target, scenario_xml(trajectory, controller))
         written.append(target)
     return written

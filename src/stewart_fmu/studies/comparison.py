@@ -10,6 +10,7 @@ from stewart_fmu.controllers import CONTROLLERS
 from stewart_fmu.cosim.run import run_scenario_folder
 from stewart_fmu.cosim.run_figures import plot_errors, plot_tracking
 from stewart_fmu.cosim.run_options import RunOptions
+from stewart_fmu.files import write_text_atomically
 from stewart_fmu.studies.animation import animate_runs
 from stewart_fmu.studies.tables import markdown_table
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -65,6 +66,6 @@ def compare(scenarios: Path, out: Path, options: RunOptions | None = None, movie
         if movies:
             animate_runs(runs, out / f"compare_{trajectory}.mp4", options.progress, fps=15.0, trail=True)
     table = comparison_table(metrics)
-    table.to_csv(out / "comparison.csv", index=False)
-    (out / "comparison.md").write_text(markdown_table(table))
+    write_text_atomically(out / "comparison.csv", table.to_csv(index=False))
+    write_text_atomically(out / "comparison.md", markdown_table(table))
     return table

@@ -38,11 +38,7 @@ def plot_leg_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title)
 
 
 def plot_plant_run(frame: pd.DataFrame, path: Path, title: str) -> Path:
@@ -68,11 +64,7 @@ def plot_plant_run(frame: pd.DataFrame, path: Path, title: str) -> Path:
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(ncol=6, fontsize=8, loc="upper left")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, title)
 
 
 def plot_bode(model: object, path: Path, title: str) -> Path:

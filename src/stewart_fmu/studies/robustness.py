@@ -19,6 +19,7 @@ from typing import Any
 
 from stewart_fmu.controllers import CONTROLLERS
 from stewart_fmu.cosim.ssp import SSD_FILE
+from stewart_fmu.files import write_text_atomically
 from stewart_fmu.names import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS
 from stewart_fmu.studies.catalogue import LoopSpec, system_xml
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -154,6 +155,6 @@ def write_robustness_scenarios(scenarios: Path) -> list[Path]:
     for name in robustness_names():
         target = scenarios / FOLDER / name / SSD_FILE
         target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_text(robustness_xml(name))
+        write_text_atomically(target, robustness_xml(name))
         written.append(target)
     return written

@@ -26,6 +26,7 @@ from stewart_fmu.controllers import CONTROLLERS  # noqa: E402
 from stewart_fmu.cosim.metrics import RECOVERY_BAND_M, tracking_errors  # noqa: E402
 from stewart_fmu.cosim.run import RESULTS_FILE
 from stewart_fmu.cosim.run_figures import save_figure  # noqa: E402
+from stewart_fmu.files import write_text_atomically
 from stewart_fmu.studies.robustness import CASES, FOLDER, PUSH_START_S, robustness_names, split_name  # noqa: E402
 from stewart_fmu.studies.tables import markdown_table  # noqa: E402
 from stewart_fmu.sweep.runner import KEPT, run_sweep  # noqa: E402
@@ -166,8 +167,8 @@ def run_robustness(
     """Run the sweep (results kept), then write the table and the figures into ``out``; the table."""
     rows = run_sweep(sweep, out, workers, None, resume, keep_results=True, progress=progress, say=say)
     table = robustness_table(rows)
-    table.to_csv(out / "robustness.csv", index=False)
-    (out / "robustness.md").write_text(markdown_table(table))
+    write_text_atomically(out / "robustness.csv", table.to_csv(index=False))
+    write_text_atomically(out / "robustness.md", markdown_table(table))
     say(f"wrote {out / 'robustness.csv'} and {out / 'robustness.md'}")
     for figure in (plot_robustness(table, out / "robustness.png"), plot_push(rows, out, out / "robustness_push.png")):
         if figure is not None:

@@ -22,6 +22,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from stewart_fmu.cosim.results_folder import ResultsFolder, write_json
+from stewart_fmu.files import atomic_path
 from stewart_fmu.sweep.spec import Run, Sweep, SweepError
 from stewart_fmu.sweep.task import STATUS_COMPLETED, STATUS_ERROR, STATUS_FAILED, run_one, run_row
 
@@ -133,7 +134,8 @@ def run_sweep(
             timing = {"tasks_wall_time_s": time.perf_counter() - start, "tasks_run": len(todo)}
             write_json(out / SWEEP_JSON, {**description, **timing})
         frame = gather(sweep, out)
-        frame.to_parquet(out / RUNS_PARQUET, index=False)
+        with atomic_path(out / RUNS_PARQUET) as temporary:
+            frame.to_parquet(temporary, index=False)
         folder.finish(frame)  # runs.csv, written atomically
     from stewart_fmu.sweep.plots import plot_sweep
 
