@@ -11,18 +11,39 @@ everywhere instead of being converted by one engine and ignored by another.
 
 from __future__ import annotations
 
-import zipfile
+from pathlib import Path
 from typing import Any
 
 from fmpy import read_model_description
+from fmpy.model_description import ModelDescription
 
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
+from stewart_fmu.cosim.unpacking import ArchiveError, check_archive
 
 _FMI_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 """SSP's parameter types, named as FMI 2.0 names the variable types."""
 _NUMERIC = ("Real", "Integer", "Enumeration", "Boolean", "Float64", "Int32")
 """The types recorded in the results: FMI 2.0's numeric ones and Boolean, and FMI 3.0's Float64
 and Int32 (the native FMI 3.0 plant's, in an engine that runs FMI 3.0)."""
+
+
+def read_description(fmu: Path) -> ModelDescription:
+    """An FMU's model description, read by fmpy once the archive is within the unpacking bounds.
+
+    Raises
+    ------
+    ArchiveError
+        Not a ZIP archive, beyond the bounds, no ``modelDescription.xml``, or one fmpy refuses
+        (no GUID, an FMI version it does not read, a schema error); the reason in one line.
+
+    """
+    check_archive(fmu)  # before fmpy reads any of it
+    try:
+        return read_model_description(str(fmu))
+    except Exception as error:  # noqa: BLE001 - fmpy raises Exception, ValidationError, KeyError, lxml's errors
+        lines = [line.strip() for line in str(error).splitlines() if line.strip()] or [type(error).__name__]
+        detail = lines[1] if len(lines) > 1 and lines[0].lower().startswith("failed to validate") else lines[0]
+        raise ArchiveError(fmu, detail) from None
 
 
 def recorded_connectors(spec: ComponentSpec, variables: dict[str, Any]) -> list[str]:
@@ -42,10 +63,9 @@ def describe_component(scenario: Scenario, spec: ComponentSpec) -> dict[str, Any
 
     """
     try:
-        description = read_model_description(str(spec.source))
-    except (zipfile.BadZipFile, KeyError, OSError, ValueError, SyntaxError) as error:
-        detail = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise ScenarioError(f"scenario {scenario.name}: {spec.source} is not a valid FMU ({detail})") from None
+        description = read_description(spec.source)
+    except ArchiveError as error:
+        raise ScenarioError(f"scenario {scenario.name}: {spec.source} is not a valid FMU ({error.reason})") from None
     variables = {v.name: v for v in description.modelVariables}
     for name in [c.name for c in spec.connectors] + list(spec.parameters):
         if name not in variables:

@@ -16,12 +16,11 @@ import uuid
 import zipfile
 from pathlib import Path
 
-from fmpy import read_model_description
 from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
-from stewart_fmu.cosim.components import describe_component
+from stewart_fmu.cosim.components import describe_component, read_description
 from stewart_fmu.cosim.ssp import load_scenario, scenario_inputs, value_text
 from stewart_fmu.files import atomic_path, refuse_overwriting
 
@@ -46,7 +45,7 @@ def export_container(folder: Path, output: Path) -> Path:
     components, variables = {}, {}
     for spec in scenario.components:
         variables[spec.name] = describe_component(scenario, spec)  # readable, bindings of the right type
-        description = read_model_description(str(spec.source))
+        description = read_description(spec.source)
         components[spec.name] = Component(name=spec.name, filename=spec.source, modelDescription=description)
 
     placeholder = ModelVariable(name="time", type="Real", causality="local", description="Reserved by fmpy's runtime")

@@ -5,11 +5,12 @@ The master algorithm runs each component through one; the tests use it to drive 
 
 from __future__ import annotations
 
+import tempfile
 from ctypes import byref
 from pathlib import Path
 from typing import Any
 
-from fmpy import calloc, extract, free, read_model_description  # the C allocator fmpy itself uses
+from fmpy import calloc, free  # the C allocator fmpy itself uses
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
@@ -21,6 +22,10 @@ from fmpy.fmi2 import (
     fmi2Warning,
 )
 from fmpy.logging import addLoggerProxy
+
+from stewart_fmu.cosim.components import read_description
+from stewart_fmu.cosim.ssp import ScenarioError
+from stewart_fmu.cosim.unpacking import unpack
 
 __all__ = ["FMICallException", "FmuHost"]
 
@@ -42,14 +47,21 @@ _CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
 addLoggerProxy(byref(_CALLBACKS))
 
 
+class InstantiationError(ScenarioError):
+    """An FMU that refused to instantiate (a wrong GUID, a missing binary, no Python for a PythonFMU FMU)."""
+
+
 class FmuHost:
     """One FMU instance: set variables by name, step, read outputs, keep every log message."""
 
     def __init__(
         self, fmu: Path, instance_name: str = "instance", unzip_dir: str | None = None, logging_on: bool = True
     ) -> None:
-        self.description = read_model_description(str(fmu))
-        self.unzip_dir = unzip_dir or extract(str(fmu))
+        self.description = read_description(Path(fmu))
+        if unzip_dir is None:
+            unzip_dir = tempfile.mkdtemp(prefix="stewart_fmu_")
+            unpack(Path(fmu), Path(unzip_dir))
+        self.unzip_dir = unzip_dir
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[tuple[int, str]] = []
         base, count = instance_name, 1
@@ -64,7 +76,12 @@ class FmuHost:
             instanceName=instance_name,
         )
         self.instance_name = instance_name
-        self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
+        try:
+            self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
+        except Exception:  # noqa: BLE001 - fmpy raises a bare Exception, saying nothing of why
+            _HOSTS.pop(instance_name, None)
+            logged = "; ".join(text for _, text in self.messages) or "it logged nothing"
+            raise InstantiationError(f"{fmu}: fmi2Instantiate failed ({logged})") from None
 
     def errors(self) -> list[str]:
         """Messages logged with status fmi2Error or worse."""

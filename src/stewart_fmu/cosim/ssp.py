@@ -22,6 +22,8 @@ from fmpy.ssp.ssd import read_ssd
 from stewart_fmu.errors import FMI_INTEGER_RANGE, StewartError
 
 SSD_FILE = "SystemStructure.ssd"
+MAX_STEPS = 5_000_000
+"""Most steps one run may take: 14 h at 0.01 s; a 20 s scenario's results hold 2000 rows."""
 NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -104,13 +106,19 @@ class Scenario:
         Raises
         ------
         ScenarioError
-            The stop time is not a whole number (at least one) of steps after the start.
+            The stop time is not a whole number (at least one) of steps after the start, or
+            more than :data:`MAX_STEPS` of them.
 
         """
         stop = self.stop_time if stop_time is None else float(stop_time)
         if not math.isfinite(stop):
             raise ScenarioError(f"stop time = {stop:g} s is out of range; allowed: a finite time after the start")
         count = (stop - self.start_time) / self.step_size
+        if count > MAX_STEPS:  # (infinite when the step is tiny)
+            raise ScenarioError(
+                f"stop time = {stop:g} s is {count:.3g} steps of {self.step_size:g} s; allowed at most "
+                f"{MAX_STEPS} steps in one run (their results are kept in memory): run it in parts"
+            )
         if not count >= 1 or abs(count - round(count)) > 1e-9 * max(1.0, count):
             raise ScenarioError(
                 f"stop time = {stop:g} s is not a whole number (>= 1) of steps of {self.step_size:g} s "
@@ -164,7 +172,7 @@ def _experiment(root: ElementTree.Element, where: str) -> tuple[float, float, fl
         step = float(algorithm.get("baseStepSize"))
     except (TypeError, ValueError):
         raise ScenarioError(f"{where}: DefaultExperiment needs numeric startTime, stopTime and baseStepSize") from None
-    if not step > 0 or not stop > start:
+    if not all(math.isfinite(v) for v in (start, stop, step)) or not step > 0 or not stop > start:
         raise ScenarioError(f"{where}: needs baseStepSize > 0 and stopTime > startTime (got {step}, {start}, {stop})")
     return start, stop, step
 

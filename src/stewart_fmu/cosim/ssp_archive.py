@@ -11,7 +11,9 @@ so does :func:`load_scenario_archive`, for the project's master.
 from __future__ import annotations
 
 import hashlib
+import os
 import shutil
+import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
@@ -25,6 +27,7 @@ from stewart_fmu.cosim.ssp import (
     scenario_inputs,
     swap_fmus,
 )
+from stewart_fmu.cosim.unpacking import unpack
 from stewart_fmu.files import atomic_path, refuse_overwriting
 from stewart_fmu.model.compiled import CACHE_DIR
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -120,20 +123,29 @@ def write_archive(scenario: Scenario, out: Path) -> Path:
 
 
 def load_scenario_archive(path: Path) -> Scenario:
-    """The scenario of an ``.ssp`` archive, unpacked once into the cache (by the archive's hash)."""
+    """The scenario of an ``.ssp`` archive, unpacked once into the cache (by the archive's hash).
+
+    It is unpacked into a folder of its own and renamed into place, so two runs that unpack
+    one archive at once do not meet: the one that loses the race uses the winner's folder. An
+    archive beyond the unpacking bounds, or corrupt, is refused and leaves nothing behind.
+    """
     path = Path(path)
     try:
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+        with open(path, "rb") as file:
+            digest = hashlib.file_digest(file, "sha256").hexdigest()[:16]
     except OSError as error:
         raise ScenarioError(f"{path}: cannot read it ({error.strerror})") from None
     folder = CACHE_DIR / "ssp" / f"{path.stem}_{digest}"
     if not (folder / SSD_FILE).is_file():
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        partial = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
         try:
-            with zipfile.ZipFile(path) as archive:
-                partial = folder.with_name(folder.name + ".partial")
-                shutil.rmtree(partial, ignore_errors=True)
-                archive.extractall(partial)
-                partial.replace(folder)
-        except zipfile.BadZipFile:
-            raise ScenarioError(f"{path}: not an SSP archive (not a ZIP file)") from None
+            unpack(path, partial)
+            try:
+                os.rename(partial, folder)
+            except OSError:  # another run put it in place first (or left an empty folder there)
+                if not (folder / SSD_FILE).is_file():
+                    raise
+        finally:
+            shutil.rmtree(partial, ignore_errors=True)
     return load_scenario(folder)
