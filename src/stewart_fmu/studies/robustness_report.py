@@ -26,6 +26,7 @@ from stewart_fmu.controllers import CONTROLLERS  # noqa: E402
 from stewart_fmu.cosim.metrics import RECOVERY_BAND_M, tracking_errors  # noqa: E402
 from stewart_fmu.cosim.run import RESULTS_FILE
 from stewart_fmu.cosim.run_figures import save_figure  # noqa: E402
+from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.studies.robustness import CASES, FOLDER, PUSH_START_S, robustness_names, split_name  # noqa: E402
 from stewart_fmu.studies.tables import markdown_table  # noqa: E402
@@ -64,6 +65,11 @@ def robustness_sweep(
         if not (folder / name / "SystemStructure.ssd").is_file():
             raise SweepError(f"{folder / name}: not found; write the scenarios with `stewart-fmu write-scenarios`")
         chosen.append(str((folder / name).resolve()))
+    for scenario in chosen:  # a stop time that is no whole number of steps: said once, before any run
+        try:
+            load_scenario(scenario).steps_until(stop_time)
+        except ScenarioError as error:
+            raise SweepError(f"--stop-time {stop_time}: {error}") from None
     sweep = Sweep(folder, chosen, {}, {}, stop_time=stop_time)
     sweep.runs = sweep_runs(sweep)
     return sweep

@@ -64,8 +64,9 @@ def check_sweep(sweep: Sweep) -> Sweep:
     for folder in sweep.scenarios:
         try:
             scenario = load_scenario(folder)
+            scenario.steps_until(sweep.stop_time)  # checked once here, not by every run failing on it
         except ScenarioError as error:
-            raise SweepError(str(error)) from None
+            raise SweepError(f"scenario {Path(folder).name}: {error}") from None
         kinds: dict[str, str] = {}
         for key in sweep.parameters:
             component_name, variable = key.split(".")

@@ -23,6 +23,7 @@ from tqdm import tqdm
 
 from stewart_fmu.cosim.results_folder import ResultsFolder, write_json
 from stewart_fmu.files import atomic_path
+from stewart_fmu.sweep import SCHEDULER_TIMEOUT_S
 from stewart_fmu.sweep.spec import Run, Sweep, SweepError
 from stewart_fmu.sweep.task import STATUS_COMPLETED, STATUS_ERROR, STATUS_FAILED, run_one, run_row
 
@@ -62,15 +63,16 @@ def _versions() -> dict[str, str]:
     }
 
 
-def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
+def _client(workers: int | None, scheduler: str | None, timeout: float = SCHEDULER_TIMEOUT_S) -> tuple[Any, Any]:
     """A Dask client, and the local cluster it made (None for an existing scheduler)."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
         try:
-            return Client(scheduler, timeout="20s"), None
-        except (OSError, TimeoutError) as error:
-            raise SweepError(f"--scheduler {scheduler}: cannot connect ({error})") from None
+            return Client(scheduler, timeout=f"{timeout}s"), None
+        except (OSError, TimeoutError, ValueError, TypeError) as error:
+            detail = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise SweepError(f"--scheduler {scheduler}: cannot connect within {timeout:g} s ({detail})") from None
     count = (os.cpu_count() or 1) if workers is None else workers
     cluster = LocalCluster(
         n_workers=count, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40
@@ -95,8 +97,12 @@ def run_sweep(
     keep_results: bool = False,
     progress: bool = True,
     say: Callable[[str], None] = print,
+    scheduler_timeout: float = SCHEDULER_TIMEOUT_S,
 ) -> pd.DataFrame:
     """Run every run of ``sweep`` not yet in ``out`` and gather the rows (see the module's docstring).
+
+    On ``resume`` a row file that cannot be read back (cut short, not a run's row) is said,
+    moved aside (``<run id>.json.corrupt``) and its run done again.
 
     Raises
     ------
@@ -111,7 +117,7 @@ def run_sweep(
         rows_dir, attempts_dir = out / ROWS, out / ATTEMPTS
         rows_dir.mkdir(exist_ok=True)
         attempts_dir.mkdir(exist_ok=True)
-        done = {path.stem for path in rows_dir.glob("*.json")}
+        done = _finished_runs(rows_dir, say) if resume else {path.stem for path in rows_dir.glob("*.json")}
         if done and not resume:
             raise SweepError(f"{out} holds {len(done)} runs of a sweep already; add --resume, or give another --out")
         todo = [run for run in sweep.runs if run.run_id not in done]
@@ -124,7 +130,7 @@ def run_sweep(
         if todo:
             start = time.perf_counter()
             try:
-                _run_tasks(sweep, todo, out, workers, scheduler, keep_results, progress, say)
+                _run_tasks(sweep, todo, out, (workers, scheduler, scheduler_timeout), keep_results, progress, say)
             except KeyboardInterrupt:
                 kept = len(list((out / ROWS).glob("*.json")))
                 raise InterruptedSweepError(
@@ -144,19 +150,35 @@ def run_sweep(
     return frame
 
 
+def _finished_runs(rows_dir: Path, say: Callable[[str], None]) -> set[str]:
+    """The run ids whose row files read back as rows; the others are said and moved aside."""
+    done = set()
+    for path in sorted(rows_dir.glob("*.json")):
+        try:
+            row = json.loads(path.read_text(encoding="utf-8"))
+            if not (isinstance(row, dict) and row.get("run_id") == path.stem):
+                raise ValueError("not a run's row")
+        except (ValueError, UnicodeDecodeError, OSError) as error:
+            why = str(error).splitlines()[0][:80] if str(error) else type(error).__name__
+            path.replace(path.with_name(path.name + ".corrupt"))
+            say(f"warning: {path} is not a run's row ({why}): moved aside, its run is done again")
+            continue
+        done.add(path.stem)
+    return done
+
+
 def _run_tasks(
     sweep: Sweep,
     todo: list[Run],
     out: Path,
-    workers: int | None,
-    scheduler: str | None,
+    cluster_options: tuple[int | None, str | None, float],
     keep_results: bool,
     progress: bool,
     say: Callable[[str], None],
 ) -> None:
     from dask.distributed import as_completed
 
-    client, cluster = _client(workers, scheduler)
+    client, cluster = _client(*cluster_options)
     try:
         link = _dashboard(client)
         if link:

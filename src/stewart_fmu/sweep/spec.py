@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,8 @@ from stewart_fmu.errors import StewartError
 
 _DISTRIBUTIONS = ("uniform", "normal", "lognormal")
 _COMBINE = ("product", "zip")
+MAX_RUNS = 100_000
+"""Most runs a sweep file may ask for unless it raises ``sweep.max_runs`` (they are listed in memory first)."""
 
 
 class SweepError(StewartError):
@@ -106,15 +109,23 @@ def _name(key: str) -> str:
     return key
 
 
-def _grid_values(key: str, entry: Any) -> list[Any]:
+def _finite(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _grid_values(key: str, entry: Any, max_runs: int) -> list[Any]:
     if isinstance(entry, dict):
         if set(entry) != {"linspace"}:
             raise SweepError(f"grid {key}: {sorted(entry)} is unknown; allowed: a list of values or {{linspace = ...}}")
         spec = entry["linspace"]
-        if not (isinstance(spec, list) and len(spec) == 3 and isinstance(spec[2], int)):
+        if not (
+            isinstance(spec, list) and len(spec) == 3 and isinstance(spec[2], int) and not isinstance(spec[2], bool)
+        ):
             raise SweepError(f"grid {key}: linspace = {spec!r}; allowed: [start, stop, count]")
-        if spec[2] < 1:
-            raise SweepError(f"grid {key}: linspace count = {spec[2]} is empty; allowed: 1 or more")
+        if not (_finite(spec[0]) and _finite(spec[1])):
+            raise SweepError(f"grid {key}: linspace = {spec!r}; allowed: a finite start and stop")
+        if not 1 <= spec[2] <= max_runs:
+            raise SweepError(f"grid {key}: linspace count = {spec[2]}; allowed: 1 to {max_runs} (sweep.max_runs)")
         return [float(v) for v in np.linspace(float(spec[0]), float(spec[1]), spec[2])]
     if not isinstance(entry, list):
         raise SweepError(f"grid {key}: {entry!r} is neither a list of values nor {{linspace = [start, stop, count]}}")
@@ -130,8 +141,8 @@ def _distribution(key: str, entry: Any) -> tuple[str, float, float]:
             "{lognormal = [mu, sigma]}"
         )
     kind, spec = next(iter(entry.items()))
-    if not (isinstance(spec, list) and len(spec) == 2 and all(isinstance(v, int | float) for v in spec)):
-        raise SweepError(f"random {key}: {kind} = {spec!r}; allowed: two numbers")
+    if not (isinstance(spec, list) and len(spec) == 2 and all(_finite(v) for v in spec)):
+        raise SweepError(f"random {key}: {kind} = {spec!r}; allowed: two finite numbers")
     a, b = float(spec[0]), float(spec[1])
     if kind == "uniform" and not a < b:
         raise SweepError(f"random {key}: uniform = [{a:g}, {b:g}] needs low < high")
@@ -168,11 +179,13 @@ def load_sweep(path: Path | str) -> Sweep:
     if unknown:
         raise SweepError(f"{path}: [{sorted(unknown)[0]}] is unknown; allowed: [sweep], [grid], [random]")
     head = data.get("sweep", {})
-    unknown = set(head) - {"scenarios", "stop_time", "combine", "samples", "seed"}
+    allowed = ("scenarios", "stop_time", "combine", "samples", "seed", "max_runs")
+    unknown = set(head) - set(allowed)
     if unknown:
-        raise SweepError(
-            f"{path}: sweep.{sorted(unknown)[0]} is unknown; allowed: scenarios, stop_time, combine, samples, seed"
-        )
+        raise SweepError(f"{path}: sweep.{sorted(unknown)[0]} is unknown; allowed: {', '.join(allowed)}")
+    max_runs = head.get("max_runs", MAX_RUNS)
+    if not isinstance(max_runs, int) or isinstance(max_runs, bool) or max_runs < 1:
+        raise SweepError(f"{path}: sweep.max_runs = {max_runs!r}; allowed: a whole number >= 1")
     scenarios = head.get("scenarios")
     if not (isinstance(scenarios, list) and scenarios and all(isinstance(s, str) for s in scenarios)):
         raise SweepError(f"{path}: sweep.scenarios must list at least one scenario folder")
@@ -194,13 +207,20 @@ def load_sweep(path: Path | str) -> Sweep:
     stop_time = head.get("stop_time")
     if stop_time is not None and not (isinstance(stop_time, int | float) and 0 < stop_time < float("inf")):
         raise SweepError(f"{path}: sweep.stop_time = {stop_time!r}; allowed: a number of seconds > 0")
-    grid = {_name(k): _grid_values(k, v) for k, v in data.get("grid", {}).items()}
+    grid = {_name(k): _grid_values(k, v, max_runs) for k, v in data.get("grid", {}).items()}
     random = {_name(k): _distribution(k, v) for k, v in data.get("random", {}).items()}
     if random and samples == 0:
         raise SweepError(f"{path}: [random] needs sweep.samples >= 1 (how many draws)")
     if combine == "zip" and len({len(v) for v in grid.values()}) > 1:
         lengths = ", ".join(f"{k}: {len(v)}" for k, v in grid.items())
         raise SweepError(f"{path}: combine = 'zip' needs grids of one length ({lengths})")
+    points = (len(next(iter(grid.values()))) if grid else 1) if combine == "zip" else math.prod(map(len, grid.values()))
+    count = len(folders) * points * max(samples, 1)
+    if count > max_runs:
+        raise SweepError(
+            f"{path}: asks for {count} runs ({len(folders)} scenarios x {points} grid points x "
+            f"{max(samples, 1)} draws); allowed at most {max_runs}: raise sweep.max_runs to run more"
+        )
     sweep = Sweep(path, folders, grid, random, combine, samples, seed, None if stop_time is None else float(stop_time))
     sweep.runs = sweep_runs(sweep)
     return sweep
