@@ -8,30 +8,41 @@ writing what it had computed).
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import signal
 import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 import pandas as pd
 
 from stewart_fmu.errors import ResultsError, StewartError
-from stewart_fmu.files import refuse_overwriting, write_text_atomically
+from stewart_fmu.files import output_folder, refuse_overwriting, write_text_atomically
+from stewart_fmu.sweep import SCHEDULER_TIMEOUT_S
 from stewart_fmu.trajectories import TRAJECTORIES
 
 if TYPE_CHECKING:  # (the commands import what they run when they run: a fast --help)
     from stewart_fmu.cosim.run_options import RunOptions
 
 
+MAX_SAMPLES = 10_000_000
+"""Most samples a table of forces (inverse-dynamics, hold-forces) may have."""
+
+
 def _times(duration: float, step: float) -> np.ndarray:
-    if not (duration > 0 and step > 0):
-        raise StewartError(f"--duration {duration} and --step {step} must both be > 0 s")
+    if not (0 < duration < math.inf and 0 < step < math.inf):
+        raise StewartError(f"--duration {duration} and --step {step}; allowed: both > 0 s and finite")
+    count = duration / step
+    if not count <= MAX_SAMPLES:
+        raise StewartError(
+            f"--duration {duration:g} s at --step {step:g} s is {count:.3g} samples; allowed at most {MAX_SAMPLES}"
+        )
     # Integer step count times the step: no accumulated rounding.
-    return np.arange(round(duration / step) + 1) * step
+    return np.arange(round(count) + 1) * step
 
 
 def _inverse_dynamics(args: argparse.Namespace) -> None:
@@ -219,7 +230,18 @@ def _sweep(args: argparse.Namespace) -> None:
     start = time.perf_counter()
     sweep = check_sweep(load_sweep(args.sweep))
     out = args.out or Path("results") / "sweeps" / args.sweep.stem
-    frame = run_sweep(sweep, out, args.workers, args.scheduler, args.resume, args.keep_results, not args.no_progress)
+    if not 0 < args.scheduler_timeout < math.inf:
+        raise StewartError(f"--scheduler-timeout {args.scheduler_timeout:g} s; allowed: a time > 0 s")
+    frame = run_sweep(
+        sweep,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        keep_results=args.keep_results,
+        progress=not args.no_progress,
+        scheduler_timeout=args.scheduler_timeout,
+    )
     print(
         f"wrote {out / 'runs.parquet'}, {out / 'runs.csv'} and {out / 'sweep.json'}: "
         f"{sweep_summary(frame, time.perf_counter() - start)}"
@@ -273,6 +295,47 @@ def _env(args: argparse.Namespace) -> None:
         print(f"export {name}={shlex.quote(value)}")
 
 
+class UsageError(StewartError):
+    """A command line that does not parse (an unknown option, a missing argument, a value of the wrong kind)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """Argparse, but a mistake is one ``error:`` line and exit status 1 (main prints it), not the usage and 2."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{message} (see {self.prog} --help)")
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("stewart-fmu")
+    except Exception:  # noqa: BLE001 - a checkout without metadata
+        return "unknown"
+
+
+def _path(text: str) -> Path:
+    """A path as typed, ``~`` expanded (a quoted ``'~'`` too)."""
+    return Path(text).expanduser()
+
+
+def _folder(text: str) -> Path:
+    """An output folder: ``~`` expanded, the file system's root refused."""
+    try:
+        return output_folder(text)
+    except StewartError as error:
+        raise argparse.ArgumentTypeError(str(error).removeprefix(f"--out {text}: ")) from None
+
+
+def _file(text: str) -> Path:
+    """An output file: ``~`` expanded, a folder refused."""
+    path = Path(text).expanduser()
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; give the file to write")
+    return path
+
+
 def _add_run_options(command: argparse.ArgumentParser) -> None:
     from stewart_fmu.cosim.master import ALGORITHMS
 
@@ -287,10 +350,10 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     """The commands that study runs: animate, linearise, sweep."""
     movie = commands.add_parser("animate", help="a 3-D movie of a run (MP4 or GIF), or of two side by side")
     movie.add_argument(
-        "run_dir", type=Path, metavar="RUN_DIR", help="a run's folder (with results.csv), e.g. results/circle_osc_nmpc"
+        "run_dir", type=_path, metavar="RUN_DIR", help="a run's folder (with results.csv), e.g. results/circle_osc_nmpc"
     )
-    movie.add_argument("--out", type=Path, help="movie to write, .mp4 or .gif (default: RUN/platform.mp4)")
-    movie.add_argument("--compare", type=Path, help="a second run's folder, shown beside the first")
+    movie.add_argument("--out", type=_file, help="movie to write, .mp4 or .gif (default: RUN/platform.mp4)")
+    movie.add_argument("--compare", type=_path, help="a second run's folder, shown beside the first")
     movie.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of movie")
     movie.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
     movie.add_argument("--trail", action="store_true", help="draw the reference and the travelled path in 3-D")
@@ -308,14 +371,20 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
         "--forces", nargs="+", default=["static"], help="static (the forces that hold the pose) or F1 .. F6 (N)"
     )
     linear.add_argument("--friction", choices=("on", "off"), default="on", help="joint friction in the model")
-    linear.add_argument("--out", type=Path, default=Path("results") / "linear", help="output folder")
+    linear.add_argument("--out", type=_folder, default=Path("results") / "linear", help="output folder")
     linear.set_defaults(run=_linearise)
 
     sweep = commands.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask (sweeps/*.toml)")
-    sweep.add_argument("sweep", type=Path, help="sweep file (TOML), for example sweeps/payload.toml")
-    sweep.add_argument("--out", type=Path, help="output folder (default: results/sweeps/<sweep>)")
+    sweep.add_argument("sweep", type=_path, help="sweep file (TOML), for example sweeps/payload.toml")
+    sweep.add_argument("--out", type=_folder, help="output folder (default: results/sweeps/<sweep>)")
     sweep.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     sweep.add_argument("--scheduler", help="address of a running Dask scheduler, for example tcp://host:8786")
+    sweep.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=SCHEDULER_TIMEOUT_S,
+        help=f"seconds to wait for the scheduler to answer (default {SCHEDULER_TIMEOUT_S:g})",
+    )
     sweep.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
     sweep.add_argument("--keep-results", action="store_true", help="keep every run's results.csv (--out/runs/)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -324,8 +393,8 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     robust = commands.add_parser(
         "robustness", help="run the robustness scenarios (payload, push, sine, noise, legs, Jacobi): table and figures"
     )
-    robust.add_argument("--scenarios", type=Path, default=Path("scenarios"), help="scenarios folder (its robustness/)")
-    robust.add_argument("--out", type=Path, default=Path("results") / "robustness", help="output folder")
+    robust.add_argument("--scenarios", type=_path, default=Path("scenarios"), help="scenarios folder (its robustness/)")
+    robust.add_argument("--out", type=_folder, default=Path("results") / "robustness", help="output folder")
     robust.add_argument("--stop-time", type=float, help="end of every run (s; default the scenarios' 20 s)")
     robust.add_argument("--trajectory", action="append", help="only this trajectory (repeatable)")
     robust.add_argument("--case", action="append", help="only this case (repeatable)")
@@ -337,41 +406,42 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``stewart-fmu``."""
-    parser = argparse.ArgumentParser(prog="stewart-fmu", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="stewart-fmu", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(dest="command", required=True)
 
     build = commands.add_parser("build-fmus", help="build the FMUs into fmus/ (what `make fmus` runs)")
     build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
-    build.add_argument("--out", type=Path, default=Path("fmus"))
+    build.add_argument("--out", type=_folder, default=Path("fmus"))
     build.set_defaults(run=_build_fmus)
 
     inverse = commands.add_parser("inverse-dynamics", help="leg forces that follow a trajectory (CSV + PNG)")
     inverse.add_argument("trajectory", help=f"one of: {', '.join(TRAJECTORIES)}")
-    inverse.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    inverse.add_argument("--out", type=_folder, default=Path("results"), help="output folder (default: results)")
     inverse.add_argument("--duration", type=float, default=20.0, help="seconds (default 20)")
     inverse.add_argument("--step", type=float, default=0.01, help="sample time in s (default 0.01)")
     inverse.set_defaults(run=_inverse_dynamics)
 
     hold = commands.add_parser("hold-forces", help="write an input file: static forces at home plus a small sine")
-    hold.add_argument("--out", type=Path, required=True, help="CSV file to write")
+    hold.add_argument("--out", type=_file, required=True, help="CSV file to write")
     hold.add_argument("--duration", type=float, default=2.0, help="seconds (default 2)")
     hold.add_argument("--step", type=float, default=0.01, help="sample time in s (default 0.01)")
     hold.add_argument("--amplitude", type=float, default=0.2, help="sine amplitude in N (default 0.2)")
     hold.set_defaults(run=_hold_forces)
 
     plot = commands.add_parser("plot-plant", help="plot a StewartPlatform result CSV (for example fmpy's) as PNG")
-    plot.add_argument("results", type=Path, help="result CSV with time, x..yaw and L1..L6 columns")
-    plot.add_argument("--inputs", type=Path, help="input CSV with the forces F1..F6, to plot as well")
-    plot.add_argument("--out", type=Path, help="PNG to write (default: beside the CSV)")
+    plot.add_argument("results", type=_path, help="result CSV with time, x..yaw and L1..L6 columns")
+    plot.add_argument("--inputs", type=_path, help="input CSV with the forces F1..F6, to plot as well")
+    plot.add_argument("--out", type=_file, help="PNG to write (default: beside the CSV)")
     plot.set_defaults(run=_plot_plant)
 
     from stewart_fmu.cosim.engines import ENGINES
 
     run = commands.add_parser("run", help="run a scenario with the project's master: results.csv, metrics.json, PNGs")
     run.add_argument(
-        "scenario", type=Path, help="scenario folder or .ssp archive, for example scenarios/circle_osc_nmpc"
+        "scenario", type=_path, help="scenario folder or .ssp archive, for example scenarios/circle_osc_nmpc"
     )
-    run.add_argument("--out", type=Path, help="output folder (default: results/<scenario>)")
+    run.add_argument("--out", type=_folder, help="output folder (default: results/<scenario>)")
     run.add_argument(
         "--engine",
         choices=list(ENGINES),
@@ -383,24 +453,24 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(run=_run)
 
     comparison = commands.add_parser("compare", help="run all eight scenarios: NMPC against PID table and figures")
-    comparison.add_argument("--scenarios", type=Path, default=Path("scenarios"), help="folder of the scenarios")
-    comparison.add_argument("--out", type=Path, default=Path("results"), help="output folder (default: results)")
+    comparison.add_argument("--scenarios", type=_path, default=Path("scenarios"), help="folder of the scenarios")
+    comparison.add_argument("--out", type=_folder, default=Path("results"), help="output folder (default: results)")
     comparison.add_argument("--no-movies", action="store_true", help="no movie per trajectory (compare_<t>.mp4)")
     _add_run_options(comparison)
     comparison.set_defaults(run=_compare)
 
     scenarios = commands.add_parser("write-scenarios", help="(re)write the eight reference scenarios' SSD files")
-    scenarios.add_argument("--out", type=Path, default=Path("scenarios"))
+    scenarios.add_argument("--out", type=_folder, default=Path("scenarios"))
     scenarios.set_defaults(run=_write_scenarios)
 
     export = commands.add_parser("export-fmu", help="write a whole scenario as one FMU (fmpy's container FMU)")
-    export.add_argument("scenario", type=Path, help="scenario folder")
-    export.add_argument("--out", type=Path, help="FMU to write (default: fmus/<scenario>.fmu)")
+    export.add_argument("scenario", type=_path, help="scenario folder")
+    export.add_argument("--out", type=_file, help="FMU to write (default: fmus/<scenario>.fmu)")
     export.set_defaults(run=_export_fmu)
 
     ssp = commands.add_parser("export-ssp", help="write a scenario as one .ssp archive (the SSD and its FMUs)")
-    ssp.add_argument("scenario", type=Path, help="scenario folder")
-    ssp.add_argument("--out", type=Path, help="archive to write (default: fmus/<scenario>.ssp)")
+    ssp.add_argument("scenario", type=_path, help="scenario folder")
+    ssp.add_argument("--out", type=_file, help="archive to write (default: fmus/<scenario>.ssp)")
     _add_fmu_option(ssp)
     ssp.set_defaults(run=_export_ssp)
 

@@ -215,6 +215,7 @@ def linearise(
     The discrete model is one plant step of ``step`` (s), as the plant FMU takes it.
     """
     q = model.check_pose(pose)
+    model.leg_lengths(q)  # a pose no leg length reaches has no linear model: StrokeError names the leg
     qd = np.asarray(rates, dtype=float).reshape(6)
     u0 = model.static_forces(q) if forces is None else np.asarray(forces, dtype=float).reshape(6)
     functions, p = model.functions, model.p

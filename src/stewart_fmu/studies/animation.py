@@ -8,6 +8,7 @@ through the ffmpeg binary that ``imageio-ffmpeg`` ships in its wheel; GIF throug
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,6 +27,10 @@ from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
 
 COLOURINGS = ("force", "stroke")
+MAX_FPS = 120.0
+"""Most frames per second a movie may have."""
+MAX_FRAMES = 36_000
+"""Most frames one movie may have (20 minutes at 30 frames/s)."""
 
 
 def _columns(frame: pd.DataFrame, component: str, names: tuple[str, ...], suffix: str = "") -> np.ndarray:
@@ -96,8 +101,12 @@ class PlatformAnimation:
     ) -> None:
         if not runs:
             raise ResultsError("nothing to animate: no run given")
-        if not (fps > 0 and speed > 0):
-            raise ResultsError(f"--fps {fps:g} and --speed {speed:g} must both be > 0")
+        if not (0 < fps <= MAX_FPS and 0 < speed < math.inf):
+            raise ResultsError(
+                f"--fps {fps:g} and --speed {speed:g}; allowed: 0 < fps <= {MAX_FPS:g}, 0 < speed, finite"
+            )
+        if duration is not None and not 0 < duration < math.inf:
+            raise ResultsError(f"--duration {duration:g} s; allowed: a time > 0 s")
         if colour not in COLOURINGS:
             raise ResultsError(f"--colour {colour!r}; allowed: {', '.join(COLOURINGS)}")
         self.model = model or StewartPlatformModel()
@@ -105,7 +114,13 @@ class PlatformAnimation:
         end = min(f["time"].iloc[-1] for f in runs.values())
         if duration is not None:
             end = min(end, start + duration)
-        self.times = start + speed * np.arange(int(np.floor((end - start) / speed * fps + 1e-9)) + 1) / fps
+        frames = math.floor((end - start) / speed * fps + 1e-9) + 1
+        if frames > MAX_FRAMES:
+            raise ResultsError(
+                f"{frames} frames ({end - start:g} s of the run at --speed {speed:g} and --fps {fps:g}); allowed at "
+                f"most {MAX_FRAMES}: shorten it with --duration or raise --speed"
+            )
+        self.times = start + speed * np.arange(frames) / fps
         self.fps = fps
         self.trail = trail
         self.colour = colour
