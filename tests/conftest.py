@@ -114,7 +114,11 @@ class Fmi3Host:
         return self.slave.getFloat64([self.references[n] for n in names])
 
     def close(self) -> None:
-        self.slave.terminate()
+        """Terminate (refused, and ignored, where it is not allowed: before initialization is over) and free."""
+        try:
+            self.slave.terminate()
+        except FMICallException:
+            pass
         self.slave.freeInstance()
 
 

@@ -138,7 +138,11 @@ def test_bad_parameter_is_fmi2_error_at_initialization(plant_fmu: Path, paramete
         host.slave.enterInitializationMode()
         host.set(**parameters)
         expect_fmi2_error(host, host.slave.exitInitializationMode, *words)
-        expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01), "not initialized")
+        expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01), "the FMU is in initialization mode")
+        # ... where it stays, usable: with the values set right, it leaves initialization and steps.
+        host.set(**{name: float(host.variables[name].start) for name in parameters})
+        host.slave.exitInitializationMode()
+        host.slave.doStep(0.0, 0.01)
     finally:
         host.close()
 
@@ -265,7 +269,7 @@ def test_rejected_tunable_parameter_stays_rejected(plant_fmu: Path) -> None:
     try:
         host.initialize()
         host.set(**dict.fromkeys(FORCE_NAMES, 3.8662), m_platform=-2.0)
-        for k in range(2):  # every step refuses it, not only the first
-            expect_fmi2_error(host, lambda k=k: host.slave.doStep(k * 0.01, 0.01), "m_platform = -2 kg")
+        for _ in range(2):  # every try of the step refuses it, not only the first
+            expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01), "m_platform = -2 kg")
     finally:
         host.close()

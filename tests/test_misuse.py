@@ -146,7 +146,8 @@ def test_set_fmu_state_is_all_or_nothing_and_refuses_other_fmus_states(fmu_dir: 
         plant.set(F1=4.0)
         plant.slave.setFMUstate(plant.slave.deSerializeFMUstate(with_nan))
         assert math.isnan(plant.get("F1")[0])
-        expect_fmi2_error(plant, lambda: plant.slave.doStep(0.02, 0.01), "F1 = nan")
+        # (the state was saved at 0.01 s: the clock went back with it)
+        expect_fmi2_error(plant, lambda: plant.slave.doStep(0.01, 0.01), "F1 = nan")
     finally:
         plant.close()
         trajectory.close()
@@ -203,9 +204,9 @@ def test_sigint_and_sigterm_stop_between_steps_and_keep_the_results(
     out, temp = tmp_path / "out", tmp_path / "temp"
     temp.mkdir()
     environment = {**os.environ, "TMPDIR": str(temp)}  # where fmpy extracts the FMUs
-    # --stop-time 1e7 used to allocate 499 GiB up front: the rows now grow and stream to disk.
+    # A long run (10 h of 0.01 s steps): the rows grow and stream to disk, none allocated up front.
     child = subprocess.Popen(
-        [sys.executable, "-m", "stewart_fmu.cli", "run", str(folder), "--out", str(out), "--stop-time", "1e7"],
+        [sys.executable, "-m", "stewart_fmu.cli", "run", str(folder), "--out", str(out), "--stop-time", "36000"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

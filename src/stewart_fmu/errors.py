@@ -19,10 +19,6 @@ class ParameterError(StewartError, ValueError):
     """A parameter or an input value is outside its allowed range, or not finite."""
 
 
-class NotInitializedError(StewartError):
-    """An FMU call that needs an initialized core came before a successful initialization."""
-
-
 class ResultsError(StewartError):
     """A results file that cannot be read or lacks a column that a plot or metric needs."""
 

@@ -13,11 +13,13 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Sequence
 from typing import Any
+from xml.etree.ElementTree import Element
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 
 from stewart_fmu.errors import FMI_INTEGER_RANGE, StewartError
 from stewart_fmu.fmu.guard import log_error
+from stewart_fmu.fmu.lifecycle import Lifecycle, Phase
 
 INVALID_STATE = "invalid_state"
 """Key of what :meth:`CheckedAccess._fmu_state_from_bytes` returns for bytes it cannot read."""
@@ -43,11 +45,35 @@ def _value_error(kind: type, value: object) -> str | None:
 
 
 class CheckedAccess(Fmi2Slave):
-    """Fmi2Slave with FMI 2.0's error semantics for variable access and state bytes."""
+    """Fmi2Slave with FMI 2.0's error semantics for variable access and state bytes.
+
+    Attributes
+    ----------
+    lifecycle : Lifecycle
+        The instance's phase and clock: a get or set in a phase that does not allow it is
+        refused (fmi2Error), as any other call the adapter checks.
+
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.lifecycle = Lifecycle()
+
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        """PythonFMU's ``modelDescription.xml``, with the start values read as at initialization.
+
+        PythonFMU's builder reads them through :meth:`get_real` and the others before any
+        initialization, where FMI 2.0 allows no get (and a host gets fmi2Error).
+        """
+        phase, self.lifecycle.phase = self.lifecycle.phase, Phase.INITIALIZATION
+        try:
+            return super().to_xml({} if model_options is None else model_options)
+        finally:
+            self.lifecycle.phase = phase
 
     def _stepping(self) -> bool:
         """Whether initialization is over (fixed parameters may no longer be set)."""
-        return False
+        return self.lifecycle.phase in (Phase.STEPPING, Phase.TERMINATED)
 
     def _variable(self, call: str, reference: int, kind: type) -> Any:
         variable = self.vars.get(reference)
@@ -66,6 +92,7 @@ class CheckedAccess(Fmi2Slave):
 
     def _get(self, call: str, kind: type, references: Sequence[int], convert: Callable[[Any], Any]) -> list:
         try:
+            self.lifecycle.check(call)
             return [convert(self._variable(call, r, kind).getter()) for r in references]
         except Exception as error:  # noqa: BLE001 - any escape would be fmi2Fatal and kill the instance
             log_error(self, call, error)
@@ -73,6 +100,7 @@ class CheckedAccess(Fmi2Slave):
 
     def _set(self, call: str, kind: type, references: Sequence[int], values: Sequence[Any]) -> None:
         try:
+            self.lifecycle.check(call)
             checked = []
             for reference, value in zip(references, values, strict=True):
                 variable = self._variable(call, reference, kind)

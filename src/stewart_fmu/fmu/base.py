@@ -12,6 +12,7 @@ module-level state: one Python interpreter serves every FMU instance in a proces
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from abc import abstractmethod
@@ -20,9 +21,10 @@ from typing import Any, ClassVar
 
 from pythonfmu import DefaultExperiment
 
-from stewart_fmu.errors import NotInitializedError, ParameterError
+from stewart_fmu.errors import ParameterError, check_step_size
 from stewart_fmu.fmu.access import CheckedAccess
 from stewart_fmu.fmu.guard import run_guarded
+from stewart_fmu.fmu.lifecycle import Lifecycle, Phase
 from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import Variable, register_variables
 
@@ -38,8 +40,8 @@ def _move_to_end_of_sys_path(resources: str | None) -> None:
     if resources:
         folder = os.path.realpath(resources)
         ours = [entry for entry in sys.path if entry and os.path.realpath(entry) == folder]
-        if ours:
-            sys.path[:] = [entry for entry in sys.path if entry not in ours] + ours
+        if ours:  # once: PythonFMU inserts it again for every instance
+            sys.path[:] = [entry for entry in sys.path if entry not in ours] + ours[:1]
 
 
 def shipped_library(fmu: str, what: str, file_name: str, built: tuple[Path | None, str]) -> dict[str, Path]:
@@ -83,8 +85,6 @@ class CoreSlave(CheckedAccess):
         register_variables(self, self.VARIABLES, self.values, hook)
         self.core: Any = None
         self.start_time = 0.0
-        self._initializing = False
-        self._initialization_over = False
         self._initial_key: tuple[Any, ...] | None = None
 
     # -- what an adapter supplies --------------------------------------------------------
@@ -127,6 +127,10 @@ class CoreSlave(CheckedAccess):
         self.core = self._make_core()
         self._publish_initial(self.core)
 
+    @property
+    def _initializing(self) -> bool:
+        return self.lifecycle.phase is Phase.INITIALIZATION
+
     def _outputs_in_initialization(self) -> None:
         """In initialization mode, make the core from the parameters set so far (once per set of values).
 
@@ -143,48 +147,63 @@ class CoreSlave(CheckedAccess):
         except Exception:  # noqa: BLE001, S110 - reported with fmi2Error by fmi2ExitInitializationMode
             pass
 
-    def _stepping(self) -> bool:
-        return self._initialization_over
-
     def _initialize(self) -> None:
-        if not self._initializing:
-            raise NotInitializedError("not in initialization mode (fmi2EnterInitializationMode comes first, once)")
-        self._initializing = False
-        self._initialization_over = True
+        self.lifecycle.check("fmi2ExitInitializationMode")
         self.core = None
-        self._start_core()
-
-    def _running_core(self, call: str) -> Any:
-        if self.core is None:
-            raise NotInitializedError(
-                f"{call}: the {self.CORE_NAME} is not initialized (fmi2ExitInitializationMode failed or was not called)"
-            )
-        return self.core
+        self._start_core()  # a bad parameter raises here: still in initialization mode, to be set again
+        self.lifecycle.phase = Phase.STEPPING
 
     def _step(self, current_time: float, step_size: float) -> None:
-        core = self._running_core("fmi2DoStep")
+        self.lifecycle.check_step(current_time, step_size)
+        check_step_size(step_size)
+        core = self.core
         self._apply_parameter_changes(core)
         self._step_core(core, current_time, step_size)
+        self.lifecycle.time = current_time + step_size
 
-    def _restore(self, snapshot: dict | None) -> None:
-        if snapshot is None:
-            return  # saved before initialization: the variables are all there is
-        core = self._running_core("fmi2SetFMUstate")
-        try:
-            self._apply_parameter_changes(core)
-        except ParameterError:
-            pass  # a bad value set before the state was saved: the next step reports it, as it would have
-        self._restore_core(core, snapshot)
+    def _restore(self, saved: dict) -> None:
+        """Put back the lifecycle and the core of :meth:`_core_snapshot` (the variables are back already)."""
+        lifecycle = Lifecycle.from_snapshot(saved.get("lifecycle"))
+        snapshot = saved.get("core")
+        if lifecycle.phase is Phase.STEPPING:
+            if self.core is None:  # saved while stepping, restored into an instance before or after it
+                self.core = self._make_core()
+            try:
+                self._apply_parameter_changes(self.core)
+            except ParameterError:
+                pass  # a bad value set before the state was saved: the next step reports it, as it would have
+            if snapshot is not None:
+                self._restore_core(self.core, snapshot)
+        else:
+            self.core, self._initial_key = None, None
+            self._release()
+        self.lifecycle = lifecycle
 
     def setup_experiment(
         self, start_time: float, stop_time: float | None = None, tolerance: float | None = None
     ) -> None:
-        """Remember the start time (s)."""
-        self.start_time = float(start_time)
+        """Remember the start time (s), where the first step must start, and the stop time."""
+        run_guarded(self, "fmi2SetupExperiment", lambda: self._setup(start_time, stop_time))
+
+    def _setup(self, start_time: float, stop_time: float | None) -> None:
+        self.lifecycle.check("fmi2SetupExperiment")
+        start = float(start_time)
+        stop = None if stop_time is None else float(stop_time)
+        if not math.isfinite(start) or (stop is not None and not (stop >= start and not math.isnan(stop))):
+            raise ParameterError(
+                f"startTime = {start_time!r} s, stopTime = {stop_time!r} s; allowed: finite, stop >= start"
+            )
+        self.start_time = self.lifecycle.time = start
+        self.lifecycle.stop_time = stop
 
     def enter_initialization_mode(self) -> None:
         """From here until fmi2ExitInitializationMode, outputs may follow the parameters as they are set."""
-        self._initializing = True
+
+        def enter() -> None:
+            self.lifecycle.check("fmi2EnterInitializationMode")
+            self.lifecycle.phase = Phase.INITIALIZATION
+
+        run_guarded(self, "fmi2EnterInitializationMode", enter)
 
     def exit_initialization_mode(self) -> None:
         """Check the parameters and make the core (an invalid value is fmi2Error with its message)."""
@@ -194,11 +213,14 @@ class CoreSlave(CheckedAccess):
         """One communication step from ``current_time`` (s) of ``step_size`` (s)."""
         return run_guarded(self, "fmi2DoStep", lambda: self._step(current_time, step_size))
 
-    def _core_snapshot(self) -> dict | None:
-        return None if self.core is None else self._snapshot_core(self.core)
+    def _core_snapshot(self) -> dict:
+        core = (
+            None if self.core is None or self.lifecycle.phase is not Phase.STEPPING else self._snapshot_core(self.core)
+        )
+        return {"lifecycle": self.lifecycle.snapshot(), "core": core}
 
     def _get_fmu_state(self) -> dict:
-        """Every variable and the core's internal state."""
+        """Every variable, the lifecycle and the core's internal state."""
         return capture(self, self.values, self._core_snapshot)
 
     def _set_fmu_state(self, state: dict) -> None:
@@ -206,5 +228,11 @@ class CoreSlave(CheckedAccess):
 
     def terminate(self) -> None:
         """Release the core and its CasADi objects (hosts that are not Python can crash at exit otherwise)."""
-        self.core = None
-        self._release()
+
+        def end() -> None:
+            self.lifecycle.check("fmi2Terminate")
+            self.lifecycle.phase = Phase.TERMINATED
+            self.core = None
+            self._release()
+
+        run_guarded(self, "fmi2Terminate", end)
