@@ -26,6 +26,7 @@ from xml.dom import minidom
 from xml.etree import ElementTree
 
 import fmpy
+from fmpy import read_model_description
 from pythonfmu.builder import FmuBuilder
 
 from stewart_fmu.files import atomic_path
@@ -74,7 +75,7 @@ def patch_model_description(xml: bytes, variables: Iterable[Variable]) -> bytes:
     return minidom.parseString(text).toprettyxml(indent="  ", encoding="UTF-8")
 
 
-def compile_shim(inner_library: str, model_identifier: str, output: Path) -> str | None:
+def compile_shim(inner_library: str, model_identifier: str, guid: str, output: Path) -> str | None:
     """Compile the status shim; return None, or why it could not be built."""
     compiler = c_compiler()
     if compiler is None:
@@ -88,6 +89,7 @@ def compile_shim(inner_library: str, model_identifier: str, output: Path) -> str
         "-fPIC",
         f'-DINNER_LIBRARY="{inner_library}"',
         f'-DMODEL_IDENTIFIER="{model_identifier}"',
+        f'-DMODEL_GUID="{guid}"',
         f'-DPYTHON_LIBRARY="{environment["STEWART_FMU_LIBPYTHON"]}"',
         f'-DPYTHON_HOME="{environment["PYTHONHOME"]}"',
         f'-DPYTHON_PATH="{environment["PYTHONPATH"]}"',
@@ -120,7 +122,8 @@ def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
         library = f"binaries/linux64/{recipe.model_identifier}.so"
         inner_name = f"{recipe.model_identifier}_pythonfmu.so"
         shim = temp_dir / "shim.so"
-        problem = compile_shim(inner_name, recipe.model_identifier, shim)
+        guid = read_model_description(str(raw)).guid
+        problem = compile_shim(inner_name, recipe.model_identifier, guid, shim)
         if problem:
             print(
                 f"warning: {recipe.model_identifier}: status shim not built ({problem}); "

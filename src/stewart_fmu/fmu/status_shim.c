@@ -201,6 +201,14 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions* functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
+    if (!functions || !functions->logger) return NULL;
+    if (fmuType != fmi2CoSimulation || !fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
+                          "fmi2Instantiate: this is a co-simulation FMU with GUID %s; the host asked for %s with GUID "
+                          "%s (its modelDescription.xml is another FMU's)", MODEL_GUID,
+                          fmuType == fmi2CoSimulation ? "co-simulation" : "model exchange", fmuGUID ? fmuGUID : "none");
+        return NULL;
+    }
     if (!ensure_python(functions, instanceName)) return NULL;
     void* library = open_inner(functions, instanceName);
     if (!library) return NULL;
@@ -312,7 +320,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n
     fmi2Status name params                                                 \
     {                                                                      \
         Shim* shim = (Shim*)c;                                             \
-        if (!shim->name) return fmi2Error;                                 \
+        if (!shim || !shim->name) return fmi2Error;                        \
         fmi2Status refusal = shim_refusal(shim, #name);                    \
         if (refusal != fmi2OK) return refusal;                             \
         shim->error_logged = 0;                                            \
@@ -339,8 +347,52 @@ SHIM_FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], si
              (shim->inner, vr, n, v))
 SHIM_FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]),
              (shim->inner, vr, n, v))
-SHIM_FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]),
-             (shim->inner, vr, n, v))
+
+/* The byte offset of the first invalid UTF-8 sequence in text, or -1 where it is all valid. */
+static long shim_bad_utf8(const unsigned char* text)
+{
+    const unsigned char* p = text;
+    while (*p) {
+        int extra = *p < 0x80 ? 0 : (*p & 0xE0) == 0xC0 ? 1 : (*p & 0xF0) == 0xE0 ? 2 : (*p & 0xF8) == 0xF0 ? 3 : -1;
+        if (extra < 0 || (extra == 1 && *p < 0xC2) || (extra == 3 && *p > 0xF4)) return (long)(p - text);
+        unsigned long code = extra == 0 ? *p : *p & (0x3F >> extra);
+        for (int k = 1; k <= extra; k++) {
+            if ((p[k] & 0xC0) != 0x80) return (long)(p - text);
+            code = (code << 6) | (p[k] & 0x3F);
+        }
+        if ((extra == 2 && (code < 0x800 || (code >= 0xD800 && code <= 0xDFFF))) ||
+            (extra == 3 && (code < 0x10000 || code > 0x10FFFF)))
+            return (long)(p - text); /* overlong, a surrogate, or beyond Unicode */
+        p += extra + 1;
+    }
+    return -1;
+}
+
+/* PythonFMU decodes the strings as UTF-8 and turns a failure into fmi2Fatal: checked here first. */
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
+{
+    Shim* shim = (Shim*)c;
+    if (!shim || !shim->fmi2SetString) return fmi2Error;
+    fmi2Status refusal = shim_refusal(shim, "fmi2SetString");
+    if (refusal != fmi2OK) return refusal;
+    char why[256];
+    for (size_t i = 0; i < n; i++) {
+        if (!v || !v[i]) {
+            snprintf(why, sizeof why, "value %zu (value reference %u) is NULL", i, vr ? vr[i] : 0u);
+            shim_log_error(shim, "fmi2SetString: %s; allowed: a UTF-8 string", why);
+            return fmi2Error;
+        }
+        long at = shim_bad_utf8((const unsigned char*)v[i]);
+        if (at >= 0) {
+            snprintf(why, sizeof why, "the string for value reference %u is not UTF-8 (byte 0x%02x at offset %ld)",
+                     vr ? vr[i] : 0u, ((const unsigned char*)v[i])[at], at);
+            shim_log_error(shim, "fmi2SetString: %s; allowed: a UTF-8 string", why);
+            return fmi2Error;
+        }
+    }
+    shim->error_logged = 0;
+    return shim_status(shim, shim->fmi2SetString(shim->inner, vr, n, v));
+}
 SHIM_FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate* s), (shim->inner, s))
 SHIM_FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (shim->inner, s))
 SHIM_FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate* s), (shim->inner, s))
