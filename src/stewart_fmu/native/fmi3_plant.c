@@ -18,6 +18,11 @@ typedef struct {
 #define CORE(i) (((Instance *)(i))->core)
 #define REFUSE(i, what) return (fmi3Status)core_fail(CORE(i), "%s: %s", __func__, what)
 #define NOT_HERE(i) REFUSE(i, "not provided by this co-simulation FMU")
+/* FMI 3.0's state machine for these calls (the Reference FMUs' masks; gets and sets come in any phase). */
+#define ALLOW(i, call, phases)                                                                                      \
+    do {                                                                                                             \
+        if ((i) == NULL || core_allowed(CORE(i), call, phases)) return fmi3Error;                                   \
+    } while (0)
 
 static void forward(void *environment, int status, const char *category, const char *text) {
     Instance *m = environment;
@@ -84,23 +89,27 @@ void fmi3FreeInstance(fmi3Instance instance) {
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolerance_defined, fmi3Float64 tolerance,
                                        fmi3Float64 start, fmi3Boolean stop_defined, fmi3Float64 stop) {
-    (void)tolerance_defined, (void)tolerance, (void)stop_defined, (void)stop;
-    if (core_setup(CORE(instance), start)) return fmi3Error;
+    (void)tolerance_defined, (void)tolerance;
+    ALLOW(instance, "fmi3EnterInitializationMode", PHASE_INSTANTIATED);
+    if (core_setup(CORE(instance), "fmi3EnterInitializationMode", start, stop_defined, stop)) return fmi3Error;
     return (fmi3Status)core_enter_initialization(CORE(instance), "fmi3EnterInitializationMode");
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    ALLOW(instance, "fmi3ExitInitializationMode", PHASE_INITIALIZATION);
     return (fmi3Status)core_exit_initialization(CORE(instance), "fmi3ExitInitializationMode");
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) { REFUSE(instance, "this FMU has no event mode"); }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
+    ALLOW(instance, "fmi3Terminate", PHASE_STEPPING);
     core_terminate(CORE(instance));
     return fmi3OK;
 }
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
+    ALLOW(instance, "fmi3Reset", PHASE_ANY);
     core_reset(CORE(instance));
     return fmi3OK;
 }
@@ -110,6 +119,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, fmi3Float64 values[],
                           size_t n_values) {
     size_t k;
+    ALLOW(instance, "fmi3GetFloat64", PHASE_ANY);
     if (n_values != n) REFUSE(instance, "the plant's variables are scalars: nValues must be nValueReferences");
     for (k = 0; k < n; ++k)
         if (vr[k] == TIME_REFERENCE) {
@@ -122,6 +132,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const fmi3Float64 values[],
                           size_t n_values) {
+    ALLOW(instance, "fmi3SetFloat64", PHASE_ANY);
     if (n_values != n) REFUSE(instance, "the plant's variables are scalars: nValues must be nValueReferences");
     return (fmi3Status)core_set_real(CORE(instance), "fmi3SetFloat64", vr, n, values);
 }
@@ -201,8 +212,8 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state) {
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state) {
-    (void)instance;
-    core_free_state(state);
+    ALLOW(instance, "fmi3FreeFMUState", PHASE_ANY);
+    core_free_state(CORE(instance), state);
     return fmi3OK;
 }
 
@@ -223,6 +234,7 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[]
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t n_unknowns,
                                         const fmi3ValueReference knowns[], size_t n_knowns, const fmi3Float64 seed[],
                                         size_t n_seed, fmi3Float64 sensitivity[], size_t n_sensitivity) {
+    ALLOW(instance, "fmi3GetDirectionalDerivative", PHASE_INITIALIZATION | PHASE_STEPPING | PHASE_TERMINATED);
     if (n_seed != n_knowns || n_sensitivity != n_unknowns)
         REFUSE(instance, "the plant's variables are scalars: nSeed must be nKnowns, nSensitivity nUnknowns");
     return (fmi3Status)core_directional_derivative(CORE(instance), "fmi3GetDirectionalDerivative", unknowns,
@@ -336,6 +348,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 current, fmi3Float64 st
                       fmi3Float64 *last_time) {
     int status;
     (void)no_prior;
+    ALLOW(instance, "fmi3DoStep", PHASE_STEPPING);
     status = core_do_step(CORE(instance), "fmi3DoStep", current, step);
     if (event_needed != NULL) *event_needed = fmi3False;
     if (terminate != NULL) *terminate = fmi3False;

@@ -16,14 +16,18 @@
 #include "stewart_model.h"
 
 #define MESSAGE_SIZE 1024
-#define STATE_MAGIC "stewart-fmu native plant state 1"
+#define STATE_MAGIC "stewart-fmu native plant state 2"
+#define TIME_TOLERANCE 1e-5 /* how far (s, or relative) a step may start from where the last one ended */
 
-enum mode { INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED };
+enum mode { INSTANTIATED = PHASE_INSTANTIATED, INITIALIZATION = PHASE_INITIALIZATION, STEPPING = PHASE_STEPPING,
+            TERMINATED = PHASE_TERMINATED };
 
 typedef struct {
     double values[N_VARIABLES];   /* Reals, and Booleans as 0 or 1, by value reference */
     double state[12];             /* [q; q'] */
-    double time;
+    double time;                  /* where the next step must start (s) */
+    double stop_time;             /* the stop time the host gave (has_stop) */
+    int has_stop;
     double last_step;             /* the last step's size (s): the directional derivatives are of such a step */
     int mode;
     int have_state;               /* the state was made from valid parameters */
@@ -36,11 +40,19 @@ typedef struct {
     Snapshot snapshot;
 } SavedState;
 
+/* An FMU state as the host holds it: the bytes it serializes, on the list of its instance. */
+typedef struct StateNode {
+    SavedState saved;
+    struct StateNode *previous, *next;
+    PlantCore *owner;
+} StateNode;
+
 struct PlantCore {
     CoreLogger logger;
     void *environment;
     int logging;
     Snapshot now;
+    StateNode *states; /* the FMU states made and not yet freed */
     casadi_real *work;
     casadi_int *iwork;
     const casadi_real **arg;
@@ -276,6 +288,10 @@ PlantCore *core_new(CoreLogger logger, void *environment, int logging) {
 
 void core_free(PlantCore *core) {
     if (core == NULL) return;
+    while (core->states != NULL) {
+        void *state = core->states;
+        core_free_state(core, &state);
+    }
     free(core->arg), free(core->res), free(core->iwork), free(core->work);
     free(core);
 }
@@ -290,25 +306,51 @@ void core_reset(PlantCore *core) {
     core->now.mode = INSTANTIATED;
 }
 
-int core_setup(PlantCore *core, double start_time) {
-    if (core->now.mode != INSTANTIATED) return core_fail(core, "setup: only before initialization");
+static const char *phase_name(int phase) {
+    switch (phase) {
+    case INSTANTIATED: return "instantiated";
+    case INITIALIZATION: return "in initialization mode";
+    case STEPPING: return "initialized (stepping)";
+    default: return "terminated";
+    }
+}
+
+int core_allowed(PlantCore *core, const char *call_name, int phases) {
+    char allowed[128] = "";
+    int phase;
+    if (core->now.mode & phases) return CORE_OK;
+    for (phase = INSTANTIATED; phase <= TERMINATED; phase <<= 1)
+        if (phase & phases) {
+            if (*allowed) strcat(allowed, " or ");
+            strcat(allowed, phase_name(phase));
+        }
+    return core_fail(core, "%s: not allowed now: the FMU is %s; %s is allowed when it is %s", call_name,
+                     phase_name(core->now.mode), call_name, allowed);
+}
+
+int core_setup(PlantCore *core, const char *call_name, double start_time, int has_stop, double stop_time) {
+    char start_text[32], stop_text[32];
+    if (!isfinite(start_time) || (has_stop && !(stop_time >= start_time)))
+        return core_fail(core, "%s: startTime = %s s, stopTime = %s s; allowed: finite, stop >= start", call_name,
+                         python_float(start_time, start_text), has_stop ? python_float(stop_time, stop_text) : "none");
     core->now.time = start_time;
+    core->now.has_stop = has_stop;
+    core->now.stop_time = stop_time;
     return CORE_OK;
 }
 
 int core_enter_initialization(PlantCore *core, const char *call_name) {
-    if (core->now.mode != INSTANTIATED)
-        return core_fail(core, "%s: only once, after instantiation or a reset", call_name);
+    (void)call_name;
     core->now.mode = INITIALIZATION;
     return CORE_OK;
 }
 
 int core_exit_initialization(PlantCore *core, const char *call_name) {
-    if (core->now.mode != INITIALIZATION)
-        return core_fail(core, "%s: not in initialization mode (enter it first, once)", call_name);
-    core->now.mode = STEPPING;
+    int status;
     core->now.have_state = 0;
-    return make_state(core, call_name);
+    status = make_state(core, call_name); /* a bad parameter: still in initialization mode, to be set again */
+    if (status == CORE_OK) core->now.mode = STEPPING;
+    return status;
 }
 
 void core_terminate(PlantCore *core) { core->now.mode = TERMINATED; }
@@ -389,6 +431,11 @@ int core_set_boolean(PlantCore *core, const char *call_name, const unsigned *vr,
 }
 
 /* -- stepping ------------------------------------------------------------------------------------- */
+static int close_to(double a, double b) {
+    double difference = fabs(a - b), larger = fabs(a) > fabs(b) ? fabs(a) : fabs(b);
+    return difference <= TIME_TOLERANCE || difference <= TIME_TOLERANCE * larger;
+}
+
 /* A step is integrated in pieces of at most the nominal step (the integrator's tuning). */
 static int pieces_of(double step, double *h) {
     int pieces = (int)ceil(step / NOMINAL_STEP - 1e-9);
@@ -406,6 +453,13 @@ int core_do_step(PlantCore *core, const char *call_name, double current, double 
     if (core->now.mode != STEPPING || !core->now.have_state)
         return core_fail(core, "%s: the plant is not initialized (the exit from initialization failed or was not "
                                "called)", call_name);
+    if (!(isfinite(current) && close_to(current, core->now.time)))
+        return core_fail(core, "%s: currentCommunicationPoint = %s s, but the last step ended at %s s (a step starts "
+                               "where the last one ended; setting a saved FMU state goes back)",
+                         call_name, python_float(current, text), python_float(core->now.time, when));
+    if (core->now.has_stop && current + step > core->now.stop_time && !close_to(current + step, core->now.stop_time))
+        return core_fail(core, "%s: a step from %s s of %.6g s ends after the stop time %.6g s given at setup",
+                         call_name, python_float(current, text), step, core->now.stop_time);
     if (!(isfinite(step) && step > 0 && step <= MAX_STEP_SIZE))
         return core_fail(core, "%s: step size = %.4g s is out of range; allowed: greater than 0 and at most %g s",
                          call_name, step, MAX_STEP_SIZE);
@@ -513,64 +567,84 @@ int core_directional_derivative(PlantCore *core, const char *call_name, const un
 }
 
 /* -- FMU state: blocks of sizeof(SavedState) bytes, serializable as they are --------------------- */
-static int check_state(PlantCore *core, const char *call_name, const void *state, size_t size) {
-    const SavedState *saved = state;
+static int check_bytes(PlantCore *core, const char *call_name, const void *bytes, size_t size) {
+    const SavedState *saved = bytes;
     if (saved == NULL || size != sizeof *saved || memcmp(saved->magic, STATE_MAGIC, sizeof saved->magic) != 0 ||
         memcmp(saved->guid, MODEL_GUID, sizeof saved->guid) != 0)
         return core_fail(core, "%s: not a state saved by %s", call_name, MODEL_IDENTIFIER_TEXT);
     return CORE_OK;
 }
 
-static SavedState *state_block(PlantCore *core, const char *call_name, void *reuse) {
-    SavedState *block = reuse != NULL ? reuse : malloc(sizeof *block);
-    if (block == NULL) core_fail(core, "%s: out of memory", call_name);
-    return block;
+static int check_state(PlantCore *core, const char *call_name, const void *state) {
+    return check_bytes(core, call_name, state == NULL ? NULL : &((const StateNode *)state)->saved, sizeof(SavedState));
+}
+
+/* The block to write a state into: the host's, or a new one on this instance's list. */
+static StateNode *state_block(PlantCore *core, const char *call_name, void *reuse) {
+    StateNode *node;
+    if (reuse != NULL) return check_state(core, call_name, reuse) ? NULL : reuse;
+    node = calloc(1, sizeof *node);
+    if (node == NULL) {
+        core_fail(core, "%s: out of memory", call_name);
+        return NULL;
+    }
+    node->owner = core;
+    node->next = core->states;
+    if (core->states != NULL) core->states->previous = node;
+    core->states = node;
+    return node;
 }
 
 int core_get_state(PlantCore *core, const char *call_name, void **state) {
-    SavedState *saved = state_block(core, call_name, *state);
-    if (saved == NULL) return CORE_ERROR;
-    memcpy(saved->magic, STATE_MAGIC, sizeof saved->magic);
-    memcpy(saved->guid, MODEL_GUID, sizeof saved->guid);
-    saved->snapshot = core->now;
-    *state = saved;
+    StateNode *node = state_block(core, call_name, *state);
+    if (node == NULL) return CORE_ERROR;
+    memcpy(node->saved.magic, STATE_MAGIC, sizeof node->saved.magic);
+    memcpy(node->saved.guid, MODEL_GUID, sizeof node->saved.guid);
+    node->saved.snapshot = core->now;
+    *state = node;
     return CORE_OK;
 }
 
 int core_set_state(PlantCore *core, const char *call_name, const void *state) {
-    if (check_state(core, call_name, state, sizeof(SavedState))) return CORE_ERROR;
-    core->now = ((const SavedState *)state)->snapshot;
+    if (check_state(core, call_name, state)) return CORE_ERROR;
+    core->now = ((const StateNode *)state)->saved.snapshot;
     return CORE_OK;
 }
 
-void core_free_state(void **state) {
-    if (state == NULL) return;
-    free(*state);
+void core_free_state(PlantCore *core, void **state) {
+    StateNode *node;
+    (void)core;
+    if (state == NULL || *state == NULL) return;
+    node = *state;
+    if (node->previous != NULL) node->previous->next = node->next;
+    else node->owner->states = node->next; /* freed by another instance than its own: still unlinked */
+    if (node->next != NULL) node->next->previous = node->previous;
+    free(node);
     *state = NULL;
 }
 
 int core_state_size(PlantCore *core, const char *call_name, const void *state, size_t *size) {
-    if (check_state(core, call_name, state, sizeof(SavedState))) return CORE_ERROR;
+    if (check_state(core, call_name, state)) return CORE_ERROR;
     *size = sizeof(SavedState);
     return CORE_OK;
 }
 
 int core_serialize_state(PlantCore *core, const char *call_name, const void *state, unsigned char *bytes,
                          size_t size) {
-    if (check_state(core, call_name, state, sizeof(SavedState))) return CORE_ERROR;
+    if (check_state(core, call_name, state)) return CORE_ERROR;
     if (size < sizeof(SavedState))
         return core_fail(core, "%s: %zu bytes given, %zu needed", call_name, size, sizeof(SavedState));
-    memcpy(bytes, state, sizeof(SavedState));
+    memcpy(bytes, &((const StateNode *)state)->saved, sizeof(SavedState));
     return CORE_OK;
 }
 
 int core_deserialize_state(PlantCore *core, const char *call_name, const unsigned char *bytes, size_t size,
                            void **state) {
-    SavedState *saved;
-    if (check_state(core, call_name, bytes, size)) return CORE_ERROR;
-    saved = state_block(core, call_name, *state);
-    if (saved == NULL) return CORE_ERROR;
-    memcpy(saved, bytes, sizeof *saved);
-    *state = saved;
+    StateNode *node;
+    if (check_bytes(core, call_name, bytes, size)) return CORE_ERROR;
+    node = state_block(core, call_name, *state);
+    if (node == NULL) return CORE_ERROR;
+    memcpy(&node->saved, bytes, sizeof node->saved);
+    *state = node;
     return CORE_OK;
 }

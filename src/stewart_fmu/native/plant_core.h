@@ -18,15 +18,23 @@ typedef void (*CoreLogger)(void *environment, int status, const char *category, 
 
 typedef struct PlantCore PlantCore;
 
+/* The phases of an instance's life, as bits: each FMI layer says which phases allow a call (its
+   standard's state machine, as the FMI Reference FMUs check it) and asks core_allowed first. */
+enum { PHASE_INSTANTIATED = 1, PHASE_INITIALIZATION = 2, PHASE_STEPPING = 4, PHASE_TERMINATED = 8, PHASE_ANY = 15 };
+
 PlantCore *core_new(CoreLogger logger, void *environment, int logging);
+/* Frees the instance and every FMU state it made that the host did not free. */
 void core_free(PlantCore *core);
 void core_set_logging(PlantCore *core, int on);
 void core_reset(PlantCore *core);
 
-int core_setup(PlantCore *core, double start_time);
+/* CORE_OK when the instance is in one of the phases, else it logs which phases allow the call. */
+int core_allowed(PlantCore *core, const char *call, int phases);
+int core_setup(PlantCore *core, const char *call, double start_time, int has_stop, double stop_time);
 int core_enter_initialization(PlantCore *core, const char *call);
 int core_exit_initialization(PlantCore *core, const char *call);
 void core_terminate(PlantCore *core);
+/* Where the next step must start (s). */
 double core_time(const PlantCore *core);
 
 /* type: TYPE_REAL or TYPE_BOOLEAN (Booleans are passed as ints 0 or 1). */
@@ -43,11 +51,12 @@ int core_do_step(PlantCore *core, const char *call, double current, double step)
 int core_directional_derivative(PlantCore *core, const char *call, const unsigned *unknowns, size_t n_unknowns,
                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity);
 
-/* FMU state: opaque blocks (allocated on a get into a NULL *state), serialized as they are;
-   another FMU's block or bytes are refused. */
+/* FMU state: opaque blocks (allocated on a get into a NULL *state, kept on the instance's list
+   until freed, at the latest with the instance), serialized as they are; another FMU's block or
+   bytes are refused. */
 int core_get_state(PlantCore *core, const char *call, void **state);
 int core_set_state(PlantCore *core, const char *call, const void *state);
-void core_free_state(void **state);
+void core_free_state(PlantCore *core, void **state);
 int core_state_size(PlantCore *core, const char *call, const void *state, size_t *size);
 int core_serialize_state(PlantCore *core, const char *call, const void *state, unsigned char *bytes, size_t size);
 int core_deserialize_state(PlantCore *core, const char *call, const unsigned char *bytes, size_t size,
