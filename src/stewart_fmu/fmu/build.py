@@ -105,13 +105,43 @@ def compile_shim(inner_library: str, model_identifier: str, guid: str, output: P
     return None if result.returncode == 0 else f"gcc failed: {result.stderr.strip()}"
 
 
+ENTRY_SCRIPT = '''"""PythonFMU's entry to the {identifier} FMU (written by stewart_fmu.fmu.build)."""
+
+import ctypes
+
+from {module} import {identifier}
+
+# PythonFMU's findClass drops one reference to this module's dict after running this script
+# (a borrowed one it never took): take it here, or the dict is freed under the module.
+ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))
+
+__all__ = ["{identifier}"]
+'''
+
+
+def entry_script(recipe: FmuRecipe, folder: Path) -> Path:
+    """The script PythonFMU runs: it imports the adapter class from its module.
+
+    PythonFMU 0.7.0's library executes the script again at every instantiation and keeps what
+    it defined; a script that imports the class gets the one class object Python cached, where
+    the adapter module itself would define a new class and variable table each time (24 to
+    42 kB per instantiate and free, never freed). Its ``findClass`` also releases a reference
+    to the script module's dict that it never took; the script takes one for it each time it
+    runs (the new class's methods used to hold it).
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    script = folder / f"{recipe.model_identifier}_entry.py"
+    script.write_text(ENTRY_SCRIPT.format(identifier=recipe.model_identifier, module=recipe.module), encoding="utf-8")
+    return script
+
+
 def build_fmu(recipe: FmuRecipe, destination: Path) -> Path:
     """Build one FMU into ``destination`` and return its path."""
     destination.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_build_") as temp:
         temp_dir = Path(temp)
         raw = FmuBuilder.build_FMU(
-            recipe.script,
+            entry_script(recipe, temp_dir / "entry"),
             dest=temp_dir / f"{recipe.model_identifier}.fmu",
             project_files=[copy_carried_code(ADAPTER_MODULES, temp_dir / "code"), RUNTIME_REQUIREMENTS],
             needsExecutionTool="true",
