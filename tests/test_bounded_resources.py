@@ -172,3 +172,82 @@ def test_a_scenario_with_a_vanishing_step_is_one_line(
     (tmp_path / SSD_FILE).write_text(text)
     assert main(["run", str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"]) == 1
     assert "allowed at most 5000000 steps" in capsys.readouterr().err
+
+
+_VALUES = st.one_of(
+    st.integers(min_value=-(10**12), max_value=10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(alphabet="abc_.-", max_size=8),
+    st.booleans(),
+)
+_ANYTHING = st.one_of(
+    _VALUES,
+    st.lists(_VALUES, max_size=4),
+    st.dictionaries(
+        st.sampled_from(["linspace", "uniform", "normal", "lognormal", "x"]), st.lists(_VALUES, max_size=4)
+    ),
+)
+_NUMBER = st.floats(min_value=-100.0, max_value=100.0)
+
+
+def _mostly(valid: st.SearchStrategy) -> st.SearchStrategy:
+    """Four times in five a well-formed entry, else anything (so that both ends are reached)."""
+    return st.sampled_from([True, True, True, True, False]).flatmap(lambda ok: valid if ok else _ANYTHING)
+
+
+_GRID = _mostly(
+    st.one_of(
+        st.lists(_NUMBER, min_size=1, max_size=3),
+        st.builds(lambda a, b, n: {"linspace": [a, b, n]}, _NUMBER, _NUMBER, st.integers(1, 4)),
+    )
+)
+_DRAW = _mostly(
+    st.builds(lambda kind, a, b: {kind: [a, b]}, st.sampled_from(["uniform", "normal", "lognormal"]), _NUMBER, _NUMBER)
+)
+_HEAD = {
+    "stop_time": _mostly(st.floats(min_value=0.01, max_value=5.0)),
+    "combine": _mostly(st.sampled_from(["product", "zip"])),
+    "samples": _mostly(st.integers(0, 4)),
+    "seed": _mostly(st.integers(0, 10)),
+    "max_runs": _mostly(st.integers(1, 50)),
+}
+
+
+def _toml(value: object) -> str:
+    """A value as TOML writes it (inf and nan included), or a string that TOML may refuse."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return (
+            "nan" if value != value else ("inf" if value > 0 else "-inf") if abs(value) == float("inf") else repr(value)
+        )
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
+    return str(value)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    head=st.fixed_dictionaries({}, optional=_HEAD),
+    grid=st.dictionaries(st.sampled_from(["controller.kd", "platform.m_platform", "a.b.c"]), _GRID, max_size=2),
+    random=st.dictionaries(st.sampled_from(["controller.kp", "platform.I_platform_xx", "x"]), _DRAW, max_size=2),
+)
+def test_any_sweep_file_is_read_or_refused_in_one_line(tmp_path: Path, head: dict, grid: dict, random: dict) -> None:
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "circle_pid"
+    lines = ["[sweep]", f"scenarios = [{_toml(str(scenario))}]"]
+    lines += [f"{k} = {_toml(v)}" for k, v in head.items()]
+    lines += ["[grid]", *(f'"{k}" = {_toml(v)}' for k, v in grid.items())]
+    lines += ["[random]", *(f'"{k}" = {_toml(v)}' for k, v in random.items())]
+    path = tmp_path / "random.toml"
+    path.write_text("\n".join(lines) + "\n")
+    try:
+        sweep = load_sweep(path)
+    except SweepError as error:
+        assert str(error) and "\n" not in str(error)
+    else:
+        assert 1 <= len(sweep.runs) <= 100_000
+        assert len({run.run_id for run in sweep.runs}) == len(sweep.runs)
