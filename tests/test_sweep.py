@@ -230,7 +230,7 @@ def test_real_scheduler_and_a_worker_killed_mid_sweep(fmu_dir: Path, tmp_path: P
         ('[grid]\n"platform.mass" = [1.5]\n', "has no parameter 'mass'"),
         ('[grid]\n"platform.m_platform" = [1.5, -1.0]\n', "m_platform = -1.0 is refused by StewartPlatform.fmu"),
         ('[grid]\n"platform.m_platform" = []\n', "the list of values is empty"),
-        ('[grid]\n"platform.m_platform" = {linspace = [1, 2, 0]}\n', "linspace count = 0 is empty"),
+        ('[grid]\n"platform.m_platform" = {linspace = [1, 2, 0]}\n', "linspace count = 0; allowed: 1 to"),
         ('samples = -3\n[random]\n"platform.m_platform" = {normal = [1.5, 0.1]}\n', "sweep.samples = -3"),
         ('[grid]\n"controller.horizon" = [10.5]\n', "is not a value of its type"),
         ('[grid]\n"platform.m_platform" = [true]\n', "is not a value of its type"),
