@@ -142,6 +142,7 @@ def nmpc_closed_loop(
     wrench: Callable[[float], np.ndarray] | None = None,
     jacobi: bool = False,
     sense: Callable[[Nmpc, Plant], np.ndarray] | None = None,
+    sensor_delay: int = 0,
 ) -> dict:
     """Run ``controller`` on a plant (the core one from rest at home by default) for ``steps`` steps of ``trajectory``.
 
@@ -150,8 +151,9 @@ def nmpc_closed_loop(
     does after setting its forces. ``wrench(t)``: an external wrench on the platform over the
     step from ``t``; ``jacobi``: the loop in Jacobi order (the controller reads the reference
     of now, its force acts one step later); ``sense(controller, plant)``: the state the
-    controller is given (the plant's own by default). Returns ``forces``, ``errors`` (position
-    error, m), ``status`` and ``poses``, one row per step.
+    controller is given (the plant's own by default), ``sensor_delay`` samples late. Returns
+    ``forces``, ``errors`` (position error, m), ``status``, ``poses`` and ``delays`` (the loop
+    delay the controller predicted with), one row per step.
     """
     plant = plant or Plant()
     reference = get_trajectory(trajectory)
@@ -159,12 +161,16 @@ def nmpc_closed_loop(
     if prepare:  # as the NMPC FMU does when it leaves initialization
         pose, rate, _ = reference.evaluate(0.0)
         controller.prepare(np.concatenate([plant.pose, plant.rates]), pose[0], rate[0])
-    forces, errors, statuses, poses = [], [], [], []
+    forces, errors, statuses, poses, delays = [], [], [], [], []
     acting = np.zeros(6)
+    measurements: list[np.ndarray] = []
     for k in range(steps):
         pose, rate, _ = reference.evaluate((k + lead) * STEP)
         state = np.concatenate([plant.pose, plant.rates]) if sense is None else sense(controller, plant)
+        measurements.append(state)
+        state = measurements[max(0, len(measurements) - 1 - sensor_delay)]
         result = controller.step(state, pose[0], rate[0])
+        delays.append(int(controller.memory.loop_delay))
         if not jacobi:
             acting = result.force
         plant.step(acting, STEP, np.zeros(6) if wrench is None else wrench(k * STEP))
@@ -181,4 +187,5 @@ def nmpc_closed_loop(
         "errors": np.array(errors),
         "status": np.array(statuses),
         "poses": np.array(poses),
+        "delays": np.array(delays),
     }

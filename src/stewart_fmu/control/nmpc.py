@@ -15,14 +15,14 @@ preview, the bias, ``u_s``, the terminal weight, and what it keeps between steps
 baseline (:mod:`stewart_fmu.control.nmpc_baseline`) solves the same problem to convergence.
 
 Offset-free tracking (the default): the prediction model is driven by the forces plus a
-leg-force disturbance ``d``, an integrating disturbance model. At each step the error of the
-previous step's one-step prediction of this measurement is read as a force, by least squares
-through the prediction's sensitivity ``B`` (12x6), and ``disturbance_gain`` of it is added to
-``d``: a constant model error or external force is learned until the prediction is right, and
-the tracking error it caused goes to zero. ``u_s`` is then the inverse-dynamics force less
-``d``. The paper's bias of eqs. 13-14 (the measured pose minus the predicted one, added to every
-predicted pose; ``bias_correction``) is the alternative: it shifts the target, not the model,
-and leaves a steady error under a constant force.
+leg-force disturbance ``d``. A Kalman filter on the prediction model
+(:mod:`~stewart_fmu.control.kalman`) estimates the state, ``d`` and its rate from each
+measurement, so a constant model error or external force is learned until the prediction is
+right, a changing one is followed, and sensor noise (as much as the ``noise_*`` settings say)
+is filtered. ``u_s`` is then the inverse-dynamics force less ``d``. The paper's bias of eqs.
+13-14 (the measured pose minus the predicted one, added to every predicted pose;
+``bias_correction``) is the alternative: it shifts the target, not the model, and leaves a
+steady error under a constant force.
 
 The reference is previewed from its value and rate (and the rate's change since the last
 sample); ``u_s`` is the prediction model's inverse dynamics along the preview; because the
@@ -30,22 +30,26 @@ open loop is unstable and the horizon short, the cost of the last node is
 ``||x_N - x_ref,N||^2_P`` with ``P`` from the discrete Riccati equation of the model linearised
 at the reference.
 
-Step order (``input_delay``, ``k`` samples): in a Jacobi engine the forces computed from the
-measurement at ``t`` act from ``t + h`` on, and the reference read at ``t`` is the one for
-``t``. The prediction then starts from the measured state propagated over the ``k`` forces
-already given out (:attr:`NmpcMemory.committed`), and the preview starts ``2 k`` samples after
-the reference read.
+Loop delay (``input_delay``; ``-1``, the default, finds it: :mod:`~stewart_fmu.control.loop_delay`):
+``d`` samples from a measurement's instant to when the forces computed from it take effect,
+the actuation's (a sample in a Jacobi engine) plus the measurement's (a sensor's). The
+prediction starts from the estimated state propagated over the last ``d`` forces given out
+(:attr:`NmpcMemory.forces_out`). The reference read at a step is for the next sample in
+Gauss-Seidel order and for this one in Jacobi order, where the forces are a sample late, too:
+the preview then starts :meth:`Nmpc.reference_lead` (2) samples ahead. Which of the two the host
+does shows at the first step: a reference still the one set in initialization is late.
 
-Timing convention: with ``input_delay`` 0 the reference given to :meth:`Nmpc.step` is the
-target of the first predicted node, one sample after the measured state (what a Gauss-Seidel
-master delivers when the trajectory steps before the controller).
+Timing convention: with no delay the reference given to :meth:`Nmpc.step` is the target of the
+first predicted node, one sample after the measured state (what a Gauss-Seidel master delivers
+when the trajectory steps before the controller).
 
-Phases: :meth:`Nmpc.step` is the feedback phase, from the measurement to the forces (the first
-interval linearised from the measured state, ``u_s``, the Riccati equation's first stage and
-the recursion's vectors, the bound checks). :meth:`Nmpc.prepare_next`, called once the forces
-are out, is the preparation phase: the next step's work that needs no measurement (the shifted
-plan, the other intervals' end states and sensitivities, the leg lengths at the predicted
-nodes, the Riccati equation over the other stages). A step that finds it not done does it
+Phases: :meth:`Nmpc.step` is the feedback phase, from the measurement to the forces (the
+filter's update, the first interval linearised from the estimated state, ``u_s``, the Riccati
+equation's first stage and the recursion's vectors, the bound checks). :meth:`Nmpc.prepare_next`,
+called once the forces are out, is the preparation phase: the next step's work that needs no
+measurement (the shifted plan, the other intervals' end states and sensitivities, the leg
+lengths at the predicted nodes, the Riccati equation over the other stages, the filter's gain,
+each delay hypothesis's prediction). A step that finds it not done does it
 first, with the same numbers.
 
 First step: with no plan to start from, a first step (after a reset, too) starts cold and
@@ -66,8 +70,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stewart_fmu.control import kalman
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.leg_measurement import LegMeasurement
+from stewart_fmu.control.loop_delay import HYPOTHESES, LoopDelaySearch
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, FORCE_CHANGES, Bound, CostTerm, NmpcProblem
@@ -86,6 +92,9 @@ STATUS_FALLBACK = 1
 _REFERENCE_NAMES = tuple(f"{name}_ref" for name in (*POSE_NAMES, *RATE_NAMES))
 MAX_REFERENCE_RATE = 10.0
 """Largest reference rate accepted (m/s, rad/s): far above any reachable motion of the platform."""
+
+FORCES_KEPT = 11
+"""Forces given out that the controller keeps: enough for the largest fixed ``input_delay`` (10)."""
 
 SolverFactory = Callable[[NmpcFunctions, NmpcProblem], NmpcSolver]
 """Makes a solver of a problem (per setting): :class:`RealTimeIteration` by default."""
@@ -172,6 +181,7 @@ class Nmpc:
         self._legs_one = BufferedFunction(self.functions.legs)
         self._stage_one = BufferedFunction(self.functions.stage)
         self._leg_measurement = LegMeasurement(self.functions.legs)
+        self._delay_search = LoopDelaySearch(self.functions.interval.map(HYPOTHESES))
         self.memory = NmpcMemory()
         self._prepared: PreparedStep | None = None
         self._build(NmpcProblem(settings or NmpcSettings(), params or PlatformParameters(), cost_terms, bounds))
@@ -198,7 +208,9 @@ class Nmpc:
         self.problem = problem
         self.solver = self._make_solver(self.functions, problem)
         self._hold_map = BufferedFunction(self.functions.hold.map(problem.settings.horizon))
+        self._process_noise = kalman.process_noise(problem.settings)
         self.memory.terminal_weight = None
+        self.memory.gain = None  # (the next measurement's gain is made again, with these settings)
 
     def set_parameters(self, params: PlatformParameters) -> None:
         """Change the prediction model's parameters (takes effect at the next step)."""
@@ -208,25 +220,29 @@ class Nmpc:
         self.memory.forget_models()
 
     def set_settings(self, settings: NmpcSettings) -> None:
-        """Change weights, bounds or horizon (a new horizon or input delay restarts from a cold plan).
+        """Change weights, bounds or horizon (a new horizon restarts from a cold plan).
 
-        A new sample time relinearises every interval at the next step.
+        A new sample time or input delay relinearises every interval at the next step.
         """
-        # The plan's length and the committed forces' count are the horizon and the delay.
-        restart = (settings.horizon, settings.input_delay) != (self.settings.horizon, self.settings.input_delay)
-        sample_time_changed = settings.sample_time != self.settings.sample_time
+        restart = settings.horizon != self.settings.horizon  # (the plan's length)
+        relinearise = (settings.sample_time, settings.input_delay) != (
+            self.settings.sample_time,
+            self.settings.input_delay,
+        )
         self._build(dataclasses.replace(self.problem, settings=settings))
         self._prepared = None
         if restart:
             self.reset()
-        elif sample_time_changed:
+        elif relinearise:
             self.memory.forget_models()
+            if settings.input_delay >= 0 and self.memory.previous_force is not None:
+                self.memory.loop_delay = np.array(settings.input_delay)
         elif self.memory.next is not None:  # the prepared Riccati matrices used the old weights
             self.memory.next.forget_riccati()
 
     def reset(self) -> None:
-        """Forget the plan, bias, disturbance, previous samples, terminal weight and preparation (a cold start next)."""
-        self.memory = NmpcMemory(committed=np.zeros((self.settings.input_delay, 6)))
+        """Forget the plan, estimates, loop delay, past samples, terminal weight, preparation (a cold start next)."""
+        self.memory = NmpcMemory()
         self._prepared = None
 
     # -- state -----------------------------------------------------------------------------
@@ -277,13 +293,15 @@ class Nmpc:
         if prepared is not None and prepared.answers(measured, reference):
             self.memory = prepared.memory
             return dataclasses.replace(prepared.result, solve_time=time.perf_counter() - start)
-        self.solver.prepare_next(self.memory)  # when the caller did not (before learning, as if it had)
-        self._learn(measured)
-        x0 = self._propagate(measured)
+        self._prepare_next()  # when the caller did not (before learning, as if it had)
         memory = self.memory
         # A first step starts cold and is solved to convergence: its forces are the problem's,
         # and depend on its inputs alone (not on a preparation or its guess).
         first = memory.previous_force is None
+        if first:
+            self._begin(reference)
+        self._learn(measured)
+        x0 = self._propagate()
         pose_preview, rate_preview, acceleration_preview = self._preview(reference)
         hold = self._hold(pose_preview, rate_preview, acceleration_preview)
         own_hold = hold - memory.disturbance  # u_s: what the controller adds to the disturbance
@@ -298,10 +316,9 @@ class Nmpc:
             solve = self.solver.solve_converged if first else self.solver.solve
             answer = solve(memory, x0, intervals, target, own_hold)
         force, status, message = self._apply(x0, answer, intervals.plan, intervals.states)
-        if s.input_delay:  # the force waits behind the committed ones
-            memory.committed = np.vstack([memory.committed[1:], force[None, :]])
-        else:  # the force is in effect at once: it makes the next measurement
+        if not int(memory.loop_delay):  # the force is in effect at once: it makes the next measurement
             self._expect(x0, force, answer)
+        memory.forces_out = np.vstack([memory.forces_out[1:], force[None, :]])
         memory.previous_force = force
         return NmpcStep(
             force=force,
@@ -328,37 +345,85 @@ class Nmpc:
         guess = None if memory.predicted_state is None else memory.predicted_state[:6]
         return self._leg_measurement.state(lengths, rates, self.p, guess)
 
-    def _learn(self, measured: np.ndarray) -> None:
-        """The bias and the disturbance estimate from the error of the last one-step prediction."""
-        s, memory = self.settings, self.memory
-        memory.bias = np.zeros(6)
-        if memory.predicted_state is None:
-            return
-        error = measured - memory.predicted_state
-        if s.bias_correction:
-            memory.bias = error[:6]
-        if s.offset_free:
-            inverse = memory.predicted_inverse
-            if inverse is None:  # (the preparation makes it when the caller runs it)
-                inverse = np.linalg.pinv(memory.predicted_sensitivity)
-            as_force = inverse @ error  # least squares: the constant force that explains the error best
-            low, high = self.problem.force_range
-            limit = high - low  # no estimate beyond what the actuators could cancel
-            estimate = np.clip(memory.disturbance + s.disturbance_gain * as_force, -limit, limit)
-            self.solver.disturbance_changed(memory, estimate - memory.disturbance)
-            memory.disturbance = estimate
+    def _begin(self, reference: np.ndarray) -> None:
+        """A run's first step: the reference's lag, the loop delay to start from, no forces given out yet.
 
-    def _propagate(self, measured: np.ndarray) -> np.ndarray:
-        """The state when the next force takes effect: the measured one after the committed forces.
+        The reference is late by a sample when it is still the one set before the first step
+        (in initialization): the host steps the trajectory and the controller together, as in
+        Jacobi order, whose actuation is then a sample late, too; the search starts there.
+        """
+        memory, s = self.memory, self.settings
+        initial = memory.initial_reference
+        lag = int(initial is not None and np.array_equal(initial, reference))
+        memory.reference_lag = np.array(lag)
+        memory.loop_delay = np.array(s.input_delay if s.input_delay >= 0 else lag)
+        memory.forces_out = np.zeros((FORCES_KEPT, 6))
+        self._delay_search.start(memory, int(memory.loop_delay))
+
+    def _learn(self, measured: np.ndarray) -> None:
+        """The estimates from this measurement: the Kalman filter's, the bias, the loop delay.
+
+        A measurement bit for bit the last one is stale, not new (a sensor's delay line that
+        has not filled yet repeats its first; a noiseless platform never stands that still): it
+        is taken as the state but teaches neither the filter's disturbance nor the delay search.
+        """
+        s, memory = self.settings, self.memory
+        h = s.sample_time
+        prior = memory.predicted_state
+        stale = memory.measured is not None and np.array_equal(measured, memory.measured)
+        memory.bias = np.zeros(6)
+        if prior is not None and s.bias_correction:
+            memory.bias = (measured - prior)[:6]
+        low, high = self.problem.force_range
+        limit = high - low  # no estimate beyond what the actuators could cancel
+        if not s.offset_free:
+            memory.estimate = np.concatenate([measured, np.zeros(12)])
+        elif prior is None or memory.estimate is None or memory.gain is None:  # the first measurement
+            memory.estimate = np.concatenate([measured, np.zeros(12)])
+            memory.covariance = kalman.initial_covariance(s)
+        elif stale:
+            memory.estimate[kalman.STATE] = measured
+        else:
+            last = memory.estimate
+            before = np.concatenate([prior, last[kalman.DISTURBANCE] + h * last[kalman.RATE], last[kalman.RATE]])
+            estimate = kalman.update(before, memory.gain, measured)
+            estimate[kalman.DISTURBANCE] = np.clip(estimate[kalman.DISTURBANCE], -limit, limit)
+            memory.estimate = estimate
+        memory.gain = None  # (taken in: the preparation makes the next one)
+        if not stale and self._delay_search.learn(memory, measured, limit, h) and s.input_delay < 0:
+            self._change_delay(int(memory.delay_found))
+        memory.hypothesis_predictions = None
+        memory.measured = measured
+        estimate = memory.estimate
+        ahead = estimate[kalman.DISTURBANCE] + int(memory.loop_delay) * h * estimate[kalman.RATE]
+        disturbance = np.clip(ahead, -limit, limit)  # from when the next force takes effect on
+        self.solver.disturbance_changed(memory, disturbance - memory.disturbance)
+        memory.disturbance = disturbance
+
+    def _change_delay(self, delay: int) -> None:
+        """Predict with another loop delay from now on, its hypothesis's disturbance estimate taken over."""
+        memory = self.memory
+        memory.loop_delay = np.array(delay)
+        memory.forget_models()  # (the intervals start from another state)
+        if self.settings.offset_free and memory.hypothesis_disturbances is not None:
+            memory.estimate[kalman.DISTURBANCE] = memory.hypothesis_disturbances[delay]
+            memory.estimate[kalman.RATE] = 0.0
+
+    def _propagate(self) -> np.ndarray:
+        """The state when the next force takes effect: the estimated one after the forces still in the loop.
 
         The first of them also makes the next measurement, whose prediction is kept.
         """
-        memory = self.memory
-        state = measured
-        for k, force in enumerate(memory.committed):
-            state, sensitivity = self._one_interval(state, force)
+        memory, h = self.memory, self.settings.sample_time
+        estimate = memory.estimate
+        state = estimate[kalman.STATE]
+        delay = int(memory.loop_delay)
+        for k, force in enumerate(memory.forces_out[len(memory.forces_out) - delay :]):
+            disturbance = estimate[kalman.DISTURBANCE] + k * h * estimate[kalman.RATE]
+            state, transition, sensitivity = self._one_interval(state, force, disturbance)
             if k == 0:
-                memory.predicted_state, memory.predicted_sensitivity = state, sensitivity
+                memory.predicted_state = state
+                memory.predicted_transition, memory.predicted_sensitivity = transition, sensitivity
                 memory.predicted_inverse = None
         return state
 
@@ -366,20 +431,35 @@ class Nmpc:
         """Keep the prediction of the next measurement, ``x0`` with ``force`` applied (no delay)."""
         memory = self.memory
         if answer.forces is not None and memory.model_b is not None:  # the QP's, linearised at the plan
-            memory.predicted_state, memory.predicted_sensitivity = answer.predicted[0], memory.model_b[0].copy()
+            memory.predicted_state = answer.predicted[0]
+            memory.predicted_transition, memory.predicted_sensitivity = (
+                memory.model_a[0].copy(),
+                memory.model_b[0].copy(),
+            )
         else:
-            memory.predicted_state, memory.predicted_sensitivity = self._one_interval(x0, force)
+            memory.predicted_state, memory.predicted_transition, memory.predicted_sensitivity = self._one_interval(
+                x0, force, memory.disturbance
+            )
         memory.predicted_inverse = None
 
-    def _one_interval(self, state: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The model over one sample from ``state`` with ``force`` and the disturbance: end state and ``B``."""
+    def _exact_next(self, x0: np.ndarray, force: np.ndarray) -> np.ndarray:
+        return (
+            self.functions.interval(x0, force + self.memory.disturbance, self.p, self.settings.sample_time)
+            .full()
+            .ravel()
+        )
+
+    def _one_interval(
+        self, state: np.ndarray, force: np.ndarray, disturbance: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The model over one sample from ``state`` with ``force`` plus ``disturbance``: end state, ``A``, ``B``."""
         stage = self._stage_one
         stage.inputs[0][:, 0] = state
-        stage.inputs[1][:, 0] = force + self.memory.disturbance
+        stage.inputs[1][:, 0] = force + disturbance
         stage.inputs[2][:, 0] = self.p
         stage.inputs[3][:] = self.settings.sample_time
         stage()
-        return stage.outputs[0][:, 0].copy(), stage.outputs[2].copy()
+        return stage.outputs[0][:, 0].copy(), stage.outputs[1].copy(), stage.outputs[2].copy()
 
     def prepare_next(self) -> float:
         """The preparation phase: the next step's work that needs no measurement.
@@ -387,9 +467,10 @@ class Nmpc:
         The plan is shifted by one sample; every interval but the first gets its end state
         (RK4) and ``relinearise - 1`` of them, in turn, fresh transition matrices; the leg
         lengths and their Jacobians at the predicted nodes are evaluated, and the Riccati
-        equation solved over every stage but the first. The next :meth:`step` then only
-        linearises the first interval, from its measured state, and solves. Calling it again,
-        or before any step, does nothing.
+        equation solved over every stage but the first. The Kalman filter's gain for the next
+        measurement and each loop-delay hypothesis's prediction of it are made. The next
+        :meth:`step` then only linearises the first interval, from its measured state, and
+        solves. Calling it again, or before any step, does nothing.
 
         Returns
         -------
@@ -398,11 +479,31 @@ class Nmpc:
 
         """
         start = time.perf_counter()
-        memory = self.memory
+        self._prepare_next()
+        return time.perf_counter() - start
+
+    def _prepare_next(self) -> None:
+        memory, s = self.memory, self.settings
         self.solver.prepare_next(memory)
         if memory.predicted_sensitivity is not None and memory.predicted_inverse is None:
             memory.predicted_inverse = np.linalg.pinv(memory.predicted_sensitivity)
-        return time.perf_counter() - start
+        ready = memory.covariance is not None and memory.predicted_transition is not None
+        if s.offset_free and memory.gain is None and ready:
+            transition = kalman.transition(memory.predicted_transition, memory.predicted_sensitivity, s.sample_time)
+            noise = kalman.measurement_noise(s, self._leg_jacobian(memory.predicted_state) if s.legs_only else None)
+            memory.gain, memory.covariance = kalman.prepare_update(
+                memory.covariance, transition, self._process_noise, noise, kalman.measured_rows(s)
+            )
+        if memory.hypothesis_predictions is None:
+            self._delay_search.predict(memory, self.p, s.sample_time)
+
+    def _leg_jacobian(self, state: np.ndarray) -> np.ndarray:
+        """``J = dL/dq`` (6x6) at the pose of ``state``."""
+        legs = self._legs_one
+        legs.inputs[0][:, 0] = state
+        legs.inputs[1][:, 0] = self.p
+        legs()
+        return legs.outputs[1].copy()
 
     def prepare(self, state: object, pose_ref: object, rate_ref: object) -> None:
         """Solve the first step ahead, for the state and reference expected at the first step.
@@ -412,7 +513,10 @@ class Nmpc:
         leaves; a first :meth:`step` given exactly these inputs (and no new settings or
         parameters in between) returns them at once, any other starts cold: the same forces
         either way. Call it before the first step, for example with the initial values when
-        leaving initialization; once the controller has stepped it does nothing.
+        leaving initialization; once the controller has stepped it does nothing. The reference
+        given is kept: a first step given the same one is in a host that steps in Jacobi order
+        (:meth:`reference_lead`), which is what the step prepared here assumes; in Gauss-Seidel
+        order the first step's reference is the next sample's, and it starts cold.
 
         Parameters
         ----------
@@ -429,12 +533,20 @@ class Nmpc:
         """
         if self.memory.previous_force is not None:
             return
-        self.reset()
-        result = self.step(state, pose_ref, rate_ref)
-        inputs = np.concatenate([np.ravel(state), np.ravel(pose_ref), np.ravel(rate_ref)]).astype(float)
-        memory = self.memory
-        self.reset()
+        reference = np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]).astype(float)
+        self._start_from(reference)
+        try:
+            result = self.step(state, pose_ref, rate_ref)
+        finally:  # (the reference is kept even when it cannot be prepared for: it tells the step order)
+            memory = self.memory
+            self._start_from(reference)
+        inputs = np.concatenate([np.ravel(state), reference])
         self._prepared = PreparedStep(inputs, memory, result)
+
+    def _start_from(self, reference: np.ndarray) -> None:
+        """A cold start that knows the reference set before the first step."""
+        self.reset()
+        self.memory.initial_reference = reference.copy()
 
     def _check_reference(self, reference: np.ndarray) -> None:
         """Reject reference rates beyond :data:`MAX_REFERENCE_RATE` and unreachable reference poses."""
@@ -465,28 +577,40 @@ class Nmpc:
         """Reference pose, rate and acceleration (N, 6 each) at nodes 1..N, extrapolated in time.
 
         From the reference's pose and rate (``reference``, 12) and the rate's change over the
-        last sample (the acceleration), which it keeps. With ``input_delay`` the preview starts
-        ``2 input_delay`` samples ahead, and it is a cubic: the jerk (the acceleration's change)
-        moves the acceleration, which belongs half a sample back, to now. Without a delay the
+        last sample (the acceleration), which it keeps. The preview starts :meth:`reference_lead`
+        samples ahead; when that is not zero it is a cubic: the jerk (the acceleration's change)
+        moves the acceleration, which belongs half a sample back, to now. Without a lead the
         quadratic tracks better (docs/design.md).
         """
         s, memory = self.settings, self.memory
         h = s.sample_time
+        lead = self.reference_lead()
         pose, rate = reference[:6], reference[6:]
         acceleration, jerk = np.zeros(6), np.zeros(6)
         if memory.previous_rate_ref is not None:
             acceleration = (rate - memory.previous_rate_ref) / h
-            if memory.previous_acceleration_ref is not None and s.input_delay:
+            if memory.previous_acceleration_ref is not None and lead:
                 jerk = (acceleration - memory.previous_acceleration_ref) / h
             memory.previous_acceleration_ref = acceleration
         memory.previous_rate_ref = rate
         acceleration = acceleration + 0.5 * h * jerk
-        ahead = s.sample_time * (np.arange(s.horizon) + 2 * s.input_delay)[:, None]
+        ahead = s.sample_time * (np.arange(s.horizon) + lead)[:, None]
         return (
             pose + ahead * rate + ahead**2 / 2 * acceleration + ahead**3 / 6 * jerk,
             rate + ahead * acceleration + ahead**2 / 2 * jerk,
             acceleration + ahead * jerk,
         )
+
+    def reference_lead(self) -> int:
+        """Samples from the reference's instant to the first predicted node's, less one.
+
+        The reference's lag plus the actuation delay, which is the reference's lag (Jacobi
+        order delays both by a sample) as far as the loop delay allows; the rest of the loop
+        delay is the measurement's (docs/design.md, "Loop delay").
+        """
+        memory = self.memory
+        lag = max(int(memory.reference_lag), 0)
+        return lag + min(lag, max(int(memory.loop_delay), 0))
 
     def _hold(self, pose_preview: np.ndarray, rate_preview: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
         """Forces (N, 6) along the preview from the prediction model's inverse dynamics (``u_s``)."""

@@ -41,20 +41,51 @@ class NmpcMemory:
     """The reference rate at the last step (its change gives the preview's acceleration)."""
     previous_acceleration_ref: np.ndarray | None = None
     """The reference acceleration at the last step (its change gives the preview's jerk)."""
+    measured: np.ndarray | None = None
+    """The state measured at the last step (from the leg lengths with ``legs_only``)."""
     predicted_state: np.ndarray | None = None
-    """The state the last step predicted for this measurement (the bias of eqs. 13-14 is the
-    measured pose minus its pose; the disturbance estimate learns from the whole error)."""
+    """The state the last step predicted for this measurement: the Kalman filter's prior (the bias
+    of eqs. 13-14 is the measured pose minus its pose)."""
+    predicted_transition: np.ndarray | None = None
+    """That prediction's derivatives in the state (12x12) ..."""
     predicted_sensitivity: np.ndarray | None = None
-    """That prediction's derivative in the forces (12x6), to read its error as a leg force ..."""
+    """... and in the forces (12x6, also to read a prediction error as a leg force) ..."""
     predicted_inverse: np.ndarray | None = None
-    """... and its pseudo-inverse (6x12), made in the preparation."""
+    """... and the latter's pseudo-inverse (6x12), made in the preparation."""
     bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
     """The bias added to every predicted pose (m, rad)."""
     disturbance: np.ndarray = field(default_factory=lambda: np.zeros(6))
-    """The estimated leg-force disturbance, added to the forces in every prediction (N)."""
-    committed: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
-    """The forces given out but not yet in effect, oldest first (input_delay x 6, N); a host's
-    start values of the force outputs, zero, before the first steps."""
+    """The leg-force disturbance the prediction adds to the forces, from the first predicted
+    interval on (N)."""
+    estimate: np.ndarray | None = None
+    """The Kalman filter's estimate at the last measurement's instant (24): the state (12), the
+    leg-force disturbance (6, N) and its rate (6, N/s)."""
+    covariance: np.ndarray | None = None
+    """The covariance of the estimate after the next measurement (24x24), made in the preparation ..."""
+    gain: np.ndarray | None = None
+    """... with the gain (24x12) that the next measurement's innovation is taken in with."""
+    forces_out: np.ndarray | None = None
+    """The last forces given out, oldest first ((MAX_LOOP_DELAY + 1) x 6, N); zero, a host's start
+    values of the force outputs, before the first steps."""
+    loop_delay: np.ndarray = field(default_factory=lambda: np.array(-1))
+    """The loop delay predicted with (samples; -1 before the first step)."""
+    reference_lag: np.ndarray = field(default_factory=lambda: np.array(-1))
+    """Samples by which the reference is late (1 when it is the one set in initialization at the
+    first step, as in Jacobi order; -1 before the first step)."""
+    initial_reference: np.ndarray | None = None
+    """The reference set before the first step (in initialization), 12."""
+    delay_found: np.ndarray = field(default_factory=lambda: np.array(-1))
+    """The loop delay whose one-step predictions fit the data best, held with hysteresis (samples)."""
+    delay_candidate: np.ndarray = field(default_factory=lambda: np.array(-1))
+    """A delay that has fit better than the one found, and for how many steps in a row ..."""
+    delay_count: np.ndarray = field(default_factory=lambda: np.array(0))
+    """... (a switch needs :data:`~stewart_fmu.control.loop_delay.DWELL_STEPS`)."""
+    hypothesis_disturbances: np.ndarray | None = None
+    """Each delay hypothesis's own leg-force disturbance estimate ((MAX_LOOP_DELAY + 1) x 6, N) ..."""
+    hypothesis_predictions: np.ndarray | None = None
+    """... its prediction of the next measurement ((MAX_LOOP_DELAY + 1) x 12), made in the preparation ..."""
+    hypothesis_scores: np.ndarray | None = None
+    """... and its exponentially weighted mean squared one-step error, as a leg force (N^2)."""
     terminal_weight: np.ndarray | None = None
     """The terminal weight ``P`` (12x12), solved once per run."""
     model_a: np.ndarray | None = None
@@ -97,5 +128,4 @@ class NmpcMemory:
                 values[spec.name] = ShootingIntervals(**{k: _array(v) for k, v in data.items()})
             else:
                 values[spec.name] = _array(data)
-        values["committed"] = values["committed"].reshape(-1, 6)  # (an empty list has lost its columns)
         return cls(**values)

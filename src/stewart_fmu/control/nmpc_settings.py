@@ -38,6 +38,10 @@ def _s(index: int) -> float:
     return _weight(1e-3, "1/N2", f"Weight S on the squared force change of leg {index} per step (eq. 15)")
 
 
+def _noise(unit: str, what: str) -> float:
+    return declare(0.0, unit, f"Kalman filter: standard deviation of the white noise on {what}", 0.0, 1e3)
+
+
 def _bound(default: float, unit: str, what: str) -> float:
     return declare(default, unit, what, -10.0, 10.0)
 
@@ -97,28 +101,63 @@ class NmpcSettings:
     offset_free: bool = declare(
         True,
         "",
-        "Estimate a leg-force disturbance from the one-step prediction error and predict with it "
-        "(integral action: no steady error under a constant model error or external force)",
-    )
-    disturbance_gain: float = declare(
-        1.0,
-        "",
-        "Share of the one-step prediction error, as a leg force, taken into the disturbance estimate per step "
-        "(1: all of it; lower: smoother under sensor noise, slower to learn)",
-        0.0,
-        1.0,
-        low_open=True,
+        "Estimate the state and a leg-force disturbance (and its rate) with a Kalman filter and predict with "
+        "them (integral action: no steady error under a constant model error or external force)",
     )
     bias_correction: bool = declare(
         False, "", "Add the bias of eqs. 13-14 (measured minus predicted pose; the paper's alternative)"
     )
     input_delay: int = declare(
-        0,
+        -1,
         "",
-        "Samples by which the host's step order delays the loop: the forces take effect, and the reference "
-        "arrives, this many samples late (0: Gauss-Seidel, 1: Jacobi engines such as libcosim, ecos, OMSimulator)",
-        0,
+        "Samples from a measurement's instant to when the forces computed from it take effect: actuation "
+        "(1 in Jacobi engines such as libcosim, ecos, OMSimulator) plus measurement delay (a sensor's); "
+        "-1: found from the run's own data (0 to 5)",
+        -1,
         10,
+    )
+    noise_position: float = _noise("m", "the measured x, y, z")
+    noise_angle: float = _noise("rad", "the measured roll, pitch, yaw")
+    noise_velocity: float = _noise("m/s", "the measured vx, vy, vz")
+    noise_angular_rate: float = _noise("rad/s", "the measured droll, dpitch, dyaw")
+    noise_leg: float = _noise("m", "each measured leg length (legs_only)")
+    noise_leg_rate: float = _noise("m/s", "each measured leg rate (legs_only, when not from the lengths)")
+    leg_rates_from_lengths: bool = declare(
+        False,
+        "",
+        "The measured leg rates are differences of the measured lengths over the step (legs_only; the Kalman "
+        "filter then reads the lengths alone)",
+    )
+    process_noise_velocity: float = declare(
+        1e-4,
+        "m/s",
+        "Kalman filter: standard deviation per sample of the change of vx, vy, vz the model does not explain",
+        0.0,
+        10.0,
+        low_open=True,
+    )
+    process_noise_angular_rate: float = declare(
+        1e-4,
+        "rad/s",
+        "Kalman filter: standard deviation per sample of the change of droll, dpitch, dyaw the model does not explain",
+        0.0,
+        10.0,
+        low_open=True,
+    )
+    process_noise_disturbance: float = declare(
+        0.03,
+        "N",
+        "Kalman filter: standard deviation per sample of the change of each leg-force disturbance",
+        0.0,
+        1e4,
+    )
+    process_noise_disturbance_rate: float = declare(
+        5.0,
+        "N/s",
+        "Kalman filter: standard deviation per sample of the change of each leg-force disturbance's rate "
+        "(0: a constant disturbance model, no rate)",
+        0.0,
+        1e6,
     )
     legs_only: bool = declare(
         False,
