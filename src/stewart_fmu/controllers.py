@@ -11,6 +11,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+import pandas as pd
+
 from stewart_fmu.names import (
     DISTURBANCE_NAMES,
     LEG_NAMES,
@@ -55,9 +58,15 @@ class ControllerKind:
         Parameter values its reference scenarios bind.
     leg_encoder_bindings : dict
         What it binds to read the leg lengths and rates only (when its ``measured`` are not those).
+    sensor_bindings : tuple of str
+        The Sensors FMU's parameters it has too (what it assumes of its measurement): a scenario
+        with the Sensors binds the same values to both.
     delay_parameter : str or None
-        Its parameter that says how many samples the step order delays the loop (0 for
-        Gauss-Seidel, 1 for Jacobi); None where it has none.
+        Its parameter that fixes the loop delay in samples (0 for Gauss-Seidel, 1 for Jacobi,
+        more with a sensor's delay; -1, its default, finds it); None where it has none.
+    delay_found, delay_in_use : str or None
+        Its outputs that give the loop delay the run's data show and the one it predicts with
+        (samples).
     feedback_time, preparation_time, status : str or None
         Its outputs that give the wall time of a step's feedback and preparation (s) and a
         solver status (0 solved); None where it has none.
@@ -73,7 +82,10 @@ class ControllerKind:
     recorded: tuple[tuple[str, str], ...] = ()
     bindings: dict[str, Any] = field(default_factory=dict)
     leg_encoder_bindings: dict[str, Any] = field(default_factory=dict)
+    sensor_bindings: tuple[str, ...] = ()
     delay_parameter: str | None = None
+    delay_found: str | None = None
+    delay_in_use: str | None = None
     feedback_time: str | None = None
     preparation_time: str | None = None
     status: str | None = None
@@ -99,9 +111,23 @@ CONTROLLERS: dict[str, ControllerKind] = {
                 ("preparation_time", "Real"),
                 ("status", "Integer"),
                 *((name, "Real") for name in DISTURBANCE_NAMES),
+                ("loop_delay", "Integer"),
+                ("loop_delay_found", "Integer"),
+                ("reference_lead", "Integer"),
             ),
             leg_encoder_bindings={"legs_only": True},
+            sensor_bindings=(
+                "noise_position",
+                "noise_angle",
+                "noise_velocity",
+                "noise_angular_rate",
+                "noise_leg",
+                "noise_leg_rate",
+                "leg_rates_from_lengths",
+            ),
             delay_parameter="input_delay",
+            delay_found="loop_delay_found",
+            delay_in_use="loop_delay",
             feedback_time="solve_time",
             preparation_time="preparation_time",
             status="status",
@@ -124,24 +150,32 @@ def controller_for_fmu(model_identifier: str) -> ControllerKind | None:
     return next((kind for kind in CONTROLLERS.values() if kind.model_identifier == model_identifier), None)
 
 
-def step_order_warnings(components: Iterable[tuple[str, str, dict[str, Any]]], algorithm: str) -> list[str]:
-    """Why a controller will track worse in this step order than it could: a delay setting that does not fit.
+DELAY_EVIDENCE_ROWS = 50
+"""Last rows of a run in which the delay found must hold for a warning about a fixed setting."""
 
-    ``components`` are ``(name, FMU model identifier, bound parameters)``; ``algorithm`` is
-    ``"gauss-seidel"`` or ``"jacobi"``, whose loop is one sample slower.
+
+def delay_warnings(frame: pd.DataFrame, components: Iterable[tuple[str, str, dict[str, Any]]]) -> list[str]:
+    """Where a controller's fixed delay setting disagrees with the delay its run found.
+
+    ``components`` are ``(name, FMU model identifier, bound parameters)``; ``frame`` is the
+    run's results, with the controllers' recorded ``delay_found`` outputs.
     """
-    expected = 1 if algorithm == "jacobi" else 0
     warnings = []
     for name, model_identifier, parameters in components:
         kind = controller_for_fmu(model_identifier)
-        if kind is None or kind.delay_parameter is None:
+        if kind is None or kind.delay_parameter is None or kind.delay_found is None:
             continue
-        delay = parameters.get(kind.delay_parameter, 0)
-        if delay != expected:
+        fixed = int(parameters.get(kind.delay_parameter, -1))
+        column = f"{name}.{kind.delay_found}"
+        if fixed < 0 or column not in frame or len(frame) <= DELAY_EVIDENCE_ROWS:
+            continue
+        found = frame[column].to_numpy()[-DELAY_EVIDENCE_ROWS:]
+        if np.all(found == found[0]) and int(found[0]) != fixed:
+            delay = int(found[0])
             warnings.append(
-                f"{name}: {kind.delay_parameter} = {delay} but the run steps in {algorithm} order, which delays "
-                f"the loop by {expected} sample{'s' if expected != 1 else ''}: the {kind.label} predicts its forces "
-                f"acting at the wrong time and tracks far worse; bind {kind.delay_parameter} = {expected}"
+                f"{name}: {kind.delay_parameter} = {fixed} but the run shows a loop delay of {delay} "
+                f"sample{'s' if delay != 1 else ''}: the {kind.label} predicts its forces acting at the wrong "
+                f"time and tracks worse; bind {kind.delay_parameter} = {delay}, or -1 to follow the delay found"
             )
     return warnings
 

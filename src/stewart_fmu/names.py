@@ -28,7 +28,11 @@ REFERENCE_POSE_NAMES = tuple(f"{name}_ref" for name in POSE_NAMES)
 REFERENCE_RATE_NAMES = tuple(f"{name}_ref" for name in RATE_NAMES)
 """... and its rate."""
 DISTURBANCE_NAMES = tuple(f"Fd{i}" for i in range(1, 7))
-"""The NMPC FMU's estimate of the leg-force disturbance (N)."""
+"""The NMPC FMU's estimate of the leg-force disturbance (N) ..."""
+DISTURBANCE_RATE_NAMES = tuple(f"dFd{i}" for i in range(1, 7))
+"""... and of its rate (N/s)."""
+ESTIMATE_NAMES = tuple(f"{name}_est" for name in STATE_NAMES)
+"""The NMPC FMU's estimate of the state at its last measurement's instant."""
 MEASURED_SUFFIX = "_measured"
 """What the Sensors FMU appends to a channel's name for its output."""
 

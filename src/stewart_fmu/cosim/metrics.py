@@ -106,7 +106,23 @@ def compute_metrics(frame: pd.DataFrame) -> dict[str, float | int | None]:
     kind = timed_controller(frame.columns, CONTROLLER)
     if kind is not None:
         metrics.update(_timing_metrics(frame, kind))
+        metrics.update(_delay_metrics(frame, kind))
     return metrics
+
+
+def _delay_metrics(frame: pd.DataFrame, kind: ControllerKind) -> dict[str, float | int]:
+    """The loop delay the controller predicted with at the end, how often it changed, and when last."""
+    column = f"{CONTROLLER}.{kind.delay_in_use}"
+    if kind.delay_in_use is None or column not in frame or len(frame) < 2:
+        return {}
+    delays = frame[column].to_numpy()[1:]  # row 0: after initialization, before the first step
+    changes = np.flatnonzero(np.diff(delays))
+    times = frame["time"].to_numpy()[1:]
+    return {
+        "loop_delay_samples": int(delays[-1]),
+        "loop_delay_switches": int(changes.size),
+        "loop_delay_settled_s": float(times[changes[-1] + 1] - frame["time"].iloc[0]) if changes.size else 0.0,
+    }
 
 
 def _timing_metrics(frame: pd.DataFrame, kind: ControllerKind) -> dict[str, float | int]:

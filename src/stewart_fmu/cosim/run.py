@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from stewart_fmu.controllers import controller_for_fmu, step_order_warnings
+from stewart_fmu.controllers import controller_for_fmu, delay_warnings
 from stewart_fmu.cosim.engines import engine
 from stewart_fmu.cosim.master import StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics, has_tracking
@@ -70,27 +70,34 @@ def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = No
     swap_fmus(scenario, options.fmus)
     label = controller_label(scenario)
     order = runner.step_order(scenario, options.algorithm)
-    warnings = scenario_warnings(scenario, order)
-    for message in warnings:
-        if options.warn is not None:
-            options.warn(message)
-        else:
-            print(f"warning: {message}", file=sys.stderr)
     with ResultsFolder(out, RESULTS_FILE) as results:
         try:
             frame = runner.run(scenario, order, options, results.stream)
         except StoppedRunError as stopped:
             results.finish(stopped.frame)
-            write_run(stopped.frame, out, scenario.name, label, stopped.failure(), warnings)
+            write_run(
+                stopped.frame,
+                out,
+                scenario.name,
+                label,
+                stopped.failure(),
+                run_warnings(scenario, stopped.frame, options),
+            )
             raise
         results.finish(frame)
-        metrics = write_run(frame, out, scenario.name, label, warnings=warnings)
+        metrics = write_run(frame, out, scenario.name, label, warnings=run_warnings(scenario, frame, options))
     return frame, metrics
 
 
-def scenario_warnings(scenario: Scenario, algorithm: str) -> list[str]:
-    """What will make this run track worse than it could (a controller's delay setting against the step order)."""
-    return step_order_warnings(((c.name, c.source.stem, c.parameters) for c in scenario.components), algorithm)
+def run_warnings(scenario: Scenario, frame: pd.DataFrame, options: RunOptions) -> list[str]:
+    """What made this run track worse than it could (a controller's fixed delay against the one its data show), told."""
+    warnings = delay_warnings(frame, ((c.name, c.source.stem, c.parameters) for c in scenario.components))
+    for message in warnings:
+        if options.warn is not None:
+            options.warn(message)
+        else:
+            print(f"warning: {message}", file=sys.stderr)
+    return warnings
 
 
 def controller_label(scenario: Scenario) -> str:

@@ -12,6 +12,7 @@ from typing import Any
 
 from pythonfmu.enums import Fmi2Status
 
+from stewart_fmu.control import kalman
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import LIBRARY_FILE, LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
@@ -29,6 +30,8 @@ from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.names import (
     DISTURBANCE_NAMES,
+    DISTURBANCE_RATE_NAMES,
+    ESTIMATE_NAMES,
     FORCE_NAMES,
     LEG_NAMES,
     LEG_RATE_NAMES,
@@ -43,6 +46,9 @@ from stewart_fmu.names import (
 _SOLVE_TIME = "solve_time"
 _PREPARATION_TIME = "preparation_time"
 _STATUS = "status"
+_LOOP_DELAY = "loop_delay"
+_DELAY_FOUND = "loop_delay_found"
+_REFERENCE_LEAD = "reference_lead"
 _MEASURED = (*POSE_NAMES, *RATE_NAMES)
 
 
@@ -60,6 +66,28 @@ def _variables() -> list[Variable]:
             "output",
             "N",
             "Estimated disturbance force on leg {index}: what the prediction adds to its force (offset_free)",
+        ),
+        *group(DISTURBANCE_RATE_NAMES, "output", "N/s", "Estimated rate of the disturbance force on leg {index}"),
+        *group(
+            ESTIMATE_NAMES,
+            "output",
+            POSE_UNITS + RATE_UNITS,
+            "The Kalman filter's estimate of {name} at the last measurement's instant (offset_free)",
+        ),
+        Variable(_LOOP_DELAY, "output", 0, "", "Loop delay predicted with (samples): input_delay, or the one found"),
+        Variable(
+            _DELAY_FOUND,
+            "output",
+            0,
+            "",
+            "Loop delay whose one-step predictions fit the measurements best (samples, held with hysteresis)",
+        ),
+        Variable(
+            _REFERENCE_LEAD,
+            "output",
+            0,
+            "",
+            "Samples the reference preview starts ahead (2 in Jacobi order: the reference and the forces are late)",
         ),
         Variable(_SOLVE_TIME, "output", 0.0, "s", "Wall time of the last step's feedback phase, inputs to forces"),
         Variable(
@@ -147,7 +175,14 @@ class NMPC(CoreSlave):
             step_size,
         )
         values.update(zip(FORCE_NAMES, (float(f) for f in result.force), strict=True))
-        values.update(zip(DISTURBANCE_NAMES, (float(d) for d in core.memory.disturbance), strict=True))
+        memory = core.memory
+        values.update(zip(DISTURBANCE_NAMES, (float(d) for d in memory.disturbance), strict=True))
+        estimate = memory.estimate
+        values.update(zip(DISTURBANCE_RATE_NAMES, (float(r) for r in estimate[kalman.RATE]), strict=True))
+        values.update(zip(ESTIMATE_NAMES, (float(x) for x in estimate[kalman.STATE]), strict=True))
+        values[_LOOP_DELAY] = int(memory.loop_delay)
+        values[_DELAY_FOUND] = int(memory.delay_found)
+        values[_REFERENCE_LEAD] = core.reference_lead()
         values[_SOLVE_TIME] = result.solve_time
         values[_STATUS] = int(result.status)
         if result.message:  # the QP failed, or a first step's plan did not converge
