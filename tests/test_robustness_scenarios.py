@@ -14,9 +14,9 @@ from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.run import run_scenario_folder
 from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
-from stewart_fmu.names import FORCE_NAMES
-from stewart_fmu.studies.catalogue import scenario_xml
-from stewart_fmu.studies.robustness import CASES, FOLDER, robustness_names, robustness_xml
+from stewart_fmu.names import CONTROLLER, FORCE_NAMES
+from stewart_fmu.studies.catalogue import LoopSpec, scenario_xml, system_xml
+from stewart_fmu.studies.robustness import CASES, FOLDER, ROBUST_CONTROLLERS, robustness_names, robustness_xml
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -34,7 +34,7 @@ def _robustness(folder: Path, fmu_dir: Path, name: str) -> Path:
 def test_committed_robustness_scenarios_are_what_the_generator_writes() -> None:
     committed = sorted(path.name for path in (REPO / "scenarios" / FOLDER).iterdir())
     assert committed == sorted(robustness_names())
-    assert len(committed) == 4 * len(CASES) * 2
+    assert len(committed) == 4 * len(CASES) * len(ROBUST_CONTROLLERS)
     for name in committed:
         assert (REPO / "scenarios" / FOLDER / name / SSD_FILE).read_text() == robustness_xml(name), name
         load_scenario(REPO / "scenarios" / FOLDER / name)  # a valid SSP 1.0 system
@@ -58,30 +58,35 @@ def test_leg_encoders_only_give_the_same_loop_as_the_measured_pose(tmp_path: Pat
     assert np.abs(pose[forces].to_numpy()).max() > 1.0
 
 
-def test_a_jacobi_run_with_the_delay_setting_at_zero_warns(tmp_path: Path, fmu_dir: Path) -> None:
-    folder = _write(tmp_path, "circle_nmpc", scenario_xml("circle", "nmpc", str(fmu_dir)))
+def test_a_fixed_delay_that_the_run_contradicts_is_warned_about_after_it(tmp_path: Path, fmu_dir: Path) -> None:
+    fixed = LoopSpec("circle", "nmpc", parameters={CONTROLLER: {"input_delay": 0}})
+    folder = _write(tmp_path, "fixed", system_xml("circle_nmpc", [fixed], str(fmu_dir), 1.0))
     warnings: list[str] = []
-    _, metrics = run_scenario_folder(folder, tmp_path / "out", RunOptions(0.2, "jacobi", False, warnings.append))
-    assert len(warnings) == 1 and "input_delay = 0" in warnings[0] and "bind input_delay = 1" in warnings[0]
-    assert metrics["warnings"] == warnings
+    _, metrics = run_scenario_folder(folder, tmp_path / "out", RunOptions(1.0, "jacobi", False, warnings.append))
+    assert len(warnings) == 1 and "input_delay = 0" in warnings[0] and "loop delay of 1 sample" in warnings[0]
+    assert metrics["warnings"] == warnings and metrics["loop_delay_samples"] == 0
+    # Left to find it, the NMPC finds Jacobi's one sample at once, and nothing is said.
+    folder = _write(tmp_path, "found", scenario_xml("circle", "nmpc", str(fmu_dir)))
     quiet: list[str] = []
-    scenario = _robustness(tmp_path, fmu_dir, "circle_jacobi_nmpc")
-    _, metrics = run_scenario_folder(scenario, tmp_path / "quiet", RunOptions(0.2, None, False, quiet.append))
+    _, metrics = run_scenario_folder(folder, tmp_path / "quiet", RunOptions(1.0, "jacobi", False, quiet.append))
     assert quiet == [] and "warnings" not in metrics
+    assert metrics["loop_delay_samples"] == 1 and metrics["loop_delay_switches"] == 0
 
 
 def test_robustness_command_runs_the_push_case_and_writes_the_table(tmp_path: Path, fmu_dir: Path, capsys) -> None:
     scenarios = tmp_path / "scenarios"
-    for controller in ("nmpc", "pid"):
+    for controller in ROBUST_CONTROLLERS:
         _robustness(scenarios / FOLDER, fmu_dir, f"circle_push_{controller}")
     out = tmp_path / "robustness"
     argv = ["robustness", "--scenarios", str(scenarios), "--out", str(out), "--trajectory", "circle"]
     assert main([*argv, "--case", "push", "--stop-time", "8", "--workers", "2", "--no-progress"]) == 0
     table = pd.read_csv(out / "robustness.csv")
-    assert list(table["controller"]) == ["NMPC", "PID"]
-    nmpc = table.iloc[0]
+    assert list(table["controller"]) == [kind.label for kind in ROBUST_CONTROLLERS.values()]
+    nmpc, paper = table.iloc[0], table.iloc[2]
     recovery = next(column for column in table.columns if column.startswith("recovery"))
-    assert 0.0 < nmpc[recovery] < 0.5  # the push is felt and recovered from within 0.5 s
+    assert 0.0 < nmpc[recovery] < 0.25  # the push is felt and recovered from within 0.25 s
+    assert paper["steady error, last 2 s (mm)"] > 0.1  # the paper's bias leaves an offset under a force
+    assert nmpc["delay switches"] == 0
     assert nmpc["steady error, last 2 s (mm)"] < 0.03
     assert nmpc["max |F| (N)"] <= 20.0
     assert (out / "robustness.png").stat().st_size > 10_000
@@ -95,13 +100,19 @@ def test_robustness_command_refuses_an_unknown_case_in_one_line(tmp_path: Path, 
     assert "earthquake" in error and "payload" in error and len(error.splitlines()) == 1
 
 
-@pytest.mark.parametrize("case", ["payload", "noise"])
+ROBUSTNESS_TARGETS = {"payload": 5e-5, "noise": 3e-5, "sine": 5e-5, "jacobi": 1.25e-5, "delay2": 1.25e-5}
+"""RMS position error after 1 s (m) on circle_osc: the issue's targets (1.25 x the 10 um of the nominal case)."""
+
+
+@pytest.mark.parametrize("case", list(ROBUSTNESS_TARGETS))
 def test_nmpc_meets_its_robustness_target_through_the_fmus(tmp_path: Path, fmu_dir: Path, case: str) -> None:
-    frame = Master(load_scenario(_robustness(tmp_path, fmu_dir, f"circle_osc_{case}_nmpc")), progress=False).run(3.0)
+    scenario = load_scenario(_robustness(tmp_path, fmu_dir, f"circle_osc_{case}_nmpc"))
+    frame = Master(scenario, scenario.algorithm or "gauss-seidel", progress=False).run(3.0)
     from stewart_fmu.cosim.metrics import compute_metrics
 
     metrics = compute_metrics(frame)
-    bound = {"payload": 1e-4, "noise": 2e-4}[case]
+    bound = ROBUSTNESS_TARGETS[case]
+    assert metrics["loop_delay_switches"] <= (1 if case in ("jacobi", "delay2") else 0)
     assert metrics["rms_position_error_after_1s_m"] < bound
     assert metrics["max_abs_force_N"] <= 20.0
     assert json.dumps(metrics)  # plain data

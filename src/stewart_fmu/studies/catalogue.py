@@ -103,6 +103,9 @@ class LoopSpec:
         """Parameter bindings per component: (name, SSP type, value)."""
         kind = self.kind
         controller = {**kind.bindings, **(kind.leg_encoder_bindings if self.legs_only else {})}
+        if self.sensors:  # what the controller assumes of its measurement: what the Sensors do
+            sensors = self.parameters.get(SENSORS, {})
+            controller.update({name: sensors[name] for name in kind.sensor_bindings if name in sensors})
         parameters: dict[str, list[tuple[str, str, Any]]] = {TRAJECTORY: [("trajectory", "String", self.trajectory)]}
         if controller:
             parameters[CONTROLLER] = [(n, value_type(v), v) for n, v in controller.items()]

@@ -2,13 +2,16 @@
 
 A case changes one thing against the reference scenarios: the plant's payload and friction,
 an external wrench (a step, a sine), sensor noise on leg encoders, a leg-encoder-only
-measurement, or the Jacobi step order. The scenarios ``<trajectory>_<case>_<controller>`` are
-written beside the reference ones, in ``scenarios/robustness/``; ``stewart-fmu robustness``
-runs them all as one sweep and writes the table and figures
-(:mod:`stewart_fmu.studies.robustness_report`).
+measurement, the Jacobi step order, a measurement delay; or several at once (``combined``).
+The scenarios ``<trajectory>_<case>_<controller>`` are written beside the reference ones, in
+``scenarios/robustness/``; ``stewart-fmu robustness`` runs them all as one sweep and writes the
+table and figures (:mod:`stewart_fmu.studies.robustness_report`).
 
-For a fair comparison, the PID of every case saturates at the NMPC's force bound with its
-anti-windup (the reference PID scenarios are the paper's, unsaturated).
+The controllers (:data:`ROBUST_CONTROLLERS`) are the NMPC with its defaults, the PID and the
+NMPC as the paper has it (the bias of eqs. 13-14, no estimator, no delay search). For a fair
+comparison, the PID of every case saturates at the NMPC's force bound with its anti-windup (the
+reference PID scenarios are the paper's, unsaturated). Nothing about the step order or the delay
+is bound: the NMPC finds them.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stewart_fmu.controllers import CONTROLLERS
+from stewart_fmu.controllers import CONTROLLERS, ControllerKind
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.names import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS
@@ -59,14 +62,15 @@ class RobustnessCase:
     controller_parameters: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def loop(self, trajectory: str, controller: str) -> LoopSpec:
-        """The closed loop of this case for one trajectory and controller."""
+        """The closed loop of this case for one trajectory and controller (of :data:`ROBUST_CONTROLLERS`)."""
+        variant = ROBUST_CONTROLLERS[controller]
         parameters = {component: dict(values) for component, values in self.parameters.items()}
-        bound = {**ROBUST_CONTROLLER.get(controller, {}), **self.controller_parameters.get(controller, {})}
+        bound = {**variant.bindings, **self.controller_parameters.get(controller, {})}
         if bound:
             parameters[CONTROLLER] = bound
         return LoopSpec(
             trajectory,
-            controller,
+            variant.controller,
             parameters=parameters,
             disturbance=DISTURBANCE in parameters,
             sensors=SENSORS in parameters,
@@ -74,30 +78,46 @@ class RobustnessCase:
         )
 
 
-ROBUST_CONTROLLER: dict[str, dict[str, Any]] = {"pid": {"saturate": True, "F_limit": 20.0}}
-"""Bindings of every case's controller: the PID saturated at the NMPC's 20 N, with anti-windup."""
+@dataclass(frozen=True)
+class RobustController:
+    """A controller of the study: a controller FMU (:data:`CONTROLLERS`) with bindings of its own."""
+
+    controller: str
+    label: str
+    bindings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def kind(self) -> ControllerKind:
+        """Its controller FMU's row of the controller table."""
+        return CONTROLLERS[self.controller]
+
+
+ROBUST_CONTROLLERS: dict[str, RobustController] = {
+    "nmpc": RobustController("nmpc", "NMPC"),
+    "pid": RobustController("pid", "PID", {"saturate": True, "F_limit": 20.0}),
+    "paper": RobustController("nmpc", "NMPC as in the paper", {"offset_free": False, "bias_correction": True}),
+}
+"""The study's controllers by the last part of their scenario names: the NMPC with its defaults,
+the PID saturated at the NMPC's 20 N (with anti-windup), and the paper's NMPC (the bias of
+eqs. 13-14 instead of the Kalman filter)."""
+PAYLOAD = {
+    "m_platform": 1.95,
+    "c_prismatic": 2.0,
+    "f_coulomb_prismatic": 0.4,
+    "tau_coulomb_universal": 0.01,
+    "tau_coulomb_spherical": 0.01,
+}
+"""30 % more platform mass and every friction doubled (the plant's parameters)."""
+ENCODER_NOISE = {"noise_leg": 1e-5, "leg_rates_from_lengths": True, "seed": 1}
+"""10 um of white noise on the leg lengths, the rates their differences (the Sensors' parameters)."""
+PUSH = {"profile": 1, "amplitude_Fx": 5.0, "start_time": PUSH_START_S}
+"""A 5 N step force along x (the Disturbance's parameters)."""
 
 CASES: dict[str, RobustnessCase] = {
     case.name: case
     for case in (
-        RobustnessCase(
-            "payload",
-            "payload +30 % mass, friction x2",
-            {
-                PLATFORM: {
-                    "m_platform": 1.95,
-                    "c_prismatic": 2.0,
-                    "f_coulomb_prismatic": 0.4,
-                    "tau_coulomb_universal": 0.01,
-                    "tau_coulomb_spherical": 0.01,
-                }
-            },
-        ),
-        RobustnessCase(
-            "push",
-            f"5 N step push along x at {PUSH_START_S:g} s",
-            {DISTURBANCE: {"profile": 1, "amplitude_Fx": 5.0, "start_time": PUSH_START_S}},
-        ),
+        RobustnessCase("payload", "payload +30 % mass, friction x2", {PLATFORM: PAYLOAD}),
+        RobustnessCase("push", f"5 N step push along x at {PUSH_START_S:g} s", {DISTURBANCE: PUSH}),
         RobustnessCase(
             "sine",
             "3 N sine force along x and y at 1 Hz",
@@ -111,15 +131,16 @@ CASES: dict[str, RobustnessCase] = {
                 }
             },
         ),
-        RobustnessCase(
-            "noise",
-            "10 um leg-encoder noise, legs only",
-            {SENSORS: {"noise_leg": 1e-5, "leg_rates_from_lengths": True, "seed": 1}},
-            legs_only=True,
-        ),
+        RobustnessCase("noise", "10 um leg-encoder noise, legs only", {SENSORS: ENCODER_NOISE}, legs_only=True),
         RobustnessCase("legs", "leg encoders only", legs_only=True),
+        RobustnessCase("jacobi", "Jacobi step order", algorithm="jacobi"),
+        RobustnessCase("delay2", "measurement delay 2 samples", {SENSORS: {"delay_samples": 2}}),
         RobustnessCase(
-            "jacobi", "Jacobi step order", algorithm="jacobi", controller_parameters={"nmpc": {"input_delay": 1}}
+            "combined",
+            "payload, encoder noise, Jacobi order and the push",
+            {PLATFORM: PAYLOAD, SENSORS: ENCODER_NOISE, DISTURBANCE: PUSH},
+            legs_only=True,
+            algorithm="jacobi",
         ),
     )
 }
@@ -131,7 +152,7 @@ def robustness_names() -> list[str]:
         f"{trajectory}_{case}_{controller}"
         for trajectory in TRAJECTORIES
         for case in CASES
-        for controller in CONTROLLERS
+        for controller in ROBUST_CONTROLLERS
     ]
 
 

@@ -6,8 +6,10 @@ progress bar, failed runs kept as rows, ``--resume``), their results kept. Then:
 - ``robustness.csv`` and ``robustness.md``: one row per trajectory, case and controller,
   with the RMS and the largest position error after 1 s, the largest force, the steady error
   (the mean over the last 2 s), the recovery time after the push, the NMPC's median feedback
-  time (the runs share the cores: ``make bench`` times it alone) and how the run ended;
-- ``robustness.png``: the RMS error per case, NMPC against PID, one panel per trajectory;
+  time (the runs share the cores: ``make bench`` times it alone), the loop delay it found and
+  how often that changed, and how the run ended;
+- ``robustness.png``: the RMS error per case, NMPC against PID and the paper's NMPC, one panel
+  per trajectory;
 - ``robustness_push.png``: the position error around the push, per trajectory.
 """
 
@@ -22,13 +24,19 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from stewart_fmu.controllers import CONTROLLERS  # noqa: E402
 from stewart_fmu.cosim.metrics import RECOVERY_BAND_M, tracking_errors  # noqa: E402
 from stewart_fmu.cosim.run import RESULTS_FILE
 from stewart_fmu.cosim.run_figures import save_figure  # noqa: E402
 from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
 from stewart_fmu.files import write_text_atomically
-from stewart_fmu.studies.robustness import CASES, FOLDER, PUSH_START_S, robustness_names, split_name  # noqa: E402
+from stewart_fmu.studies.robustness import (  # noqa: E402
+    CASES,
+    FOLDER,
+    PUSH_START_S,
+    ROBUST_CONTROLLERS,
+    robustness_names,
+    split_name,
+)
 from stewart_fmu.studies.tables import markdown_table  # noqa: E402
 from stewart_fmu.sweep.runner import KEPT, run_sweep  # noqa: E402
 from stewart_fmu.sweep.spec import Sweep, SweepError, sweep_runs  # noqa: E402
@@ -42,6 +50,8 @@ _COLUMNS = (
     ("mean_position_error_last_2s_m", "steady error, last 2 s (mm)", 1e3),
     ("recovery_time_s", f"recovery to {RECOVERY_BAND_M * 1e3:g} mm (s)", 1.0),
     ("solve_time_median_s", "NMPC feedback, median (ms)", 1e3),
+    ("loop_delay_samples", "loop delay (samples)", 1),
+    ("loop_delay_switches", "delay switches", 1),
 )
 
 
@@ -83,7 +93,7 @@ def robustness_table(rows: pd.DataFrame) -> pd.DataFrame:
         entry = {
             "trajectory": trajectory,
             "case": CASES[case].title,
-            "controller": CONTROLLERS[controller].label,
+            "controller": ROBUST_CONTROLLERS[controller].label,
             "run": STATUS_COMPLETED
             if row["status"] == STATUS_COMPLETED
             else f"failed at {row.get('failure_time_s', float('nan')):.2f} s",
@@ -96,7 +106,7 @@ def robustness_table(rows: pd.DataFrame) -> pd.DataFrame:
 
 
 def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
-    """The RMS error after 1 s per case, NMPC against PID, one panel per trajectory (log scale; hatched: failed)."""
+    """The RMS error after 1 s per case and controller, one panel per trajectory (log scale; hatched: failed)."""
     rms = _COLUMNS[0][1]
     trajectories = list(dict.fromkeys(table["trajectory"]))
     cases = list(dict.fromkeys(table["case"]))
@@ -149,8 +159,8 @@ def plot_push(rows: pd.DataFrame, out: Path, path: Path) -> Path | None:
         position, _ = tracking_errors(frame)
         window = (frame["time"] >= PUSH_START_S - 0.5) & (frame["time"] <= PUSH_START_S + 2.0)
         trajectory, _, controller = split_name(row["scenario"])
-        style = "-" if controller == "nmpc" else "--"
-        label = f"{trajectory}, {CONTROLLERS[controller].label}"
+        style = {"nmpc": "-", "pid": "--"}.get(controller, ":")
+        label = f"{trajectory}, {ROBUST_CONTROLLERS[controller].label}"
         ax.plot(frame["time"][window], 1e3 * position[window], style, label=label)
     ax.axvline(PUSH_START_S, color="grey", lw=0.8)
     ax.axhline(RECOVERY_BAND_M * 1e3, color="grey", lw=0.8, ls=":")
