@@ -199,8 +199,8 @@ def test_missing_scenario_folder_fails_with_one_clear_line(tmp_path: Path, capsy
     assert len(error) == 1 and "SystemStructure.ssd: not found" in error[0]
 
 
-# The NMPC with its delay setting for Jacobi order: left at 0 the loop is badly tuned and
-# amplifies the engines' last-digit differences (2.4e-9 after 1 s instead of 1e-11).
+# The NMPC finds Jacobi order's delay; told a wrong one, its loop is badly tuned and amplifies
+# the engines' last-digit differences (2.4e-9 after 1 s instead of 1e-11).
 @pytest.mark.parametrize(("name", "seconds"), [("circle_osc_pid", 3.0), ("eight_jacobi_nmpc", 1.0)])
 def test_libcosim_agrees_with_the_master_in_jacobi_order(
     tmp_path: Path, fmu_dir: Path, name: str, seconds: float

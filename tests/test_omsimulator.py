@@ -71,3 +71,28 @@ print("simulated", flush=True)
     assert result.returncode == 0, (result.returncode, result.stdout[-3000:], result.stderr[-3000:])
     assert "simulated" in result.stdout
     assert "fmi2Terminate: refused, the process's Python interpreter has been finalized" in result.stderr
+
+
+def test_an_exported_archive_of_the_nmpc_tracks_in_omsimulator_as_in_our_master(tmp_path: Path, fmu_dir: Path) -> None:
+    # The reference scenario as it is, nothing bound for OMSimulator's Jacobi order: the NMPC
+    # finds the sample of delay, tracks as in our master's Gauss-Seidel order, and agrees with
+    # our master's Jacobi order (before: millimetres off, drifting 1e-5 m apart within 2 s).
+    from test_loop_delay_hosts import TOLERANCE
+
+    from stewart_fmu.cosim.metrics import compute_metrics
+    from stewart_fmu.cosim.ssp_archive import load_scenario_archive
+
+    seconds = 2.0
+    folder = _scenario(tmp_path, fmu_dir, "circle_osc_nmpc")
+    archive = write_archive(load_scenario(folder), tmp_path / "circle_osc_nmpc.ssp")
+    theirs = run_omsimulator(load_scenario_archive(archive), seconds)
+    ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds)
+    gauss_seidel = Master(load_scenario(folder), "gauss-seidel", progress=False).run(seconds)
+    compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
+    assert np.abs(theirs[compared].to_numpy() - ours[compared].iloc[1:].to_numpy()).max() < 1e-9
+    rms = {
+        name: compute_metrics(frame)["rms_position_error_after_1s_m"]
+        for name, frame in (("oms", theirs), ("gs", gauss_seidel))
+    }
+    assert rms["oms"] < TOLERANCE * rms["gs"]
+    assert theirs["controller.loop_delay"].iloc[-1] == 1

@@ -5,7 +5,10 @@ fmpy 0.3.32's container writer needs two corrections, both measured: it writes
 ``Float64``), and its runtime reserves value reference 0 for time, so the container's first
 variable is a placeholder called ``time``. Every output that the scenario records becomes a
 container output ``<component>.<variable>``; the scenario's parameter bindings become the
-container's parameters, with the bound values as their start values.
+container's parameters, with the bound values as their start values. The model description
+declares the units it uses and lists every output as an output and an initial unknown (with
+no dependencies given: each may depend on every parameter), so that ``fmpy validate`` finds no
+problem and ``simulate_fmu`` runs it as it is.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from pathlib import Path
 
 from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
-from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
+from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unit, Unknown
 
 from stewart_fmu.cosim.components import describe_component, read_description
 from stewart_fmu.cosim.ssp import load_scenario, scenario_inputs, value_text
@@ -73,6 +76,8 @@ def export_container(folder: Path, output: Path) -> Path:
         grouped[key].startConnectors.append(variables[c.start_element][c.start_connector])
         grouped[key].endConnectors.append(variables[c.end_element][c.end_connector])
 
+    outputs = [v for v in model_variables if v.causality == "output"]
+    units = sorted({v.unit for v in model_variables if v.unit})
     description = ModelDescription(
         fmiVersion="2.0",
         modelName=scenario.name,
@@ -83,6 +88,9 @@ def export_container(folder: Path, output: Path) -> Path:
             startTime=str(scenario.start_time), stopTime=str(scenario.stop_time), stepSize=str(scenario.step_size)
         ),
         modelVariables=model_variables,
+        unitDefinitions=[Unit(name=unit) for unit in units],
+        outputs=[Unknown(variable=v) for v in outputs],
+        initialUnknowns=[Unknown(variable=v) for v in outputs],
     )
     configuration = Configuration(
         parallelDoStep=False,
