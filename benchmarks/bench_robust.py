@@ -1,10 +1,12 @@
-"""Robust-control benchmark (`make bench`): the offset-free NMPC against the paper's, in one process.
+"""Robust-control benchmark (`make bench`): the NMPC with its estimator against the paper's, in one process.
 
 On the nominal closed loop (the plant's compiled step, from rest at home, each trajectory),
-the paper's controller (the bias of eqs. 13-14, no disturbance model) is the baseline and
-the offset-free default is compared with it: the time per step (feedback, and with the
-preparation) and the RMS position error after 1 s, as ratios. The robustness targets
-themselves go through the FMUs: ``stewart-fmu robustness`` (``make robustness``).
+the paper's controller (the bias of eqs. 13-14, no estimator, no delay search) is the baseline
+and the default (the Kalman filter and the loop-delay search) is compared with it: the time
+per step (feedback, and with the preparation) and the RMS position error after 1 s, as
+ratios. Then the parts the estimator and the delay search add, each as a share of the
+default's median step. The robustness targets themselves go through the FMUs:
+``stewart-fmu robustness`` (``make robustness``).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import timeit
 import numpy as np
 from bench_nmpc import closed_loop, compiled_plant_step
 
+from stewart_fmu.control import kalman
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
@@ -23,6 +26,7 @@ from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.trajectories import TRAJECTORIES
 
 PAPER = NmpcSettings(offset_free=False, bias_correction=True)
+TRAJECTORIES_LAST = list(TRAJECTORIES)[-1]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -69,33 +73,53 @@ def main(argv: list[str] | None = None) -> None:
         f"  median over the trajectories: feedback {np.median(feedback_ratios):.2f} x, "
         f"with the preparation {np.median(step_ratios):.2f} x the paper's NMPC"
     )
-    print("what the offset-free NMPC adds per step (mean of 2000 calls on the data of a running loop)")
+    step = float(np.median([np.median(run["times"]) for run in runs["offset-free"]]))
+    print(
+        f"what the estimator and the delay search add per step (mean of 2000 calls on the data of a running "
+        f"loop), as a share of the default's median step ({step * 1e3:.3f} ms, {TRAJECTORIES_LAST})"
+    )
     for name, seconds in added_parts(functions, plant_step).items():
-        print(f"  {name:62s} {seconds * 1e6:7.1f} us")
+        print(f"  {name:70s} {seconds * 1e6:7.1f} us  {seconds / step:6.1%}")
 
 
 def added_parts(functions: NmpcFunctions, plant_step: object) -> dict[str, float]:
-    """Wall time of each part the disturbance model and the delay add, after 50 steps of trajectory II."""
+    """Wall time of each part the estimator and the delay search add, after 50 steps of trajectory II."""
     controller = Nmpc(functions=functions)
     closed_loop(controller, "circle_osc", 50, "parts", plant_step)
-    state, force = controller.memory.states[0].copy(), controller.memory.previous_force
+    memory = controller.memory
+    state, force = memory.states[0].copy(), memory.previous_force
+    settings = controller.settings
     calls = 2000
 
     def per_call(action) -> float:
         return timeit.timeit(action, number=calls) / calls
 
+    def learn() -> None:
+        memory.gain, memory.hypothesis_predictions = gain, predictions  # (as the preparation left them)
+        controller._learn(state)
+
+    controller.prepare_next()
     saved = controller.snapshot()
-    learn = per_call(lambda: controller._learn(state))
-    controller.restore(saved)
-    return {
-        "feedback: the estimate from the prediction error, prepared ends moved": learn,
-        "feedback, input_delay = 1: the measurement propagated (one RK4 interval)": per_call(
-            lambda: controller._one_interval(state, force)
+    gain, predictions = memory.gain, memory.hypothesis_predictions
+    transition = kalman.transition(memory.predicted_transition, memory.predicted_sensitivity, settings.sample_time)
+    noise = kalman.measurement_noise(settings, None)
+    parts = {
+        "feedback: the filter's update, the delay hypotheses scored": per_call(learn),
+        "feedback, a loop delay of 1: the estimate propagated (one RK4 interval)": per_call(
+            lambda: controller._one_interval(state, force, memory.disturbance)
+        ),
+        "preparation: the filter's gain and covariance for the next measurement": per_call(
+            lambda: kalman.prepare_update(memory.covariance, transition, controller._process_noise, noise)
+        ),
+        "preparation: each delay hypothesis's prediction (6 RK4 intervals)": per_call(
+            lambda: controller._delay_search.predict(memory, controller.p, settings.sample_time)
         ),
         "preparation: the pseudo-inverse of the prediction's sensitivity": per_call(
-            lambda: np.linalg.pinv(controller.memory.predicted_sensitivity)
+            lambda: np.linalg.pinv(memory.predicted_sensitivity)
         ),
     }
+    controller.restore(saved)
+    return parts
 
 
 if __name__ == "__main__":

@@ -442,13 +442,6 @@ class Nmpc:
             )
         memory.predicted_inverse = None
 
-    def _exact_next(self, x0: np.ndarray, force: np.ndarray) -> np.ndarray:
-        return (
-            self.functions.interval(x0, force + self.memory.disturbance, self.p, self.settings.sample_time)
-            .full()
-            .ravel()
-        )
-
     def _one_interval(
         self, state: np.ndarray, force: np.ndarray, disturbance: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -483,6 +476,7 @@ class Nmpc:
         return time.perf_counter() - start
 
     def _prepare_next(self) -> None:
+        """:meth:`prepare_next`'s work (each part is skipped when it is done already)."""
         memory, s = self.memory, self.settings
         self.solver.prepare_next(memory)
         if memory.predicted_sensitivity is not None and memory.predicted_inverse is None:
