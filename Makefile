@@ -33,7 +33,7 @@ compare: fmus
 	$(BIN)/stewart-fmu compare --out results
 
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto  # (pytest-xdist: one worker per core)
 
 bench: fmus
 	$(BIN)/python benchmarks/bench_plant.py

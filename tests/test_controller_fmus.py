@@ -18,6 +18,9 @@ from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.platform import HOME_POSE
 from stewart_fmu.names import (
+    DISTURBANCE_NAMES,
+    DISTURBANCE_RATE_NAMES,
+    ESTIMATE_NAMES,
     FORCE_NAMES,
     LEG_NAMES,
     LEG_RATE_NAMES,
@@ -35,7 +38,11 @@ CONTRACT = {
     "PID": (REFERENCE_POSE_NAMES + LEG_NAMES + LEG_RATE_NAMES, FORCE_NAMES),
     "NMPC": (
         REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES + POSE_NAMES + RATE_NAMES + LEG_NAMES + LEG_RATE_NAMES,
-        FORCE_NAMES + ("solve_time", "preparation_time", "status") + tuple(f"Fd{i}" for i in range(1, 7)),
+        FORCE_NAMES
+        + ("solve_time", "preparation_time", "status", "loop_delay", "loop_delay_found", "reference_lead")
+        + DISTURBANCE_NAMES
+        + DISTURBANCE_RATE_NAMES
+        + ESTIMATE_NAMES,
     ),
     "Disturbance": ((), WRENCH_NAMES),
     "Sensors": (PLANT_OUTPUT_NAMES, tuple(f"{name}_measured" for name in PLANT_OUTPUT_NAMES)),

@@ -225,11 +225,20 @@ def test_prepared_and_cold_first_steps_agree_over_the_first_second(
     assert np.abs(runs[0]["poses"] - runs[1]["poses"]).max() < 1e-6  # m, rad
 
 
+def _cold_first_step_in_jacobi_order(
+    functions: NmpcFunctions, settings: NmpcSettings | None, state: np.ndarray, pose: np.ndarray, rate: np.ndarray
+) -> np.ndarray:
+    """The forces of a first step solved cold, told the reference set before it (Jacobi order)."""
+    nmpc = Nmpc(settings, functions=functions)
+    nmpc.prepare(state + 1e-6, pose, rate)  # prepared for another state: the step starts cold
+    return nmpc.step(state, pose, rate).force
+
+
 def test_first_step_solved_ahead_is_used_for_exactly_its_inputs(nmpc_functions: NmpcFunctions) -> None:
     # In Jacobi order the first step's inputs are the initial ones: the prepared result is
     # returned without a QP, and it is the cold step's result.
     state, (pose, rate, _) = np.r_[HOME, np.zeros(6)], get_trajectory("eight").evaluate(0.0)
-    cold = Nmpc(functions=nmpc_functions).step(state, pose[0], rate[0])
+    cold = _cold_first_step_in_jacobi_order(nmpc_functions, None, state, pose[0], rate[0])
     prepared = Nmpc(functions=nmpc_functions)
     prepared.prepare(state, pose[0], rate[0])
     qp_calls = []
@@ -237,7 +246,7 @@ def test_first_step_solved_ahead_is_used_for_exactly_its_inputs(nmpc_functions: 
     prepared.solver.qp.solve = lambda *args: qp_calls.append(1) or solve_qp(*args)
     first = prepared.step(state, pose[0], rate[0])
     assert not qp_calls
-    assert np.array_equal(first.force, cold.force) and first.iterations == cold.iterations > 1
+    assert np.array_equal(first.force, cold) and first.iterations > 1
     prepared.step(state, pose[0], rate[0])
     assert len(qp_calls) == 1  # the next step is an ordinary real-time iteration
     # Other inputs, or new settings since the preparation: the first step is solved cold.
@@ -248,8 +257,9 @@ def test_first_step_solved_ahead_is_used_for_exactly_its_inputs(nmpc_functions: 
         if change == "settings":
             other.set_settings(heavier)
         moved = state + (1e-9 if change == "state" else 0.0)
-        fresh = Nmpc(heavier if change == "settings" else None, functions=nmpc_functions)
-        assert np.array_equal(other.step(moved, pose[0], rate[0]).force, fresh.step(moved, pose[0], rate[0]).force)
+        settings = heavier if change == "settings" else None
+        fresh = _cold_first_step_in_jacobi_order(nmpc_functions, settings, moved, pose[0], rate[0])
+        assert np.array_equal(other.step(moved, pose[0], rate[0]).force, fresh)
 
 
 def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcFunctions) -> None:
