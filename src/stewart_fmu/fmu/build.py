@@ -1,9 +1,9 @@
 """Build the project's FMUs (``make fmus``): PythonFMU, then three fixes to the archive.
 
-1. ``modelDescription.xml``: units from each adapter's variable table (PythonFMU writes
-   none) and ``ModelStructure/InitialUnknowns`` for the outputs (PythonFMU 0.7.0 leaves it
-   out, which ``fmpy validate`` reports). Outputs only change in ``doStep``, so they depend on
-   no input: ``dependencies=""``.
+1. ``modelDescription.xml``: units and allowed ranges (``min``, ``max``) from each adapter's
+   variable table (PythonFMU writes neither) and ``ModelStructure/InitialUnknowns`` for the
+   outputs (PythonFMU 0.7.0 leaves it out, which ``fmpy validate`` reports). Outputs only
+   change in ``doStep``, so they depend on no input: ``dependencies=""``.
 2. ``binaries/linux64``: the status shim (``status_shim.c``, compiled with gcc) becomes
    ``<model>.so`` and loads PythonFMU's library beside it, so that errors reach the host as
    fmi2Error. Without gcc the FMU keeps PythonFMU's binary and a warning says so.
@@ -50,20 +50,27 @@ ADAPTER_MODULES = tuple(recipe.module for recipe in RECIPES.values())
 
 
 def patch_model_description(xml: bytes, variables: Iterable[Variable]) -> bytes:
-    """Add units and ``InitialUnknowns`` to a PythonFMU ``modelDescription.xml``."""
+    """Add units, ranges (``min``, ``max``) and ``InitialUnknowns`` to a PythonFMU ``modelDescription.xml``."""
     root = ElementTree.fromstring(xml)
-    units = {v.name: v.unit for v in variables}
-    used = sorted({unit for unit in units.values() if unit})
+    variables = list(variables)
+    used = sorted({v.unit for v in variables if v.unit})
     if used:
         definitions = ElementTree.Element("UnitDefinitions")
         for unit in used:
             ElementTree.SubElement(definitions, "Unit", name=unit)
         position = list(root).index(root.find("CoSimulation")) + 1
         root.insert(position, definitions)
+    declared = {v.name: v for v in variables}
     for scalar in root.find("ModelVariables"):
+        variable = declared.get(scalar.get("name"))
         real = scalar.find("Real")
-        if real is not None and units.get(scalar.get("name")):
-            real.set("unit", units[scalar.get("name")])
+        if real is not None and variable is not None and variable.unit:
+            real.set("unit", variable.unit)
+        number = real if real is not None else scalar.find("Integer")
+        if number is not None and variable is not None:
+            for attribute, bound in (("min", variable.low), ("max", variable.high)):
+                if bound is not None:
+                    number.set(attribute, repr(float(bound)) if real is not None else str(int(bound)))
     structure = root.find("ModelStructure")
     outputs = structure.find("Outputs")
     if outputs is not None:

@@ -7,6 +7,7 @@ to add units to ``modelDescription.xml`` (PythonFMU 0.7.0 writes none).
 from __future__ import annotations
 
 import dataclasses
+import math
 import weakref
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -36,6 +37,8 @@ class Variable:
     tunable : bool
         For parameters: may change between steps (``tunable``) or only before
         initialization (``fixed``).
+    low, high : float or None
+        The allowed range, written as ``min`` and ``max`` (None: unbounded on that side).
 
     """
 
@@ -45,6 +48,8 @@ class Variable:
     unit: str
     description: str
     tunable: bool = False
+    low: float | None = None
+    high: float | None = None
 
 
 def register_variables(
@@ -123,10 +128,16 @@ def declared_variables(declared: type, names: Iterable[str] | None = None, tunab
             spec.metadata["unit"],
             spec.metadata["description"],
             tunable=tunable,
+            low=_finite(spec.metadata.get("low")),
+            high=_finite(spec.metadata.get("high")),
         )
         for spec in dataclasses.fields(declared)
         if wanted is None or spec.name in wanted
     ]
+
+
+def _finite(bound: float | None) -> float | None:
+    return bound if bound is not None and math.isfinite(bound) else None
 
 
 def platform_parameter_variables(names: Iterable[str] | None = None) -> list[Variable]:
