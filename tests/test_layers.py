@@ -18,7 +18,7 @@ LAYERS = (
     ("native",),
     ("make_fmus", "cosim"),
     ("sweep",),
-    ("studies",),
+    ("studies", "describe"),
     ("cli",),
 )
 """docs/design.md's layers, bottom first: a part imports only its own layer and those below."""

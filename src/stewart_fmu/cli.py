@@ -288,6 +288,13 @@ def _export_ssp(args: argparse.Namespace) -> None:
     print(f"wrote {written} (libcosim, ecos, OMSimulator and `stewart-fmu run {out}` open it)")
 
 
+def _info(args: argparse.Namespace) -> None:
+    from stewart_fmu.describe.info import info
+
+    form = "json" if args.json else "markdown" if args.markdown else "text"
+    print(info(args.target, form))
+
+
 def _env(args: argparse.Namespace) -> None:
     from stewart_fmu.fmu.python_env import embedding_environment
 
@@ -475,6 +482,13 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.set_defaults(run=_export_ssp)
 
     _add_study_commands(commands)
+
+    info = commands.add_parser("info", help="list an FMU's variables, or a scenario's components and wiring")
+    info.add_argument("target", type=_path, help="an .fmu file, a scenario folder or an .ssp archive")
+    form = info.add_mutually_exclusive_group()
+    form.add_argument("--json", action="store_true", help="as JSON")
+    form.add_argument("--markdown", action="store_true", help="as Markdown tables")
+    info.set_defaults(run=_info)
 
     env = commands.add_parser("env", help="print the environment a non-Python host needs to run the FMUs")
     env.set_defaults(run=_env)
