@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: all demo fmus compare robustness crosscheck test bench lint clean sweep-payload
+.PHONY: all demo fmus compare robustness crosscheck test bench lint clean sweep-payload docs
 
 all: demo
 
@@ -54,6 +54,10 @@ sweep-payload: fmus
 # Every scenario in libcosim, in ecos and in the project's master (Jacobi order), 20 s each.
 crosscheck: fmus
 	$(BIN)/python benchmarks/crosscheck_libcosim.py
+
+# The generated tables of docs/contract.md and docs/variables.md (a test fails when they drift).
+docs: fmus
+	$(BIN)/python -m stewart_fmu.describe.docs fmus docs
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -76,7 +76,7 @@ def test_gravity_is_the_gradient_of_the_potential_energy() -> None:
 
 
 def test_friction_is_each_joints_friction_through_its_rate_jacobian() -> None:
-    # Q_f = sum (dr/dq')^T f(r) over the 18 joints (SPEC.md section 3), each rate r from the
+    # Q_f = sum (dr/dq')^T f(r) over the 18 joints (docs/contract.md section 3), each rate r from the
     # pose-coordinate kinematics here; the model works it out per leg in leg space.
     import casadi as ca
 

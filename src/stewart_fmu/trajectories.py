@@ -1,4 +1,4 @@
-"""Reference trajectories of the paper's Table 2 (SPEC.md section 4), in metres about home.
+"""Reference trajectories of the paper's Table 2 (docs/contract.md section 4), in metres about home.
 
 Each trajectory gives the pose, its rate and its acceleration in closed form, so that the
 reference preview and the inverse dynamics need no numerical differentiation.
@@ -14,9 +14,6 @@ import numpy as np
 
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import HOME_HEIGHT_M
-
-"""FMU names of the reference pose (SPEC.md section 6): ``x_ref`` .. ``yaw_ref``."""
-"""FMU names of the reference rates: ``vx_ref`` .. ``dyaw_ref``."""
 
 _AMPLITUDE_X = 0.07
 _AMPLITUDE_EIGHT = 0.07

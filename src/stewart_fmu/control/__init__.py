@@ -1,1 +1,1 @@
-"""Controllers of the platform: PID in joint space and NMPC (SPEC.md section 5)."""
+"""Controllers of the platform: PID in joint space and NMPC (docs/contract.md section 5)."""

@@ -1,4 +1,4 @@
-"""Nonlinear model predictive control of the platform (the paper's eqs. 12-17, SPEC.md section 5).
+"""Nonlinear model predictive control of the platform (the paper's eqs. 12-17, docs/contract.md section 5).
 
 One real-time iteration per sample (a Gauss-Newton SQP step, warm started from the shifted
 previous plan):
@@ -147,7 +147,7 @@ class Nmpc:
     Parameters
     ----------
     settings : NmpcSettings, optional
-        Weights, bounds, horizon (SPEC.md defaults when omitted).
+        Weights, bounds, horizon (the defaults of docs/contract.md when omitted).
     params : PlatformParameters, optional
         Parameters of the prediction model (independent of the plant's).
     functions : NmpcFunctions, optional

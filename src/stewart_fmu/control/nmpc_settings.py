@@ -1,4 +1,4 @@
-"""Settings of the NMPC (SPEC.md section 5): weights, bounds and horizon, one declaration each.
+"""Settings of the NMPC (docs/contract.md section 5): weights, bounds and horizon, one declaration each.
 
 The field names are the NMPC FMU's parameter names. The paper's weights (eqs. 18-19) are
 read in its display units, pose error in centimetres and degrees and forces in newtons, and

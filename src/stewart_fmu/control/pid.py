@@ -1,4 +1,4 @@
-"""The paper's PID in joint space (SPEC.md section 5): one loop per leg.
+"""The paper's PID in joint space (docs/contract.md section 5): one loop per leg.
 
 Reference pose -> inverse kinematics -> reference leg lengths ``L_ref``; with ``e = L_ref - L``,
 ``F_i = kp e_i + ki int(e_i) dt + kd e_i'``, sampled every step. The error rate is

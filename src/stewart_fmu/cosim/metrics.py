@@ -1,4 +1,4 @@
-"""Tracking metrics of a scenario run (SPEC.md section 7), from its results table."""
+"""Tracking metrics of a scenario run (docs/contract.md section 7), from its results table."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Reading a scenario: a folder with a plain SSP 1.0 ``SystemStructure.ssd`` (SPEC.md section 7).
+"""Reading a scenario: a folder with a plain SSP 1.0 ``SystemStructure.ssd`` (docs/contract.md section 7).
 
 :func:`load_scenario` reads any such SSD with fmpy's reader (which validates it against the
 SSP schema) and adds what that reader leaves out: the ``DefaultExperiment`` (start and stop

@@ -24,7 +24,11 @@ def _variables() -> list[Variable]:
         *group(REFERENCE_POSE_NAMES, "output", POSE_UNITS, "Reference pose coordinate {name} in the base frame"),
         *group(REFERENCE_RATE_NAMES, "output", RATE_UNITS, "Time derivative {name} of the reference pose"),
         Variable(
-            _NAME, "parameter", "circle", "", "Trajectory of SPEC.md section 4: circle, circle_osc, eight, eight_osc"
+            _NAME,
+            "parameter",
+            "circle",
+            "",
+            "Trajectory (docs/contract.md section 4): circle, circle_osc, eight, eight_osc",
         ),
         Variable(
             _NUMBER,

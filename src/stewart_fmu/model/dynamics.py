@@ -1,4 +1,4 @@
-"""The improved Lagrangian dynamics of the Stewart platform (the paper's eqs. 6-11, SPEC.md 3).
+"""The improved Lagrangian dynamics of the Stewart platform (the paper's eqs. 6-11, docs/contract.md section 3).
 
 ``M(q) q'' + N(q, q') + G(q) + Q_f(q, q') = J(q)^T F + E(q)^T w``
 

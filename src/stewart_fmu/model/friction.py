@@ -1,4 +1,4 @@
-"""The friction laws of the Stewart platform's joints (SPEC.md section 3).
+"""The friction laws of the Stewart platform's joints (docs/contract.md section 3).
 
 Each joint's friction acts against that joint's own rate ``r`` (linear in ``q'``) and is
 mapped through the rate's Jacobian, ``Q_f += (dr/dq')^T f(r)`` (``leg_space.py`` does that per

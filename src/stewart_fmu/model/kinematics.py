@@ -1,4 +1,4 @@
-"""Kinematics of the 6-UPS Stewart platform as CasADi expressions (SPEC.md section 1, 3).
+"""Kinematics of the 6-UPS Stewart platform as CasADi expressions (docs/contract.md sections 1 and 3).
 
 Everything here builds symbolic expressions from a pose ``q = [x, y, z, roll, pitch, yaw]``
 (m, rad), its rates ``q'`` and a parameter vector; :mod:`stewart_fmu.model.model` turns them

@@ -1,4 +1,4 @@
-"""Physical parameters of the Stewart platform (SPEC.md sections 1-3).
+"""Physical parameters of the Stewart platform (docs/contract.md, sections 1-3).
 
 :class:`PlatformParameters` is the one declaration of every physical value: its field names
 are the FMU parameter names, and each field's metadata gives the unit, the description and
@@ -54,7 +54,7 @@ def _angle(default: float, what: str) -> Any:
 class PlatformParameters:
     """Every physical value of the platform model, in SI units (joint angles in degrees).
 
-    The defaults are SPEC.md's (the paper's Table 1 and the values the spec fixes).
+    The defaults are the paper's Table 1 and the values docs/contract.md fixes.
     """
 
     r_base: float = declare(0.5, "m", "Radius of the base joint circle", 0.0, 10.0, low_open=True)
@@ -141,7 +141,7 @@ class PlatformParameters:
 
         Besides each parameter's own range: ``L_min < L_max``; each pod's centre of mass
         lies on the leg (``d <= L_min``); the platform inertia satisfies the triangle
-        inequality of a rigid body; ``I_pod_axial <= 2 I_pod_transverse`` (SPEC.md section 2:
+        inequality of a rigid body; ``I_pod_axial <= 2 I_pod_transverse`` (docs/contract.md section 2:
         the largest axial inertia a rigid body with these transverse inertias can have).
         """
         validate_declared(self)

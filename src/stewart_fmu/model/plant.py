@@ -82,7 +82,7 @@ class Plant:
     Parameters
     ----------
     model : StewartPlatformModel, optional
-        Model and parameters (SPEC.md defaults when omitted).
+        Model and parameters (the defaults of docs/contract.md when omitted).
     q0, qd0 : array_like, optional
         Initial pose (m, rad) and rates (m/s, rad/s); home at rest by default.
     stroke_is_error : bool

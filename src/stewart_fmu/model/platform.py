@@ -41,7 +41,7 @@ class StewartPlatformModel:
     Parameters
     ----------
     params : PlatformParameters, optional
-        Physical parameters; SPEC.md's defaults when omitted.
+        Physical parameters; the defaults when omitted.
     functions : StewartModel, optional
         Already built CasADi functions to share (they do not depend on the parameters).
 
