@@ -1,7 +1,7 @@
 """The package as a user installs it: a wheel (not editable) in a fresh virtual environment.
 
-`pip install .` must give a working tool: the FMUs it builds carry the status shim (whose
-header the wheel must ship) and run a scenario from there.
+`pip install .` must give a working tool: `init` makes a working folder whose FMUs carry the
+status shim (whose header the wheel must ship) and whose scenarios run from there.
 """
 
 from __future__ import annotations
@@ -43,14 +43,17 @@ def test_installed_wheel_builds_fmus_with_the_shim_and_runs_a_scenario(installed
     # Not the checkout's code: the installed package, from a folder outside the repository.
     where = _run([str(installed / "python"), "-c", "import stewart_fmu; print(stewart_fmu.__file__)"], tmp_path)
     assert "site-packages" in where.stdout and str(REPO) not in where.stdout
-    build = _run([tool, "build-fmus", "PID", "Trajectory", "StewartPlatform", "--out", "fmus"], tmp_path)
-    assert "warning" not in build.stderr, build.stderr  # no shim or compiled library missing
-    for fmu in ("PID", "Trajectory", "StewartPlatform"):
+    # `init` gives a pip user the checkout's folders: FMUs built, scenarios, sweeps, sample inputs.
+    init = _run([tool, "init", "work"], tmp_path)
+    assert "warning" not in init.stderr, init.stderr  # no shim or compiled library missing
+    tmp_path = tmp_path / "work"
+    for fmu in ("PID", "Trajectory", "StewartPlatform", "NMPC"):
         with zipfile.ZipFile(tmp_path / "fmus" / f"{fmu}.fmu") as archive:
             members = archive.namelist()
         assert f"binaries/linux64/{fmu}_pythonfmu.so" in members  # the status shim is in front of PythonFMU's
         assert not any(m.startswith("resources/stewart_fmu/cosim/") or m.endswith("cli.py") for m in members)
-    _run([tool, "write-scenarios", "--out", "scenarios"], tmp_path)
+    for wanted in ("sweeps/quick.toml", "examples/plant_forces.csv", "scenarios/robustness/circle_push_nmpc"):
+        assert (tmp_path / wanted).exists(), wanted
     run = _run([tool, "run", "scenarios/circle_pid", "--stop-time", "1", "--no-progress", "--out", "out"], tmp_path)
     assert "RMS position error" in run.stdout
     rows = (tmp_path / "out" / "results.csv").read_text().splitlines()

@@ -161,6 +161,19 @@ def _build_fmus(args: argparse.Namespace) -> None:
         raise StewartError("FMU build failed (see above)")
 
 
+def _init(args: argparse.Namespace) -> None:
+    from stewart_fmu.studies.working_folder import init_folder
+
+    def build(fmus: Path) -> None:
+        _build_fmus(argparse.Namespace(names=[], out=fmus))
+
+    init_folder(args.folder, build)
+    print(
+        f"ready: cd {shlex.quote(str(args.folder))} && stewart-fmu run scenarios/circle_osc_nmpc "
+        "(then compare, robustness, sweep sweeps/quick.toml)"
+    )
+
+
 def _warn(message: str) -> None:
     print(f"warning: {message}", file=sys.stderr)
 
@@ -269,8 +282,12 @@ def _write_scenarios(args: argparse.Namespace) -> None:
     from stewart_fmu.studies.catalogue import write_scenarios
     from stewart_fmu.studies.robustness import write_robustness_scenarios
 
-    for path in [*write_scenarios(args.out), *write_robustness_scenarios(args.out)]:
+    fmus = args.fmus or args.out.resolve().parent / "fmus"
+    for path in [*write_scenarios(args.out, fmus), *write_robustness_scenarios(args.out, fmus)]:
         print(f"wrote {path}")
+    print(f"their FMUs are expected in {fmus}")
+    if not (fmus / "StewartPlatform.fmu").is_file():
+        _warn(f"no FMUs in {fmus} yet; build them with `stewart-fmu build-fmus --out {shlex.quote(str(fmus))}`")
 
 
 def _export_fmu(args: argparse.Namespace) -> None:
@@ -417,7 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    build = commands.add_parser("build-fmus", help="build the FMUs into fmus/ (what `make fmus` runs)")
+    build = commands.add_parser("build-fmus", help="build the FMUs into fmus/ (or --out)")
     build.add_argument("names", nargs="*", help="FMUs to build (default: all)")
     build.add_argument("--out", type=_folder, default=Path("fmus"))
     build.set_defaults(run=_build_fmus)
@@ -468,6 +485,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     scenarios = commands.add_parser("write-scenarios", help="(re)write the eight reference scenarios' SSD files")
     scenarios.add_argument("--out", type=_folder, default=Path("scenarios"))
+    scenarios.add_argument("--fmus", type=_path, help="folder of the FMUs (default: fmus beside --out)")
+
+    init = commands.add_parser("init", help="a working folder: the FMUs built, scenarios, sweeps and sample inputs")
+    init.add_argument("folder", type=_folder, help="folder to make (it must not hold fmus, scenarios, ...)")
+    init.set_defaults(run=_init)
     scenarios.set_defaults(run=_write_scenarios)
 
     export = commands.add_parser("export-fmu", help="write a whole scenario as one FMU (fmpy's container FMU)")

@@ -132,7 +132,7 @@ class Scenario:
             if not component.source.is_file():
                 raise ScenarioError(
                     f"scenario {self.name}: component {component.name!r}: FMU not found: {component.source} "
-                    "(build the FMUs with `make fmus`)"
+                    f"(build them with `stewart-fmu build-fmus --out {component.source.parent}`)"
                 )
 
     def component(self, name: str) -> ComponentSpec | None:
@@ -196,7 +196,10 @@ def load_scenario(folder: Path | str) -> Scenario:
     folder = Path(folder)
     path = folder / SSD_FILE
     if not path.is_file():
-        raise ScenarioError(f"{path}: not found (a scenario is a folder holding {SSD_FILE})")
+        raise ScenarioError(
+            f"{path}: not found (a scenario is a folder holding {SSD_FILE}; `stewart-fmu init DIR` writes "
+            "the project's scenarios with their FMUs, `stewart-fmu write-scenarios` the scenarios alone)"
+        )
     text = path.read_bytes()
     try:
         root = ElementTree.fromstring(text)

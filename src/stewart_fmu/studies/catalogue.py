@@ -8,6 +8,7 @@ named ``default``, connectors only where wired, set or recorded.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -218,13 +219,28 @@ def scenario_names() -> list[str]:
     return [f"{trajectory}_{controller}" for trajectory in TRAJECTORIES for controller in CONTROLLERS]
 
 
-def write_scenarios(folder: Path) -> list[Path]:
-    """Write the eight reference scenarios into ``folder/<name>/SystemStructure.ssd``."""
+def fmu_folder_from(scenario: Path, fmus: Path) -> str:
+    """The SSD's path to the FMU folder ``fmus`` from the scenario folder ``scenario`` (relative, with ``/``)."""
+    return Path(os.path.relpath(Path(fmus).resolve(), Path(scenario).resolve())).as_posix()
+
+
+def write_scenarios(folder: Path, fmus: Path | None = None) -> list[Path]:
+    """Write the eight reference scenarios into ``folder/<name>/SystemStructure.ssd``.
+
+    Parameters
+    ----------
+    folder : Path
+        The scenarios' folder.
+    fmus : Path, optional
+        Where their FMUs are (default: ``fmus`` beside ``folder``).
+
+    """
+    fmus = Path(folder).resolve().parent / "fmus" if fmus is None else fmus
     written = []
     for name in scenario_names():
         trajectory, controller = name.rsplit("_", 1)
         target = folder / name / SSD_FILE
         target.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(target, scenario_xml(trajectory, controller))
+        write_text_atomically(target, scenario_xml(trajectory, controller, fmu_folder_from(target.parent, fmus)))
         written.append(target)
     return written

@@ -24,7 +24,7 @@ from stewart_fmu.controllers import CONTROLLERS, ControllerKind
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.names import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS
-from stewart_fmu.studies.catalogue import LoopSpec, system_xml
+from stewart_fmu.studies.catalogue import LoopSpec, fmu_folder_from, system_xml
 from stewart_fmu.trajectories import TRAJECTORIES
 
 FOLDER = "robustness"
@@ -170,12 +170,22 @@ def robustness_xml(name: str, fmu_folder: str = "../../../fmus", stop_time: floa
     return system_xml(name, [case.loop(trajectory, controller)], fmu_folder, stop_time, case.algorithm)
 
 
-def write_robustness_scenarios(scenarios: Path) -> list[Path]:
-    """Write every robustness scenario into ``scenarios/robustness/<name>/``."""
+def write_robustness_scenarios(scenarios: Path, fmus: Path | None = None) -> list[Path]:
+    """Write every robustness scenario into ``scenarios/robustness/<name>/``.
+
+    Parameters
+    ----------
+    scenarios : Path
+        The scenarios' folder.
+    fmus : Path, optional
+        Where their FMUs are (default: ``fmus`` beside ``scenarios``).
+
+    """
+    fmus = Path(scenarios).resolve().parent / "fmus" if fmus is None else fmus
     written = []
     for name in robustness_names():
         target = scenarios / FOLDER / name / SSD_FILE
         target.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(target, robustness_xml(name))
+        write_text_atomically(target, robustness_xml(name, fmu_folder_from(target.parent, fmus)))
         written.append(target)
     return written
