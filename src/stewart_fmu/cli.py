@@ -204,7 +204,9 @@ def _run_options(args: argparse.Namespace, engine: str = "master") -> RunOptions
     """A run's options from the command line."""
     from stewart_fmu.cosim.run_options import RunOptions
 
-    return RunOptions(args.stop_time, args.algorithm, not args.no_progress, _warn, engine, _fmu_swaps(args))
+    return RunOptions(
+        args.stop_time, args.algorithm, not args.no_progress, _warn, engine, _fmu_swaps(args), _settings(args)
+    )
 
 
 def _run(args: argparse.Namespace) -> None:
@@ -241,7 +243,7 @@ def _sweep(args: argparse.Namespace) -> None:
     if args.workers is not None and args.scheduler is not None:
         raise StewartError("--workers and --scheduler exclude each other (the scheduler's cluster has its workers)")
     start = time.perf_counter()
-    sweep = check_sweep(load_sweep(args.sweep))
+    sweep = check_sweep(load_sweep(args.sweep).with_settings(_settings(args)))
     out = args.out or Path("results") / "sweeps" / args.sweep.stem
     if not 0 < args.scheduler_timeout < math.inf:
         raise StewartError(f"--scheduler-timeout {args.scheduler_timeout:g} s; allowed: a time > 0 s")
@@ -265,6 +267,7 @@ def _robustness(args: argparse.Namespace) -> None:
     import time
 
     from stewart_fmu.studies.robustness_report import robustness_sweep, run_robustness
+    from stewart_fmu.sweep.check import check_sweep
     from stewart_fmu.sweep.spec import SweepError
     from stewart_fmu.sweep.task import STATUS_COMPLETED
 
@@ -272,6 +275,8 @@ def _robustness(args: argparse.Namespace) -> None:
         raise SweepError(f"--workers {args.workers}; allowed: 1 or more")
     start = time.perf_counter()
     sweep = robustness_sweep(args.scenarios, args.stop_time, args.trajectory, args.case)
+    if args.set:
+        sweep = check_sweep(sweep.with_settings(_settings(args)))
     table = run_robustness(sweep, args.out, args.workers, args.resume, not args.no_progress)
     failed = int((table["run"] != STATUS_COMPLETED).sum())
     elapsed = time.perf_counter() - start
@@ -360,9 +365,26 @@ def _file(text: str) -> Path:
     return path
 
 
+def _add_set_option(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="COMPONENT.VARIABLE=VALUE",
+        help="bind a parameter, typed as its FMU declares it, over the scenario's (repeatable)",
+    )
+
+
+def _settings(args: argparse.Namespace) -> dict[str, str]:
+    from stewart_fmu.cosim.overrides import parse_settings
+
+    return parse_settings(args.set)
+
+
 def _add_run_options(command: argparse.ArgumentParser) -> None:
     from stewart_fmu.cosim.master import ALGORITHMS
 
+    _add_set_option(command)
     command.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's, 20 s)")
     command.add_argument(
         "--algorithm", choices=ALGORITHMS, help="step order of the master (default gauss-seidel; libcosim: jacobi)"
@@ -401,6 +423,7 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     sweep = commands.add_parser("sweep", help="run a parameter sweep or Monte Carlo study on Dask (sweeps/*.toml)")
     sweep.add_argument("sweep", type=_path, help="sweep file (TOML), for example sweeps/payload.toml")
     sweep.add_argument("--out", type=_folder, help="output folder (default: results/sweeps/<sweep>)")
+    _add_set_option(sweep)
     sweep.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     sweep.add_argument("--scheduler", help="address of a running Dask scheduler, for example tcp://host:8786")
     sweep.add_argument(
@@ -422,6 +445,7 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     robust.add_argument("--stop-time", type=float, help="end of every run (s; default the scenarios' 20 s)")
     robust.add_argument("--trajectory", action="append", help="only this trajectory (repeatable)")
     robust.add_argument("--case", action="append", help="only this case (repeatable)")
+    _add_set_option(robust)
     robust.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     robust.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
     robust.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -11,6 +11,7 @@ from stewart_fmu.controllers import controller_for_fmu, delay_warnings
 from stewart_fmu.cosim.engines import engine
 from stewart_fmu.cosim.master import StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics, has_tracking
+from stewart_fmu.cosim.overrides import apply_settings
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
 from stewart_fmu.cosim.run_figures import plot_errors, plot_forces, plot_path_3d, plot_tracking
 from stewart_fmu.cosim.run_options import RunOptions
@@ -68,6 +69,7 @@ def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = No
     runner.check(options)
     scenario = load_any_scenario(folder)
     swap_fmus(scenario, options.fmus)
+    apply_settings(scenario, options.settings)
     label = controller_label(scenario)
     order = runner.step_order(scenario, options.algorithm)
     with ResultsFolder(out, RESULTS_FILE) as results:

@@ -34,6 +34,8 @@ class RunOptions:
         The co-simulation engine, a name of :data:`stewart_fmu.cosim.engines.ENGINES`.
     fmus : mapping
         Component name -> another FMU file for it (the SSD unchanged).
+    settings : mapping
+        ``component.variable`` -> value text, bound over the SSD's bindings (``--set``).
 
     """
 
@@ -43,6 +45,7 @@ class RunOptions:
     warn: Callable[[str], None] | None = None
     engine: str = "master"
     fmus: Mapping[str, Path] = field(default_factory=dict)
+    settings: Mapping[str, str] = field(default_factory=dict)
 
 
 EngineRun = Callable[[Scenario, str, RunOptions, Sink | None], pd.DataFrame]

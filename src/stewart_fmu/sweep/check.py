@@ -17,6 +17,7 @@ from typing import Any
 
 from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.host import FMICallException, FmuHost
+from stewart_fmu.cosim.overrides import typed_value
 from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
 from stewart_fmu.sweep.spec import Run, Sweep, SweepError
 
@@ -35,6 +36,16 @@ def _typed(key: str, kind: str, value: Any) -> Any:
     raise SweepError(
         f"{key} = {value!r} is not a value of its type; allowed: {'an' if kind[0] in 'IE' else 'a'} {kind}"
     )
+
+
+def _value(sweep: Sweep, key: str, kind: str, value: Any) -> Any:
+    """A run's value typed: a ``--set`` text as the command line types it, a sweep file's value as TOML gave it."""
+    if key in sweep.fixed:
+        try:
+            return typed_value(key, kind, value)
+        except ScenarioError as error:
+            raise SweepError(str(error)) from None
+    return _typed(key, kind, value)
 
 
 def _extremes(values: list[Any]) -> list[Any]:
@@ -68,7 +79,7 @@ def check_sweep(sweep: Sweep) -> Sweep:
         except ScenarioError as error:
             raise SweepError(f"scenario {Path(folder).name}: {error}") from None
         kinds: dict[str, str] = {}
-        for key in sweep.parameters:
+        for key in [*sweep.fixed, *sweep.parameters]:
             component_name, variable = key.split(".")
             spec = scenario.component(component_name)
             if spec is None:
@@ -86,11 +97,11 @@ def check_sweep(sweep: Sweep) -> Sweep:
                 )
             kinds[key] = declared.type
         runs = [
-            Run(folder, tuple((k, _typed(k, kinds[k], v)) for k, v in run.values), run.index)
+            Run(folder, tuple((k, _value(sweep, k, kinds[k], v)) for k, v in run.values), run.index)
             for run in sweep.runs
             if run.scenario == folder
         ]
-        for key in sweep.parameters:
+        for key in [*sweep.fixed, *sweep.parameters]:
             component_name = key.split(".")[0]
             spec = scenario.component(component_name)
             for value in _extremes([dict(run.values)[key] for run in runs]):

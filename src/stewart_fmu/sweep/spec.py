@@ -22,6 +22,7 @@ its scenario and values, so a resumed sweep recognises the runs it has already.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -80,11 +81,29 @@ class Sweep:
     seed: int = 0
     stop_time: float | None = None
     runs: list[Run] = field(default_factory=list)
+    fixed: dict[str, str] = field(default_factory=dict)
+    """``component.variable`` -> value text set in every run (``--set``), typed by :func:`check_sweep`."""
 
     @property
     def parameters(self) -> list[str]:
         """Every varied ``component.variable``, grid first."""
         return [*self.grid, *(name for name in self.random if name not in self.grid)]
+
+    def with_settings(self, settings: dict[str, str]) -> Sweep:
+        """The sweep with ``settings`` (``--set``) bound in every run.
+
+        Raises
+        ------
+        SweepError
+            A setting names a parameter the sweep varies.
+
+        """
+        varied = sorted(set(settings) & set(self.parameters))
+        if varied:
+            raise SweepError(f"--set {varied[0]}: the sweep varies it; set only what it does not vary")
+        sweep = dataclasses.replace(self, fixed={**self.fixed, **settings})
+        sweep.runs = sweep_runs(sweep)
+        return sweep
 
     def description(self) -> dict[str, Any]:
         """The sweep as resolved, for ``sweep.json``."""
@@ -97,6 +116,7 @@ class Sweep:
             "samples": self.samples,
             "seed": self.seed,
             "stop_time_s": self.stop_time,
+            "set": self.fixed,
             "runs": len(self.runs),
         }
 
@@ -239,7 +259,7 @@ def sweep_runs(sweep: Sweep) -> list[Run]:
     for scenario in sweep.scenarios:  # the same draws for every scenario: NMPC and PID side by side
         for point in points:
             for draw in draws:
-                values = {**dict(zip(names, point, strict=True)), **draw}
+                values = {**sweep.fixed, **dict(zip(names, point, strict=True)), **draw}
                 runs.append(Run(scenario, tuple(values.items()), len(runs)))
     seen: dict[str, Run] = {}
     for run in runs:  # one row file per run id: a repeated run would overwrite another's
