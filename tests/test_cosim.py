@@ -268,6 +268,31 @@ def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
     assert np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max() < 1e-12
 
 
+def test_every_fmu_and_container_claims_only_platforms_it_has_binaries_for(tmp_path: Path, fmu_dir: Path) -> None:
+    import zipfile
+
+    from fmpy import supported_platforms
+
+    fmi3_names = {"x86_64-linux": "linux64", "x86_64-windows": "win64", "x86_64-darwin": "darwin64"}
+
+    def folders(fmu: Path) -> set[str]:  # binaries/<platform>/<file>, in fmpy's names for FMI 2.0's platforms
+        with zipfile.ZipFile(fmu) as archive:
+            names = [n.split("/") for n in archive.namelist() if n.startswith("binaries/")]
+        return {fmi3_names.get(parts[1], parts[1]) for parts in names if len(parts) > 2 and parts[2]}
+
+    inner = {}
+    for fmu in fmu_dir.glob("*.fmu"):
+        claimed = set(supported_platforms(str(fmu))) - {"c-code"}
+        assert claimed and claimed == {p for p in folders(fmu) if p != "c-code"}, fmu.name  # each with its library
+        inner[fmu.stem] = claimed
+    folder = _scenario(tmp_path, fmu_dir, "circle_pid")
+    container = tmp_path / "circle_pid.fmu"
+    assert main(["export-fmu", str(folder), "--out", str(container)]) == 0
+    shared = inner["Trajectory"] & inner["PID"] & inner["StewartPlatform"]
+    assert set(supported_platforms(str(container))) == folders(container) == shared
+    assert "darwin64" not in shared  # (no inner FMU has a macOS binary)
+
+
 def test_two_plants_with_different_masses_in_one_run_stay_independent(tmp_path: Path, fmu_dir: Path) -> None:
     from stewart_fmu.studies.catalogue import LoopSpec, system_xml
 

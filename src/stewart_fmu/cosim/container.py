@@ -19,12 +19,13 @@ import uuid
 import zipfile
 from pathlib import Path
 
+from fmpy import supported_platforms
 from fmpy.container_fmu.cli import create_container_fmu
 from fmpy.container_fmu.config import Component, Configuration, Connection
 from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, Unit, Unknown
 
 from stewart_fmu.cosim.components import describe_component, read_description
-from stewart_fmu.cosim.ssp import load_scenario, scenario_inputs, value_text
+from stewart_fmu.cosim.ssp import ScenarioError, load_scenario, scenario_inputs, value_text
 from stewart_fmu.files import atomic_path, refuse_overwriting
 
 _CONFIG = "resources/container.json"
@@ -38,6 +39,27 @@ def _container_variable(name: str, source: ModelVariable, causality: str, start:
     if start is not None:
         variable.start = value_text(start)
     return variable
+
+
+def common_platforms(fmus: list[Path]) -> set[str]:
+    """The platforms (fmpy's names: ``linux64``, ``win64``, ``darwin64``) every FMU of ``fmus`` has a binary for.
+
+    Raises
+    ------
+    ScenarioError
+        They share none: a container could run nowhere.
+
+    """
+    shared = set.intersection(*({p for p in supported_platforms(str(fmu)) if p != "c-code"} for fmu in fmus))
+    if not shared:
+        raise ScenarioError(f"{', '.join(f.name for f in fmus)}: no platform has a binary of every one")
+    return shared
+
+
+def _binary_platform(member: str) -> str | None:
+    """The platform folder a member of the archive is in (``binaries/<platform>/...``), or None."""
+    parts = member.split("/")
+    return parts[1] if len(parts) > 2 and parts[0] == "binaries" and parts[1] else None
 
 
 def export_container(folder: Path, output: Path) -> Path:
@@ -99,6 +121,7 @@ def export_container(folder: Path, output: Path) -> Path:
         connections=list(grouped.values()),
         variableMappings=mappings,
     )
+    platforms = common_platforms([spec.source for spec in scenario.components])
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_container_") as temp:
@@ -112,6 +135,8 @@ def export_container(folder: Path, output: Path) -> Path:
             zipfile.ZipFile(written, "w", zipfile.ZIP_DEFLATED) as target,
         ):
             for item in source.infolist():
+                if _binary_platform(item.filename) not in (None, *platforms):
+                    continue  # fmpy's runtime for a platform some inner FMU has no binary for
                 data = source.read(item)
                 if item.filename == _CONFIG:
                     config = json.loads(data)
