@@ -142,6 +142,15 @@ def test_a_home_folder_out_is_expanded(tmp_path: Path, monkeypatch: pytest.Monke
     assert not (tmp_path / "~").exists()
 
 
-def test_version_is_printed() -> None:
+def test_version_is_printed_by_the_tool_and_every_command(capsys: pytest.CaptureFixture) -> None:
+    from importlib.metadata import version
+
+    from stewart_fmu.cli import build_parser
+
     result = subprocess.run([sys.executable, "-m", "stewart_fmu.cli", "--version"], capture_output=True, text=True)
-    assert result.returncode == 0 and result.stdout.startswith("stewart-fmu ")
+    assert result.returncode == 0 and result.stdout.strip() == f"stewart-fmu {version('stewart-fmu')}"
+    commands = next(a for a in build_parser()._actions if a.dest == "command").choices
+    for name in commands:
+        with pytest.raises(SystemExit) as exit_status:
+            main([name, "--version"])
+        assert exit_status.value.code == 0 and capsys.readouterr().out.strip().endswith(version("stewart-fmu")), name

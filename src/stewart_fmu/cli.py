@@ -538,6 +538,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     env = commands.add_parser("env", help="print the environment a non-Python host needs to run the FMUs")
     env.set_defaults(run=_env)
+    for command in {id(c): c for c in commands.choices.values()}.values():  # (an alias shares its parser)
+        command.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     return parser
 
 
