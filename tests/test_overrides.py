@@ -81,3 +81,27 @@ def test_a_sweep_binds_a_set_value_in_every_run_and_refuses_one_it_varies(
     assert "the sweep varies it" in capsys.readouterr().err
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "o3"), "--set", "controller.kd=x"]) == 1
     assert "controller.kd=x" in capsys.readouterr().err
+
+
+def test_the_nmpc_keeps_a_bound_set_from_the_command_line_and_the_plot_reads_it(tmp_path: Path, fmu_dir: Path) -> None:
+    from stewart_fmu.cosim.run import force_bounds
+    from stewart_fmu.studies.robustness import robustness_xml
+
+    folder = tmp_path / "circle_nmpc"
+    folder.mkdir()
+    (folder / SSD_FILE).write_text(scenario_xml("circle", "nmpc", fmu_folder=str(fmu_dir)))
+    out = tmp_path / "out"
+    command = ["run", str(folder), "--stop-time", "0.3", "--no-progress", "--out", str(out)]
+    assert main([*command, "--set", "controller.F_max=12"]) == 0
+    forces = pd.read_csv(out / "results.csv")[[f"platform.F{i}" for i in range(1, 7)]].to_numpy()
+    assert forces.max() <= 12 + 1e-6 and forces.max() > 11.9 and forces.min() < -19.9  # the circle's start needs both
+    scenario = load_scenario(folder)
+    assert force_bounds(scenario) == (-20.0, 20.0)
+    scenario.component("controller").bind("F_max", 12.0)
+    assert force_bounds(scenario) == (-20.0, 12.0)
+    pid = tmp_path / "pid"
+    pid.mkdir()
+    (pid / SSD_FILE).write_text(scenario_xml("circle", "pid", fmu_folder=str(fmu_dir)))
+    assert force_bounds(load_scenario(pid)) is None  # the paper's PID is unbounded
+    (pid / SSD_FILE).write_text(robustness_xml("circle_push_pid", fmu_folder=str(fmu_dir)))
+    assert force_bounds(load_scenario(pid)) == (-20.0, 20.0)  # saturated at F_limit

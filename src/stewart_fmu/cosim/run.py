@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
 import pandas as pd
 
 from stewart_fmu.controllers import controller_for_fmu, delay_warnings
+from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.engines import engine
 from stewart_fmu.cosim.master import StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics, has_tracking
@@ -30,6 +32,7 @@ def write_run(
     label: str,
     failure: dict[str, object] | None = None,
     warnings: list[str] | None = None,
+    bounds: tuple[float, float] | None = None,
 ) -> dict:
     """Write ``metrics.json`` (with the failure and the warnings, if any) and the PNG plots of one run into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -45,7 +48,7 @@ def write_run(
         plot_path_3d(runs, out / "path_3d.png", f"{title}: path")
         plot_errors(runs, out / "errors.png", f"{title}: tracking errors")
     if len(frame) >= 2 and "max_abs_force_N" in metrics:
-        plot_forces(frame, out / "forces.png", f"{title}: leg forces")
+        plot_forces(frame, out / "forces.png", f"{title}: leg forces", bounds)
     return strict_json(metrics)
 
 
@@ -84,10 +87,12 @@ def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = No
                 label,
                 stopped.failure(),
                 run_warnings(scenario, stopped.frame, options),
+                force_bounds(scenario),
             )
             raise
         results.finish(frame)
-        metrics = write_run(frame, out, scenario.name, label, warnings=run_warnings(scenario, frame, options))
+        warnings = run_warnings(scenario, frame, options)
+        metrics = write_run(frame, out, scenario.name, label, warnings=warnings, bounds=force_bounds(scenario))
     return frame, metrics
 
 
@@ -100,6 +105,27 @@ def run_warnings(scenario: Scenario, frame: pd.DataFrame, options: RunOptions) -
         else:
             print(f"warning: {message}", file=sys.stderr)
     return warnings
+
+
+def force_bounds(scenario: Scenario) -> tuple[float, float] | None:
+    """The controller's hard bounds on the leg forces (N) as the scenario sets them, or None where it has none.
+
+    Read from its FMU's parameters: ``F_min`` and ``F_max`` (the NMPC), or ``F_limit`` when
+    ``saturate`` is true (the PID), each the scenario's binding or the FMU's start value.
+    """
+    component = scenario.component(CONTROLLER)
+    if component is None:
+        return None
+    variables = describe_component(scenario, dataclasses.replace(component, connectors=[]))
+
+    def value(name: str) -> object:
+        return component.parameters.get(name, variables[name].start)
+
+    if "F_min" in variables and "F_max" in variables:
+        return float(value("F_min")), float(value("F_max"))
+    if "saturate" in variables and "F_limit" in variables and str(value("saturate")).lower() in ("true", "1"):
+        return -float(value("F_limit")), float(value("F_limit"))
+    return None
 
 
 def controller_label(scenario: Scenario) -> str:

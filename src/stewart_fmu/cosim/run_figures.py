@@ -82,15 +82,23 @@ def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
     return save_figure(fig, path, title)
 
 
-def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
-    """Leg forces (N) applied to the plant, and the controller's time per step where it records one."""
+def plot_forces(frame: pd.DataFrame, path: Path, title: str, bounds: tuple[float, float] | None = None) -> Path:
+    """Leg forces (N) applied to the plant with the controller's bounds, and its time per step (ms, log scale).
+
+    The time axis is logarithmic: a first step that converges from cold takes a hundred
+    ordinary ones, and would flatten them on a linear axis.
+    """
     kind = timed_controller(frame.columns)
     fig, axes = plt.subplots(2 if kind else 1, 1, figsize=(9, 7 if kind else 4.5), sharex=True, squeeze=False)
     ax = axes[0, 0]
     for name in FORCE_NAMES:
         ax.plot(frame["time"], frame[f"platform.{name}"], lw=1.0, label=name)
+    if bounds is not None:
+        for index, bound in enumerate(bounds):
+            label = f"bounds {bounds[0]:g}, {bounds[1]:g} N" if index == 0 else None
+            ax.axhline(bound, color="black", ls="--", lw=0.8, label=label)
     ax.set_ylabel("leg force (N)")
-    ax.legend(ncol=6, fontsize=8, loc="upper right")
+    ax.legend(ncol=7, fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
     if kind:
         ax_time = axes[1, 0]
@@ -100,8 +108,9 @@ def plot_forces(frame: pd.DataFrame, path: Path, title: str) -> Path:
             whole = feedback + 1e3 * frame[f"controller.{kind.preparation_time}"][1:]
             ax_time.plot(times, whole, lw=0.8, color="tab:orange", label="feedback + preparation")
         ax_time.plot(times, feedback, lw=0.8, color="tab:gray", label=f"feedback ({kind.feedback_time})")
-        ax_time.set_ylabel(f"{kind.label} time per step (ms)")
+        ax_time.set_yscale("log")
+        ax_time.set_ylabel(f"{kind.label} time per step (ms, log)")
         ax_time.legend(fontsize=8, loc="upper right")
-        ax_time.grid(alpha=0.3)
+        ax_time.grid(alpha=0.3, which="both")
     axes[-1, 0].set_xlabel("time (s)")
     return save_figure(fig, path, title)

@@ -16,7 +16,7 @@ from typing import Any
 from stewart_fmu.cosim.master import Master, StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json
-from stewart_fmu.cosim.run import RESULTS_FILE, controller_label, write_run
+from stewart_fmu.cosim.run import RESULTS_FILE, controller_label, force_bounds, write_run
 from stewart_fmu.cosim.ssp import load_scenario
 from stewart_fmu.errors import StewartError
 from stewart_fmu.sweep.spec import Run
@@ -65,7 +65,7 @@ def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None =
             out = Path(keep, run.run_id)
             with ResultsFolder(out, RESULTS_FILE) as results:
                 results.finish(frame)
-                write_run(frame, out, scenario.name, controller_label(scenario), failure)
+                write_run(frame, out, scenario.name, controller_label(scenario), failure, bounds=force_bounds(scenario))
     except StewartError as error:  # refused before any row (a binding, an FMU that will not load)
         row.update(status=STATUS_FAILED, error=str(error))
     if frame is not None and len(frame) >= 2:
