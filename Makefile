@@ -42,8 +42,8 @@ bench: fmus
 	$(BIN)/python benchmarks/long_run.py
 	$(BIN)/python benchmarks/bench_sweep.py
 
-# Every trajectory and controller off the nominal case: payload, push, sine, sensor noise,
-# leg encoders only, Jacobi order (48 runs of 20 s; results/robustness/robustness.md, figures).
+# Every trajectory and controller off the nominal case: payload, push, sine, sensor noise, legs,
+# Jacobi order, measurement delay, all combined (96 runs of 20 s; results/robustness/robustness.md).
 robustness: fmus
 	$(BIN)/stewart-fmu robustness --out results/robustness
 

@@ -118,6 +118,7 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
     width = 0.8 / len(controllers)
     for ax, trajectory in zip(axes.flat, trajectories, strict=False):
         part = table[table["trajectory"] == trajectory]
+        early = []  # runs that failed before 1 s: no RMS after 1 s to draw, said at the axis' foot
         for k, controller in enumerate(controllers):
             of = part[part["controller"] == controller].set_index("case")
             for i, case in enumerate(cases):
@@ -126,12 +127,17 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
                 failed = of.loc[case, "run"] != STATUS_COMPLETED
                 x = i + (k - (len(controllers) - 1) / 2) * width
                 value = of.loc[case, rms]
+                if failed and not np.isfinite(value):
+                    early.append((x, controller, str(of.loc[case, "run"])))
+                    continue
                 ax.bar(x, value, width, color=colours[controller], hatch="//" if failed else None, edgecolor="white")
                 if failed:
                     ax.annotate("failed", (x, value), ha="center", va="bottom", fontsize=7, rotation=90)
         ax.set_yscale("log")
         low, high = ax.get_ylim()
         ax.set_ylim(low, high * 6)  # room for the "failed" labels
+        for x, controller, run in early:
+            ax.annotate(run, (x, low), ha="center", va="bottom", fontsize=7, rotation=90, color=colours[controller])
         ax.set_xticks(np.arange(len(cases)), cases, rotation=25, ha="right", fontsize=8)
         ax.set_ylabel(rms)
         ax.set_title(TRAJECTORIES[trajectory].title if trajectory in TRAJECTORIES else trajectory)
@@ -140,7 +146,7 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
     for ax in list(axes.flat)[len(trajectories) :]:
         ax.set_visible(False)
     handles = [plt.Rectangle((0, 0), 1, 1, color=colours[c]) for c in controllers]
-    fig.legend(handles, controllers, loc="upper right", ncol=len(controllers))
+    fig.legend(handles, controllers, loc="upper center", bbox_to_anchor=(0.5, 0.965), ncol=len(controllers))
     title = "Off the nominal case: RMS position error after 1 s (hatched: the run failed; dashed: 0.1 mm)"
     return save_figure(fig, path, title)
 
