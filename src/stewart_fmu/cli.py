@@ -438,7 +438,8 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     sweep.set_defaults(run=_sweep)
 
     robust = commands.add_parser(
-        "robustness", help="run the robustness scenarios (payload, push, sine, noise, legs, Jacobi): table and figures"
+        "robustness",
+        help="run the robustness scenarios (payload, push, sine, noise, legs, Jacobi, delay, combined): table, figures",
     )
     robust.add_argument("--scenarios", type=_path, default=Path("scenarios"), help="scenarios folder (its robustness/)")
     robust.add_argument("--out", type=_folder, default=Path("results") / "robustness", help="output folder")
