@@ -100,8 +100,19 @@ def test_robustness_command_refuses_an_unknown_case_in_one_line(tmp_path: Path, 
     assert "earthquake" in error and "payload" in error and len(error.splitlines()) == 1
 
 
-ROBUSTNESS_TARGETS = {"payload": 5e-5, "noise": 3e-5, "sine": 5e-5, "jacobi": 1.25e-5, "delay2": 1.25e-5}
-"""RMS position error after 1 s (m) on circle_osc: the issue's targets (1.25 x the 10 um of the nominal case)."""
+ROBUSTNESS_TARGETS = {
+    "payload": 5e-5,
+    "noise": 3e-5,
+    "sine": 5e-5,
+    "jacobi": 1.25e-5,
+    "delay2": 1.25e-5,
+    "combined": 5e-4,
+}
+"""RMS position error after 1 s (m) on circle_osc: the issue's targets (1.25 x the 10 um of the nominal case);
+for all at once (payload, encoder noise with differenced rates, Jacobi order behind the Sensors: a loop delay
+of 2 to find), staying within half a millimetre (it left the stroke within a second before)."""
+LOOP_DELAYS = {"jacobi": 1, "delay2": 2, "combined": 2}
+"""The loop delay each case has (the others: none)."""
 
 
 @pytest.mark.parametrize("case", list(ROBUSTNESS_TARGETS))
@@ -112,7 +123,8 @@ def test_nmpc_meets_its_robustness_target_through_the_fmus(tmp_path: Path, fmu_d
 
     metrics = compute_metrics(frame)
     bound = ROBUSTNESS_TARGETS[case]
-    assert metrics["loop_delay_switches"] <= (1 if case in ("jacobi", "delay2") else 0)
+    assert metrics["loop_delay_switches"] <= (1 if case in ("delay2", "combined") else 0)
+    assert metrics["loop_delay_samples"] == LOOP_DELAYS.get(case, 0)
     assert metrics["rms_position_error_after_1s_m"] < bound
     assert metrics["max_abs_force_N"] <= 20.0
     assert json.dumps(metrics)  # plain data

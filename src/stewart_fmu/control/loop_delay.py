@@ -19,6 +19,12 @@ sees alike, the scores stay close and nothing switches.
 
 While the forces do not change (holding still) every hypothesis predicts the same and the
 delay found stays; the platform's first motion tells them apart within a few samples.
+
+Leg rates computed as differences of the lengths (``leg_rates_from_lengths``) are the mean rate
+over the last sample, half a sample late: started from them, every hypothesis would carry the
+same large error, hiding their differences. With ``differenced`` each hypothesis starts from
+the measured rate plus half the rate change it predicted over the last sample, and predicts
+the next measurement as the mean rate over the next one, as the sensor measures it.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ MAX_LOOP_DELAY = 5
 behind a Sensors FMU is 4."""
 WINDOW_S = 0.05
 """Time constant of the scores' exponential window (s)."""
-SWITCH_RATIO = 0.1
+SWITCH_RATIO = 0.3
 """A hypothesis replaces the delay found when its score is below this share of the found one's ..."""
 DWELL_STEPS = 5
 """... for this many steps in a row."""
@@ -48,10 +54,23 @@ class LoopDelaySearch:
     interval_map : casadi.Function
         ``(x, u, p, h) -> x_next`` mapped over :data:`HYPOTHESES` columns (one RK4 interval each).
 
+    differenced : bool
+        Whether the measured rates are differences of the measured poses (see the module).
+
     """
 
-    def __init__(self, interval_map: object) -> None:
+    def __init__(self, interval_map: object, differenced: bool = False) -> None:
         self._intervals = BufferedFunction(interval_map)
+        self.differenced = differenced
+
+    def measured_sensitivity(self, sensitivity: np.ndarray) -> np.ndarray:
+        """The sensitivity ``B`` (12x6) of what the sensor measures next to the force over the sample.
+
+        A differenced rate is the mean over the sample: half the end rate's sensitivity.
+        """
+        if not self.differenced:
+            return sensitivity
+        return np.vstack([sensitivity[:6], 0.5 * sensitivity[6:]])
 
     @staticmethod
     def start(memory: NmpcMemory, delay: int) -> None:
@@ -62,6 +81,7 @@ class LoopDelaySearch:
         memory.hypothesis_disturbances = np.zeros((HYPOTHESES, 6))
         memory.hypothesis_scores = np.zeros(HYPOTHESES)
         memory.hypothesis_predictions = None
+        memory.hypothesis_rate_changes = np.zeros((HYPOTHESES, 6))
 
     def learn(self, memory: NmpcMemory, measured: np.ndarray, force_limit: float, sample_time: float) -> bool:
         """Score every hypothesis on this measurement; whether the delay found changed.
@@ -107,11 +127,19 @@ class LoopDelaySearch:
         if memory.measured is None or memory.forces_out is None or memory.hypothesis_disturbances is None:
             return
         intervals = self._intervals
-        intervals.inputs[0][:] = memory.measured[:, None]
+        start = np.repeat(memory.measured[None, :], HYPOTHESES, axis=0)  # (hypotheses, 12)
+        changes = memory.hypothesis_rate_changes
+        if self.differenced and changes is not None:
+            start[:, 6:] += 0.5 * changes  # the rate now, from the mean over the last sample
+        intervals.inputs[0][:] = start.T
         # Hypothesis d: the force given out d samples before the newest acts over the next sample.
         newest_first = memory.forces_out[::-1][:HYPOTHESES]
         intervals.inputs[1][:] = (newest_first + memory.hypothesis_disturbances).T
         intervals.inputs[2][:] = p[:, None]
         intervals.inputs[3][:] = sample_time
         intervals()
-        memory.hypothesis_predictions = intervals.outputs[0].T.copy()
+        predicted = intervals.outputs[0].T.copy()
+        if self.differenced:
+            memory.hypothesis_rate_changes = predicted[:, 6:] - start[:, 6:]
+            predicted[:, 6:] = 0.5 * (predicted[:, 6:] + start[:, 6:])  # the mean rate the sensor will give
+        memory.hypothesis_predictions = predicted

@@ -209,6 +209,7 @@ class Nmpc:
         self.solver = self._make_solver(self.functions, problem)
         self._hold_map = BufferedFunction(self.functions.hold.map(problem.settings.horizon))
         self._process_noise = kalman.process_noise(problem.settings)
+        self._delay_search.differenced = kalman.measured_rows(problem.settings) != kalman.STATE
         self.memory.terminal_weight = None
         self.memory.gain = None  # (the next measurement's gain is made again, with these settings)
 
@@ -480,7 +481,8 @@ class Nmpc:
         memory, s = self.memory, self.settings
         self.solver.prepare_next(memory)
         if memory.predicted_sensitivity is not None and memory.predicted_inverse is None:
-            memory.predicted_inverse = np.linalg.pinv(memory.predicted_sensitivity)
+            measured = self._delay_search.measured_sensitivity(memory.predicted_sensitivity)
+            memory.predicted_inverse = np.linalg.pinv(measured)
         ready = memory.covariance is not None and memory.predicted_transition is not None
         if s.offset_free and memory.gain is None and ready:
             transition = kalman.transition(memory.predicted_transition, memory.predicted_sensitivity, s.sample_time)

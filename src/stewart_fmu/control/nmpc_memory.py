@@ -85,7 +85,9 @@ class NmpcMemory:
     hypothesis_predictions: np.ndarray | None = None
     """... its prediction of the next measurement ((MAX_LOOP_DELAY + 1) x 12), made in the preparation ..."""
     hypothesis_scores: np.ndarray | None = None
-    """... and its exponentially weighted mean squared one-step error, as a leg force (N^2)."""
+    """... its exponentially weighted mean squared one-step error, as a leg force (N^2) ..."""
+    hypothesis_rate_changes: np.ndarray | None = None
+    """... and the rate change it predicted over the last sample ((MAX_LOOP_DELAY + 1) x 6; differenced rates)."""
     terminal_weight: np.ndarray | None = None
     """The terminal weight ``P`` (12x12), solved once per run."""
     model_a: np.ndarray | None = None
