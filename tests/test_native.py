@@ -10,6 +10,7 @@ from pathlib import Path
 
 import fmpy
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import Fmi3Host, expect_fmi2_error
 from fmpy import read_model_description
@@ -292,6 +293,37 @@ def test_fmi3_variant_replays_the_python_plants_closed_loop(tmp_path: Path, fmu_
     expected = frame[[f"platform.{n}" for n in outputs]].to_numpy()
     assert np.abs(np.array(got) - expected).max() < 1e-12
     assert np.abs(frame[inputs[6:]].to_numpy()).max() > 1.0  # the wrench did act
+
+
+def test_the_master_runs_the_fmi3_plant_as_the_fmi2_one_and_from_a_mixed_archive(
+    tmp_path: Path, fmu_dir: Path, native: Path, native3: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from stewart_fmu.cli import main
+
+    folder = tmp_path / "circle_osc_nmpc"
+    folder.mkdir()
+    (folder / SSD_FILE).write_text(scenario_xml("circle_osc", "nmpc", fmu_folder=str(fmu_dir)))
+    runs = {}
+    for plant in (native, native3):
+        scenario = load_scenario(folder)
+        swap_fmus(scenario, {"platform": plant})
+        runs[plant.stem] = Master(scenario, progress=False).run(0.5)
+    fmi2, fmi3 = runs.values()
+    columns = [c for c in fmi2.columns if c not in WALL_TIME_COLUMNS]
+    assert list(fmi3.columns) == list(fmi2.columns)
+    assert np.abs(fmi3[columns].to_numpy() - fmi2[columns].to_numpy()).max() < 1e-12
+    # An .ssp archive with the FMI 3.0 plant beside FMI 2.0 controllers runs from the command line,
+    archive = tmp_path / "mixed.ssp"
+    assert main(["export-ssp", str(folder), "--fmu", f"platform={native3}", "--out", str(archive)]) == 0
+    command = ["run", str(archive), "--stop-time", "0.5", "--no-progress", "--out", str(tmp_path / "out")]
+    assert main(command) == 0
+    written = pd.read_csv(tmp_path / "out" / "results.csv")
+    assert np.abs(written[columns].to_numpy() - fmi2[columns].to_numpy()).max() < 1e-12
+    # and its refusals reach the user as one line, its own message.
+    capsys.readouterr()
+    assert main([*command[:-1], str(tmp_path / "bad"), "--set", "platform.m_platform=-1"]) == 1
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "fmi3" in error[0] and "m_platform = -1" in error[0]
 
 
 def test_fmi3_variant_refuses_bad_input_and_keeps_its_state(native3: Path) -> None:

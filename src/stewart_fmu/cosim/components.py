@@ -17,6 +17,7 @@ from typing import Any
 from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
+from stewart_fmu.cosim.fmi3_slave import fmi2_type
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 from stewart_fmu.cosim.unpacking import ArchiveError, check_archive
 
@@ -74,7 +75,7 @@ def describe_component(scenario: Scenario, spec: ComponentSpec) -> dict[str, Any
                 f"{name!r}; it has: {', '.join(sorted(v for v in variables if len(v) < 20)[:40])}"
             )
     for name, kind in spec.parameter_types.items():
-        declared = variables[name].type
+        declared = fmi2_type(variables[name].type)  # (FMI 3.0's Float64 is bound as SSP's Real)
         if kind not in _FMI_TYPES or kind != declared:
             raise ScenarioError(
                 f"scenario {scenario.name}: {spec.name}.{name} is a {declared} parameter, but the SSD binds "

@@ -1,4 +1,4 @@
-"""A small FMI host on fmpy's FMU2Slave: one FMU instance, variables by name, every log message kept.
+"""A small FMI host on fmpy: one FMU instance (FMI 2.0, or 3.0 behind FMI 2.0's calls), variables by name, logs kept.
 
 The master algorithm runs each component through one; the tests use it to drive single FMUs.
 """
@@ -24,6 +24,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 
 from stewart_fmu.cosim.components import read_description
+from stewart_fmu.cosim.fmi3_slave import Fmi3AsFmi2, fmi2_type
 from stewart_fmu.cosim.ssp import ScenarioError
 from stewart_fmu.cosim.unpacking import unpack
 
@@ -69,19 +70,34 @@ class FmuHost:
             count += 1
             instance_name = f"{base}#{count}"
         _HOSTS[instance_name] = self
-        self.slave = FMU2Slave(
-            guid=self.description.guid,
-            unzipDirectory=self.unzip_dir,
-            modelIdentifier=self.description.coSimulation.modelIdentifier,
-            instanceName=instance_name,
-        )
         self.instance_name = instance_name
+        fmi3 = self.description.fmiVersion.startswith("3")
+        arguments = {
+            "guid": self.description.guid,
+            "modelIdentifier": self.description.coSimulation.modelIdentifier,
+            "instanceName": instance_name,
+        }
+        self.slave: FMU2Slave | Fmi3AsFmi2
+        if fmi3:
+            self.slave = Fmi3AsFmi2(
+                arguments["guid"],
+                self.unzip_dir,
+                arguments["modelIdentifier"],
+                instance_name,
+                lambda status, text: self.messages.append((status, text)),
+            )
+        else:
+            self.slave = FMU2Slave(unzipDirectory=self.unzip_dir, **arguments)
         try:
-            self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
+            if fmi3:
+                self.slave.instantiate(loggingOn=logging_on)
+            else:
+                self.slave.instantiate(callbacks=_CALLBACKS, loggingOn=logging_on)
         except Exception:  # noqa: BLE001 - fmpy raises a bare Exception, saying nothing of why
             _HOSTS.pop(instance_name, None)
             logged = "; ".join(text for _, text in self.messages) or "it logged nothing"
-            raise InstantiationError(f"{fmu}: fmi2Instantiate failed ({logged})") from None
+            call = "fmi3InstantiateCoSimulation" if fmi3 else "fmi2Instantiate"
+            raise InstantiationError(f"{fmu}: {call} failed ({logged})") from None
 
     def errors(self) -> list[str]:
         """Messages logged with status fmi2Error or worse."""
@@ -96,11 +112,12 @@ class FmuHost:
         for name, value in values.items():
             variable = self.variables[name]
             reference = [variable.valueReference]
-            if variable.type == "Boolean":
+            kind = fmi2_type(variable.type)
+            if kind == "Boolean":
                 self.slave.setBoolean(reference, [bool(value)])
-            elif variable.type == "String":
+            elif kind == "String":
                 self.slave.setString(reference, [value])
-            elif variable.type in ("Integer", "Enumeration"):
+            elif kind in ("Integer", "Enumeration"):
                 self.slave.setInteger(reference, [int(value)])
             else:
                 self.slave.setReal(reference, [float(value)])

@@ -26,6 +26,7 @@ import signal
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -34,6 +35,7 @@ from fmpy.fmi2 import fmi2Discard, fmi2OK, fmi2Warning
 from tqdm import tqdm
 
 from stewart_fmu.cosim.components import describe_component, recorded_connectors
+from stewart_fmu.cosim.fmi3_slave import fmi2_type
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.run_options import Engine, RunOptions, Sink
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
@@ -181,7 +183,7 @@ class _Running:
         variables = describe_component(scenario, spec)
         self.variables = variables
         self.recorded = recorded_connectors(spec, variables)
-        self.real_recorded = [variables[n].valueReference for n in self.recorded if variables[n].type == "Real"]
+        self.real_recorded = [v.valueReference for v in (variables[n] for n in self.recorded) if _is_real(v)]
         self.host: FmuHost | None = None
 
     def start(self) -> None:
@@ -202,7 +204,7 @@ class _Running:
         real_iter = iter(reals)
         for i, name in enumerate(self.recorded):
             variable = self.variables[name]
-            if variable.type == "Real":
+            if _is_real(variable):
                 values[i] = next(real_iter)
             elif variable.type == "Boolean":
                 values[i] = float(slave.getBoolean([variable.valueReference])[0])
@@ -212,6 +214,11 @@ class _Running:
 
     def messages_since(self, start: int) -> list[str]:
         return [text for _, text in self.host.messages[start:]] if self.host else []
+
+
+def _is_real(variable: Any) -> bool:
+    """Whether an FMI 2.0 or 3.0 variable holds a Real (FMI 3.0: a Float64)."""
+    return fmi2_type(variable.type) == "Real"
 
 
 class Master:
@@ -257,7 +264,7 @@ class Master:
             source, target = index[c.start_element], index[c.end_element]
             source_variable = running[source].variables[c.start_connector]
             target_variable = running[target].variables[c.end_connector]
-            if source_variable.type != "Real" or target_variable.type != "Real":
+            if not (_is_real(source_variable) and _is_real(target_variable)):
                 raise ScenarioError(
                     f"scenario {self.scenario.name}: connection {c.start_element}.{c.start_connector} -> "
                     f"{c.end_element}.{c.end_connector}: only Real connections are supported"

@@ -13,6 +13,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from stewart_fmu.cosim.components import describe_component
+from stewart_fmu.cosim.fmi3_slave import fmi2_type
 from stewart_fmu.cosim.ssp import Scenario, ScenarioError
 
 _BOOLEANS = {"true": True, "1": True, "false": False, "0": False}
@@ -92,7 +93,7 @@ def apply_settings(scenario: Scenario, settings: Mapping[str, str]) -> None:
             raise ScenarioError(
                 f"--set {key}: {spec.source.name} has no parameter {variable!r}; it has: {', '.join(parameters[:60])}"
             )
-        value = typed_value(key, declared.type, text)
+        value = typed_value(key, fmi2_type(declared.type), text)
         if isinstance(value, float) and not math.isfinite(value):
             raise ScenarioError(f"--set {key}={text}: allowed: a finite number")
         spec.bind(variable, value)
