@@ -41,6 +41,7 @@ bench: fmus
 	$(BIN)/python benchmarks/bench_robust.py
 	$(BIN)/python benchmarks/long_run.py
 	$(BIN)/python benchmarks/bench_sweep.py
+	$(BIN)/python benchmarks/bench_movie.py
 
 # Every trajectory and controller off the nominal case: payload, push, sine, sensor noise, legs,
 # Jacobi order, measurement delay, all combined (96 runs of 20 s; results/robustness/robustness.md).

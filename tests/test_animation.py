@@ -73,3 +73,32 @@ def test_mp4_of_two_runs_side_by_side(run_folder: Path, tmp_path: Path) -> None:
 def test_a_folder_without_results_is_one_line(tmp_path: Path, capsys) -> None:
     assert main(["animate", str(tmp_path), "--out", str(tmp_path / "x.gif")]) == 1
     assert "results.csv" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("colour", ["stroke", "force"])
+def test_the_rendered_leg_colours_are_the_colour_bar_s(run_folder: Path, colour: str) -> None:
+    from mpl_toolkits.mplot3d import proj3d
+
+    frame = pd.read_csv(run_folder / "results.csv")
+    model = StewartPlatformModel()
+    frame["platform.L1"] = model.params.L_min + 0.004  # leg 1 read as 4 mm from its stroke end
+    animation = PlatformAnimation({"run": frame}, model, fps=10.0, colour=colour)
+    pictures = animation.frames(dpi=80)
+    for _ in range(4):  # the fourth frame, t = 0.3 s
+        picture = np.asarray(next(pictures).convert("RGB"), dtype=float) / 255
+    bar = animation.colour_bar
+    k, motion, ax = 3, animation.motions[0], animation.views[0]["legs"][0].axes
+    values = animation.stroke_margins(motion, k) if colour == "stroke" else motion.forces[k]
+    expected = bar.cmap(bar.norm(values))[:, :3]
+    if colour == "stroke":
+        assert expected[0, 0] > 0.6 > expected[0, 2]  # the leg near its end is red on the bar ...
+    ends = animation.leg_end_points()
+    for leg in range(6):  # ... and is drawn so: pixels along each leg have the bar's colour for it
+        points = [ends[leg, 0] + s * (ends[leg, 1] - ends[leg, 0]) for s in np.linspace(0.2, 0.45, 6)]
+        distances = []
+        for point in points:
+            x, y, _ = proj3d.proj_transform(*point, ax.get_proj())
+            column, row = ax.transData.transform((x, y))
+            pixel = picture[picture.shape[0] - int(round(row)), int(round(column))]
+            distances.append(np.abs(pixel - expected[leg]).max())
+        assert min(distances) < 0.06, (leg, min(distances))

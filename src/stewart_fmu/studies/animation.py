@@ -8,9 +8,11 @@ through the ffmpeg binary that ``imageio-ffmpeg`` ships in its wheel; GIF throug
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -18,10 +20,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from matplotlib import animation  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
 from stewart_fmu.errors import ResultsError  # noqa: E402
+
+if TYPE_CHECKING:
+    from PIL import Image
 from stewart_fmu.files import atomic_path
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
@@ -29,6 +33,8 @@ from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
 COLOURINGS = ("force", "stroke")
 MAX_FPS = 120.0
 """Most frames per second a movie may have."""
+DPI = 120.0
+"""The movies' resolution (dots per inch): 696 x 792 pixels for one run, 1272 x 792 for two."""
 MAX_FRAMES = 36_000
 """Most frames one movie may have (20 minutes at 30 frames/s)."""
 
@@ -129,6 +135,8 @@ class PlatformAnimation:
         peak = max(float(np.abs(m.forces).max()) for m in self.motions)
         self._force_scale = Normalize(-max(peak, 1e-9), max(peak, 1e-9))
         self._colour_map = plt.get_cmap("coolwarm")
+        self._stroke_map = plt.get_cmap("coolwarm_r")  # red at a stroke end (0), blue mid-stroke (1)
+        self._font = None  # Pillow's, for the text drawn over each frame
         self._build()
 
     # -- the picture -----------------------------------------------------------------------
@@ -142,8 +150,9 @@ class PlatformAnimation:
             ax = self.figure.add_subplot(grid[0, i], projection="3d")
             # Below the 3-D view, the path seen from above and magnified: centimetres, not the metre of the base.
             top_view = self.figure.add_subplot(grid[1, i])
-            top_view.plot(*(1e3 * motion.all_reference[:, :2].T), color="tab:green", lw=0.8, ls="--")
-            path_so_far = top_view.plot([], [], color="tab:purple", lw=1.0)[0]
+            top_view.plot(*(1e3 * motion.all_reference[:, :2].T), color="tab:green", lw=0.8, ls="--", label="reference")
+            path_so_far = top_view.plot([], [], color="tab:purple", lw=1.0, label="travelled")[0]
+            top_view.legend(loc="upper right", fontsize=7)  # (here, not in 3-D: there it covers ticks or text)
             here = top_view.plot([], [], "o", color="k", ms=4)[0]
             top_view.set_aspect("equal", adjustable="datalim")
             top_view.set_xlabel("x (mm)", fontsize=8)
@@ -169,8 +178,6 @@ class PlatformAnimation:
             ax.set_zlabel("z (m)")
             ax.set_title(label)
             ax.view_init(elev=22, azim=-60)
-            if self.trail:
-                ax.legend(loc="lower right", fontsize=7)
             self.views.append(
                 {
                     "travelled": travelled,
@@ -182,18 +189,26 @@ class PlatformAnimation:
                     "here": here,
                 }
             )
+        force = self.colour == "force"
         mappable = plt.cm.ScalarMappable(
-            norm=self._force_scale if self.colour == "force" else Normalize(0, 1), cmap=self._colour_map
+            norm=self._force_scale if force else Normalize(0, 1), cmap=self._colour_map if force else self._stroke_map
         )
-        label = "leg force (N)" if self.colour == "force" else "distance to a stroke end (0: at the end)"
-        self.figure.colorbar(mappable, ax=[v for v in self.figure.axes if v.name == "3d"], shrink=0.7, label=label)
+        label = "leg force (N)" if force else "stroke margin (0: at an end, 1: mid-stroke)"
+        views = [v for v in self.figure.axes if v.name == "3d"]
+        # (the pad keeps the bar clear of the last view's z label)
+        self.colour_bar = self.figure.colorbar(mappable, ax=views, shrink=0.7, pad=0.2 / count, label=label)
 
-    def _leg_colours(self, motion: RunMotion, k: int) -> list:
-        if self.colour == "force":
-            return [self._colour_map(self._force_scale(f)) for f in motion.forces[k]]
+    def stroke_margins(self, motion: RunMotion, k: int) -> np.ndarray:
+        """Each leg's distance to its nearer stroke end at frame ``k``, as a share of half the stroke (0: at an end)."""
         low, high = self.model.params.L_min, self.model.params.L_max
         margin = np.minimum(motion.lengths[k] - low, high - motion.lengths[k]) / (0.5 * (high - low))
-        return [self._colour_map(1.0 - float(np.clip(m, 0.0, 1.0))) for m in margin]
+        return np.clip(margin, 0.0, 1.0)
+
+    def _leg_colours(self, motion: RunMotion, k: int) -> list:
+        """The legs' colours, by the colour bar's own map and scale (force, or stroke margin)."""
+        if self.colour == "force":
+            return list(self._colour_map(self._force_scale(motion.forces[k])))
+        return list(self._stroke_map(self.stroke_margins(motion, k)))
 
     def draw(self, k: int) -> list:
         """Draw frame ``k``; returns the artists it changed."""
@@ -226,32 +241,123 @@ class PlatformAnimation:
         return np.array([np.array(leg.get_data_3d()).T for leg in self.views[view]["legs"]])
 
     # -- the movie -------------------------------------------------------------------------------
-    def save(self, path: Path, progress: Callable[[int, int], None] | None = None, dpi: float = 80) -> Path:
-        """Write the movie: MP4 (``.mp4``, H.264 through imageio-ffmpeg's ffmpeg) or GIF (``.gif``).
+    def _moving_artists(self) -> list:
+        """Every artist a frame changes but its text, in drawing order."""
+        names = ("travelled", "plate", "joints", "path", "here")
+        return [view[name] for view in self.views for name in names] + [leg for v in self.views for leg in v["legs"]]
+
+    def _overlay_text(self, image: Image.Image, dpi: float) -> None:
+        """Draw each view's text onto ``image`` with Pillow, where matplotlib would draw it.
+
+        Matplotlib's text costs tens of milliseconds a frame here (its glyphs are rendered at
+        eight times the resolution for hinting); Pillow draws the same text in a fraction of one.
+        """
+        from matplotlib import font_manager
+        from PIL import ImageDraw, ImageFont
+
+        if self._font is None:
+            path = font_manager.findfont(font_manager.FontProperties(family="monospace"))
+            self._font = ImageFont.truetype(path, max(1, round(9 * dpi / 72)))
+        drawing = ImageDraw.Draw(image)
+        for view in self.views:
+            text = view["text"]
+            x, y = text.get_transform().transform(text.get_position())
+            drawing.multiline_text((x, image.height - y), text.get_text(), fill=(0, 0, 0), font=self._font, spacing=2)
+
+    def frames(self, dpi: float = DPI) -> Iterator[Image.Image]:
+        """The movie's pictures, one per frame: an RGBA image of even width and height.
+
+        The still parts (plates' axes, panes, ticks, the reference, the colour bar) are drawn
+        once; each frame restores that picture and draws only the artists that move over it,
+        which is what makes a frame cost milliseconds instead of a whole 3-D redraw. An image is
+        the canvas's own memory, valid until the next one is asked for.
+        """
+        from PIL import Image as PillowImage
+
+        self.figure.set_dpi(dpi)
+        canvas = self.figure.canvas
+        moving = self._moving_artists()
+        for artist in [*moving, *(view["text"] for view in self.views)]:
+            artist.set_animated(True)  # left out of the full draw: the background has none of them
+        canvas.draw()
+        background = canvas.copy_from_bbox(self.figure.bbox)
+        width, height = canvas.get_width_height()
+        even = (0, 0, width // 2 * 2, height // 2 * 2)  # (H.264's 4:2:0 needs even sizes)
+        for k in range(len(self.times)):
+            canvas.restore_region(background)
+            self.draw(k)
+            for artist in moving:
+                artist.axes.draw_artist(artist)
+            image = PillowImage.frombuffer("RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+            self._overlay_text(image, dpi)
+            yield image if (width, height) == even[2:] else image.crop(even)
+
+    def save(self, path: Path, progress: Callable[[int, int], None] | None = None, dpi: float = DPI) -> Path:
+        """Write the movie: MP4 (``.mp4``, H.264 through imageio-ffmpeg's ffmpeg) or GIF (``.gif``, Pillow).
 
         ``dpi`` (dots per inch) sets its size; ``progress(frame, frames)`` is called per frame.
         """
         suffix = path.suffix.lower()
-        if suffix == ".mp4":
-            import imageio_ffmpeg
-
-            plt.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
-            writer = animation.FFMpegWriter(fps=self.fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
-        elif suffix == ".gif":
-            writer = animation.PillowWriter(fps=self.fps)
-        else:
+        if suffix not in (".mp4", ".gif"):
             raise ResultsError(f"{path}: {suffix or 'no suffix'} is unknown; allowed: .mp4, .gif")
-        movie = animation.FuncAnimation(self.figure, self.draw, frames=len(self.times), blit=False)
+        total = len(self.times)
         try:
             with atomic_path(path) as temporary:  # an interrupted movie leaves the old file, not a truncated one
-                movie.save(str(temporary), writer=writer, dpi=dpi, progress_callback=progress)
+                pictures = self.frames(dpi)
+                if suffix == ".mp4":
+                    _write_mp4(temporary, pictures, self.fps, total, progress)
+                else:
+                    _write_gif(temporary, pictures, self.fps, total, progress)
         finally:
             plt.close(self.figure)
         return path
 
 
+def _write_mp4(
+    path: Path, pictures: Iterator[Image.Image], fps: float, total: int, progress: Callable[[int, int], None] | None
+) -> None:
+    import imageio_ffmpeg
+
+    first = next(pictures)
+    writer = imageio_ffmpeg.write_frames(
+        str(path),
+        first.size,
+        pix_fmt_in="rgba",
+        fps=fps,
+        codec="libx264",
+        pix_fmt_out="yuv420p",
+        macro_block_size=2,
+        output_params=["-f", "mp4", "-preset", "veryfast"],  # (the default preset halves the frame rate)
+    )
+    writer.send(None)
+    try:
+        for index, picture in enumerate(itertools.chain([first], pictures)):
+            writer.send(picture.tobytes())
+            if progress is not None:
+                progress(index, total)
+    finally:
+        writer.close()
+
+
+def _write_gif(
+    path: Path, pictures: Iterator[Image.Image], fps: float, total: int, progress: Callable[[int, int], None] | None
+) -> None:
+    from PIL import Image as PillowImage
+
+    images: list[Image.Image] = []
+    for index, picture in enumerate(pictures):
+        image = picture.convert("RGB")
+        if not images:  # the first frame's palette (it shows the colour bar's every colour) serves them all
+            images.append(image.quantize(colors=255, method=PillowImage.Quantize.FASTOCTREE))
+        else:
+            images.append(image.quantize(palette=images[0], dither=PillowImage.Dither.NONE))
+        if progress is not None:
+            progress(index, total)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+
+
 def animate_runs(
-    runs: dict[str, pd.DataFrame], out: Path, progress: bool = True, dpi: float = 80, **options: object
+    runs: dict[str, pd.DataFrame], out: Path, progress: bool = True, dpi: float = DPI, **options: object
 ) -> tuple[Path, int]:
     """Write the movie of ``runs`` to ``out`` with a progress bar; the path and the frame count.
 

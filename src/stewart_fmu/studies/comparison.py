@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -41,7 +43,13 @@ def comparison_table(metrics: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def compare(scenarios: Path, out: Path, options: RunOptions | None = None, movies: bool = True) -> pd.DataFrame:
+def compare(
+    scenarios: Path,
+    out: Path,
+    options: RunOptions | None = None,
+    movies: bool = True,
+    say: Callable[[str], None] = print,
+) -> pd.DataFrame:
     """Run all eight scenarios, write each one's results and the NMPC-against-PID table, figures and movies.
 
     Writes ``out/<scenario>/...`` (as :func:`run_scenario_folder`, with ``options``),
@@ -49,7 +57,7 @@ def compare(scenarios: Path, out: Path, options: RunOptions | None = None, movie
     ``out/compare_<trajectory>.png`` (tracking per axis, NMPC against PID: the paper's Figs. 5,
     8, 10, 11) and ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9), and with
     ``movies`` ``out/compare_<trajectory>.mp4``, the platform moving under each controller side
-    by side.
+    by side, each said with what it cost (to ``say``).
     """
     options = options or RunOptions()
     metrics: dict[str, dict] = {}
@@ -63,8 +71,12 @@ def compare(scenarios: Path, out: Path, options: RunOptions | None = None, movie
         plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
         plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)
         plot_errors(runs, out / f"compare_{trajectory}_errors.png", f"Trajectory {title}: tracking errors")
-        if movies:
-            animate_runs(runs, out / f"compare_{trajectory}.mp4", options.progress, fps=15.0, trail=True)
+        if movies:  # (what each costs is said: they can be most of a comparison's time)
+            start = time.perf_counter()
+            path, frames = animate_runs(runs, out / f"compare_{trajectory}.mp4", options.progress, fps=15.0, trail=True)
+            elapsed = time.perf_counter() - start
+            rate = frames / max(elapsed, 1e-9)
+            say(f"wrote {path}: {frames} frames in {elapsed:.0f} s ({rate:.0f} frames/s; --no-movies skips them)")
     table = comparison_table(metrics)
     write_text_atomically(out / "comparison.csv", table.to_csv(index=False))
     write_text_atomically(out / "comparison.md", markdown_table(table))
