@@ -144,7 +144,11 @@ def _linearise(args: argparse.Namespace) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     written = linear.save(args.out)
     modes = linear.modes()
-    bode = plot_bode(linear, args.out / "bode.png", "Leg force to pose, linearised at the operating point")
+    pose_text = ", ".join(f"{v:g}" for v in linear.x0[:6])
+    force_text = ", ".join(f"{v:.3g}" for v in linear.u0)
+    friction = "on" if model.params.friction else "off"
+    where = f"at q = [{pose_text}] (m, rad), F = [{force_text}] N, friction {friction}"
+    bode = plot_bode(linear, args.out / "bode.png", f"Leg force to pose, linearised {where}")
     unstable = [m for m in modes if m.unstable]
     print(f"wrote {', '.join(str(p) for p in written)} and {bode}")
     print(

@@ -67,14 +67,14 @@ def plot_path_3d(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
 
 
 def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
-    """Position error (mm, log scale) and orientation error (deg) against time."""
+    """Position error (mm, log scale) and orientation error (mrad, as in the metrics) against time."""
     fig, (ax_pos, ax_ang) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for run_label, frame in runs.items():
         position, orientation = tracking_errors(frame)
         ax_pos.semilogy(frame["time"], 1e3 * np.maximum(position, 1e-9), lw=1.0, label=run_label)
-        ax_ang.plot(frame["time"], np.degrees(orientation), lw=1.0, label=run_label)
+        ax_ang.plot(frame["time"], 1e3 * orientation, lw=1.0, label=run_label)
     ax_pos.set_ylabel("position error (mm)")
-    ax_ang.set_ylabel("orientation error (deg)")
+    ax_ang.set_ylabel("orientation error (mrad)")
     ax_ang.set_xlabel("time (s)")
     for ax in (ax_pos, ax_ang):
         ax.grid(alpha=0.3, which="both")

@@ -230,7 +230,7 @@ class PlatformAnimation:
             view["text"].set_text(
                 f"t = {motion.time[k]:5.2f} s\n"
                 f"position error {1e3 * np.linalg.norm(error[:3]):7.3f} mm\n"
-                f"orientation error {np.degrees(np.linalg.norm(error[3:])):6.3f} deg"
+                f"orientation error {1e3 * np.linalg.norm(error[3:]):6.3f} mrad"
             )
             changed += [view["plate"], view["joints"], view["travelled"], view["text"], view["path"], view["here"]]
             changed += view["legs"]

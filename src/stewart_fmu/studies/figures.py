@@ -73,10 +73,15 @@ def plot_bode(model: object, path: Path, title: str) -> Path:
     response = np.abs(model.frequency_response(omega))  # (frequencies, 6 pose, 6 forces)
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
     units = ("m/N", "m/N", "m/N", "rad/N", "rad/N", "rad/N")
+    # Legs placed symmetrically give equal curves: styles and widths that differ keep each visible.
+    styles = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 2)))
     for k, ax in enumerate(axes.ravel()):
         for j, force in enumerate(FORCE_NAMES):
-            ax.loglog(omega, response[:, k, j], lw=1.0, label=force)
+            ax.loglog(omega, response[:, k, j], ls=styles[j], lw=2.2 - 0.3 * j, label=force)
         ax.set_title(f"{POSE_NAMES[k]} / F", fontsize=10)
+        spread = response[:, k, :].max(axis=1) / np.maximum(response[:, k, :].min(axis=1), 1e-300)
+        if spread.max() < 1.01:  # (said, since six curves on one line look like one)
+            ax.text(0.03, 0.05, "F1 .. F6 coincide here", transform=ax.transAxes, fontsize=8)
         ax.set_ylabel(f"|G| ({units[k]})")
         ax.grid(alpha=0.3, which="both")
     for ax in axes[-1]:

@@ -34,25 +34,26 @@ def _present(frame: pd.DataFrame) -> list[tuple[str, str, float, bool]]:
 def _against_one(frame: pd.DataFrame, parameter: str, path: Path, title: str) -> Path:
     metrics = _present(frame)
     fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 3.2 * len(metrics)), sharex=True, squeeze=False)
-    # One colour per trajectory, one line style per controller: NMPC and PID side by side.
+    # One colour per controller (NMPC and PID told apart at a glance), one line style per trajectory.
     trajectories = list(dict.fromkeys(name.rsplit("_", 1)[0] for name in frame["scenario"]))
-    colours = {t: plt.get_cmap("tab10")(i % 10) for i, t in enumerate(trajectories)}
+    styles = {t: ("-", "--", "-.", ":")[i % 4] for i, t in enumerate(trajectories)}
+    colours = {"nmpc": "tab:blue", "pid": "tab:orange"}
     for ax, (column, label, scale, log) in zip(axes[:, 0], metrics, strict=True):
         for scenario, runs in frame.groupby("scenario", sort=False):
             runs = runs.sort_values(parameter)
             ok = runs[runs["status"] == STATUS_COMPLETED]
             trajectory, controller = (scenario.rsplit("_", 1) + [""])[:2]
-            style = {"nmpc": "-", "pid": "--"}.get(controller, ":")
-            colour = colours[trajectory]
+            colour = colours.get(controller, "tab:grey")
+            style = styles[trajectory]
             ax.plot(ok[parameter], scale * ok[column], style, color=colour, marker="o", ms=4, label=scenario)
             for value in runs.loc[runs["status"] != STATUS_COMPLETED, parameter]:
-                ax.axvline(value, color=colour, lw=0.8, ls=":", alpha=0.8)
+                ax.axvline(value, color=colour, lw=2.5, alpha=0.25)
         if log:
             ax.set_yscale("log")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=8, ncol=2)
-    axes[-1, 0].set_xlabel(f"{parameter}   (dotted: a failed run)")
+    axes[-1, 0].set_xlabel(f"{parameter}   (a pale vertical band: a failed run)")
     return save_figure(fig, path, title)
 
 
