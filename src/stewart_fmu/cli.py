@@ -226,7 +226,10 @@ def _run(args: argparse.Namespace) -> None:
         summary += f", NMPC feedback median {_milli(metrics['solve_time_median_s'])} ms"
     if "step_time_median_s" in metrics:
         summary += f" (with the preparation {_milli(metrics['step_time_median_s'])} ms)"
-    print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE} and plots: {summary}")
+    from stewart_fmu.studies.report import REPORT_FILE, run_report
+
+    run_report(out)
+    print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE}, {out / REPORT_FILE} and plots: {summary}")
 
 
 def _compare(args: argparse.Namespace) -> None:
@@ -234,7 +237,7 @@ def _compare(args: argparse.Namespace) -> None:
 
     table = compare(args.scenarios, args.out, _run_options(args), not args.no_movies)
     print(table.to_string(index=False))
-    print(f"wrote {args.out / 'comparison.md'}, {args.out / 'comparison.csv'} and figures")
+    print(f"wrote {args.out / 'comparison.md'}, {args.out / 'comparison.csv'}, {args.out / 'report.html'} and figures")
 
 
 def _sweep(args: argparse.Namespace) -> None:
@@ -261,8 +264,11 @@ def _sweep(args: argparse.Namespace) -> None:
         progress=not args.no_progress,
         scheduler_timeout=args.scheduler_timeout,
     )
+    from stewart_fmu.studies.report import sweep_report
+
+    report = sweep_report(out, frame, sweep.parameters)
     print(
-        f"wrote {out / 'runs.parquet'}, {out / 'runs.csv'} and {out / 'sweep.json'}: "
+        f"wrote {out / 'runs.parquet'}, {out / 'runs.csv'}, {out / 'sweep.json'} and {report}: "
         f"{sweep_summary(frame, time.perf_counter() - start)}"
     )
 

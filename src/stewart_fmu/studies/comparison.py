@@ -14,6 +14,7 @@ from stewart_fmu.cosim.run_figures import plot_errors, plot_tracking
 from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.studies.animation import animate_runs
+from stewart_fmu.studies.report import comparison_report
 from stewart_fmu.studies.tables import markdown_table
 from stewart_fmu.trajectories import TRAJECTORIES
 
@@ -57,12 +58,13 @@ def compare(
     ``out/compare_<trajectory>.png`` (tracking per axis, NMPC against PID: the paper's Figs. 5,
     8, 10, 11) and ``out/compare_<trajectory>_first_0.5s.png`` (its Figs. 7, 9), and with
     ``movies`` ``out/compare_<trajectory>.mp4``, the platform moving under each controller side
-    by side, each said with what it cost (to ``say``).
+    by side, each said with what it cost (to ``say``); ``out/report.html``, the interactive report.
     """
     options = options or RunOptions()
     metrics: dict[str, dict] = {}
+    every_run: dict[str, dict[str, pd.DataFrame]] = {}
     for trajectory in TRAJECTORIES:
-        runs = {}
+        runs = every_run[trajectory] = {}
         for controller in CONTROLLERS.values():
             name = f"{trajectory}_{controller.name}"
             frame, metrics[name] = run_scenario_folder(scenarios / name, out / name, options)
@@ -80,4 +82,5 @@ def compare(
     table = comparison_table(metrics)
     write_text_atomically(out / "comparison.csv", table.to_csv(index=False))
     write_text_atomically(out / "comparison.md", markdown_table(table))
+    comparison_report(out, every_run, table)
     return table
