@@ -110,7 +110,8 @@ ROBUSTNESS_TARGETS = {
 }
 """RMS position error after 1 s (m) on circle_osc: the issue's targets (1.25 x the 10 um of the nominal case);
 for all at once (payload, encoder noise with differenced rates, Jacobi order behind the Sensors: a loop delay
-of 2 to find), staying within half a millimetre (it left the stroke within a second before)."""
+of 2 to find), within half a millimetre over these 3 s (it left the stroke within a second before; over 20 s
+a late wrong switch still loses it on the oscillating trajectories: README, "Known failure")."""
 LOOP_DELAYS = {"jacobi": 1, "delay2": 2, "combined": 2}
 """The loop delay each case has (the others: none)."""
 
