@@ -122,6 +122,17 @@ class Fmi3Host:
         self.slave.freeInstance()
 
 
+def reference_scenario(parent: Path, trajectory: str, controller: str, fmu_dir: Path) -> Path:
+    """The folder ``parent/<trajectory>_<controller>`` holding that reference scenario, on the FMUs in ``fmu_dir``."""
+    from stewart_fmu.cosim.ssp import SSD_FILE
+    from stewart_fmu.studies.catalogue import scenario_xml
+
+    folder = parent / f"{trajectory}_{controller}"
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / SSD_FILE).write_text(scenario_xml(trajectory, controller, fmu_folder=str(fmu_dir)))
+    return folder
+
+
 def without_member(fmu: Path, member: str, folder: Path) -> Path:
     """A copy of ``fmu`` in ``folder`` without the archive member ``member`` (a compiled library)."""
     stripped = folder / fmu.name

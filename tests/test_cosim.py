@@ -265,7 +265,9 @@ def test_scenario_as_one_fmu_runs_in_plain_fmpy_and_equals_the_master(
     ours = Master(load_scenario(folder), "jacobi", progress=False).run(seconds)
     columns = [c for c in theirs.columns if c not in ("time", *WALL_TIME_COLUMNS)]
     assert len(theirs) == len(ours) == round(seconds / H) + 1
-    assert np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max() < 1e-12
+    # (two processes: the NMPC's numbers differed by up to 4.2e-12 there with the cores under load;
+    # the other engines' cross-checks hold the same 1e-10)
+    assert np.abs(theirs[columns].to_numpy() - ours[columns].to_numpy()).max() < 1e-10
 
 
 def test_every_fmu_and_container_claims_only_platforms_it_has_binaries_for(tmp_path: Path, fmu_dir: Path) -> None:

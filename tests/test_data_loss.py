@@ -119,7 +119,9 @@ def test_an_interrupted_movie_leaves_the_old_movie(tmp_path: Path, fmu_dir: Path
     assert main(["run", str(folder), "--out", str(run), "--stop-time", "4", "--no-progress"]) == 0
     movie = tmp_path / "movie.gif"
     movie.write_bytes(b"GIF89a the old movie")
-    command = [sys.executable, "-m", "stewart_fmu.cli", "animate", str(run), "--out", str(movie), "--no-progress"]
+    # At a tenth of the speed: 1001 frames, tens of seconds even at the fast renderer's pace.
+    movie_options = ["--out", str(movie), "--speed", "0.1", "--no-progress"]
+    command = [sys.executable, "-m", "stewart_fmu.cli", "animate", str(run), *movie_options]
     child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(8.0)  # well into the frames (the import and the first frames take a few seconds)
     child.send_signal(signal.SIGINT)

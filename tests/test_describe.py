@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import pytest
+from conftest import reference_scenario
 from fmpy import read_model_description
 
 from stewart_fmu.cli import main
@@ -16,7 +17,6 @@ from stewart_fmu.cosim.ssp import load_scenario
 from stewart_fmu.describe.docs import FMU_ORDER, refresh_contract, variables_document
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.studies.catalogue import scenario_xml
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
@@ -65,9 +65,7 @@ def test_info_gives_each_setting_the_range_the_nmpc_refuses_outside(
 def test_info_of_a_scenario_shows_its_components_bindings_and_wiring(
     tmp_path: Path, fmu_dir: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    folder = tmp_path / "circle_osc_pid"
-    folder.mkdir()
-    (folder / "SystemStructure.ssd").write_text(scenario_xml("circle_osc", "pid", fmu_folder=str(fmu_dir)))
+    folder = reference_scenario(tmp_path, "circle_osc", "pid", fmu_dir)
     scenario = load_scenario(folder)
     assert main(["info", str(folder), "--json"]) == 0
     shown = json.loads(capsys.readouterr().out)

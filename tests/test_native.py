@@ -12,7 +12,7 @@ import fmpy
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import Fmi3Host, expect_fmi2_error
+from conftest import Fmi3Host, expect_fmi2_error, reference_scenario
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -300,9 +300,7 @@ def test_the_master_runs_the_fmi3_plant_as_the_fmi2_one_and_from_a_mixed_archive
 ) -> None:
     from stewart_fmu.cli import main
 
-    folder = tmp_path / "circle_osc_nmpc"
-    folder.mkdir()
-    (folder / SSD_FILE).write_text(scenario_xml("circle_osc", "nmpc", fmu_folder=str(fmu_dir)))
+    folder = reference_scenario(tmp_path, "circle_osc", "nmpc", fmu_dir)
     runs = {}
     for plant in (native, native3):
         scenario = load_scenario(folder)

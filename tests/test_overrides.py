@@ -8,19 +8,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import reference_scenario
 
 from stewart_fmu.cli import main
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
-from stewart_fmu.studies.catalogue import scenario_xml
 
 
 @pytest.fixture(scope="module")
 def circle_pid(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
-    folder = tmp_path_factory.mktemp("overrides") / "circle_pid"
-    folder.mkdir()
-    (folder / SSD_FILE).write_text(scenario_xml("circle", "pid", fmu_folder=str(fmu_dir)))
-    return folder
+    return reference_scenario(tmp_path_factory.mktemp("overrides"), "circle", "pid", fmu_dir)
 
 
 def test_a_set_value_runs_as_the_same_value_bound_in_the_scenario(
@@ -87,9 +84,7 @@ def test_the_nmpc_keeps_a_bound_set_from_the_command_line_and_the_plot_reads_it(
     from stewart_fmu.cosim.run import force_bounds
     from stewart_fmu.studies.robustness import robustness_xml
 
-    folder = tmp_path / "circle_nmpc"
-    folder.mkdir()
-    (folder / SSD_FILE).write_text(scenario_xml("circle", "nmpc", fmu_folder=str(fmu_dir)))
+    folder = reference_scenario(tmp_path, "circle", "nmpc", fmu_dir)
     out = tmp_path / "out"
     command = ["run", str(folder), "--stop-time", "0.3", "--no-progress", "--out", str(out)]
     assert main([*command, "--set", "controller.F_max=12"]) == 0
@@ -99,9 +94,7 @@ def test_the_nmpc_keeps_a_bound_set_from_the_command_line_and_the_plot_reads_it(
     assert force_bounds(scenario) == (-20.0, 20.0)
     scenario.component("controller").bind("F_max", 12.0)
     assert force_bounds(scenario) == (-20.0, 12.0)
-    pid = tmp_path / "pid"
-    pid.mkdir()
-    (pid / SSD_FILE).write_text(scenario_xml("circle", "pid", fmu_folder=str(fmu_dir)))
+    pid = reference_scenario(tmp_path, "circle", "pid", fmu_dir)
     assert force_bounds(load_scenario(pid)) is None  # the paper's PID is unbounded
     (pid / SSD_FILE).write_text(robustness_xml("circle_push_pid", fmu_folder=str(fmu_dir)))
     assert force_bounds(load_scenario(pid)) == (-20.0, 20.0)  # saturated at F_limit

@@ -9,10 +9,9 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import reference_scenario
 
 from stewart_fmu.cli import main
-from stewart_fmu.cosim.ssp import SSD_FILE
-from stewart_fmu.studies.catalogue import scenario_xml
 from stewart_fmu.studies.report import comparison_report
 
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
@@ -60,10 +59,8 @@ def _self_contained(browser) -> None:
 @pytest.fixture(scope="module")
 def run_folder(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> Path:
     folder = tmp_path_factory.mktemp("report")
-    (folder / "circle_nmpc").mkdir()
-    (folder / "circle_nmpc" / SSD_FILE).write_text(scenario_xml("circle", "nmpc", fmu_folder=str(fmu_dir)))
-    out = folder / "run"
-    assert main(["run", str(folder / "circle_nmpc"), "--stop-time", "0.5", "--no-progress", "--out", str(out)]) == 0
+    scenario, out = reference_scenario(folder, "circle", "nmpc", fmu_dir), folder / "run"
+    assert main(["run", str(scenario), "--stop-time", "0.5", "--no-progress", "--out", str(out)]) == 0
     return out
 
 
@@ -88,11 +85,10 @@ def test_a_comparison_s_report_renders_every_plot_without_an_error(browser, run_
 def test_a_sweep_s_report_renders_every_plot_without_an_error(
     browser, tmp_path: Path, fmu_dir: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    (tmp_path / "circle_pid").mkdir()
-    (tmp_path / "circle_pid" / SSD_FILE).write_text(scenario_xml("circle", "pid", fmu_folder=str(fmu_dir)))
+    scenario = reference_scenario(tmp_path, "circle", "pid", fmu_dir)
     sweep = tmp_path / "sweep.toml"
     grid = '[grid]\n"platform.m_platform" = [1.5, 1.8]\n'
-    sweep.write_text(f"[sweep]\nscenarios = [{json.dumps(str(tmp_path / 'circle_pid'))}]\nstop_time = 1.2\n{grid}")
+    sweep.write_text(f"[sweep]\nscenarios = [{json.dumps(str(scenario))}]\nstop_time = 1.2\n{grid}")
     out = tmp_path / "out"
     assert main(["sweep", str(sweep), "--out", str(out), "--workers", "1", "--no-progress"]) == 0
     report = out / "report.html"

@@ -72,22 +72,15 @@ class FmuHost:
         _HOSTS[instance_name] = self
         self.instance_name = instance_name
         fmi3 = self.description.fmiVersion.startswith("3")
-        arguments = {
-            "guid": self.description.guid,
-            "modelIdentifier": self.description.coSimulation.modelIdentifier,
-            "instanceName": instance_name,
-        }
+        guid, identifier = self.description.guid, self.description.coSimulation.modelIdentifier
         self.slave: FMU2Slave | Fmi3AsFmi2
-        if fmi3:
-            self.slave = Fmi3AsFmi2(
-                arguments["guid"],
-                self.unzip_dir,
-                arguments["modelIdentifier"],
-                instance_name,
-                lambda status, text: self.messages.append((status, text)),
-            )
+        if fmi3:  # (its messages come to this host directly, not through the shared FMI 2.0 callbacks)
+            log = self.messages.append
+            self.slave = Fmi3AsFmi2(guid, self.unzip_dir, identifier, instance_name, lambda *entry: log(entry))
         else:
-            self.slave = FMU2Slave(unzipDirectory=self.unzip_dir, **arguments)
+            self.slave = FMU2Slave(
+                guid=guid, unzipDirectory=self.unzip_dir, modelIdentifier=identifier, instanceName=instance_name
+            )
         try:
             if fmi3:
                 self.slave.instantiate(loggingOn=logging_on)

@@ -9,6 +9,7 @@ named ``default``, connectors only where wired, set or recorded.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -224,6 +225,17 @@ def fmu_folder_from(scenario: Path, fmus: Path) -> str:
     return Path(os.path.relpath(Path(fmus).resolve(), Path(scenario).resolve())).as_posix()
 
 
+def write_ssds(folder: Path, names: Iterable[str], xml: Callable[[str, str], str], fmus: Path) -> list[Path]:
+    """Write ``folder/<name>/SystemStructure.ssd`` for each name, as ``xml(name, path to fmus from there)``."""
+    written = []
+    for name in names:
+        target = folder / name / SSD_FILE
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomically(target, xml(name, fmu_folder_from(target.parent, fmus)))
+        written.append(target)
+    return written
+
+
 def write_scenarios(folder: Path, fmus: Path | None = None) -> list[Path]:
     """Write the eight reference scenarios into ``folder/<name>/SystemStructure.ssd``.
 
@@ -236,11 +248,4 @@ def write_scenarios(folder: Path, fmus: Path | None = None) -> list[Path]:
 
     """
     fmus = Path(folder).resolve().parent / "fmus" if fmus is None else fmus
-    written = []
-    for name in scenario_names():
-        trajectory, controller = name.rsplit("_", 1)
-        target = folder / name / SSD_FILE
-        target.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(target, scenario_xml(trajectory, controller, fmu_folder_from(target.parent, fmus)))
-        written.append(target)
-    return written
+    return write_ssds(folder, scenario_names(), lambda name, path: scenario_xml(*name.rsplit("_", 1), path), fmus)

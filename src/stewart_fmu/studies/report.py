@@ -16,7 +16,7 @@ import pandas as pd
 import plotly.graph_objects as go
 
 from stewart_fmu.controllers import timed_controller
-from stewart_fmu.cosim.metrics import tracking_errors
+from stewart_fmu.cosim.metrics import has_tracking, tracking_errors
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.names import FORCE_NAMES
 
@@ -105,7 +105,11 @@ def run_report(folder: Path) -> Path:
     frame = pd.read_csv(folder / "results.csv")
     metrics = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
     name = folder.resolve().name
-    figures = [_errors_figure({name: frame}, "Tracking errors"), _forces_figure(frame, "Leg forces")]
+    figures = []  # (a scenario of the plant alone has no reference to track)
+    if has_tracking(frame):
+        figures.append(_errors_figure({name: frame}, "Tracking errors"))
+    if all(f"platform.{force}" in frame for force in FORCE_NAMES):
+        figures.append(_forces_figure(frame, "Leg forces"))
     step_times = _step_time_figure(frame, "The controller's time per step")
     figures += [step_times] if step_times is not None else []
     return _write(folder, _page(f"Run {name}", figures, [("Metrics", _metrics_frame({name: metrics}))]))

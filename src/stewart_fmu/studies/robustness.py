@@ -21,10 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
-from stewart_fmu.cosim.ssp import SSD_FILE
-from stewart_fmu.files import write_text_atomically
 from stewart_fmu.names import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS
-from stewart_fmu.studies.catalogue import LoopSpec, fmu_folder_from, system_xml
+from stewart_fmu.studies.catalogue import LoopSpec, system_xml, write_ssds
 from stewart_fmu.trajectories import TRAJECTORIES
 
 FOLDER = "robustness"
@@ -182,10 +180,4 @@ def write_robustness_scenarios(scenarios: Path, fmus: Path | None = None) -> lis
 
     """
     fmus = Path(scenarios).resolve().parent / "fmus" if fmus is None else fmus
-    written = []
-    for name in robustness_names():
-        target = scenarios / FOLDER / name / SSD_FILE
-        target.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(target, robustness_xml(name, fmu_folder_from(target.parent, fmus)))
-        written.append(target)
-    return written
+    return write_ssds(scenarios / FOLDER, robustness_names(), robustness_xml, fmus)
