@@ -111,25 +111,30 @@ def test_a_write_that_fails_leaves_the_old_file_and_no_partial_one(tmp_path: Pat
 
 
 def test_an_interrupted_movie_leaves_the_old_movie(tmp_path: Path, fmu_dir: Path) -> None:
-    # Before, an interrupted animate over an existing GIF left it 0 bytes long.
+    # Before, an interrupted animate over an existing movie left it 0 bytes long.
     folder = tmp_path / "circle_pid"
     folder.mkdir()
     (folder / SSD_FILE).write_text(scenario_xml("circle", "pid", fmu_folder=str(fmu_dir)))
     run = tmp_path / "run"
     assert main(["run", str(folder), "--out", str(run), "--stop-time", "4", "--no-progress"]) == 0
-    movie = tmp_path / "movie.gif"
-    movie.write_bytes(b"GIF89a the old movie")
-    # At a tenth of the speed: 1001 frames, tens of seconds even at the fast renderer's pace.
-    movie_options = ["--out", str(movie), "--speed", "0.1", "--no-progress"]
+    movie = tmp_path / "movie.mp4"
+    movie.write_bytes(b"the old movie")
+    # A long movie (10001 frames: minutes even at the renderer's pace), streamed to ffmpeg, so its
+    # temporary file appears as it starts: the signal comes once it is being written.
+    movie_options = ["--out", str(movie), "--speed", "0.01", "--no-progress"]
     command = [sys.executable, "-m", "stewart_fmu.cli", "animate", str(run), *movie_options]
     child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)  # well into the frames (the import and the first frames take a few seconds)
+    known = {"circle_pid", "movie.mp4", "run"}
+    deadline = time.monotonic() + 120
+    while not {p.name for p in tmp_path.iterdir()} - known and child.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)  # (a few frames into it)
     child.send_signal(signal.SIGINT)
     _, error = child.communicate(timeout=120)
     assert child.returncode == 130, error
     assert error.strip() == "error: interrupted by SIGINT"
-    assert movie.read_bytes() == b"GIF89a the old movie"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["circle_pid", "movie.gif", "run"]
+    assert movie.read_bytes() == b"the old movie"
+    assert {p.name for p in tmp_path.iterdir()} == known
 
 
 def test_results_keep_every_time_of_a_run_that_starts_at_epoch_time(tmp_path: Path, fmu_dir: Path) -> None:
