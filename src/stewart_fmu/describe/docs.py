@@ -19,6 +19,7 @@ from pathlib import Path
 from stewart_fmu.describe.render import fmu_markdown, markdown_table
 from stewart_fmu.describe.variables import summarize_fmu
 from stewart_fmu.files import write_text_atomically
+from stewart_fmu.model.parameters import range_text
 
 FMU_ORDER = (
     "StewartPlatform",
@@ -34,16 +35,11 @@ FMU_ORDER = (
 _BLOCK = re.compile(r"(<!-- generated: (\w+) -->\n)(.*?)(<!-- end generated -->)", re.DOTALL)
 
 
-def _number(value: float) -> str:
-    return "" if math.isinf(value) else f"{value:g}"
-
-
 def _range(metadata: dict) -> str:
-    low, high = metadata.get("low", -math.inf), metadata.get("high", math.inf)
-    if math.isinf(low) and math.isinf(high):
+    """The field's allowed range, or nothing for one that has none (a Boolean)."""
+    if "low" not in metadata or (math.isinf(metadata["low"]) and math.isinf(metadata["high"])):
         return ""
-    opening = "(" if metadata.get("low_open") else "["
-    return f"{opening}{_number(low) or '-inf'}, {_number(high) or 'inf'}]"
+    return range_text(metadata)
 
 
 def _default(value: object) -> str:

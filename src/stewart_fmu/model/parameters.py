@@ -174,11 +174,15 @@ class PlatformParameters:
             )
 
 
+def range_text(meta: Any) -> str:
+    """The allowed range of a declared field as an interval: ``[0, 10]``, ``(0, inf]``."""
+    return f"{'(' if meta['low_open'] else '['}{meta['low']:g}, {meta['high']:g}]"
+
+
 def check_range(name: str, value: Any, meta: Any) -> None:
     """Raise :class:`ParameterError` unless ``value`` is a finite number in the range of ``meta``."""
     low, high, low_open = meta["low"], meta["high"], meta["low_open"]
-    bracket = "(" if low_open else "["
-    allowed = f"allowed range {bracket}{low:g}, {high:g}] {meta['unit']}".rstrip()
+    allowed = f"allowed range {range_text(meta)} {meta['unit']}".rstrip()
     try:
         number = float(value)
     except (TypeError, ValueError):
