@@ -217,7 +217,7 @@ def _run(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
 
     out = args.out or Path("results") / args.scenario.resolve().name
-    _, metrics = run_scenario_folder(args.scenario, out, _run_options(args, args.engine))
+    frame, metrics = run_scenario_folder(args.scenario, out, _run_options(args, args.engine))
     summary = (
         f"RMS position error after 1 s {_milli(metrics.get('rms_position_error_after_1s_m'))} mm, "
         f"max |F| {metrics.get('max_abs_force_N', float('nan')):.3g} N"
@@ -228,7 +228,7 @@ def _run(args: argparse.Namespace) -> None:
         summary += f" (with the preparation {_milli(metrics['step_time_median_s'])} ms)"
     from stewart_fmu.studies.report import REPORT_FILE, run_report
 
-    run_report(out)
+    run_report(out, frame, metrics)
     print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE}, {out / REPORT_FILE} and plots: {summary}")
 
 

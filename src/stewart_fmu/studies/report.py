@@ -8,7 +8,6 @@ its script is written into the file once, so the report opens anywhere, offline.
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
 
 import numpy as np
@@ -100,10 +99,8 @@ def _metrics_frame(metrics: dict[str, dict]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def run_report(folder: Path) -> Path:
-    """Write ``folder/report.html`` for the run whose ``results.csv`` and ``metrics.json`` are there."""
-    frame = pd.read_csv(folder / "results.csv")
-    metrics = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+def run_report(folder: Path, frame: pd.DataFrame, metrics: dict) -> Path:
+    """Write ``folder/report.html`` for a run: its results table and its metrics (as in ``metrics.json``)."""
     name = folder.resolve().name
     figures = []  # (a scenario of the plant alone has no reference to track)
     if has_tracking(frame):
