@@ -12,7 +12,6 @@ import itertools
 import math
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -20,12 +19,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib import font_manager  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
+from PIL import Image, ImageDraw, ImageFont  # noqa: E402
 
 from stewart_fmu.errors import ResultsError  # noqa: E402
-
-if TYPE_CHECKING:
-    from PIL import Image
 from stewart_fmu.files import atomic_path
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
@@ -252,9 +250,6 @@ class PlatformAnimation:
         Matplotlib's text costs tens of milliseconds a frame here (its glyphs are rendered at
         eight times the resolution for hinting); Pillow draws the same text in a fraction of one.
         """
-        from matplotlib import font_manager
-        from PIL import ImageDraw, ImageFont
-
         if self._font is None:
             path = font_manager.findfont(font_manager.FontProperties(family="monospace"))
             self._font = ImageFont.truetype(path, max(1, round(9 * dpi / 72)))
@@ -272,8 +267,6 @@ class PlatformAnimation:
         which is what makes a frame cost milliseconds instead of a whole 3-D redraw. An image is
         the canvas's own memory, valid until the next one is asked for.
         """
-        from PIL import Image as PillowImage
-
         self.figure.set_dpi(dpi)
         canvas = self.figure.canvas
         moving = self._moving_artists()
@@ -288,7 +281,7 @@ class PlatformAnimation:
             self.draw(k)
             for artist in moving:
                 artist.axes.draw_artist(artist)
-            image = PillowImage.frombuffer("RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+            image = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
             self._overlay_text(image, dpi)
             yield image if (width, height) == even[2:] else image.crop(even)
 
@@ -342,15 +335,13 @@ def _write_mp4(
 def _write_gif(
     path: Path, pictures: Iterator[Image.Image], fps: float, total: int, progress: Callable[[int, int], None] | None
 ) -> None:
-    from PIL import Image as PillowImage
-
     images: list[Image.Image] = []
     for index, picture in enumerate(pictures):
         image = picture.convert("RGB")
         if not images:  # the first frame's palette (it shows the colour bar's every colour) serves them all
-            images.append(image.quantize(colors=255, method=PillowImage.Quantize.FASTOCTREE))
+            images.append(image.quantize(colors=255, method=Image.Quantize.FASTOCTREE))
         else:
-            images.append(image.quantize(palette=images[0], dither=PillowImage.Dither.NONE))
+            images.append(image.quantize(palette=images[0], dither=Image.Dither.NONE))
         if progress is not None:
             progress(index, total)
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
