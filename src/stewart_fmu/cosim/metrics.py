@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -125,21 +126,45 @@ def _delay_metrics(frame: pd.DataFrame, kind: ControllerKind) -> dict[str, float
     }
 
 
+@dataclass(frozen=True)
+class StepTimes:
+    """A timed controller's wall time per step (s), one entry per step (row 0, before any, left out)."""
+
+    kind: ControllerKind
+    times: np.ndarray
+    """When each step ended (s)."""
+    feedback: np.ndarray
+    preparation: np.ndarray | None
+    """None where the controller has no preparation phase."""
+
+
+def step_times(frame: pd.DataFrame) -> StepTimes | None:
+    """The controller's feedback and preparation time per step, or None for a controller that times none."""
+    kind = timed_controller(frame.columns, CONTROLLER)
+    if kind is None:
+        return None
+    preparation = f"{CONTROLLER}.{kind.preparation_time}"
+    return StepTimes(
+        kind,
+        frame["time"].to_numpy()[1:],  # row 0: after initialization, nothing solved yet
+        frame[f"{CONTROLLER}.{kind.feedback_time}"].to_numpy()[1:],
+        frame[preparation].to_numpy()[1:] if kind.preparation_time and preparation in frame else None,
+    )
+
+
 def _timing_metrics(frame: pd.DataFrame, kind: ControllerKind) -> dict[str, float | int]:
     """The controller's time per step (feedback, and with the preparation) and its solver failures."""
-    column = frame[f"{CONTROLLER}.{kind.feedback_time}"].to_numpy()
-    solve_times = column[1:]  # row 0: after initialization, nothing solved yet
+    timed = step_times(frame)
+    solve_times = timed.feedback
     metrics: dict[str, float | int] = {
         "solve_time_median_s": float(np.median(solve_times)),
         "solve_time_max_s": float(solve_times.max()),
     }
     if kind.status and f"{CONTROLLER}.{kind.status}" in frame:
         metrics["solver_fallbacks"] = int(np.count_nonzero(frame[f"{CONTROLLER}.{kind.status}"].to_numpy()[1:]))
-    preparation = f"{CONTROLLER}.{kind.preparation_time}"
-    if kind.preparation_time and preparation in frame:  # the whole work of a step: feedback and next preparation
-        preparation_times = frame[preparation].to_numpy()[1:]
-        step_times = solve_times + preparation_times
-        metrics["preparation_time_median_s"] = float(np.median(preparation_times))
-        metrics["step_time_median_s"] = float(np.median(step_times))
-        metrics["step_time_max_s"] = float(step_times.max())
+    if timed.preparation is not None:  # the whole work of a step: feedback and next preparation
+        whole = solve_times + timed.preparation
+        metrics["preparation_time_median_s"] = float(np.median(timed.preparation))
+        metrics["step_time_median_s"] = float(np.median(whole))
+        metrics["step_time_max_s"] = float(whole.max())
     return metrics

@@ -12,8 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from stewart_fmu.controllers import timed_controller  # noqa: E402
-from stewart_fmu.cosim.metrics import tracking_errors  # noqa: E402
+from stewart_fmu.cosim.metrics import step_times, tracking_errors  # noqa: E402
 from stewart_fmu.files import atomic_path
 from stewart_fmu.names import FORCE_NAMES
 
@@ -88,8 +87,8 @@ def plot_forces(frame: pd.DataFrame, path: Path, title: str, bounds: tuple[float
     The time axis is logarithmic: a first step that converges from cold takes a hundred
     ordinary ones, and would flatten them on a linear axis.
     """
-    kind = timed_controller(frame.columns)
-    fig, axes = plt.subplots(2 if kind else 1, 1, figsize=(9, 7 if kind else 4.5), sharex=True, squeeze=False)
+    timed = step_times(frame)
+    fig, axes = plt.subplots(2 if timed else 1, 1, figsize=(9, 7 if timed else 4.5), sharex=True, squeeze=False)
     ax = axes[0, 0]
     for name in FORCE_NAMES:
         ax.plot(frame["time"], frame[f"platform.{name}"], lw=1.0, label=name)
@@ -100,16 +99,15 @@ def plot_forces(frame: pd.DataFrame, path: Path, title: str, bounds: tuple[float
     ax.set_ylabel("leg force (N)")
     ax.legend(ncol=7, fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
-    if kind:
+    if timed:
         ax_time = axes[1, 0]
-        times = frame["time"][1:]
-        feedback = 1e3 * frame[f"controller.{kind.feedback_time}"][1:]
-        if kind.preparation_time and f"controller.{kind.preparation_time}" in frame:
-            whole = feedback + 1e3 * frame[f"controller.{kind.preparation_time}"][1:]
-            ax_time.plot(times, whole, lw=0.8, color="tab:orange", label="feedback + preparation")
-        ax_time.plot(times, feedback, lw=0.8, color="tab:gray", label=f"feedback ({kind.feedback_time})")
+        if timed.preparation is not None:
+            whole = 1e3 * (timed.feedback + timed.preparation)
+            ax_time.plot(timed.times, whole, lw=0.8, color="tab:orange", label="feedback + preparation")
+        label = f"feedback ({timed.kind.feedback_time})"
+        ax_time.plot(timed.times, 1e3 * timed.feedback, lw=0.8, color="tab:gray", label=label)
         ax_time.set_yscale("log")
-        ax_time.set_ylabel(f"{kind.label} time per step (ms, log)")
+        ax_time.set_ylabel(f"{timed.kind.label} time per step (ms, log)")
         ax_time.legend(fontsize=8, loc="upper right")
         ax_time.grid(alpha=0.3, which="both")
     axes[-1, 0].set_xlabel("time (s)")

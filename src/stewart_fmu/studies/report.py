@@ -14,8 +14,7 @@ import numpy as np
 import pandas as pd
 import plotly.graph_objects as go
 
-from stewart_fmu.controllers import timed_controller
-from stewart_fmu.cosim.metrics import has_tracking, tracking_errors
+from stewart_fmu.cosim.metrics import has_tracking, step_times, tracking_errors
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.names import FORCE_NAMES
 
@@ -77,15 +76,13 @@ def _forces_figure(frame: pd.DataFrame, title: str) -> go.Figure:
 
 
 def _step_time_figure(frame: pd.DataFrame, title: str) -> go.Figure | None:
-    kind = timed_controller(frame.columns)
-    if kind is None:
+    timed = step_times(frame)
+    if timed is None:
         return None
     figure = go.Figure()
-    feedback = 1e3 * frame[f"controller.{kind.feedback_time}"][1:]
-    figure.add_scatter(x=frame["time"][1:], y=feedback, name=f"feedback ({kind.feedback_time})")
-    if kind.preparation_time and f"controller.{kind.preparation_time}" in frame:
-        whole = feedback + 1e3 * frame[f"controller.{kind.preparation_time}"][1:]
-        figure.add_scatter(x=frame["time"][1:], y=whole, name="feedback + preparation")
+    figure.add_scatter(x=timed.times, y=1e3 * timed.feedback, name=f"feedback ({timed.kind.feedback_time})")
+    if timed.preparation is not None:
+        figure.add_scatter(x=timed.times, y=1e3 * (timed.feedback + timed.preparation), name="feedback + preparation")
     figure.update_layout(title=title, xaxis_title="time (s)", yaxis_title="time per step (ms, log)", yaxis_type="log")
     return figure
 
