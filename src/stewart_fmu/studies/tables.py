@@ -5,6 +5,7 @@ from __future__ import annotations
 import pandas as pd
 
 from stewart_fmu.cosim.metrics import SETTLING_BAND_M
+from stewart_fmu.describe.render import markdown_table as rows_as_markdown
 
 
 def _cell(column: str, value: object) -> str:
@@ -17,7 +18,5 @@ def _cell(column: str, value: object) -> str:
 
 def markdown_table(table: pd.DataFrame) -> str:
     """A table as Markdown, numbers to three significant digits (a missing settling time says why)."""
-    lines = ["| " + " | ".join(table.columns) + " |", "|" + "|".join("---" for _ in table.columns) + "|"]
-    for _, row in table.iterrows():
-        lines.append("| " + " | ".join(_cell(column, value) for column, value in row.items()) + " |")
-    return "\n".join(lines) + "\n"
+    rows = [[_cell(column, value) for column, value in row.items()] for _, row in table.iterrows()]
+    return rows_as_markdown(list(table.columns), rows) + "\n"
