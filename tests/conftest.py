@@ -44,9 +44,9 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("fmus")
     for recipe in RECIPES.values():
         build_fmu(recipe, folder)
-    if c_compiler() is not None:  # the native plant (C, FMI 2.0 and 3.0), from the PythonFMU plant's variables
-        for variant in VARIANTS:
-            build_native(folder / "StewartPlatform.fmu", folder, variant)
+    if c_compiler() is not None:  # the native twins (C, FMI 2.0 and 3.0), from the PythonFMU FMUs' variables
+        for name, variant in VARIANTS.items():
+            build_native(folder / f"{variant.twin.twin}.fmu", folder, name)
     return folder
 
 

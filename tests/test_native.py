@@ -55,7 +55,7 @@ def test_native_fmu_is_valid_and_has_the_python_plants_interface(native: Path, f
     assert description.coSimulation.canGetAndSetFMUstate and description.coSimulation.canSerializeFMUstate
     with zipfile.ZipFile(native) as archive:
         names = set(archive.namelist())
-    assert {"sources/fmi2_plant.c", "sources/stewart_model.c", "binaries/linux64/StewartPlatformNative.so"} <= names
+    assert {"sources/fmi2_layer.c", "sources/plant_functions.c", "binaries/linux64/StewartPlatformNative.so"} <= names
     assert not any(name.startswith("resources/") for name in names)  # no Python code, no requirements
 
 
@@ -265,7 +265,7 @@ def test_fmi3_variant_is_valid_and_has_the_python_plants_variables(native3: Path
         names = set(archive.namelist())
     assert {
         "sources/buildDescription.xml",
-        "sources/fmi3_plant.c",
+        "sources/fmi3_layer.c",
         "binaries/x86_64-linux/StewartPlatformNative3.so",
     } <= names
 

@@ -1,7 +1,7 @@
 """``make fmus`` (``stewart-fmu build-fmus``): every FMU, the PythonFMU ones and then their native twins.
 
-On top of both builds: the native plant takes its variables from the PythonFMU plant's table
-and its description from the built PythonFMU plant.
+On top of both builds: a native twin takes its variables from its PythonFMU FMU's table and
+its description from the built PythonFMU FMU.
 """
 
 from __future__ import annotations
@@ -29,13 +29,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: unknown FMU {unknown[0]!r}; allowed: {', '.join(everything)}", file=sys.stderr)
         return 2
     names = args.names or everything
-    native = [name for name in names if name in VARIANTS]
-    if native and "StewartPlatform" not in names and not (args.out / "StewartPlatform.fmu").is_file():
-        names = ["StewartPlatform", *names]  # the native plant's variables come from the PythonFMU plant's
+    twins = [VARIANTS[name].twin.twin for name in names if name in VARIANTS]
+    missing = [twin for twin in dict.fromkeys(twins) if twin not in names and not (args.out / f"{twin}.fmu").is_file()]
+    names = [*missing, *names]  # a native twin's description comes from its PythonFMU FMU's
     for name in names:
         if name in VARIANTS:
             try:
-                path = build_native(args.out / "StewartPlatform.fmu", args.out, name)
+                path = build_native(args.out / f"{VARIANTS[name].twin.twin}.fmu", args.out, name)
             except RuntimeError as error:
                 print(f"warning: {name}.fmu not built: {error}", file=sys.stderr)
                 continue

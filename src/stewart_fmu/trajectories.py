@@ -10,6 +10,7 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from stewart_fmu.errors import ParameterError
@@ -20,24 +21,33 @@ _AMPLITUDE_EIGHT = 0.07
 _AMPLITUDE_Z = 0.025
 _OMEGA_Z = 4.0
 
-# Each axis as (position, rate, acceleration), functions of time t (s), in m, m/s, m/s^2.
+# Each axis as (position, rate, acceleration), functions of time t (s), in m, m/s, m/s^2: of
+# numpy arrays, or of a CasADi symbol (the native Trajectory FMU's generated C).
 Axis = tuple[Callable[[np.ndarray], np.ndarray], ...]
+
+
+def _sin(t: np.ndarray | ca.SX) -> np.ndarray | ca.SX:
+    return ca.sin(t) if isinstance(t, ca.SX) else np.sin(t)
+
+
+def _cos(t: np.ndarray | ca.SX) -> np.ndarray | ca.SX:
+    return ca.cos(t) if isinstance(t, ca.SX) else np.cos(t)
 
 
 def _sine(amplitude: float, omega: float = 1.0) -> Axis:
     return (
-        lambda t: amplitude * np.sin(omega * t),
-        lambda t: amplitude * omega * np.cos(omega * t),
-        lambda t: -amplitude * omega**2 * np.sin(omega * t),
+        lambda t: amplitude * _sin(omega * t),
+        lambda t: amplitude * omega * _cos(omega * t),
+        lambda t: -amplitude * omega**2 * _sin(omega * t),
     )
 
 
 def _cosine(amplitude: float) -> Axis:
-    return (lambda t: amplitude * np.cos(t), lambda t: -amplitude * np.sin(t), lambda t: -amplitude * np.cos(t))
+    return (lambda t: amplitude * _cos(t), lambda t: -amplitude * _sin(t), lambda t: -amplitude * _cos(t))
 
 
 def _zero() -> Axis:
-    return (np.zeros_like,) * 3
+    return (lambda t: 0.0 * t,) * 3
 
 
 # 0.07 sin t cos t = 0.035 sin 2t
@@ -70,6 +80,13 @@ class Trajectory:
             out.append(values)
         out[0][:, 2] += HOME_HEIGHT_M
         return out[0], out[1], out[2]
+
+    def symbolic(self, t: ca.SX, scale: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Reference pose and rate (6 each) at time ``t`` (s), the amplitudes times ``scale``, as :meth:`evaluate`."""
+        pose = ca.vertcat(*(scale * axis[0](t) for axis in (self.x, self.y, self.z)), 0.0, 0.0, 0.0)
+        pose[2] += HOME_HEIGHT_M
+        rate = ca.vertcat(*(scale * axis[1](t) for axis in (self.x, self.y, self.z)), 0.0, 0.0, 0.0)
+        return pose, rate
 
 
 TRAJECTORIES: dict[str, Trajectory] = {

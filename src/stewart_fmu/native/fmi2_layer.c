@@ -1,16 +1,16 @@
-/* The native plant's FMI 2.0 co-simulation layer: each call translated to the core (plant_core.h). */
+/* A native FMU's FMI 2.0 co-simulation layer: each call translated to the core (core.h). */
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "plant_core.h"
+#include "core.h"
 
 typedef struct {
     fmi2CallbackFunctions callbacks;
     char *name;
-    PlantCore *core;
+    Core *core;
 } Instance;
 
 #define CORE(c) (((Instance *)(c))->core)
@@ -122,27 +122,24 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return (fmi2Status)core_set_boolean(CORE(c), "fmi2SetBoolean", vr, n, value);
 }
 
-/* The plant has no Integer or String variables: any reference is an error naming what it is. */
-static fmi2Status none_of(fmi2Component c, const char *call, const fmi2ValueReference vr[], size_t n, int type) {
-    ALLOW(c, call, call[4] == 'G' ? READABLE : SETTABLE);
-    return n == 0 ? fmi2OK : (fmi2Status)core_check_reference(CORE(c), call, vr[0], type);
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
+    ALLOW(c, "fmi2GetInteger", READABLE);
+    return (fmi2Status)core_get_integer(CORE(c), "fmi2GetInteger", vr, n, value);
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer value[]) {
-    (void)value;
-    return none_of(c, "fmi2GetInteger", vr, n, TYPE_INTEGER);
-}
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer value[]) {
-    (void)value;
-    return none_of(c, "fmi2SetInteger", vr, n, TYPE_INTEGER);
+    ALLOW(c, "fmi2SetInteger", SETTABLE);
+    return (fmi2Status)core_set_integer(CORE(c), "fmi2SetInteger", vr, n, value);
 }
+
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[]) {
-    (void)value;
-    return none_of(c, "fmi2GetString", vr, n, TYPE_STRING);
+    ALLOW(c, "fmi2GetString", READABLE);
+    return (fmi2Status)core_get_string(CORE(c), "fmi2GetString", vr, n, value);
 }
+
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[]) {
-    (void)value;
-    return none_of(c, "fmi2SetString", vr, n, TYPE_STRING);
+    ALLOW(c, "fmi2SetString", SETTABLE);
+    return (fmi2Status)core_set_string(CORE(c), "fmi2SetString", vr, n, value);
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real current, fmi2Real step, fmi2Boolean no_prior) {
@@ -158,7 +155,7 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], const fmi2Real value[]) {
     (void)vr, (void)n, (void)order, (void)value;
-    return (fmi2Status)core_fail(CORE(c), "fmi2SetRealInputDerivatives: the plant holds its inputs over a step");
+    return (fmi2Status)core_fail(CORE(c), "fmi2SetRealInputDerivatives: the FMU holds its inputs over a step");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,

@@ -1,18 +1,18 @@
-/* The native plant's FMI 3.0 co-simulation layer: each call translated to the core (plant_core.h).
+/* A native FMU's FMI 3.0 co-simulation layer: each call translated to the core (core.h).
  *
- * Co-simulation without event mode; Float64 and Boolean variables only. Every other function of
- * the standard is there, and answers fmi3Error with a message saying why.
+ * Co-simulation without event mode; Float64, Boolean, Int32 and String variables. Every other
+ * function of the standard is there, and answers fmi3Error with a message saying why.
  */
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
-#include "plant_core.h"
+#include "core.h"
 
 typedef struct {
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback log;
-    PlantCore *core;
+    Core *core;
 } Instance;
 
 #define CORE(i) (((Instance *)(i))->core)
@@ -114,13 +114,13 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     return fmi3OK;
 }
 
-#define TIME_REFERENCE N_VARIABLES /* the independent variable, after the plant's own */
+#define TIME_REFERENCE N_VARIABLES /* the independent variable, after the FMU's own */
 
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, fmi3Float64 values[],
                           size_t n_values) {
     size_t k;
     ALLOW(instance, "fmi3GetFloat64", PHASE_ANY);
-    if (n_values != n) REFUSE(instance, "the plant's variables are scalars: nValues must be nValueReferences");
+    if (n_values != n) REFUSE(instance, "the variables are scalars: nValues must be nValueReferences");
     for (k = 0; k < n; ++k)
         if (vr[k] == TIME_REFERENCE) {
             values[k] = core_time(CORE(instance));
@@ -133,7 +133,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const fmi3Float64 values[],
                           size_t n_values) {
     ALLOW(instance, "fmi3SetFloat64", PHASE_ANY);
-    if (n_values != n) REFUSE(instance, "the plant's variables are scalars: nValues must be nValueReferences");
+    if (n_values != n) REFUSE(instance, "the variables are scalars: nValues must be nValueReferences");
     return (fmi3Status)core_set_real(CORE(instance), "fmi3SetFloat64", vr, n, values);
 }
 
@@ -151,7 +151,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const fmi3Boolean values[],
                           size_t n_values) {
     size_t k;
-    if (n_values != n) REFUSE(instance, "the plant's variables are scalars: nValues must be nValueReferences");
+    if (n_values != n) REFUSE(instance, "the variables are scalars: nValues must be nValueReferences");
     for (k = 0; k < n; ++k) /* all checked before any is set */
         if (core_check_reference(CORE(instance), "fmi3SetBoolean", vr[k], TYPE_BOOLEAN)) return fmi3Error;
     for (k = 0; k < n; ++k) {
@@ -161,7 +161,36 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     return fmi3OK;
 }
 
-/* Types the plant has none of: a reference is an error naming what the variable is. */
+/* Int32 and String: the core's Integers (an fmi3Int32 is an int) and Strings. */
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, fmi3Int32 values[],
+                        size_t n_values) {
+    ALLOW(instance, "fmi3GetInt32", PHASE_ANY);
+    if (n_values != n) REFUSE(instance, "the variables are scalars: nValues must be nValueReferences");
+    return (fmi3Status)core_get_integer(CORE(instance), "fmi3GetInt32", vr, n, values);
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const fmi3Int32 values[],
+                        size_t n_values) {
+    ALLOW(instance, "fmi3SetInt32", PHASE_ANY);
+    if (n_values != n) REFUSE(instance, "the variables are scalars: nValues must be nValueReferences");
+    return (fmi3Status)core_set_integer(CORE(instance), "fmi3SetInt32", vr, n, values);
+}
+
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, fmi3String values[],
+                         size_t n_values) {
+    ALLOW(instance, "fmi3GetString", PHASE_ANY);
+    if (n_values != n) REFUSE(instance, "the variables are scalars: nValues must be nValueReferences");
+    return (fmi3Status)core_get_string(CORE(instance), "fmi3GetString", vr, n, values);
+}
+
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, const fmi3String values[],
+                         size_t n_values) {
+    ALLOW(instance, "fmi3SetString", PHASE_ANY);
+    if (n_values != n) REFUSE(instance, "the variables are scalars: nValues must be nValueReferences");
+    return (fmi3Status)core_set_string(CORE(instance), "fmi3SetString", vr, n, values);
+}
+
+/* Types the FMU has none of: a reference is an error naming what the variable is. */
 #define NONE_OF(kind, type_code, ...)                                                                         \
     fmi3Status fmi3##kind(fmi3Instance instance, const fmi3ValueReference vr[], size_t n, __VA_ARGS__) {       \
         return n == 0 ? fmi3OK : (fmi3Status)core_check_reference(CORE(instance), "fmi3" #kind, vr[0], type_code); \
@@ -171,11 +200,9 @@ NONE_OF(GetInt8, TYPE_INTEGER, fmi3Int8 values[], size_t n_values)
 NONE_OF(GetUInt8, TYPE_INTEGER, fmi3UInt8 values[], size_t n_values)
 NONE_OF(GetInt16, TYPE_INTEGER, fmi3Int16 values[], size_t n_values)
 NONE_OF(GetUInt16, TYPE_INTEGER, fmi3UInt16 values[], size_t n_values)
-NONE_OF(GetInt32, TYPE_INTEGER, fmi3Int32 values[], size_t n_values)
 NONE_OF(GetUInt32, TYPE_INTEGER, fmi3UInt32 values[], size_t n_values)
 NONE_OF(GetInt64, TYPE_INTEGER, fmi3Int64 values[], size_t n_values)
 NONE_OF(GetUInt64, TYPE_INTEGER, fmi3UInt64 values[], size_t n_values)
-NONE_OF(GetString, TYPE_STRING, fmi3String values[], size_t n_values)
 NONE_OF(GetBinary, TYPE_STRING, size_t sizes[], fmi3Binary values[], size_t n_values)
 NONE_OF(GetClock, TYPE_INTEGER, fmi3Clock values[])
 NONE_OF(SetFloat32, TYPE_FLOAT32, const fmi3Float32 values[], size_t n_values)
@@ -183,11 +210,9 @@ NONE_OF(SetInt8, TYPE_INTEGER, const fmi3Int8 values[], size_t n_values)
 NONE_OF(SetUInt8, TYPE_INTEGER, const fmi3UInt8 values[], size_t n_values)
 NONE_OF(SetInt16, TYPE_INTEGER, const fmi3Int16 values[], size_t n_values)
 NONE_OF(SetUInt16, TYPE_INTEGER, const fmi3UInt16 values[], size_t n_values)
-NONE_OF(SetInt32, TYPE_INTEGER, const fmi3Int32 values[], size_t n_values)
 NONE_OF(SetUInt32, TYPE_INTEGER, const fmi3UInt32 values[], size_t n_values)
 NONE_OF(SetInt64, TYPE_INTEGER, const fmi3Int64 values[], size_t n_values)
 NONE_OF(SetUInt64, TYPE_INTEGER, const fmi3UInt64 values[], size_t n_values)
-NONE_OF(SetString, TYPE_STRING, const fmi3String values[], size_t n_values)
 NONE_OF(SetBinary, TYPE_STRING, const size_t sizes[], const fmi3Binary values[], size_t n_values)
 NONE_OF(SetClock, TYPE_INTEGER, const fmi3Clock values[])
 
@@ -236,7 +261,7 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
                                         size_t n_seed, fmi3Float64 sensitivity[], size_t n_sensitivity) {
     ALLOW(instance, "fmi3GetDirectionalDerivative", PHASE_INITIALIZATION | PHASE_STEPPING | PHASE_TERMINATED);
     if (n_seed != n_knowns || n_sensitivity != n_unknowns)
-        REFUSE(instance, "the plant's variables are scalars: nSeed must be nKnowns, nSensitivity nUnknowns");
+        REFUSE(instance, "the variables are scalars: nSeed must be nKnowns, nSensitivity nUnknowns");
     return (fmi3Status)core_directional_derivative(CORE(instance), "fmi3GetDirectionalDerivative", unknowns,
                                                    n_unknowns, knowns, n_knowns, seed, sensitivity);
 }

@@ -1,0 +1,50 @@
+/* What a native FMU's model supplies to the core (core.h), and what the core offers it.
+ *
+ * A model is one C file (plant_model.c, pid_model.c, trajectory_model.c): its state between
+ * steps is its ModelState (declared in its header, which variables.h includes), kept inside
+ * the core's snapshot so that an FMU state is a plain copy. Its computations are CasADi's
+ * generated C, called through core_call with the instance's work buffers.
+ */
+#ifndef NATIVE_MODEL_H
+#define NATIVE_MODEL_H
+
+#include "core.h"
+
+/* CasADi's generated functions (casadi_int is long long int, casadi_real double, by default). */
+typedef int (*ModelFunction)(const double **, double **, long long *, double *, int);
+typedef int (*ModelWork)(long long *, long long *, long long *, long long *);
+
+/* -- the model's hooks ------------------------------------------------------------------------ */
+/* The work functions of every generated function the model calls (a NULL-terminated list). */
+extern const ModelWork MODEL_WORK[];
+/* Leaving initialization: check the parameters (and inputs it needs), make the model's state and
+   publish the outputs. A failure leaves the FMU in initialization mode, to be set again. */
+int model_start(Core *core, const char *call);
+/* A read of an output in initialization mode: the outputs as the parameters set so far make them
+   (the core mutes the logger and forgets the state made here). */
+void model_outputs_in_initialization(Core *core);
+/* Tunable parameters changed since they were last accepted: check them (before the step). */
+int model_parameters_changed(Core *core, const char *call);
+/* One step of `step` s from `current` s (the core checked the time and the step size). */
+int model_step(Core *core, const char *call, double current, double step);
+int model_directional_derivative(Core *core, const char *call, const unsigned *unknowns, size_t n_unknowns,
+                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity);
+
+/* -- the core's services ---------------------------------------------------------------------- */
+/* The variables by value reference (Reals, Booleans as 0 or 1, Integers), the model's state. */
+double *core_values(Core *core);
+ModelState *core_model(Core *core);
+const char *core_string(Core *core, unsigned vr);
+/* The size (s) of the last step, the start time (s). */
+double core_last_step(const Core *core);
+double core_start_time(const Core *core);
+void core_call(Core *core, ModelFunction f, const double **inputs, int n_in, double **outputs, int n_out);
+/* CORE_OK, or an error naming the variable, its value and its range (from variables.h). */
+int core_check_range(Core *core, const char *call, int vr);
+/* An error naming a value that is not finite. */
+int core_check_finite(Core *core, const char *call, int vr);
+void core_warn(Core *core, const char *format, ...);
+/* x as Python's str(float) writes it (messages read as the PythonFMU twin's); text: >= 32 chars. */
+const char *python_float(double x, char *text);
+
+#endif

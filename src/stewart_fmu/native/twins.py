@@ -1,0 +1,213 @@
+"""The native twins of the PythonFMU FMUs, one row each: the C model, the CasADi functions it calls, its indices.
+
+A twin has the PythonFMU FMU's variable table (so every name, unit, description, causality,
+variability, start and value reference is the same); its C model (``<model>_model.c``, see
+``model.h``) calls CasADi's generated C for every model function (``<model>_functions.c``,
+generated here from the same CasADi expressions the Python core evaluates).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import casadi as ca
+
+from stewart_fmu.control.pid import MAX_LEG_RATE, MEASUREMENT_MARGIN, PidSettings
+from stewart_fmu.fmu.pid_fmu import PID
+from stewart_fmu.fmu.stewart_platform_fmu import StewartPlatform
+from stewart_fmu.fmu.trajectory_fmu import Trajectory
+from stewart_fmu.model.model import StewartModel
+from stewart_fmu.model.parameters import PlatformParameters
+from stewart_fmu.model.plant import rk4_step_function
+from stewart_fmu.model.platform import HOME_POSE
+from stewart_fmu.names import (
+    FORCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    POSE_NAMES,
+    RATE_NAMES,
+    REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
+    WRENCH_NAMES,
+)
+from stewart_fmu.trajectories import TRAJECTORIES
+
+Indices = dict[str, int]
+
+
+def run_of(names: list[str], group: tuple[str, ...]) -> int:
+    """The value reference of ``group``'s first variable; its variables must follow one another."""
+    start = names.index(group[0])
+    if names[start : start + len(group)] != list(group):
+        raise RuntimeError(f"the variables {group[0]} .. {group[-1]} are not in one run")
+    return start
+
+
+def _home_legs(model: StewartModel) -> ca.Function:
+    p = ca.MX.sym("p", model.n_params)
+    return ca.Function("native_home_legs", [p], [model.leg_vectors(ca.DM(HOME_POSE), p)])
+
+
+def plant_functions() -> list[ca.Function]:
+    """The plant's step (RK4, the forces and the wrench held), leg lengths and rates, legs at home.
+
+    And the forward derivatives of the first two in one direction (``fwd1_native_step``,
+    ``fwd1_native_outputs``: CasADi's forward mode, for the directional derivatives of the
+    outputs after a step).
+    """
+    model = StewartModel()
+    step = rk4_step_function(model)
+    x, force, wrench = ca.MX.sym("x", 12), ca.MX.sym("F", 6), ca.MX.sym("w", 6)
+    p, h = ca.MX.sym("p", model.n_params), ca.MX.sym("h")
+    q, qd = x[:6], x[6:]
+    native_step = ca.Function("native_step", [x, force, wrench, p, h], [step(x, force, wrench, p, h)])
+    native_outputs = ca.Function("native_outputs", [x, p], [model.leg_lengths(q, p), model.leg_rates(q, qd, p)])
+    return [native_step, native_outputs, _home_legs(model), native_step.forward(1), native_outputs.forward(1)]
+
+
+def pid_functions() -> list[ca.Function]:
+    """The PID's inverse kinematics (the reference leg lengths) and the legs at home."""
+    model = StewartModel()
+    q, p = ca.MX.sym("q", 6), ca.MX.sym("p", model.n_params)
+    return [ca.Function("native_leg_lengths", [q, p], [model.leg_lengths(q, p)]), _home_legs(model)]
+
+
+def trajectory_functions() -> list[ca.Function]:
+    """Each trajectory's pose and rate at time ``t`` (s), its amplitudes scaled: ``native_reference_<k>``."""
+    t, scale = ca.SX.sym("t"), ca.SX.sym("scale")
+    functions = []
+    for number, trajectory in enumerate(TRAJECTORIES.values(), start=1):
+        pose, rate = trajectory.symbolic(t, scale)
+        functions.append(ca.Function(f"native_reference_{number}", [t, scale], [pose, rate]))
+    return functions
+
+
+def _plant_indices(names: list[str]) -> Indices:
+    initial = tuple(f"{name}0" for name in POSE_NAMES + RATE_NAMES)
+    named = ("L_min", "L_max", "d_lower_pod", "d_upper_pod", "I_platform_xx", "I_platform_yy", "I_platform_zz")
+    return {
+        "VR_FORCES": run_of(names, FORCE_NAMES),
+        "VR_WRENCH": run_of(names, WRENCH_NAMES),
+        "VR_STATE": run_of(names, POSE_NAMES + RATE_NAMES),
+        "VR_LEGS": run_of(names, LEG_NAMES),
+        "VR_LEG_RATES": run_of(names, LEG_RATE_NAMES),
+        "VR_INITIAL": run_of(names, initial),
+        "VR_STROKE_POLICY": names.index("stroke_limit_is_error"),
+        **{f"VR_{name}": names.index(name) for name in (*named, "I_pod_axial", "I_pod_transverse")},
+    }
+
+
+def _pid_indices(names: list[str]) -> Indices:
+    return {
+        "VR_REFERENCE": run_of(names, REFERENCE_POSE_NAMES),
+        "VR_LEGS": run_of(names, LEG_NAMES),
+        "VR_LEG_RATES": run_of(names, LEG_RATE_NAMES),
+        "VR_FORCES": run_of(names, FORCE_NAMES),
+        **{f"VR_{name}": names.index(name) for name in (*PidSettings.names(), "L_min", "L_max")},
+    }
+
+
+def _trajectory_indices(names: list[str]) -> Indices:
+    return {
+        "VR_POSE": run_of(names, REFERENCE_POSE_NAMES),
+        "VR_RATE": run_of(names, REFERENCE_RATE_NAMES),
+        "VR_NAME": names.index("trajectory"),
+        "VR_NUMBER": names.index("trajectory_number"),
+        "VR_SCALE": names.index("amplitude_scale"),
+    }
+
+
+def _trajectory_names() -> list[str]:
+    quoted = ", ".join(f'"{name}"' for name in TRAJECTORIES)
+    return [
+        f"#define N_TRAJECTORIES {len(TRAJECTORIES)}",
+        f"static const char *const TRAJECTORY_NAMES[N_TRAJECTORIES] = {{{quoted}}};",
+        f'#define TRAJECTORY_LIST "{", ".join(TRAJECTORIES)}"',
+        "#define REFERENCE_FUNCTIONS " + ", ".join(f"native_reference_{k}" for k in range(1, len(TRAJECTORIES) + 1)),
+        "#define REFERENCE_WORK " + ", ".join(f"native_reference_{k}_work" for k in range(1, len(TRAJECTORIES) + 1)),
+    ]
+
+
+def _pid_limits() -> list[str]:
+    return [f"#define MEASUREMENT_MARGIN {MEASUREMENT_MARGIN!r}", f"#define MAX_LEG_RATE {MAX_LEG_RATE!r}"]
+
+
+@dataclass(frozen=True)
+class NativeTwin:
+    """One PythonFMU FMU's native twin.
+
+    Attributes
+    ----------
+    twin : str
+        The PythonFMU FMU's model identifier (its ``modelDescription.xml`` is the starting point).
+    slave : type
+        Its adapter class: the variable table.
+    model : str
+        The C model's stem: ``<model>_model.c`` and ``<model>_model.h``.
+    core_name : str
+        What the model is called in messages ("plant", "PID", "trajectory").
+    functions : callable
+        The CasADi functions the model calls (generated into ``<model>_functions.c``).
+    indices : callable
+        ``names -> {macro: value reference}``: the variables the model reads by name.
+    declared : tuple of type
+        The dataclasses declaring its parameters (their ranges, and which bound is open).
+    platform : bool
+        Whether it has platform parameters (then ``platform.c`` and the default parameter vector).
+    derivatives : bool
+        Whether it provides directional derivatives.
+    extra : callable
+        More lines for ``variables.h``.
+
+    """
+
+    twin: str
+    slave: type
+    model: str
+    core_name: str
+    functions: Callable[[], list[ca.Function]]
+    indices: Callable[[list[str]], Indices]
+    declared: tuple[type, ...] = ()
+    platform: bool = False
+    derivatives: bool = False
+    extra: Callable[[], list[str]] = field(default=list)
+
+
+TWINS: dict[str, NativeTwin] = {
+    twin.twin: twin
+    for twin in (
+        NativeTwin(
+            "StewartPlatform",
+            StewartPlatform,
+            "plant",
+            "plant",
+            plant_functions,
+            _plant_indices,
+            (PlatformParameters,),
+            platform=True,
+            derivatives=True,
+        ),
+        NativeTwin(
+            "PID",
+            PID,
+            "pid",
+            "PID",
+            pid_functions,
+            _pid_indices,
+            (PidSettings, PlatformParameters),
+            True,
+            False,
+            _pid_limits,
+        ),
+        NativeTwin(
+            "Trajectory",
+            Trajectory,
+            "trajectory",
+            "trajectory",
+            trajectory_functions,
+            _trajectory_indices,
+            extra=_trajectory_names,
+        ),
+    )
+}
