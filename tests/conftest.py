@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -200,3 +201,19 @@ def nmpc_closed_loop(
         "poses": np.array(poses),
         "delays": np.array(delays),
     }
+
+
+def built_from_sources(fmu: Path, tmp_path: Path) -> Path:
+    """The FMU unpacked without its binaries and built again by fmpy from its sources alone (its folder)."""
+    if shutil.which("cmake") is None:
+        pytest.skip("fmpy builds source FMUs with cmake")
+    from fmpy.build import build_platform_binary
+
+    folder = tmp_path / "from_sources"
+    with zipfile.ZipFile(fmu) as archive:
+        archive.extractall(folder)
+    shutil.rmtree(folder / "binaries")
+    (tmp_path / "build").mkdir()
+    # Debug: gcc -O0 compiles the generated model in seconds (-O2 takes about a minute), the same arithmetic.
+    build_platform_binary(folder.resolve(), tmp_path / "build", configuration="Debug")
+    return folder

@@ -12,7 +12,7 @@ import fmpy
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import Fmi3Host, expect_fmi2_error, reference_scenario
+from conftest import Fmi3Host, built_from_sources, expect_fmi2_error, reference_scenario
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -208,24 +208,8 @@ def test_a_plain_c_host_runs_it_with_an_empty_environment_and_valgrind_finds_not
         assert checked.returncode == 0, checked.stderr
 
 
-def _built_from_sources(fmu: Path, tmp_path: Path) -> Path:
-    """The FMU unpacked without its binaries and built again by fmpy from its sources alone (its folder)."""
-    if shutil.which("cmake") is None:
-        pytest.skip("fmpy builds source FMUs with cmake")
-    from fmpy.build import build_platform_binary
-
-    folder = tmp_path / "from_sources"
-    with zipfile.ZipFile(fmu) as archive:
-        archive.extractall(folder)
-    shutil.rmtree(folder / "binaries")
-    (tmp_path / "build").mkdir()
-    # Debug: gcc -O0 compiles the generated model in seconds (-O2 takes about a minute), the same arithmetic.
-    build_platform_binary(folder.resolve(), tmp_path / "build", configuration="Debug")
-    return folder
-
-
 def test_the_source_fmu_builds_from_its_sources_alone(native: Path, tmp_path: Path) -> None:
-    folder = _built_from_sources(native, tmp_path)
+    folder = built_from_sources(native, tmp_path)
     rebuilt = tmp_path / "rebuilt.fmu"
     shutil.make_archive(str(rebuilt.with_suffix("")), "zip", folder)
     os.replace(rebuilt.with_suffix(".zip"), rebuilt)
@@ -354,7 +338,7 @@ def test_fmi3_variant_refuses_bad_input_and_keeps_its_state(native3: Path) -> No
 
 
 def test_fmi3_source_fmu_builds_from_its_build_description(native3: Path, tmp_path: Path) -> None:
-    folder = _built_from_sources(native3, tmp_path)
+    folder = built_from_sources(native3, tmp_path)
     assert (folder / "binaries" / "x86_64-linux" / "StewartPlatformNative3.so").is_file()
 
 

@@ -204,12 +204,27 @@ def _add_fmu_option(command: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_native_option(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--native",
+        action="store_true",
+        help="run every component that has a native twin (plant, PID, trajectory: C, no Python) on it",
+    )
+
+
 def _run_options(args: argparse.Namespace, engine: str = "master") -> RunOptions:
     """A run's options from the command line."""
     from stewart_fmu.cosim.run_options import RunOptions
 
     return RunOptions(
-        args.stop_time, args.algorithm, not args.no_progress, _warn, engine, _fmu_swaps(args), _settings(args)
+        args.stop_time,
+        args.algorithm,
+        not args.no_progress,
+        _warn,
+        engine,
+        _fmu_swaps(args),
+        _settings(args),
+        args.native,
     )
 
 
@@ -250,7 +265,7 @@ def _sweep(args: argparse.Namespace) -> None:
     if args.workers is not None and args.scheduler is not None:
         raise StewartError("--workers and --scheduler exclude each other (the scheduler's cluster has its workers)")
     start = time.perf_counter()
-    sweep = check_sweep(load_sweep(args.sweep).with_settings(_settings(args)))
+    sweep = check_sweep(load_sweep(args.sweep).with_settings(_settings(args)).natively(args.native))
     out = args.out or Path("results") / "sweeps" / args.sweep.stem
     if not 0 < args.scheduler_timeout < math.inf:
         raise StewartError(f"--scheduler-timeout {args.scheduler_timeout:g} s; allowed: a time > 0 s")
@@ -287,6 +302,7 @@ def _robustness(args: argparse.Namespace) -> None:
     sweep = robustness_sweep(args.scenarios, args.stop_time, args.trajectory, args.case)
     if args.set:
         sweep = check_sweep(sweep.with_settings(_settings(args)))
+    sweep = sweep.natively(args.native)
     table = run_robustness(sweep, args.out, args.workers, args.resume, not args.no_progress)
     failed = int((table["run"] != STATUS_COMPLETED).sum())
     elapsed = time.perf_counter() - start
@@ -316,7 +332,7 @@ def _export_ssp(args: argparse.Namespace) -> None:
     from stewart_fmu.cosim.ssp_archive import export_ssp
 
     out = args.out or Path("fmus") / f"{args.scenario.resolve().name}.ssp"
-    written = export_ssp(args.scenario, out, _fmu_swaps(args))
+    written = export_ssp(args.scenario, out, _fmu_swaps(args), args.native)
     print(f"wrote {written} (libcosim, ecos, OMSimulator and `stewart-fmu run {out}` open it)")
 
 
@@ -395,6 +411,7 @@ def _add_run_options(command: argparse.ArgumentParser) -> None:
     from stewart_fmu.cosim.master import ALGORITHMS
 
     _add_set_option(command)
+    _add_native_option(command)
     command.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's, 20 s)")
     command.add_argument(
         "--algorithm", choices=ALGORITHMS, help="step order of the master (default gauss-seidel; libcosim: jacobi)"
@@ -434,6 +451,7 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     sweep.add_argument("sweep", type=_path, help="sweep file (TOML), for example sweeps/payload.toml")
     sweep.add_argument("--out", type=_folder, help="output folder (default: results/sweeps/<sweep>)")
     _add_set_option(sweep)
+    _add_native_option(sweep)
     sweep.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     sweep.add_argument("--scheduler", help="address of a running Dask scheduler, for example tcp://host:8786")
     sweep.add_argument(
@@ -457,6 +475,7 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     robust.add_argument("--trajectory", action="append", help="only this trajectory (repeatable)")
     robust.add_argument("--case", action="append", help="only this case (repeatable)")
     _add_set_option(robust)
+    _add_native_option(robust)
     robust.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     robust.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
     robust.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -536,6 +555,7 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument("scenario", type=_path, help="scenario folder")
     ssp.add_argument("--out", type=_file, help="archive to write (default: fmus/<scenario>.ssp)")
     _add_fmu_option(ssp)
+    _add_native_option(ssp)
     ssp.set_defaults(run=_export_ssp)
 
     _add_study_commands(commands)

@@ -40,3 +40,8 @@ TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
 """Component names in the project's scenarios (results columns are ``<component>.<variable>``)."""
 DISTURBANCE, SENSORS = "disturbance", "sensors"
 """The optional components: an external wrench on the plant, sensors between plant and controller."""
+
+NATIVE_TWINS = ("StewartPlatform", "PID", "Trajectory")
+"""The PythonFMU FMUs that have a native twin (C, no Python): ``<name>Native.fmu`` and ``<name>Native3.fmu``."""
+NATIVE_SUFFIX = "Native"
+"""What a native twin's model identifier adds to its PythonFMU FMU's (FMI 2.0; FMI 3.0 adds ``Native3``)."""

@@ -13,6 +13,7 @@ from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.engines import engine
 from stewart_fmu.cosim.master import StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics, has_tracking
+from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.overrides import apply_settings
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
 from stewart_fmu.cosim.run_figures import plot_errors, plot_forces, plot_path_3d, plot_tracking
@@ -72,6 +73,9 @@ def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = No
     runner.check(options)
     scenario = load_any_scenario(folder)
     swap_fmus(scenario, options.fmus)
+    if options.native:
+        for note in use_native_twins(scenario, options.fmus):
+            _warn(options, note)
     apply_settings(scenario, options.settings)
     label = controller_label(scenario)
     order = runner.step_order(scenario, options.algorithm)
@@ -100,11 +104,16 @@ def run_warnings(scenario: Scenario, frame: pd.DataFrame, options: RunOptions) -
     """What made this run track worse than it could (a controller's fixed delay against the one its data show), told."""
     warnings = delay_warnings(frame, ((c.name, c.source.stem, c.parameters) for c in scenario.components))
     for message in warnings:
-        if options.warn is not None:
-            options.warn(message)
-        else:
-            print(f"warning: {message}", file=sys.stderr)
+        _warn(options, message)
     return warnings
+
+
+def _warn(options: RunOptions, message: str) -> None:
+    """Tell ``options.warn``, else stderr."""
+    if options.warn is not None:
+        options.warn(message)
+    else:
+        print(f"warning: {message}", file=sys.stderr)
 
 
 def force_bounds(scenario: Scenario) -> tuple[float, float] | None:

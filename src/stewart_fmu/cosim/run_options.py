@@ -36,6 +36,8 @@ class RunOptions:
         Component name -> another FMU file for it (the SSD unchanged).
     settings : mapping
         ``component.variable`` -> value text, bound over the SSD's bindings (``--set``).
+    native : bool
+        Run every component that has a native twin on the twin (``--native``).
 
     """
 
@@ -46,6 +48,7 @@ class RunOptions:
     engine: str = "master"
     fmus: Mapping[str, Path] = field(default_factory=dict)
     settings: Mapping[str, str] = field(default_factory=dict)
+    native: bool = False
 
 
 EngineRun = Callable[[Scenario, str, RunOptions, Sink | None], pd.DataFrame]
@@ -94,3 +97,8 @@ class Engine:
         """Refuse what this engine cannot do with one line."""
         if options.fmus and not self.swaps_fmus:
             raise ScenarioError(f"--fmu: {self.name} reads the FMUs the SSD names; swap them with the master engine")
+        if options.native and not self.swaps_fmus:
+            raise ScenarioError(
+                f"--native: {self.name} reads the FMUs the SSD names; export the scenario with "
+                "`stewart-fmu export-ssp SCENARIO --native` and run the archive"
+            )

@@ -18,6 +18,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
+from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.ssp import (
     NAMESPACES,
     SSD_FILE,
@@ -80,11 +81,12 @@ def _openmodelica_master(system: ElementTree.Element, step: float) -> None:
     )
 
 
-def export_ssp(folder: Path, out: Path, fmus: dict[str, Path] | None = None) -> Path:
+def export_ssp(folder: Path, out: Path, fmus: dict[str, Path] | None = None, native: bool = False) -> Path:
     """Write scenario ``folder`` as the archive ``out`` (see the module's docstring); return ``out``.
 
     ``fmus`` puts other FMU files in for some components (``{component: path}``, as
-    ``stewart-fmu run --fmu`` does), for example the native plant.
+    ``stewart-fmu run --fmu`` does), for example the native plant; ``native`` puts in every
+    native twin (the others keep their FMUs).
 
     Raises
     ------
@@ -94,6 +96,8 @@ def export_ssp(folder: Path, out: Path, fmus: dict[str, Path] | None = None) -> 
     """
     scenario = load_scenario(folder)  # checked: the FMUs resolved, the SSD valid
     swap_fmus(scenario, fmus or {})
+    if native:
+        use_native_twins(scenario, fmus or {})
     refuse_overwriting(out, scenario_inputs(scenario))
     return write_archive(scenario, out)
 

@@ -17,6 +17,7 @@ from typing import Any
 
 from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.host import FMICallException, FmuHost
+from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.overrides import typed_value
 from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
 from stewart_fmu.sweep.spec import Run, Sweep, SweepError
@@ -76,6 +77,8 @@ def check_sweep(sweep: Sweep) -> Sweep:
         try:
             scenario = load_scenario(folder)
             scenario.steps_until(sweep.stop_time)  # checked once here, not by every run failing on it
+            if sweep.native:  # (the twins checked here, too, and their parameters checked on them)
+                use_native_twins(scenario)
         except ScenarioError as error:
             raise SweepError(f"scenario {Path(folder).name}: {error}") from None
         kinds: dict[str, str] = {}
@@ -97,7 +100,7 @@ def check_sweep(sweep: Sweep) -> Sweep:
                 )
             kinds[key] = declared.type
         runs = [
-            Run(folder, tuple((k, _value(sweep, k, kinds[k], v)) for k, v in run.values), run.index)
+            Run(folder, tuple((k, _value(sweep, k, kinds[k], v)) for k, v in run.values), run.index, run.native)
             for run in sweep.runs
             if run.scenario == folder
         ]

@@ -56,6 +56,8 @@ class Run:
     """``(component.variable, value)`` pairs."""
     index: int
     """Its place in the sweep (0 ..)."""
+    native: bool = False
+    """Whether every component with a native twin runs the twin (``--native``)."""
 
     @property
     def run_id(self) -> str:
@@ -64,7 +66,8 @@ class Run:
         The folder's whole path counts, so two scenarios of one name in different folders are
         two runs; the name leads the id to make it readable.
         """
-        text = json.dumps([self.scenario, [[k, v] for k, v in self.values]], sort_keys=True)
+        described = [self.scenario, [[k, v] for k, v in self.values], *(["native"] if self.native else [])]
+        text = json.dumps(described, sort_keys=True)
         return f"{Path(self.scenario).name}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
 
 
@@ -83,6 +86,8 @@ class Sweep:
     runs: list[Run] = field(default_factory=list)
     fixed: dict[str, str] = field(default_factory=dict)
     """``component.variable`` -> value text set in every run (``--set``), typed by :func:`check_sweep`."""
+    native: bool = False
+    """Whether every run runs the native twins (``--native``)."""
 
     @property
     def parameters(self) -> list[str]:
@@ -105,6 +110,14 @@ class Sweep:
         sweep.runs = sweep_runs(sweep)
         return sweep
 
+    def natively(self, native: bool = True) -> Sweep:
+        """The sweep with every run on the native twins (``--native``), or as it is."""
+        if not native:
+            return self
+        sweep = dataclasses.replace(self, native=True)
+        sweep.runs = [dataclasses.replace(run, native=True) for run in self.runs]  # (typed already, if they were)
+        return sweep
+
     def description(self) -> dict[str, Any]:
         """The sweep as resolved, for ``sweep.json``."""
         return {
@@ -117,6 +130,7 @@ class Sweep:
             "seed": self.seed,
             "stop_time_s": self.stop_time,
             "set": self.fixed,
+            "native": self.native,
             "runs": len(self.runs),
         }
 
@@ -260,7 +274,7 @@ def sweep_runs(sweep: Sweep) -> list[Run]:
         for point in points:
             for draw in draws:
                 values = {**sweep.fixed, **dict(zip(names, point, strict=True)), **draw}
-                runs.append(Run(scenario, tuple(values.items()), len(runs)))
+                runs.append(Run(scenario, tuple(values.items()), len(runs), sweep.native))
     seen: dict[str, Run] = {}
     for run in runs:  # one row file per run id: a repeated run would overwrite another's
         if run.run_id in seen:

@@ -15,6 +15,7 @@ from typing import Any
 
 from stewart_fmu.cosim.master import Master, StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics
+from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json
 from stewart_fmu.cosim.run import RESULTS_FILE, controller_label, force_bounds, write_run
 from stewart_fmu.cosim.ssp import load_scenario
@@ -52,6 +53,8 @@ def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None =
     frame, failure = None, None
     try:
         scenario = load_scenario(run.scenario)
+        if run.native:
+            use_native_twins(scenario)  # (a component without a twin keeps its FMU: the sweep's notes say so)
         for key, value in run.values:
             component, variable = key.split(".")
             scenario.component(component).bind(variable, value)

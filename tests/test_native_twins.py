@@ -1,0 +1,277 @@
+"""The native PID and Trajectory FMUs (C, FMI 2.0 and 3.0) against their PythonFMU twins, and ``--native``."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import Fmi3Host, built_from_sources, expect_fmi2_error, reference_scenario
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from stewart_fmu.cosim.host import FmuHost
+from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.native_twins import use_native_twins
+from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
+from stewart_fmu.model.compiled import c_compiler
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, NATIVE_TWINS, REFERENCE_POSE_NAMES
+from stewart_fmu.native.build import VARIANTS
+from stewart_fmu.native.twins import TWINS
+from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
+from stewart_fmu.trajectories import TRAJECTORIES
+
+pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMUs need gcc")
+CONTROLLER_TWINS = [name for name, variant in VARIANTS.items() if variant.twin.twin != "StewartPlatform"]
+HOME_LEG = 0.6191  # m, about each leg's length at home (only its order of magnitude matters here)
+
+
+def _described(path: Path) -> dict:
+    return {
+        v.valueReference: (v.name, v.causality, v.variability, v.start, v.unit, v.description)
+        for v in read_model_description(str(path)).modelVariables
+        if v.name != "time"  # FMI 3.0's independent variable
+    }
+
+
+def test_the_twin_table_names_every_twin_the_command_line_knows() -> None:
+    assert tuple(TWINS) == NATIVE_TWINS
+    assert {f"{name}Native{suffix}" for name in NATIVE_TWINS for suffix in ("", "3")} == set(VARIANTS)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_TWINS)
+def test_each_twin_is_valid_and_has_its_python_fmus_interface(name: str, fmu_dir: Path) -> None:
+    fmu, variant = fmu_dir / f"{name}.fmu", VARIANTS[name]
+    python = fmu_dir / f"{variant.twin.twin}.fmu"
+    assert validate_fmu(str(fmu)) == []
+    ours, theirs = _described(fmu), _described(python)
+    assert ours.keys() == theirs.keys()
+    for reference, (variable, causality, variability, start, unit, text) in theirs.items():
+        other = dict(zip(("name", "causality", "variability", "start", "unit", "text"), ours[reference], strict=True))
+        assert (other["name"], other["causality"], other["unit"], other["text"]) == (variable, causality, unit, text)
+        if not variant.fmi3:
+            assert other["variability"] == variability, variable
+        if causality != "output":  # starts: FMI 3.0 spells them its own way
+            assert str(other["start"]).lower() == str(start).lower() or float(other["start"]) == float(start), variable
+    description = read_model_description(str(fmu))
+    assert description.coSimulation.modelIdentifier == name
+    assert description.coSimulation.canGetAndSetFMUstate and description.coSimulation.canSerializeFMUstate
+    with zipfile.ZipFile(fmu) as archive:
+        members = set(archive.namelist())
+    assert {f"sources/{source}" for source in variant.sources} <= members
+    assert not any(member.startswith("resources/") for member in members)  # no Python code
+
+
+@pytest.mark.parametrize("name", list(VARIANTS))
+def test_every_native_binary_needs_only_libc_and_libm_and_exports_only_fmi(
+    name: str, fmu_dir: Path, tmp_path: Path
+) -> None:
+    folder = Path(fmpy.extract(str(fmu_dir / f"{name}.fmu"), unzipdir=str(tmp_path / name)))
+    binary = folder / "binaries" / VARIANTS[name].platform / f"{name}.so"
+    output = subprocess.run(["ldd", str(binary)], text=True, capture_output=True, check=True).stdout
+    libraries = {line.split()[0] for line in output.splitlines() if line.strip()}
+    assert libraries - {"linux-vdso.so.1", "/lib64/ld-linux-x86-64.so.2"} == {"libm.so.6", "libc.so.6"}
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(binary)], text=True, capture_output=True, check=True)
+    exported = [line.split()[-1] for line in symbols.stdout.splitlines()]
+    prefix = "fmi3" if VARIANTS[name].fmi3 else "fmi2"
+    assert exported and all(symbol.startswith(prefix) for symbol in exported), exported
+
+
+def _pid_loop(tmp_path: Path, fmu_dir: Path, trajectory: str, stop_time: float, twins: str | None) -> pd.DataFrame:
+    """The PID scenario of ``trajectory``: PythonFMU FMUs, or every one on its native twin (``twins``: "", "3")."""
+    scenario = load_scenario(reference_scenario(tmp_path, trajectory, "pid", fmu_dir))
+    if twins == "":
+        assert use_native_twins(scenario) == []  # the PID loop has a twin for every component
+    elif twins == "3":
+        for component in scenario.components:
+            component.source = component.source.with_name(f"{component.source.stem}Native3.fmu")
+    return Master(scenario, progress=False).run(stop_time)
+
+
+@pytest.mark.parametrize("trajectory", list(TRAJECTORIES))
+def test_the_all_native_pid_loop_gives_the_python_loops_numbers(tmp_path: Path, fmu_dir: Path, trajectory: str) -> None:
+    # Trajectory, PID and plant, all native (FMI 2.0), against all PythonFMU, 20 s: the same
+    # algorithm in the same operations, so only rounding may differ (measured: none).
+    python = _pid_loop(tmp_path, fmu_dir, trajectory, 20.0, None)
+    native = _pid_loop(tmp_path, fmu_dir, trajectory, 20.0, "")
+    assert list(native.columns) == list(python.columns) and len(native) == 2001
+    forces = [f"controller.{name}" for name in FORCE_NAMES]
+    assert np.abs(native[forces].to_numpy() - python[forces].to_numpy()).max() < 1e-8  # N
+    poses = [c for c in python.columns if c.startswith(("platform.", "trajectory.")) and c not in WALL_TIME_COLUMNS]
+    assert np.abs(native[poses].to_numpy() - python[poses].to_numpy()).max() < 1e-9  # m, rad, m/s
+    assert np.ptp(native["platform.x"]) > 0.1  # it moved: about the 0.14 m of the trajectory
+
+
+def test_the_fmi3_twins_close_the_pid_loop_as_the_fmi2_ones(tmp_path: Path, fmu_dir: Path) -> None:
+    fmi2 = _pid_loop(tmp_path, fmu_dir, "eight_osc", 3.0, "")
+    fmi3 = _pid_loop(tmp_path, fmu_dir, "eight_osc", 3.0, "3")
+    assert np.abs(fmi3.to_numpy() - fmi2.to_numpy()).max() < 1e-12
+
+
+def _error_of(fmu: Path, at_initialization: dict, at_step: dict | None) -> str:
+    """What the FMU logs when initialized with ``at_initialization`` (and stepped after setting ``at_step``)."""
+    host = FmuHost(fmu, f"bad_{fmu.stem}")
+    try:
+        if at_step is None:
+            host.enter_initialization(**at_initialization)
+            return expect_fmi2_error(host, host.slave.exitInitializationMode)
+        host.initialize(**at_initialization)
+        host.set(**dict(zip(REFERENCE_POSE_NAMES, (0.0, 0.0, 0.5, 0.0, 0.0, 0.0), strict=True)))
+        host.set(**dict.fromkeys(LEG_NAMES, HOME_LEG), **dict.fromkeys(LEG_RATE_NAMES, 0.0))
+        host.set(**at_step)
+        message = expect_fmi2_error(host, lambda: host.slave.doStep(0.0, 0.01))
+        host.set(**dict(zip(REFERENCE_POSE_NAMES, (0.0, 0.0, 0.5, 0.0, 0.0, 0.0), strict=True)))
+        host.set(**dict.fromkeys(LEG_NAMES, HOME_LEG), **dict.fromkeys(LEG_RATE_NAMES, 0.0))
+        host.slave.doStep(0.0, 0.01)  # still usable
+        assert np.isfinite(host.get(*FORCE_NAMES)).all()
+        return message
+    finally:
+        host.close()
+
+
+@pytest.mark.parametrize(
+    ("twin", "at_initialization", "at_step"),
+    [
+        ("PID", {"kp": -1.0}, None),
+        ("PID", {"F_limit": 0.0}, None),
+        ("PID", {"L_max": 0.3}, None),  # below L_min
+        ("PID", {"r_base": float("nan")}, None),
+        ("PID", {}, {"y_ref": float("nan")}),
+        ("PID", {}, {"L3": 2.0}),  # beyond twice L_max: not this machine
+        ("PID", {}, {"dL1": -200.0}),
+        ("PID", {}, {"pitch_ref": 1.5}),
+        ("Trajectory", {"trajectory": "square"}, None),
+        ("Trajectory", {"trajectory_number": 5}, None),
+        ("Trajectory", {"amplitude_scale": 2.5}, None),
+        ("Trajectory", {"amplitude_scale": float("inf")}, None),
+    ],
+)
+def test_each_twin_refuses_bad_input_with_its_python_twins_message(
+    fmu_dir: Path, twin: str, at_initialization: dict, at_step: dict | None
+) -> None:
+    native = _error_of(fmu_dir / f"{twin}Native.fmu", at_initialization, at_step)
+    python = _error_of(fmu_dir / f"{twin}.fmu", at_initialization, at_step)
+    assert native == python and native, (native, python)
+
+
+def test_an_unreachable_reference_names_the_leg_as_the_python_pid_does(fmu_dir: Path) -> None:
+    # The message ends with the pose, which numpy prints its own way: the rest is the same.
+    messages = [_error_of(fmu_dir / f"{fmu}.fmu", {}, {"z_ref": 1.2}) for fmu in ("PIDNative", "PID")]
+    assert messages[0].split(" at pose")[0] == messages[1].split(" at pose")[0]
+    assert "is outside the stroke" in messages[0]
+
+
+def test_the_fmi3_pid_refuses_bad_input_and_stays_usable(fmu_dir: Path) -> None:
+    host = Fmi3Host(fmu_dir / "PIDNative3.fmu", "pid3")
+    try:
+        host.enter_initialization(kp=-5.0)
+        with pytest.raises(Exception):  # noqa: B017, PT011 - fmpy raises its own exception type
+            host.slave.exitInitializationMode()
+        assert any("kp = -5 N/m is out of range" in message for message in host.errors())
+        host.set(kp=200.0)
+        host.slave.exitInitializationMode()
+        host.set(**dict(zip(REFERENCE_POSE_NAMES, (0.0, 0.0, 0.5, 0.0, 0.0, 0.0), strict=True)))
+        host.set(**dict.fromkeys(LEG_NAMES, HOME_LEG), **dict.fromkeys(LEG_RATE_NAMES, 0.0))
+        host.slave.doStep(0.0, 0.01)
+        assert np.isfinite(host.get(*FORCE_NAMES)).all()
+    finally:
+        host.close()
+
+
+def _pid_steps(host: FmuHost, steps: range) -> list[list[float]]:
+    forces = []
+    for k in steps:
+        host.set(x_ref=0.01 * np.sin(0.3 * k), z_ref=0.5, **{name: HOME_LEG + 1e-4 * k for name in LEG_NAMES})
+        host.slave.doStep(0.01 * k, 0.01)
+        forces.append(host.get(*FORCE_NAMES))
+    return forces
+
+
+def test_the_native_pid_state_round_trips_instances_are_separate_and_a_foreign_state_is_refused(
+    fmu_dir: Path,
+) -> None:
+    hosts = [FmuHost(fmu_dir / "PIDNative.fmu", f"pid_{k}") for k in range(2)]
+    python = FmuHost(fmu_dir / "PID.fmu", "pid_python")
+    try:
+        hosts[0].initialize()
+        hosts[1].initialize(kp=50.0, saturate=True, F_limit=1.0)
+        python.initialize()
+        _pid_steps(hosts[0], range(0, 20))
+        other = _pid_steps(hosts[1], range(0, 20))
+        saved = hosts[0].slave.serializeFMUstate(hosts[0].slave.getFMUstate())
+        later = _pid_steps(hosts[0], range(20, 40))
+        hosts[0].slave.setFMUstate(hosts[0].slave.deSerializeFMUstate(saved))
+        assert _pid_steps(hosts[0], range(20, 40)) == later  # the integrators and the last reference came back
+        assert np.abs(np.array(other)).max() <= 1.0 < np.abs(np.array(later)).max()  # each its own gains
+        assert np.abs(np.array(_pid_steps(python, range(0, 40))[20:]) - np.array(later)).max() < 1e-9  # N
+        foreign = python.slave.serializeFMUstate(python.slave.getFMUstate())
+        refused = expect_fmi2_error(hosts[0], lambda: hosts[0].slave.deSerializeFMUstate(foreign))
+        assert "not a state saved by PIDNative" in refused
+    finally:
+        for host in (*hosts, python):
+            host.close()
+
+
+def test_the_native_trajectory_publishes_the_reference_in_initialization_and_after_each_step(fmu_dir: Path) -> None:
+    for number, name in enumerate(TRAJECTORIES, start=1):
+        host = FmuHost(fmu_dir / "TrajectoryNative.fmu", f"trajectory_{name}")
+        try:
+            host.enter_initialization(trajectory_number=number, amplitude_scale=0.5)
+            start = host.get("x_ref", "y_ref", "z_ref")  # read in initialization mode (fmpy's container does)
+            host.slave.exitInitializationMode()
+            for k in range(7):
+                host.slave.doStep(0.01 * k, 0.01)
+            pose, rate, _ = TRAJECTORIES[name].scaled(0.5).evaluate([0.0, 0.07])
+            assert start == pytest.approx(list(pose[0, :3]), abs=1e-15)
+            assert host.get("x_ref", "y_ref", "z_ref", "vx_ref", "vz_ref") == pytest.approx(
+                [*pose[1, :3], rate[1, 0], rate[1, 2]], abs=1e-15
+            )
+        finally:
+            host.close()
+
+
+def test_native_runs_every_component_with_a_twin_on_it_and_says_which_have_none(tmp_path: Path, fmu_dir: Path) -> None:
+    scenario = load_scenario(reference_scenario(tmp_path, "circle", "nmpc", fmu_dir))
+    notes = use_native_twins(scenario)
+    assert {c.name: c.source.name for c in scenario.components} == {
+        "trajectory": "TrajectoryNative.fmu",
+        "controller": "NMPC.fmu",
+        "platform": "StewartPlatformNative.fmu",
+    }
+    assert len(notes) == 1 and "controller (NMPC.fmu) has no native twin" in notes[0]
+    lonely = tmp_path / "lonely"
+    lonely.mkdir()
+    for name in ("PID", "Trajectory", "StewartPlatform"):
+        (lonely / f"{name}.fmu").write_bytes((fmu_dir / f"{name}.fmu").read_bytes())
+    scenario = load_scenario(reference_scenario(tmp_path / "other", "circle", "pid", lonely))
+    with pytest.raises(ScenarioError, match="TrajectoryNative.fmu is not built"):
+        use_native_twins(scenario)
+
+
+def test_the_command_line_runs_the_pid_scenario_natively_and_refuses_it_for_an_ssd_reading_engine(
+    tmp_path: Path, fmu_dir: Path
+) -> None:
+    folder = reference_scenario(tmp_path, "eight", "pid", fmu_dir)
+    command = [sys.executable, "-m", "stewart_fmu.cli", "run", str(folder), "--stop-time", "0.5", "--no-progress"]
+    done = subprocess.run([*command, "--native", "--out", str(tmp_path / "native")], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    python = subprocess.run([*command, "--out", str(tmp_path / "python")], capture_output=True, text=True)
+    assert python.returncode == 0, python.stderr
+    ours, theirs = (pd.read_csv(tmp_path / name / "results.csv") for name in ("native", "python"))
+    columns = [c for c in theirs.columns if c not in WALL_TIME_COLUMNS]
+    assert np.abs(ours[columns].to_numpy() - theirs[columns].to_numpy()).max() < 1e-9
+    refused = subprocess.run(
+        [*command, "--native", "--engine", "ecos", "--out", str(tmp_path / "ecos")], capture_output=True, text=True
+    )
+    assert refused.returncode != 0 and "export-ssp SCENARIO --native" in refused.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("name", ["PIDNative", "TrajectoryNative3"])
+def test_a_twin_builds_from_its_sources_alone(name: str, fmu_dir: Path, tmp_path: Path) -> None:
+    folder = built_from_sources(fmu_dir / f"{name}.fmu", tmp_path)
+    assert (folder / "binaries" / VARIANTS[name].platform / f"{name}.so").is_file()
