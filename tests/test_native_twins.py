@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -20,7 +21,7 @@ from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
 from stewart_fmu.model.compiled import c_compiler
-from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, NATIVE_TWINS, REFERENCE_POSE_NAMES
+from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, NATIVE_TWINS, POSE_NAMES, REFERENCE_POSE_NAMES
 from stewart_fmu.native.build import VARIANTS
 from stewart_fmu.native.twins import TWINS
 from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
@@ -275,3 +276,72 @@ def test_the_command_line_runs_the_pid_scenario_natively_and_refuses_it_for_an_s
 def test_a_twin_builds_from_its_sources_alone(name: str, fmu_dir: Path, tmp_path: Path) -> None:
     folder = built_from_sources(fmu_dir / f"{name}.fmu", tmp_path)
     assert (folder / "binaries" / VARIANTS[name].platform / f"{name}.so").is_file()
+
+
+LOOP_HOST = Path(__file__).parent / "c_host" / "loop_host.c"
+
+
+def _wiring(fmu_dir: Path, suffix: str) -> str:
+    """``loop_wiring.h``: the value references the C host connects, from the twins' model descriptions."""
+    references = {
+        fmu: {
+            v.name: v.valueReference for v in read_model_description(str(fmu_dir / f"{fmu}{suffix}.fmu")).modelVariables
+        }
+        for fmu in NATIVE_TWINS
+    }
+    trajectory, pid, plant = (references[name] for name in ("Trajectory", "PID", "StewartPlatform"))
+    legs = LEG_NAMES + LEG_RATE_NAMES
+
+    def table(name: str, variables: dict[str, int], names: tuple[str, ...]) -> str:
+        return f"static const unsigned {name}[{len(names)}] = {{{', '.join(str(variables[n]) for n in names)}}};"
+
+    return "\n".join(
+        [
+            table("REFERENCE_OUT", trajectory, REFERENCE_POSE_NAMES),
+            table("REFERENCE_IN", pid, REFERENCE_POSE_NAMES),
+            table("LEGS_OUT", plant, legs),
+            table("LEGS_IN", pid, legs),
+            table("FORCES_OUT", pid, FORCE_NAMES),
+            table("FORCES_IN", plant, FORCE_NAMES),
+            table("POSE_OUT", plant, ("x", "y", "z", "roll", "pitch", "yaw")),
+            f"static const unsigned KD = {pid['kd']};",
+            "#define KD_VALUE 25.0 /* the PID scenarios' binding */",
+            f"#define TRAJECTORY_NUMBER {trajectory['trajectory_number']}",
+            "",
+        ]
+    )
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_plain_c_host_runs_the_all_native_pid_loop_with_the_masters_numbers_and_valgrind_finds_nothing(
+    tmp_path: Path, fmu_dir: Path, version: int
+) -> None:
+    suffix = "Native" if version == 2 else "Native3"
+    (tmp_path / "loop_wiring.h").write_text(_wiring(fmu_dir, suffix))
+    host = tmp_path / "loop_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    compile_host = ["gcc", "-O1", "-std=c99", "-Wall", "-Werror", f"-DFMI_VERSION={version}", f"-I{headers}"]
+    subprocess.run([*compile_host, f"-I{tmp_path}", str(LOOP_HOST), "-o", str(host), "-ldl", "-lm"], check=True)
+    arguments = []
+    for name in ("Trajectory", "PID", "StewartPlatform"):
+        fmu = fmu_dir / f"{name}{suffix}.fmu"
+        folder = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path / fmu.stem)))
+        arguments += [str(folder / "binaries" / VARIANTS[fmu.stem].platform / f"{fmu.stem}.so")]
+        arguments += [read_model_description(str(fmu)).guid]
+    number = list(TRAJECTORIES).index("circle_osc") + 1
+    run = subprocess.run([str(host), *arguments, str(number), "2000"], env={}, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-2000:]
+    printed = np.array([line.split() for line in run.stdout.splitlines()], dtype=float)
+    master = _pid_loop(tmp_path, fmu_dir, "circle_osc", 20.0, "")  # the FMI 2.0 twins in our master
+    expected = master[[*(f"controller.{n}" for n in FORCE_NAMES), *(f"platform.{n}" for n in POSE_NAMES)]]
+    assert printed.shape == (2000, 13) and np.array_equal(printed[:, 0], np.arange(1, 2001))
+    assert np.abs(printed[:, 1:] - expected.to_numpy()[1:]).max() < 1e-12
+    if shutil.which("valgrind") is not None:
+        checked = subprocess.run(
+            ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", str(host), *arguments, str(number), "300"],
+            env={},
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert checked.returncode == 0, checked.stderr[-3000:]

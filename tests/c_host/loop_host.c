@@ -1,0 +1,190 @@
+/* A plain C host for the whole PID loop, all native: Trajectory, PID and plant, FMI 2.0 or 3.0.
+ *
+ * Usage: loop_host TRAJECTORY.so TOKEN PID.so TOKEN PLANT.so TOKEN NUMBER STEPS
+ * Built with -DFMI_VERSION=2 or 3 and the wiring header the test writes (loop_wiring.h: the
+ * value references of the connected variables, from the model descriptions). Steps the three in
+ * Gauss-Seidel order as the project's master does (trajectory, controller, plant; each reads the
+ * newest outputs), the trajectory chosen by number (no String set), and prints one line per step:
+ * the forces and the pose (%.17g). Then checks that a NaN reference is an error that leaves the PID
+ * usable, and that a wrong token is refused. Exits 0 only when every check held.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <dlfcn.h>
+
+#include "loop_wiring.h"
+
+#if FMI_VERSION == 3
+#include "fmi3Functions.h"
+typedef fmi3Instance Instance;
+typedef fmi3Status Status;
+#define OK fmi3OK
+#define ERROR fmi3Error
+#else
+#include "fmi2Functions.h"
+typedef fmi2Component Instance;
+typedef fmi2Status Status;
+#define OK fmi2OK
+#define ERROR fmi2Error
+#endif
+
+#define CHECK(condition, ...)             \
+    do {                                  \
+        if (!(condition)) {               \
+            fprintf(stderr, __VA_ARGS__); \
+            fprintf(stderr, "\n");        \
+            exit(1);                      \
+        }                                 \
+    } while (0)
+
+static int errors_logged = 0;
+
+typedef struct {
+    void *library;
+    Instance instance;
+    const char *name;
+} Fmu;
+
+static void *symbol(const Fmu *fmu, const char *name) {
+    void *found = dlsym(fmu->library, name);
+    CHECK(found != NULL, "%s: no %s", fmu->name, name);
+    return found;
+}
+#define CALL(fmu, function) ((function##TYPE *)symbol(fmu, #function))
+
+#if FMI_VERSION == 3
+static void logger(fmi3InstanceEnvironment environment, fmi3Status status, fmi3String category, fmi3String message) {
+    (void)category;
+    if (status >= fmi3Error) ++errors_logged;
+    fprintf(stderr, "[%s %d] %s\n", (const char *)environment, status, message);
+}
+
+static Instance instantiate(Fmu *fmu, const char *token) {
+    return CALL(fmu, fmi3InstantiateCoSimulation)(fmu->name, token, NULL, fmi3False, fmi3False, fmi3False, fmi3False,
+                                                   NULL, 0, (void *)fmu->name, logger, NULL);
+}
+static Status enter(Fmu *fmu, double stop) {
+    return CALL(fmu, fmi3EnterInitializationMode)(fmu->instance, fmi3False, 0.0, 0.0, fmi3True, stop);
+}
+static Status leave(Fmu *fmu) { return CALL(fmu, fmi3ExitInitializationMode)(fmu->instance); }
+static Status get(Fmu *fmu, const unsigned *vr, size_t n, double *values) {
+    return CALL(fmu, fmi3GetFloat64)(fmu->instance, vr, n, values, n);
+}
+static Status set(Fmu *fmu, const unsigned *vr, size_t n, const double *values) {
+    return CALL(fmu, fmi3SetFloat64)(fmu->instance, vr, n, values, n);
+}
+static Status set_integer(Fmu *fmu, unsigned vr, int value) {
+    fmi3Int32 number = value;
+    return CALL(fmu, fmi3SetInt32)(fmu->instance, &vr, 1, &number, 1);
+}
+static Status step(Fmu *fmu, double time, double h) {
+    fmi3Boolean event, terminate, early;
+    fmi3Float64 last;
+    return CALL(fmu, fmi3DoStep)(fmu->instance, time, h, fmi3True, &event, &terminate, &early, &last);
+}
+static void finish(Fmu *fmu) {
+    CALL(fmu, fmi3Terminate)(fmu->instance);
+    CALL(fmu, fmi3FreeInstance)(fmu->instance);
+}
+#else
+static void logger(fmi2ComponentEnvironment environment, fmi2String name, fmi2Status status, fmi2String category,
+                   fmi2String message, ...) {
+    va_list args;
+    (void)environment, (void)category;
+    if (status >= fmi2Error) ++errors_logged;
+    va_start(args, message);
+    fprintf(stderr, "[%s %d] ", name, status);
+    vfprintf(stderr, message, args);
+    fprintf(stderr, "\n");
+    va_end(args);
+}
+
+static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL};
+
+static Instance instantiate(Fmu *fmu, const char *token) {
+    return CALL(fmu, fmi2Instantiate)(fmu->name, fmi2CoSimulation, token, "", &CALLBACKS, fmi2False, fmi2False);
+}
+static Status enter(Fmu *fmu, double stop) {
+    Status status = CALL(fmu, fmi2SetupExperiment)(fmu->instance, fmi2False, 0.0, 0.0, fmi2True, stop);
+    return status != OK ? status : CALL(fmu, fmi2EnterInitializationMode)(fmu->instance);
+}
+static Status leave(Fmu *fmu) { return CALL(fmu, fmi2ExitInitializationMode)(fmu->instance); }
+static Status get(Fmu *fmu, const unsigned *vr, size_t n, double *values) {
+    return CALL(fmu, fmi2GetReal)(fmu->instance, vr, n, values);
+}
+static Status set(Fmu *fmu, const unsigned *vr, size_t n, const double *values) {
+    return CALL(fmu, fmi2SetReal)(fmu->instance, vr, n, values);
+}
+static Status set_integer(Fmu *fmu, unsigned vr, int value) {
+    return CALL(fmu, fmi2SetInteger)(fmu->instance, &vr, 1, &value);
+}
+static Status step(Fmu *fmu, double time, double h) { return CALL(fmu, fmi2DoStep)(fmu->instance, time, h, fmi2True); }
+static void finish(Fmu *fmu) {
+    CALL(fmu, fmi2Terminate)(fmu->instance);
+    CALL(fmu, fmi2FreeInstance)(fmu->instance);
+}
+#endif
+
+/* The controller's inputs from the trajectory's and the plant's outputs; the plant's from the controller's. */
+static void wire_controller(Fmu *trajectory, Fmu *pid, Fmu *plant) {
+    double reference[6], legs[12];
+    CHECK(get(trajectory, REFERENCE_OUT, 6, reference) == OK && set(pid, REFERENCE_IN, 6, reference) == OK, "ref");
+    CHECK(get(plant, LEGS_OUT, 12, legs) == OK && set(pid, LEGS_IN, 12, legs) == OK, "legs");
+}
+static void wire_plant(Fmu *pid, Fmu *plant) {
+    double forces[6];
+    CHECK(get(pid, FORCES_OUT, 6, forces) == OK && set(plant, FORCES_IN, 6, forces) == OK, "forces");
+}
+
+int main(int argc, char **argv) {
+    Fmu fmus[3] = {{NULL, NULL, "trajectory"}, {NULL, NULL, "controller"}, {NULL, NULL, "platform"}};
+    Fmu *trajectory = &fmus[0], *pid = &fmus[1], *plant = &fmus[2];
+    double h = 0.01, forces[6], pose[6], nan = NAN, kd = KD_VALUE, stop;
+    int k, steps, errors;
+    CHECK(argc == 9, "usage: loop_host TRAJECTORY.so TOKEN PID.so TOKEN PLANT.so TOKEN NUMBER STEPS");
+    steps = atoi(argv[8]);
+    stop = steps * h; /* (the host's own stop is a step later: its checks step once more) */
+    for (k = 0; k < 3; ++k) {
+        fmus[k].library = dlopen(argv[1 + 2 * k], RTLD_NOW | RTLD_LOCAL);
+        CHECK(fmus[k].library != NULL, "loading %s: %s", argv[1 + 2 * k], dlerror());
+        CHECK(instantiate(&fmus[k], "not-the-token") == NULL, "%s: a wrong token was accepted", fmus[k].name);
+        fmus[k].instance = instantiate(&fmus[k], argv[2 + 2 * k]);
+        CHECK(fmus[k].instance != NULL, "%s: instantiation failed", fmus[k].name);
+        CHECK(enter(&fmus[k], stop + h) == OK, "%s: entering initialization failed", fmus[k].name);
+    }
+    CHECK(set_integer(trajectory, TRAJECTORY_NUMBER, atoi(argv[7])) == OK, "trajectory_number");
+    CHECK(set(pid, &KD, 1, &kd) == OK, "kd");
+    /* As the master: the initial values exchanged in order in initialization mode, and again after it. */
+    wire_controller(trajectory, pid, plant), wire_plant(pid, plant);
+    for (k = 0; k < 3; ++k) CHECK(leave(&fmus[k]) == OK, "%s: leaving initialization failed", fmus[k].name);
+    wire_controller(trajectory, pid, plant), wire_plant(pid, plant);
+    for (k = 0; k < steps; ++k) {
+        double time = k * h;
+        CHECK(step(trajectory, time, h) == OK, "trajectory step %d", k);
+        wire_controller(trajectory, pid, plant);
+        CHECK(step(pid, time, h) == OK, "controller step %d", k);
+        wire_plant(pid, plant);
+        CHECK(step(plant, time, h) == OK, "platform step %d", k);
+        CHECK(get(pid, FORCES_OUT, 6, forces) == OK && get(plant, POSE_OUT, 6, pose) == OK, "outputs %d", k);
+        printf("%d", k + 1);
+        for (int j = 0; j < 6; ++j) printf(" %.17g", forces[j]);
+        for (int j = 0; j < 6; ++j) printf(" %.17g", pose[j]);
+        printf("\n");
+    }
+    /* A NaN reference: an error with a message, and the PID still steps. */
+    errors = errors_logged;
+    CHECK(set(pid, REFERENCE_IN, 1, &nan) == OK, "set NaN");
+    CHECK(step(pid, stop, h) == ERROR && errors_logged == errors + 1, "a NaN reference was not an error");
+    wire_controller(trajectory, pid, plant);
+    CHECK(step(pid, stop, h) == OK, "the PID is not usable after the error");
+    CHECK(errors_logged == errors + 1, "errors were logged that should not have been");
+    for (k = 0; k < 3; ++k) {
+        finish(&fmus[k]);
+        dlclose(fmus[k].library);
+    }
+    return 0;
+}
