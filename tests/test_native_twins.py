@@ -19,7 +19,7 @@ from fmpy.validation import validate_fmu
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.native_twins import use_native_twins
-from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
+from stewart_fmu.cosim.ssp import SSD_FILE, Scenario, ScenarioError, load_scenario
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, NATIVE_TWINS, POSE_NAMES, REFERENCE_POSE_NAMES
 from stewart_fmu.native.build import VARIANTS
@@ -345,3 +345,50 @@ def test_a_plain_c_host_runs_the_all_native_pid_loop_with_the_masters_numbers_an
             timeout=600,
         )
         assert checked.returncode == 0, checked.stderr[-3000:]
+
+
+def _native_pid_scenario(tmp_path: Path, fmu_dir: Path, trajectory: str, suffix: str) -> Path:
+    """The PID scenario of ``trajectory`` with an SSD that names the native twins (``<FMU><suffix>.fmu``)."""
+    folder = reference_scenario(tmp_path / f"native{suffix}", trajectory, "pid", fmu_dir)
+    text = (folder / SSD_FILE).read_text()
+    for name in NATIVE_TWINS:
+        text = text.replace(f'/{name}.fmu"', f'/{name}{suffix}.fmu"')
+    (folder / SSD_FILE).write_text(text)
+    return folder
+
+
+def _run_engine(engine: str, scenario: Scenario, seconds: float) -> pd.DataFrame:
+    if engine == "libcosim":
+        from stewart_fmu.cosim.libcosim_engine import run_libcosim
+
+        return run_libcosim(scenario, seconds, progress=False)
+    if engine == "ecos":
+        try:
+            import ecospy  # noqa: F401
+        except (ImportError, OSError) as error:
+            pytest.skip(f"ecos is not available here: {error}")
+        from stewart_fmu.cosim.ecos_engine import run_ecos
+
+        return run_ecos(scenario, seconds, progress=False)
+    from stewart_fmu.cosim.omsimulator_engine import omsimulator_executable, run_omsimulator
+
+    if omsimulator_executable() is None:
+        pytest.skip("OMSimulator is not installed here")
+    return run_omsimulator(scenario, seconds)
+
+
+@pytest.mark.parametrize(
+    ("engine", "suffix"),
+    [("libcosim", "Native"), ("ecos", "Native"), ("omsimulator", "Native"), ("omsimulator", "Native3")],
+)
+def test_other_engines_run_the_all_native_pid_loop_as_our_master_in_jacobi_order(
+    tmp_path: Path, fmu_dir: Path, engine: str, suffix: str
+) -> None:
+    seconds = 20.0
+    theirs = _run_engine(engine, load_scenario(_native_pid_scenario(tmp_path, fmu_dir, "eight_osc", suffix)), seconds)
+    scenario = load_scenario(_native_pid_scenario(tmp_path, fmu_dir, "eight_osc", "Native"))
+    ours = Master(scenario, "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
+    assert list(theirs.columns) == list(ours.columns) and len(theirs) == 2000
+    compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
+    assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-9
+    assert np.ptp(ours["platform.x"]) > 0.1
