@@ -88,6 +88,7 @@ class Fmi3Host:
     def __init__(self, path: Path, name: str) -> None:
         description = read_model_description(str(path))
         self.references = {v.name: v.valueReference for v in description.modelVariables}
+        self.types = {v.name: v.type for v in description.modelVariables}
         self.messages: list[tuple[int, str]] = []
         self.slave = FMU3Slave(
             guid=description.guid,
@@ -109,7 +110,12 @@ class Fmi3Host:
         return [text for status, text in self.messages if status >= FMI2_ERROR]
 
     def set(self, **values: float) -> None:
-        self.slave.setFloat64([self.references[n] for n in values], list(values.values()))
+        """Set variables by name, as their FMI 3.0 types say (Float64, Int32, Boolean)."""
+        for name, value in values.items():
+            setter = {"Int32": self.slave.setInt32, "Boolean": self.slave.setBoolean}.get(
+                self.types[name], self.slave.setFloat64
+            )
+            setter([self.references[name]], [value])
 
     def get(self, *names: str) -> list[float]:
         return self.slave.getFloat64([self.references[n] for n in names])

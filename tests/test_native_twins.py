@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import fmpy
@@ -17,14 +18,23 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from stewart_fmu.cosim.host import FmuHost
-from stewart_fmu.cosim.master import Master
+from stewart_fmu.cosim.master import Master, StoppedRunError
 from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.ssp import SSD_FILE, Scenario, ScenarioError, load_scenario
 from stewart_fmu.model.compiled import c_compiler
-from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, NATIVE_TWINS, POSE_NAMES, REFERENCE_POSE_NAMES
+from stewart_fmu.names import (
+    FORCE_NAMES,
+    LEG_NAMES,
+    LEG_RATE_NAMES,
+    NATIVE_TWINS,
+    PLANT_OUTPUT_NAMES,
+    POSE_NAMES,
+    REFERENCE_POSE_NAMES,
+)
 from stewart_fmu.native.build import VARIANTS
 from stewart_fmu.native.twins import TWINS
 from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
+from stewart_fmu.studies.robustness import CASES, robustness_xml
 from stewart_fmu.trajectories import TRAJECTORIES
 
 pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMUs need gcc")
@@ -392,3 +402,120 @@ def test_other_engines_run_the_all_native_pid_loop_as_our_master_in_jacobi_order
     compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
     assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-9
     assert np.ptp(ours["platform.x"]) > 0.1
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_all_native_pid_robustness_cases_give_the_python_loops_numbers(
+    tmp_path: Path, fmu_dir: Path, case: str
+) -> None:
+    # Every robustness case of the PID on trajectory IV (noise, delay, push, sine, payload ...),
+    # 20 s, every component on its native twin (Disturbance and Sensors too) against PythonFMU.
+    name = f"eight_osc_{case}_pid"
+    (tmp_path / name).mkdir()
+    (tmp_path / name / SSD_FILE).write_text(robustness_xml(name, str(fmu_dir)))
+    runs = {}
+    for native in (False, True):
+        scenario = load_scenario(tmp_path / name)
+        if native:
+            assert use_native_twins(scenario) == []
+        try:
+            runs[native] = Master(scenario, progress=False).run(20.0)
+        except StoppedRunError as stopped:  # (the PID cannot hold some cases: both fail alike)
+            runs[native] = stopped.frame
+    python, native = runs[False], runs[True]
+    assert list(native.columns) == list(python.columns) and len(native) == len(python) > 50
+    compared = [c for c in python.columns if c not in WALL_TIME_COLUMNS]
+    assert np.abs(native[compared].to_numpy() - python[compared].to_numpy()).max() < 1e-9
+
+
+def _signal_steps(fmu: Path, parameters: dict, steps: int, inputs: Callable[[int], dict]) -> np.ndarray:
+    """The outputs of ``steps`` steps of a signal FMU (Disturbance or Sensors), ``inputs(k)`` set before each."""
+    host = FmuHost(fmu, f"signal_{fmu.stem}")
+    try:
+        host.initialize(**parameters)
+        outputs = [v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "output"]
+        rows = [host.get(*outputs)]
+        for k in range(steps):
+            host.set(**inputs(k))
+            host.slave.doStep(0.01 * k, 0.01)
+            rows.append(host.get(*outputs))
+        return np.array(rows)
+    finally:
+        host.close()
+
+
+@pytest.mark.parametrize(
+    ("twin", "parameters"),
+    [
+        ("Sensors", {"noise_position": 1e-3, "noise_leg": 2e-5, "noise_leg_rate": 1e-4, "seed": 7}),
+        ("Sensors", {"noise_leg": 1e-5, "leg_resolution": 1e-5, "leg_rates_from_lengths": True, "delay_samples": 3}),
+        ("Sensors", {"noise_angular_rate": 0.01, "delay_samples": 1000, "seed": 2**31 - 1}),
+        ("Disturbance", {"profile": 3, "amplitude_Fx": 5.0, "amplitude_Mz": -0.3, "frequency": 2.0, "seed": 11}),
+        ("Disturbance", {"profile": 2, "amplitude_Fy": 1.5, "start_time": 0.3, "frequency": 0.7}),
+        ("Disturbance", {"profile": 1, "amplitude_Fz": -4.0, "start_time": 1.0}),
+    ],
+)
+def test_the_native_signals_draw_numpys_numbers_as_their_python_twins(
+    fmu_dir: Path, twin: str, parameters: dict
+) -> None:
+    def inputs(k: int) -> dict:
+        if twin == "Disturbance":
+            return {}
+        return {name: 0.5 + 0.01 * np.sin(0.1 * k + i) for i, name in enumerate(PLANT_OUTPUT_NAMES)}
+
+    steps = 1200 if parameters.get("delay_samples", 0) == 1000 else 300
+    native, python = (_signal_steps(fmu_dir / f"{twin}{s}.fmu", parameters, steps, inputs) for s in ("Native", ""))
+    assert np.array_equal(native, python)  # bit for bit: numpy's generator and ziggurat, the same arithmetic
+    assert np.ptp(native[1:], axis=0).max() > 0  # (something moved)
+    fmi3 = Fmi3Host(fmu_dir / f"{twin}Native3.fmu", "signal3")
+    try:
+        fmi3.enter_initialization(**parameters)
+        fmi3.slave.exitInitializationMode()
+        outputs = [v.name for v in read_model_description(str(fmu_dir / f"{twin}.fmu")).modelVariables]
+        outputs = [name for name in outputs if name in _output_names(fmu_dir / f"{twin}.fmu")]
+        for k in range(50):
+            for name, value in inputs(k).items():
+                fmi3.set(**{name: value})
+            fmi3.slave.doStep(0.01 * k, 0.01)
+        assert fmi3.get(*outputs) == list(native[50])
+    finally:
+        fmi3.close()
+
+
+def _output_names(fmu: Path) -> set[str]:
+    return {v.name for v in read_model_description(str(fmu)).modelVariables if v.causality == "output"}
+
+
+@pytest.mark.parametrize(
+    ("twin", "at_initialization"),
+    [
+        ("Sensors", {"delay_samples": 1001}),
+        ("Sensors", {"noise_leg": -1e-3}),
+        ("Sensors", {"leg_resolution": float("nan")}),
+        ("Disturbance", {"profile": 4}),
+        ("Disturbance", {"frequency": 0.0}),
+        ("Disturbance", {"amplitude_Mx": 2e4}),
+    ],
+)
+def test_the_native_signals_refuse_bad_parameters_with_their_python_twins_message(
+    fmu_dir: Path, twin: str, at_initialization: dict
+) -> None:
+    native = _error_of(fmu_dir / f"{twin}Native.fmu", at_initialization, None)
+    python = _error_of(fmu_dir / f"{twin}.fmu", at_initialization, None)
+    assert native == python and native, (native, python)
+
+
+def test_the_native_sensors_refuse_a_nan_input_and_stay_usable(fmu_dir: Path) -> None:
+    messages = []
+    for fmu in ("SensorsNative", "Sensors"):
+        host = FmuHost(fmu_dir / f"{fmu}.fmu", fmu)
+        try:
+            host.initialize(noise_leg=1e-4)
+            host.set(**{**dict.fromkeys(PLANT_OUTPUT_NAMES, 0.5), "dL3": float("nan")})
+            messages.append(expect_fmi2_error(host, lambda h=host: h.slave.doStep(0.0, 0.01)))
+            host.set(dL3=0.5)
+            host.slave.doStep(0.0, 0.01)
+            assert np.isfinite(host.get("L1_measured", "dL3_measured")).all()
+        finally:
+            host.close()
+    assert messages[0] == messages[1] == "fmi2DoStep: dL3 = nan is not finite; allowed: a finite real number"

@@ -32,6 +32,7 @@ from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import NOMINAL_STEP_S
 from stewart_fmu.model.platform import MAX_ABS_PITCH_RAD
 from stewart_fmu.native.descriptions import build_description, model_description_2, model_description_3
+from stewart_fmu.native.numpy_tables import ziggurat_tables_header
 from stewart_fmu.native.twins import TWINS, NativeTwin
 
 HERE = Path(__file__).resolve().parent
@@ -59,16 +60,24 @@ class Variant:
         return f"{self.twin.model}_functions"
 
     @property
+    def has_functions(self) -> bool:
+        """Whether its model calls generated functions (CasADi's C, ``<model>_functions.c``)."""
+        return bool(self.twin.functions())
+
+    @property
     def sources(self) -> tuple[str, ...]:
         """The C files a tool compiles (the headers beside them)."""
         platform = ("platform.c",) if self.twin.platform else ()
-        return (self.layer, "core.c", *platform, f"{self.twin.model}_model.c", f"{self.generated}.c")
+        noise = ("noise.c",) if self.twin.noise else ()
+        generated = (f"{self.generated}.c",) if self.has_functions else ()
+        return (self.layer, "core.c", *platform, *noise, f"{self.twin.model}_model.c", *generated)
 
     @property
     def headers(self) -> tuple[str, ...]:
         """The hand-written headers the sources include."""
         platform = ("platform.h",) if self.twin.platform else ()
-        return ("core.h", "model.h", *platform, f"{self.twin.model}_model.h")
+        noise = ("noise.h",) if self.twin.noise else ()
+        return ("core.h", "model.h", *platform, *noise, f"{self.twin.model}_model.h")
 
     @property
     def fmi3(self) -> bool:
@@ -112,7 +121,9 @@ def _link(compiler: str, sources: Path, variant: Variant, library: Path) -> None
     windows = compiler == WINDOWS_COMPILER
     command = [compiler, "-O2", "-shared", *([] if windows else ["-fPIC"]), *HIDDEN, f"-I{headers}", f"-I{sources}"]
     command += [str(sources / name) for name in variant.sources if name != f"{variant.generated}.c"]
-    command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c")), "-o", str(library), "-lm"]
+    if variant.has_functions:
+        command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c"))]
+    command += ["-o", str(library), "-lm"]
     library.parent.mkdir(parents=True, exist_ok=True)
     result = subprocess.run(command, capture_output=True, text=True)
     if result.returncode != 0:
@@ -233,11 +244,17 @@ def build_native(python_fmu: Path, destination: Path, model_identifier: str = MO
     with tempfile.TemporaryDirectory(prefix="stewart_native_") as temp:
         sources = Path(temp, "sources")
         sources.mkdir()
-        generator = ca.CodeGenerator(f"{variant.generated}.c", {"with_header": True})
-        for function in twin.functions():
-            generator.add(function)
-        generator.generate(f"{sources}/")
-        digest = hashlib.sha256((sources / f"{variant.generated}.c").read_bytes())
+        digest = hashlib.sha256()
+        if variant.has_functions:
+            generator = ca.CodeGenerator(f"{variant.generated}.c", {"with_header": True})
+            for function in twin.functions():
+                generator.add(function)
+            generator.generate(f"{sources}/")
+            digest.update((sources / f"{variant.generated}.c").read_bytes())
+        if twin.noise:
+            tables = ziggurat_tables_header()
+            digest.update(tables.encode())
+            (sources / "ziggurat_tables.h").write_text(tables)
         for name in (*variant.sources, *variant.headers):
             if name != f"{variant.generated}.c":
                 text = (HERE / name).read_text()

@@ -139,12 +139,15 @@ int core_check_finite(Core *core, const char *call_name, int vr) {
 int core_check_range(Core *core, const char *call_name, int vr) {
     const VariableInfo *v = &VARIABLES[vr];
     double value = core->now.values[vr];
+    const char *space = *v->unit ? " " : ""; /* (no unit: no space before it, as the Python message) */
     char allowed[160], text[32];
-    snprintf(allowed, sizeof allowed, "allowed range %s%g, %g] %s", v->low_open ? "(" : "[", v->low, v->high, v->unit);
+    snprintf(allowed, sizeof allowed, "allowed range %s%g, %g]%s%s", v->low_open ? "(" : "[", v->low, v->high, space,
+             v->unit);
     if (!isfinite(value))
         return core_fail(core, "%s: %s = %s is not finite; %s", call_name, v->name, python_float(value, text), allowed);
     if ((v->low_open ? value <= v->low : value < v->low) || value > v->high)
-        return core_fail(core, "%s: %s = %g %s is out of range; %s", call_name, v->name, value, v->unit, allowed);
+        return core_fail(core, "%s: %s = %g%s%s is out of range; %s", call_name, v->name, value, space, v->unit,
+                         allowed);
     return CORE_OK;
 }
 

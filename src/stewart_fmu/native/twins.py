@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from stewart_fmu.control.pid import MAX_LEG_RATE, MEASUREMENT_MARGIN, PidSettings
+from stewart_fmu.fmu.disturbance_fmu import Disturbance
 from stewart_fmu.fmu.pid_fmu import PID
+from stewart_fmu.fmu.sensors_fmu import MEASURED, Sensors
 from stewart_fmu.fmu.stewart_platform_fmu import StewartPlatform
 from stewart_fmu.fmu.trajectory_fmu import Trajectory
 from stewart_fmu.model.model import StewartModel
@@ -25,12 +27,15 @@ from stewart_fmu.names import (
     FORCE_NAMES,
     LEG_NAMES,
     LEG_RATE_NAMES,
+    PLANT_OUTPUT_NAMES,
     POSE_NAMES,
     RATE_NAMES,
     REFERENCE_POSE_NAMES,
     REFERENCE_RATE_NAMES,
     WRENCH_NAMES,
 )
+from stewart_fmu.signals.disturbance import AMPLITUDE_NAMES, DisturbanceSettings
+from stewart_fmu.signals.sensors import SensorSettings
 from stewart_fmu.trajectories import TRAJECTORIES
 
 Indices = dict[str, int]
@@ -118,6 +123,32 @@ def _trajectory_indices(names: list[str]) -> Indices:
     }
 
 
+def _disturbance_indices(names: list[str]) -> Indices:
+    return {
+        "VR_WRENCH": run_of(names, WRENCH_NAMES),
+        "VR_AMPLITUDES": run_of(names, AMPLITUDE_NAMES),
+        **{f"VR_{name}": names.index(name) for name in DisturbanceSettings.__dataclass_fields__},
+    }
+
+
+def _sensors_indices(names: list[str]) -> Indices:
+    return {
+        "VR_TRUE": run_of(names, PLANT_OUTPUT_NAMES),
+        "VR_MEASURED": run_of(names, MEASURED),
+        **{f"VR_{name}": names.index(name) for name in SensorSettings.__dataclass_fields__},
+    }
+
+
+def _sensors_sizes() -> list[str]:
+    delay = SensorSettings.__dataclass_fields__["delay_samples"].metadata["high"]
+    return [f"#define N_CHANNELS {len(PLANT_OUTPUT_NAMES)}", f"#define MAX_DELAY {int(delay)}"]
+
+
+def no_functions() -> list[ca.Function]:
+    """A model that calls no generated function."""
+    return []
+
+
 def _trajectory_names() -> list[str]:
     quoted = ", ".join(f'"{name}"' for name in TRAJECTORIES)
     return [
@@ -159,6 +190,8 @@ class NativeTwin:
         Whether it provides directional derivatives.
     extra : callable
         More lines for ``variables.h``.
+    noise : bool
+        Whether it draws numpy's normal deviates (then ``noise.c`` and numpy's ziggurat tables).
 
     """
 
@@ -172,6 +205,7 @@ class NativeTwin:
     platform: bool = False
     derivatives: bool = False
     extra: Callable[[], list[str]] = field(default=list)
+    noise: bool = False
 
 
 TWINS: dict[str, NativeTwin] = {
@@ -208,6 +242,27 @@ TWINS: dict[str, NativeTwin] = {
             trajectory_functions,
             _trajectory_indices,
             extra=_trajectory_names,
+        ),
+        NativeTwin(
+            "Disturbance",
+            Disturbance,
+            "disturbance",
+            "disturbance",
+            no_functions,
+            _disturbance_indices,
+            (DisturbanceSettings,),
+            noise=True,
+        ),
+        NativeTwin(
+            "Sensors",
+            Sensors,
+            "sensors",
+            "sensors",
+            no_functions,
+            _sensors_indices,
+            (SensorSettings,),
+            extra=_sensors_sizes,
+            noise=True,
         ),
     )
 }

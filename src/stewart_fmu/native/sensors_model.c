@@ -1,0 +1,84 @@
+/* The native sensors (model.h): stewart_fmu.signals.sensors.Sensors, in C.
+ *
+ * Each of the plant's 24 outputs gets white noise of its group's deviation (numpy's, noise.h,
+ * drawn in channel order for the noisy channels only); the leg lengths are rounded to the
+ * encoder's resolution (half to even, as numpy.round); with leg_rates_from_lengths the leg rates
+ * are the difference of the measured lengths over the step; the result is delayed by whole
+ * samples, the first measurement repeated until the delay has filled.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "model.h"
+
+const ModelWork MODEL_WORK[] = {NULL};
+
+static const int SETTINGS[] = {VR_noise_position, VR_noise_angle, VR_noise_velocity, VR_noise_angular_rate,
+                               VR_noise_leg,      VR_noise_leg_rate, VR_leg_resolution, VR_delay_samples, VR_seed};
+
+/* The noise's deviation on channel k: its group's (three channels each, six for the legs). */
+static double deviation(const double *values, int k) {
+    static const int GROUPS[6] = {VR_noise_position, VR_noise_angle,    VR_noise_velocity,
+                                  VR_noise_angular_rate, VR_noise_leg, VR_noise_leg_rate};
+    return values[GROUPS[k < 12 ? k / 3 : 4 + (k - 12) / 6]];
+}
+
+int model_start(Core *core, const char *call_name) {
+    ModelState *state = core_model(core);
+    size_t k;
+    for (k = 0; k < sizeof SETTINGS / sizeof *SETTINGS; ++k)
+        if (core_check_range(core, call_name, SETTINGS[k])) return CORE_ERROR;
+    noise_seed(&state->generator, (uint32_t)core_values(core)[VR_seed]);
+    state->have_previous = state->queued = state->oldest = 0;
+    return CORE_OK;
+}
+
+/* In initialization mode the outputs are the inputs, without noise. */
+void model_outputs_in_initialization(Core *core) {
+    double *values = core_values(core);
+    int k;
+    for (k = 0; k < N_CHANNELS; ++k) values[VR_MEASURED + k] = values[VR_TRUE + k];
+}
+
+int model_parameters_changed(Core *core, const char *call_name) {
+    (void)core, (void)call_name; /* its parameters are fixed */
+    return CORE_OK;
+}
+
+int model_step(Core *core, const char *call_name, double current, double dt) {
+    double *values = core_values(core), measured[N_CHANNELS], resolution = values[VR_leg_resolution];
+    ModelState *state = core_model(core);
+    int k, delay = (int)values[VR_delay_samples], slots = delay + 1;
+    (void)current;
+    for (k = 0; k < N_CHANNELS; ++k) {
+        if (core_check_finite(core, call_name, VR_TRUE + k)) return CORE_ERROR;
+        measured[k] = values[VR_TRUE + k];
+    }
+    for (k = 0; k < N_CHANNELS; ++k) /* (no draw at all without noise: exact pass-through) */
+        if (deviation(values, k) > 0) measured[k] += deviation(values, k) * noise_standard_normal(&state->generator);
+    if (resolution > 0)
+        for (k = 0; k < 6; ++k) measured[12 + k] = nearbyint(measured[12 + k] / resolution) * resolution;
+    if (values[VR_leg_rates_from_lengths] != 0.0) {
+        if (state->have_previous)
+            for (k = 0; k < 6; ++k) measured[18 + k] = (measured[12 + k] - state->previous_lengths[k]) / dt;
+        memcpy(state->previous_lengths, measured + 12, sizeof state->previous_lengths);
+        state->have_previous = 1;
+    }
+    if (state->queued == 0) /* the first measurement stands in for the ones before it */
+        for (k = 0; k < delay; ++k) memcpy(state->queue[k], measured, sizeof measured);
+    if (state->queued == 0) state->queued = delay;
+    if (state->queued == slots) { /* full: the oldest leaves */
+        state->oldest = (state->oldest + 1) % slots;
+        --state->queued;
+    }
+    memcpy(state->queue[(state->oldest + state->queued) % slots], measured, sizeof measured);
+    ++state->queued;
+    for (k = 0; k < N_CHANNELS; ++k) values[VR_MEASURED + k] = state->queue[state->oldest][k];
+    return CORE_OK;
+}
+
+int model_directional_derivative(Core *core, const char *call_name, const unsigned *unknowns, size_t n_unknowns,
+                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity) {
+    (void)unknowns, (void)n_unknowns, (void)knowns, (void)n_knowns, (void)seed, (void)sensitivity;
+    return core_fail(core, "%s: not provided by this FMU", call_name);
+}
