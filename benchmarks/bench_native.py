@@ -1,0 +1,77 @@
+"""Benchmark: the PID loops all native (no Python in any FMU) against the same loops on the PythonFMU FMUs.
+
+For a reference PID scenario and two robustness cases with the Sensors and Disturbance FMUs,
+20 s each: the wall time of the master's ``Master.run`` and of ``stewart-fmu run`` (with its
+plots and report), PythonFMU first, then ``--native``, in this process and run; the ratios are
+what to read (the machine's speed varies from run to run).
+
+Usage: ``python benchmarks/bench_native.py [--rounds 2]`` (``make bench`` runs it; needs ``make fmus``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from stewart_fmu.cosim.master import Master, StoppedRunError
+from stewart_fmu.cosim.native_twins import use_native_twins
+from stewart_fmu.cosim.ssp import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = ("circle_osc_pid", "robustness/circle_osc_noise_pid", "robustness/circle_osc_push_pid")
+
+
+def master_wall(folder: Path, native: bool, rounds: int) -> float:
+    """The best of ``rounds`` runs of ``Master.run`` over the scenario's 20 s (s)."""
+    best = float("inf")
+    for _ in range(rounds):
+        scenario = load_scenario(folder)
+        if native:
+            use_native_twins(scenario)
+        start = time.perf_counter()
+        try:
+            Master(scenario, progress=False).run()
+        except StoppedRunError:  # (a case the PID cannot hold ends early: still a fair comparison)
+            pass
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def cli_wall(folder: Path, native: bool, rounds: int) -> float:
+    """The best of ``rounds`` runs of ``stewart-fmu run`` in a fresh process, plots and report included (s)."""
+    best = float("inf")
+    for _ in range(rounds):
+        with tempfile.TemporaryDirectory() as out:
+            command = [sys.executable, "-m", "stewart_fmu.cli", "run", str(folder), "--out", out, "--no-progress"]
+            start = time.perf_counter()
+            subprocess.run([*command, *(["--native"] if native else [])], capture_output=True, check=False)
+            best = min(best, time.perf_counter() - start)
+    return best
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Print the wall times and their ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=2, help="runs of each, the best kept (default 2)")
+    args = parser.parse_args(argv)
+    if not (REPO / "fmus" / "PIDNative.fmu").is_file():
+        print("the native twins are not built: make fmus builds them where gcc is found")
+        return
+    print("PID loops, 20 s (2000 steps): PythonFMU FMUs against their native twins (--native), best of", args.rounds)
+    for name in SCENARIOS:
+        folder = REPO / "scenarios" / name
+        python, native = (master_wall(folder, flag, args.rounds) for flag in (False, True))
+        python_cli, native_cli = (cli_wall(folder, flag, args.rounds) for flag in (False, True))
+        print(
+            f"  {name:34s} Master.run {python:6.2f} s -> {native:5.2f} s ({python / native:5.1f} x; native "
+            f"{20 / native:6.0f} x real time)   CLI {python_cli:5.2f} s -> {native_cli:5.2f} s "
+            f"({python_cli / native_cli:4.1f} x; native {20 / native_cli:4.1f} x real time)"
+        )
+
+
+if __name__ == "__main__":
+    main()
