@@ -519,3 +519,23 @@ def test_the_native_sensors_refuse_a_nan_input_and_stay_usable(fmu_dir: Path) ->
         finally:
             host.close()
     assert messages[0] == messages[1] == "fmi2DoStep: dL3 = nan is not finite; allowed: a finite real number"
+
+
+def test_a_sweep_with_native_runs_its_runs_on_the_twins_with_the_same_metrics(tmp_path: Path, fmu_dir: Path) -> None:
+    from stewart_fmu.sweep.check import check_sweep
+    from stewart_fmu.sweep.runner import run_sweep
+    from stewart_fmu.sweep.spec import load_sweep
+
+    folder = reference_scenario(tmp_path, "circle", "pid", fmu_dir)
+    path = tmp_path / "gains.toml"
+    path.write_text(f'[sweep]\nscenarios = ["{folder}"]\nstop_time = 2.0\n[grid]\n"controller.kp" = [150.0, 250.0]\n')
+    frames = {}
+    for native in (False, True):
+        sweep = check_sweep(load_sweep(path)).natively(native)
+        assert all(run.native == native for run in sweep.runs) and sweep.description()["native"] == native
+        frames[native] = run_sweep(sweep, tmp_path / f"out_{native}", workers=1, progress=False, say=lambda _: None)
+    python, ours = (frames[k].sort_values("controller.kp").reset_index(drop=True) for k in (False, True))
+    assert set(python["run_id"]).isdisjoint(ours["run_id"])  # a native run is another run (its own results)
+    assert (ours["status"] == "completed").all()
+    metrics = ["rms_position_error_m", "max_abs_force_N"]
+    assert np.abs(ours[metrics].to_numpy() - python[metrics].to_numpy()).max() < 1e-12
