@@ -322,39 +322,73 @@ def _wiring(fmu_dir: Path, suffix: str) -> str:
     )
 
 
-@pytest.mark.parametrize("version", [2, 3])
-def test_a_plain_c_host_runs_the_all_native_pid_loop_with_the_masters_numbers_and_valgrind_finds_nothing(
-    tmp_path: Path, fmu_dir: Path, version: int
-) -> None:
+def _wine() -> str | None:
+    return shutil.which("wine64") or next((p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
+
+
+def _loop_host(tmp_path: Path, fmu_dir: Path, version: int, windows: bool) -> tuple[list[str], list[str]]:
+    """The C loop host built for FMI ``version`` (Linux, or win64 with mingw-w64) and its arguments but the last two."""
     suffix = "Native" if version == 2 else "Native3"
     (tmp_path / "loop_wiring.h").write_text(_wiring(fmu_dir, suffix))
-    host = tmp_path / "loop_host"
     headers = Path(fmpy.__file__).parent / "c-code"
-    compile_host = ["gcc", "-O1", "-std=c99", "-Wall", "-Werror", f"-DFMI_VERSION={version}", f"-I{headers}"]
-    subprocess.run([*compile_host, f"-I{tmp_path}", str(LOOP_HOST), "-o", str(host), "-ldl", "-lm"], check=True)
+    compiler = "x86_64-w64-mingw32-gcc" if windows else "gcc"
+    host = tmp_path / ("loop_host.exe" if windows else "loop_host")
+    flags = ["-O1", "-std=c99", "-Wall", "-Werror", f"-DFMI_VERSION={version}", f"-I{headers}", f"-I{tmp_path}"]
+    libraries = [] if windows else ["-ldl", "-lm"]
+    subprocess.run([compiler, *flags, str(LOOP_HOST), "-o", str(host), *libraries], check=True)
     arguments = []
     for name in ("Trajectory", "PID", "StewartPlatform"):
         fmu = fmu_dir / f"{name}{suffix}.fmu"
         folder = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path / fmu.stem)))
-        arguments += [str(folder / "binaries" / VARIANTS[fmu.stem].platform / f"{fmu.stem}.so")]
-        arguments += [read_model_description(str(fmu)).guid]
-    number = list(TRAJECTORIES).index("circle_osc") + 1
-    run = subprocess.run([str(host), *arguments, str(number), "2000"], env={}, capture_output=True, text=True)
+        variant = VARIANTS[fmu.stem]
+        binary = f"{variant.windows_platform}/{fmu.stem}.dll" if windows else f"{variant.platform}/{fmu.stem}.so"
+        arguments += [str(folder / "binaries" / binary), read_model_description(str(fmu)).guid]
+    return ([_wine(), str(host)] if windows else [str(host)]), arguments
+
+
+def _assert_the_loop_host_printed_the_masters_run(
+    run: subprocess.CompletedProcess, master: pd.DataFrame, tol: float
+) -> None:
     assert run.returncode == 0, run.stderr[-2000:]
     printed = np.array([line.split() for line in run.stdout.splitlines()], dtype=float)
-    master = _pid_loop(tmp_path, fmu_dir, "circle_osc", 20.0, "")  # the FMI 2.0 twins in our master
     expected = master[[*(f"controller.{n}" for n in FORCE_NAMES), *(f"platform.{n}" for n in POSE_NAMES)]]
     assert printed.shape == (2000, 13) and np.array_equal(printed[:, 0], np.arange(1, 2001))
-    assert np.abs(printed[:, 1:] - expected.to_numpy()[1:]).max() < 1e-12
+    assert np.abs(printed[:, 1:] - expected.to_numpy()[1:]).max() < tol
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_plain_c_host_runs_the_all_native_pid_loop_with_the_masters_numbers_and_valgrind_finds_nothing(
+    tmp_path: Path, fmu_dir: Path, version: int
+) -> None:
+    command, arguments = _loop_host(tmp_path, fmu_dir, version, windows=False)
+    number = str(list(TRAJECTORIES).index("circle_osc") + 1)
+    run = subprocess.run([*command, *arguments, number, "2000"], env={}, capture_output=True, text=True)
+    master = _pid_loop(tmp_path, fmu_dir, "circle_osc", 20.0, "")  # the FMI 2.0 twins in our master
+    _assert_the_loop_host_printed_the_masters_run(run, master, 1e-12)
     if shutil.which("valgrind") is not None:
         checked = subprocess.run(
-            ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", str(host), *arguments, str(number), "300"],
+            ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", *command, *arguments, number, "300"],
             env={},
             capture_output=True,
             text=True,
             timeout=600,
         )
         assert checked.returncode == 0, checked.stderr[-3000:]
+
+
+@pytest.mark.skipif(
+    shutil.which("x86_64-w64-mingw32-gcc") is None or _wine() is None, reason="needs mingw-w64 and wine"
+)
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_win64_twins_run_the_loop_host_under_wine_with_the_linux_numbers(
+    tmp_path: Path, fmu_dir: Path, version: int
+) -> None:
+    command, arguments = _loop_host(tmp_path, fmu_dir, version, windows=True)
+    number = str(list(TRAJECTORIES).index("circle_osc") + 1)
+    wine = {"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")}
+    run = subprocess.run([*command, *arguments, number, "2000"], env=wine, capture_output=True, text=True, timeout=600)
+    master = _pid_loop(tmp_path, fmu_dir, "circle_osc", 20.0, "")
+    _assert_the_loop_host_printed_the_masters_run(run, master, 1e-9)  # (msvcrt's libm, not glibc's)
 
 
 def _native_pid_scenario(tmp_path: Path, fmu_dir: Path, trajectory: str, suffix: str) -> Path:

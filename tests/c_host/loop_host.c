@@ -1,6 +1,6 @@
 /* A plain C host for the whole PID loop, all native: Trajectory, PID and plant, FMI 2.0 or 3.0.
  *
- * Usage: loop_host TRAJECTORY.so TOKEN PID.so TOKEN PLANT.so TOKEN NUMBER STEPS
+ * Usage: loop_host TRAJECTORY.so TOKEN PID.so TOKEN PLANT.so TOKEN NUMBER STEPS (.dll on Windows)
  * Built with -DFMI_VERSION=2 or 3 and the wiring header the test writes (loop_wiring.h: the
  * value references of the connected variables, from the model descriptions). Steps the three in
  * Gauss-Seidel order as the project's master does (trajectory, controller, plant; each reads the
@@ -14,7 +14,19 @@
 #include <stdlib.h>
 #include <string.h>
 
+#ifdef _WIN32 /* also built with mingw-w64 for the win64 binaries, run under wine */
+#include <windows.h>
+#define OPEN(path) ((void *)LoadLibraryA(path))
+#define SYMBOL(library, name) ((void *)GetProcAddress((HMODULE)(library), name))
+#define CLOSE(library) FreeLibrary((HMODULE)(library))
+#define OPEN_ERROR "LoadLibrary failed"
+#else
 #include <dlfcn.h>
+#define OPEN(path) dlopen(path, RTLD_NOW | RTLD_LOCAL)
+#define SYMBOL(library, name) dlsym(library, name)
+#define CLOSE(library) dlclose(library)
+#define OPEN_ERROR dlerror()
+#endif
 
 #include "loop_wiring.h"
 
@@ -22,14 +34,14 @@
 #include "fmi3Functions.h"
 typedef fmi3Instance Instance;
 typedef fmi3Status Status;
-#define OK fmi3OK
-#define ERROR fmi3Error
+#define STATUS_OK fmi3OK
+#define STATUS_ERROR fmi3Error
 #else
 #include "fmi2Functions.h"
 typedef fmi2Component Instance;
 typedef fmi2Status Status;
-#define OK fmi2OK
-#define ERROR fmi2Error
+#define STATUS_OK fmi2OK
+#define STATUS_ERROR fmi2Error
 #endif
 
 #define CHECK(condition, ...)             \
@@ -50,7 +62,7 @@ typedef struct {
 } Fmu;
 
 static void *symbol(const Fmu *fmu, const char *name) {
-    void *found = dlsym(fmu->library, name);
+    void *found = SYMBOL(fmu->library, name);
     CHECK(found != NULL, "%s: no %s", fmu->name, name);
     return found;
 }
@@ -110,7 +122,7 @@ static Instance instantiate(Fmu *fmu, const char *token) {
 }
 static Status enter(Fmu *fmu, double stop) {
     Status status = CALL(fmu, fmi2SetupExperiment)(fmu->instance, fmi2False, 0.0, 0.0, fmi2True, stop);
-    return status != OK ? status : CALL(fmu, fmi2EnterInitializationMode)(fmu->instance);
+    return status != STATUS_OK ? status : CALL(fmu, fmi2EnterInitializationMode)(fmu->instance);
 }
 static Status leave(Fmu *fmu) { return CALL(fmu, fmi2ExitInitializationMode)(fmu->instance); }
 static Status get(Fmu *fmu, const unsigned *vr, size_t n, double *values) {
@@ -132,12 +144,12 @@ static void finish(Fmu *fmu) {
 /* The controller's inputs from the trajectory's and the plant's outputs; the plant's from the controller's. */
 static void wire_controller(Fmu *trajectory, Fmu *pid, Fmu *plant) {
     double reference[6], legs[12];
-    CHECK(get(trajectory, REFERENCE_OUT, 6, reference) == OK && set(pid, REFERENCE_IN, 6, reference) == OK, "ref");
-    CHECK(get(plant, LEGS_OUT, 12, legs) == OK && set(pid, LEGS_IN, 12, legs) == OK, "legs");
+    CHECK(get(trajectory, REFERENCE_OUT, 6, reference) == STATUS_OK && set(pid, REFERENCE_IN, 6, reference) == STATUS_OK, "ref");
+    CHECK(get(plant, LEGS_OUT, 12, legs) == STATUS_OK && set(pid, LEGS_IN, 12, legs) == STATUS_OK, "legs");
 }
 static void wire_plant(Fmu *pid, Fmu *plant) {
     double forces[6];
-    CHECK(get(pid, FORCES_OUT, 6, forces) == OK && set(plant, FORCES_IN, 6, forces) == OK, "forces");
+    CHECK(get(pid, FORCES_OUT, 6, forces) == STATUS_OK && set(plant, FORCES_IN, 6, forces) == STATUS_OK, "forces");
 }
 
 int main(int argc, char **argv) {
@@ -149,27 +161,27 @@ int main(int argc, char **argv) {
     steps = atoi(argv[8]);
     stop = steps * h; /* (the host's own stop is a step later: its checks step once more) */
     for (k = 0; k < 3; ++k) {
-        fmus[k].library = dlopen(argv[1 + 2 * k], RTLD_NOW | RTLD_LOCAL);
-        CHECK(fmus[k].library != NULL, "loading %s: %s", argv[1 + 2 * k], dlerror());
+        fmus[k].library = OPEN(argv[1 + 2 * k]);
+        CHECK(fmus[k].library != NULL, "loading %s: %s", argv[1 + 2 * k], OPEN_ERROR);
         CHECK(instantiate(&fmus[k], "not-the-token") == NULL, "%s: a wrong token was accepted", fmus[k].name);
         fmus[k].instance = instantiate(&fmus[k], argv[2 + 2 * k]);
         CHECK(fmus[k].instance != NULL, "%s: instantiation failed", fmus[k].name);
-        CHECK(enter(&fmus[k], stop + h) == OK, "%s: entering initialization failed", fmus[k].name);
+        CHECK(enter(&fmus[k], stop + h) == STATUS_OK, "%s: entering initialization failed", fmus[k].name);
     }
-    CHECK(set_integer(trajectory, TRAJECTORY_NUMBER, atoi(argv[7])) == OK, "trajectory_number");
-    CHECK(set(pid, &KD, 1, &kd) == OK, "kd");
+    CHECK(set_integer(trajectory, TRAJECTORY_NUMBER, atoi(argv[7])) == STATUS_OK, "trajectory_number");
+    CHECK(set(pid, &KD, 1, &kd) == STATUS_OK, "kd");
     /* As the master: the initial values exchanged in order in initialization mode, and again after it. */
     wire_controller(trajectory, pid, plant), wire_plant(pid, plant);
-    for (k = 0; k < 3; ++k) CHECK(leave(&fmus[k]) == OK, "%s: leaving initialization failed", fmus[k].name);
+    for (k = 0; k < 3; ++k) CHECK(leave(&fmus[k]) == STATUS_OK, "%s: leaving initialization failed", fmus[k].name);
     wire_controller(trajectory, pid, plant), wire_plant(pid, plant);
     for (k = 0; k < steps; ++k) {
         double time = k * h;
-        CHECK(step(trajectory, time, h) == OK, "trajectory step %d", k);
+        CHECK(step(trajectory, time, h) == STATUS_OK, "trajectory step %d", k);
         wire_controller(trajectory, pid, plant);
-        CHECK(step(pid, time, h) == OK, "controller step %d", k);
+        CHECK(step(pid, time, h) == STATUS_OK, "controller step %d", k);
         wire_plant(pid, plant);
-        CHECK(step(plant, time, h) == OK, "platform step %d", k);
-        CHECK(get(pid, FORCES_OUT, 6, forces) == OK && get(plant, POSE_OUT, 6, pose) == OK, "outputs %d", k);
+        CHECK(step(plant, time, h) == STATUS_OK, "platform step %d", k);
+        CHECK(get(pid, FORCES_OUT, 6, forces) == STATUS_OK && get(plant, POSE_OUT, 6, pose) == STATUS_OK, "outputs %d", k);
         printf("%d", k + 1);
         for (int j = 0; j < 6; ++j) printf(" %.17g", forces[j]);
         for (int j = 0; j < 6; ++j) printf(" %.17g", pose[j]);
@@ -177,14 +189,14 @@ int main(int argc, char **argv) {
     }
     /* A NaN reference: an error with a message, and the PID still steps. */
     errors = errors_logged;
-    CHECK(set(pid, REFERENCE_IN, 1, &nan) == OK, "set NaN");
-    CHECK(step(pid, stop, h) == ERROR && errors_logged == errors + 1, "a NaN reference was not an error");
+    CHECK(set(pid, REFERENCE_IN, 1, &nan) == STATUS_OK, "set NaN");
+    CHECK(step(pid, stop, h) == STATUS_ERROR && errors_logged == errors + 1, "a NaN reference was not an error");
     wire_controller(trajectory, pid, plant);
-    CHECK(step(pid, stop, h) == OK, "the PID is not usable after the error");
+    CHECK(step(pid, stop, h) == STATUS_OK, "the PID is not usable after the error");
     CHECK(errors_logged == errors + 1, "errors were logged that should not have been");
     for (k = 0; k < 3; ++k) {
         finish(&fmus[k]);
-        dlclose(fmus[k].library);
+        CLOSE(fmus[k].library);
     }
     return 0;
 }
