@@ -183,7 +183,11 @@ class _Running:
         variables = describe_component(scenario, spec)
         self.variables = variables
         self.recorded = recorded_connectors(spec, variables)
-        self.real_recorded = [v.valueReference for v in (variables[n] for n in self.recorded) if _is_real(v)]
+        kinds = [(slot, variables[name]) for slot, name in enumerate(self.recorded)]
+        # Sorted once: read() runs every step, for every component.
+        self._real_slots = np.array([slot for slot, v in kinds if _is_real(v)], dtype=int)
+        self.real_recorded = [v.valueReference for _, v in kinds if _is_real(v)]
+        self._other_recorded = [(slot, v.type == "Boolean", v.valueReference) for slot, v in kinds if not _is_real(v)]
         self.host: FmuHost | None = None
 
     def start(self) -> None:
@@ -200,16 +204,11 @@ class _Running:
         """The recorded variables' values now, in the order of :attr:`recorded`."""
         slave = self.host.slave
         values = np.empty(len(self.recorded))
-        reals = slave.getReal(self.real_recorded) if self.real_recorded else []
-        real_iter = iter(reals)
-        for i, name in enumerate(self.recorded):
-            variable = self.variables[name]
-            if _is_real(variable):
-                values[i] = next(real_iter)
-            elif variable.type == "Boolean":
-                values[i] = float(slave.getBoolean([variable.valueReference])[0])
-            else:
-                values[i] = float(slave.getInteger([variable.valueReference])[0])
+        if self.real_recorded:
+            values[self._real_slots] = slave.getReal(self.real_recorded)
+        for slot, boolean, reference in self._other_recorded:
+            get = slave.getBoolean if boolean else slave.getInteger
+            values[slot] = float(get([reference])[0])
         return values
 
     def messages_since(self, start: int) -> list[str]:
