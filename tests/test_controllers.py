@@ -215,14 +215,43 @@ def test_prepared_and_cold_first_steps_agree_over_the_first_second(
     nmpc_functions: NmpcFunctions, trajectory: str
 ) -> None:
     # A host that sets the inputs in initialization mode (the NMPC FMU prepares its first step
-    # from them) and one that does not: in Gauss-Seidel order the first step's reference is a
-    # sample later than the initial one, so the preparation is not used, and the cold first
-    # step converges to the same plan. Before, it took one Gauss-Newton step (the prepared one
-    # two): F1 -20 against -17.57 N on the circle, poses up to 1.44 mm apart.
-    runs = [nmpc_closed_loop(Nmpc(functions=nmpc_functions), trajectory, 100, prepare=p) for p in (True, False)]
-    assert np.all(runs[0]["status"] == STATUS_SOLVED)
-    assert np.abs(runs[0]["forces"] - runs[1]["forces"]).max() < 1e-6  # N (measured: equal)
-    assert np.abs(runs[0]["poses"] - runs[1]["poses"]).max() < 1e-6  # m, rad
+    # from them) and one that does not. In Gauss-Seidel order the first step's reference is a
+    # sample later than the initial one: the prepared step starts from the plan solved for it
+    # (the reference extrapolated a sample on). Iterated to convergence it is the cold step's
+    # solution; within its budget of one QP it is a sample's work and tracks as well.
+    converging = NmpcSettings(first_step_qps=0)
+    runs = {
+        (qps, prepared): nmpc_closed_loop(
+            Nmpc(converging if qps == 0 else None, functions=nmpc_functions), trajectory, 100, prepare=prepared
+        )
+        for qps in (0, 1)
+        for prepared in (True, False)
+    }
+    for qps, tolerance in ((0, 1e-6), (1, None)):
+        prepared, cold = runs[qps, True], runs[qps, False]
+        assert np.all(prepared["status"] == STATUS_SOLVED)
+        if tolerance is not None:  # the same converged forces (measured: 1e-10)
+            assert np.abs(prepared["forces"] - cold["forces"]).max() < tolerance  # N
+            assert np.abs(prepared["poses"] - cold["poses"]).max() < tolerance  # m, rad
+        else:  # one QP from the prepared plan (measured: 1.8e-2 N, 5.7e-6 m at most)
+            assert np.abs(prepared["forces"] - cold["forces"]).max() < 0.05  # N
+            assert np.abs(prepared["poses"] - cold["poses"]).max() < 2e-5  # m, rad
+            assert abs(prepared["errors"][50:].mean() / cold["errors"][50:].mean() - 1) < 1e-3
+    assert np.array_equal(runs[0, False]["forces"], runs[1, False]["forces"])  # a cold step is not bounded
+
+
+def test_a_prepared_first_step_in_gauss_seidel_order_runs_one_qp(nmpc_functions: NmpcFunctions) -> None:
+    state, reference = np.r_[HOME, np.zeros(6)], get_trajectory("circle_osc")
+    (pose, rate, _), (ahead, ahead_rate, _) = reference.evaluate(0.0), reference.evaluate(0.01)
+    prepared = Nmpc(functions=nmpc_functions)
+    prepared.prepare(state, pose[0], rate[0])
+    first = prepared.step(state, ahead[0], ahead_rate[0])
+    cold = Nmpc(functions=nmpc_functions)
+    cold.memory.initial_reference = np.r_[pose[0], rate[0]]
+    converged = cold.step(state, ahead[0], ahead_rate[0])
+    assert first.iterations == 1 and converged.iterations > 10 and not first.message
+    assert np.abs(first.force - converged.force).max() < 0.02  # N (measured 5.3e-3)
+    assert prepared.memory.first_plan is None  # (not kept: not in the FMU's state)
 
 
 def _cold_first_step_in_jacobi_order(
@@ -230,7 +259,7 @@ def _cold_first_step_in_jacobi_order(
 ) -> np.ndarray:
     """The forces of a first step solved cold, told the reference set before it (Jacobi order)."""
     nmpc = Nmpc(settings, functions=functions)
-    nmpc.prepare(state + 1e-6, pose, rate)  # prepared for another state: the step starts cold
+    nmpc.memory.initial_reference = np.r_[pose, rate]  # as a preparation leaves it, without a plan
     return nmpc.step(state, pose, rate).force
 
 
@@ -249,7 +278,8 @@ def test_first_step_solved_ahead_is_used_for_exactly_its_inputs(nmpc_functions: 
     assert np.array_equal(first.force, cold) and first.iterations > 1
     prepared.step(state, pose[0], rate[0])
     assert len(qp_calls) == 1  # the next step is an ordinary real-time iteration
-    # Other inputs, or new settings since the preparation: the first step is solved cold.
+    # New settings since the preparation: the first step is solved cold. Other inputs: it runs
+    # one QP from the prepared plan, a hair's breadth from the converged one.
     heavier = NmpcSettings(Q_x=1.2e5, Q_y=1.2e5, Q_z=1.2e5)
     for change in ("state", "settings"):
         other = Nmpc(functions=nmpc_functions)
@@ -259,7 +289,11 @@ def test_first_step_solved_ahead_is_used_for_exactly_its_inputs(nmpc_functions: 
         moved = state + (1e-9 if change == "state" else 0.0)
         settings = heavier if change == "settings" else None
         fresh = _cold_first_step_in_jacobi_order(nmpc_functions, settings, moved, pose[0], rate[0])
-        assert np.array_equal(other.step(moved, pose[0], rate[0]).force, fresh)
+        step = other.step(moved, pose[0], rate[0])
+        if change == "settings":
+            assert np.array_equal(step.force, fresh)
+        else:
+            assert step.iterations == 1 and np.abs(step.force - fresh).max() < 1e-6
 
 
 def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcFunctions) -> None:

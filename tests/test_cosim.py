@@ -101,20 +101,23 @@ def test_master_forces_are_those_of_a_core_loop_prepared_or_not(
     short_runs: dict[str, pd.DataFrame], nmpc_functions: NmpcFunctions
 ) -> None:
     # The master sets the initial inputs in initialization mode, and the NMPC FMU prepares its
-    # first step from them; a first step is solved to convergence, so its forces are the same
-    # either way (before, one Gauss-Newton step cold, two prepared: 1.1 N apart).
+    # first step from them: one QP from the plan prepared for Gauss-Seidel order, a hair's breadth
+    # from the cold step's converged forces (before, one Gauss-Newton step cold, two prepared: 1.1 N).
     master = short_runs["nmpc"][[f"controller.{name}" for name in FORCE_NAMES]].to_numpy()[1:]
-    for prepared in (True, False):
+    for prepared, tolerance in ((True, 1e-6), (False, 0.05)):  # (compiled against uncompiled plant step)
         loop = nmpc_closed_loop(Nmpc(functions=nmpc_functions), "circle_osc", 20, prepare=prepared)["forces"]
-        assert np.abs(master[:20] - loop).max() < 1e-6  # compiled against uncompiled plant step
+        assert np.abs(master[:20] - loop).max() < tolerance  # N
 
 
 def test_a_host_that_sets_no_initial_inputs_gets_the_masters_results(tmp_path: Path, fmu_dir: Path) -> None:
     # A plain loop over the FMUs that sets inputs only after leaving initialization mode (as the
-    # FMU Manipulation Toolbox's container does): the NMPC's first step starts cold there. It
-    # used to start at F1 = -20 N instead of -17.57 N, its poses up to 1.44 mm from the master's.
+    # FMU Manipulation Toolbox's container does): the NMPC's first step starts cold there and
+    # converges. It used to start at F1 = -20 N instead of -17.57 N, its poses up to 1.44 mm from
+    # the master's; the master's own first step, iterated to convergence too, gives its forces.
     steps = 100
-    master = Master(load_scenario(_scenario(tmp_path, fmu_dir, "circle_nmpc")), progress=False).run(steps * H)
+    scenario = load_scenario(_scenario(tmp_path, fmu_dir, "circle_nmpc"))
+    scenario.component("controller").bind("first_step_qps", 0)  # (by default it runs one QP: 5e-3 N off)
+    master = Master(scenario, progress=False).run(steps * H)
     hosts = {
         name: FmuHost(fmu_dir / f"{fmu}.fmu", name)
         for name, fmu in (("trajectory", "Trajectory"), ("controller", "NMPC"), ("platform", "StewartPlatform"))

@@ -55,10 +55,13 @@ first, with the same numbers.
 First step: with no plan to start from, a first step (after a reset, too) starts cold and
 iterates the SQP step, every interval linearised exactly, until the plan converges
 (:meth:`RealTimeIteration.solve_converged`): its forces are the problem's solution and depend on
-its inputs alone, so every host gets the same ones whatever it did before. That costs tens of
-ordinary steps; :meth:`Nmpc.prepare`, given the initial state and reference before the first
-measurement is due (the NMPC FMU calls it when it leaves initialization mode), does it ahead,
-and a first step with exactly those inputs then returns its result at once.
+its inputs alone. That costs tens of ordinary steps; :meth:`Nmpc.prepare`, given the initial
+state and reference before the first measurement is due (the NMPC FMU calls it when it leaves
+initialization mode), does it ahead for both step orders: a first step with exactly the inputs
+of Jacobi order then returns its result at once, and any other (Gauss-Seidel order's reference
+is a sample on) starts its iteration from the plan prepared for its order, within the
+``first_step_qps`` budget (one QP by default: a sample's time, and then the real-time iteration
+goes on converging as it does every step).
 """
 
 from __future__ import annotations
@@ -79,7 +82,7 @@ from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, FORCE_CHANGES, Bound, CostTerm, NmpcProblem
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.riccati import solve_dare
-from stewart_fmu.control.rti import NmpcSolver, RealTimeIteration
+from stewart_fmu.control.rti import MAX_ITERATIONS, NmpcSolver, RealTimeIteration
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import PlatformParameters
@@ -95,6 +98,7 @@ MAX_REFERENCE_RATE = 10.0
 
 FORCES_KEPT = 11
 """Forces given out that the controller keeps: enough for the largest fixed ``input_delay`` (10)."""
+
 
 SolverFactory = Callable[[NmpcFunctions, NmpcProblem], NmpcSolver]
 """Makes a solver of a problem (per setting): :class:`RealTimeIteration` by default."""
@@ -135,6 +139,9 @@ class PreparedStep:
     """The measured state and the reference pose and rate it was solved for (24)."""
     memory: NmpcMemory
     result: NmpcStep
+    guesses: dict[int, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    """By the reference's lag (1: Jacobi order, 0: Gauss-Seidel), the plan and states a first step
+    with other inputs starts from."""
 
     def answers(self, measured: np.ndarray, reference: np.ndarray) -> bool:
         """Whether a first step given ``measured`` (12) and ``reference`` (12) is this one."""
@@ -301,6 +308,8 @@ class Nmpc:
         first = memory.previous_force is None
         if first:
             self._begin(reference)
+            guess = None if prepared is None else prepared.guesses.get(int(memory.reference_lag))
+            memory.first_plan, memory.first_states = (None, None) if guess is None else guess
         self._learn(measured)
         x0 = self._propagate()
         pose_preview, rate_preview, acceleration_preview = self._preview(reference)
@@ -314,8 +323,13 @@ class Nmpc:
         # Non-finite intermediate numbers (a diverging prediction) fail the bound checks and then
         # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
         with np.errstate(invalid="ignore", over="ignore"):
-            solve = self.solver.solve_converged if first else self.solver.solve
-            answer = solve(memory, x0, intervals, target, own_hold)
+            if first:  # from a plan solved ahead within the sample's budget, else cold to convergence
+                budget = s.first_step_qps if memory.first_plan is not None else 0
+                budget = budget or MAX_ITERATIONS
+                answer = self.solver.solve_converged(memory, x0, intervals, target, own_hold, budget)
+                memory.first_plan = memory.first_states = None
+            else:
+                answer = self.solver.solve(memory, x0, intervals, target, own_hold)
         force, status, message = self._apply(x0, answer, intervals.plan, intervals.states)
         if not int(memory.loop_delay):  # the force is in effect at once: it makes the next measurement
             self._expect(x0, force, answer)
@@ -507,12 +521,14 @@ class Nmpc:
         A first step costs many ordinary ones: it starts cold and is iterated to convergence.
         This runs it now on ``state`` and the reference and keeps its forces and the memory it
         leaves; a first :meth:`step` given exactly these inputs (and no new settings or
-        parameters in between) returns them at once, any other starts cold: the same forces
-        either way. Call it before the first step, for example with the initial values when
-        leaving initialization; once the controller has stepped it does nothing. The reference
-        given is kept: a first step given the same one is in a host that steps in Jacobi order
-        (:meth:`reference_lead`), which is what the step prepared here assumes; in Gauss-Seidel
-        order the first step's reference is the next sample's, and it starts cold.
+        parameters in between) returns them at once. The reference given is kept: a first step
+        given the same one is in a host that steps in Jacobi order (:meth:`reference_lead`),
+        which is what that step assumes. In Gauss-Seidel order the first step's reference is
+        the next sample's, so this also solves the first step for the reference a sample on
+        (extrapolated with its rate); a first step with other inputs starts from the plan solved
+        for its order and runs ``first_step_qps`` QPs. Call it before the first step, for example
+        with the initial values when leaving initialization; once the controller has stepped it
+        does nothing.
 
         Parameters
         ----------
@@ -536,8 +552,18 @@ class Nmpc:
         finally:  # (the reference is kept even when it cannot be prepared for: it tells the step order)
             memory = self.memory
             self._start_from(reference)
+        guesses = {1: (memory.plan, memory.states)}
+        # Gauss-Seidel order's first reference is the next sample's: the one given, a sample on.
+        ahead = np.concatenate([reference[:6] + self.settings.sample_time * reference[6:], reference[6:]])
+        try:
+            self.step(state, ahead[:6], ahead[6:])
+            guesses[0] = (self.memory.plan, self.memory.states)
+        except ParameterError:  # (a reference a sample on that is unreachable: no guess for that order)
+            pass
+        finally:
+            self._start_from(reference)
         inputs = np.concatenate([np.ravel(state), reference])
-        self._prepared = PreparedStep(inputs, memory, result)
+        self._prepared = PreparedStep(inputs, memory, result, guesses)
 
     def _start_from(self, reference: np.ndarray) -> None:
         """A cold start that knows the reference set before the first step."""

@@ -252,9 +252,15 @@ class IpoptSolver:
         return self.shooting.at_points(*self.shooting.points(memory, x0, hold))
 
     def solve_converged(
-        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+        self,
+        memory: NmpcMemory,
+        x0: np.ndarray,
+        intervals: ShootingIntervals,
+        target: np.ndarray,
+        hold: np.ndarray,
+        iterations: int = 0,
     ) -> QpAnswer:
-        """As :meth:`solve`: every step is solved to convergence."""
+        """As :meth:`solve`: every step is solved to convergence (IPOPT's own iterations, not bounded here)."""
         return self.solve(memory, x0, intervals, target, hold)
 
     def solve(

@@ -168,6 +168,14 @@ class NmpcSettings:
     terminal_cost: bool = declare(
         True, "", "Terminal weight from the discrete Riccati equation at the reference (false: the stage weight)"
     )
+    first_step_qps: int = declare(
+        1,
+        "",
+        "QPs the first step may run when it starts from the plan prepared in initialization, its real-time "
+        "budget (0: iterate until the plan converges, as a first step with no preparation does)",
+        0,
+        100,
+    )
 
     def __post_init__(self) -> None:
         self.validate()

@@ -49,9 +49,15 @@ class NmpcSolver(Protocol):
         """The step's forces and predicted states, or why not."""
 
     def solve_converged(
-        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+        self,
+        memory: NmpcMemory,
+        x0: np.ndarray,
+        intervals: ShootingIntervals,
+        target: np.ndarray,
+        hold: np.ndarray,
+        iterations: int = MAX_ITERATIONS,
     ) -> QpAnswer:
-        """As :meth:`solve`, iterated until the plan is the problem's solution (a first step)."""
+        """As :meth:`solve`, iterated until the plan is the solution (a first step); ``iterations`` QPs at most."""
 
 
 class RealTimeIteration:
@@ -104,10 +110,17 @@ class RealTimeIteration:
             prepared.ends[1:] += memory.model_b[1:] @ change
 
     def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
-        """The step's intervals: as prepared, with the first linearised now from ``x0``, else all now."""
+        """The step's intervals: as prepared, with the first linearised now from ``x0``, else all now.
+
+        A first step with a plan solved ahead (:attr:`NmpcMemory.first_plan`) linearises every
+        interval exactly at it, as the converging iteration's later iterates are.
+        """
         intervals, memory.next = memory.next, None
         if intervals is not None:
             return self.shooting.linearise_first(memory, intervals, x0)
+        if memory.plan is None and memory.first_plan is not None:
+            states = np.vstack([x0[None, :], memory.first_states[1:]])
+            return self.shooting.linearise_every(memory, memory.first_plan, states, exact=True)
         return self.shooting.linearise_all(memory, x0, hold)
 
     def solve(
@@ -117,7 +130,13 @@ class RealTimeIteration:
         return self.qp.solve(memory, x0, intervals, target, hold)
 
     def solve_converged(
-        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+        self,
+        memory: NmpcMemory,
+        x0: np.ndarray,
+        intervals: ShootingIntervals,
+        target: np.ndarray,
+        hold: np.ndarray,
+        iterations: int = MAX_ITERATIONS,
     ) -> QpAnswer:
         """SQP iterations from ``intervals`` until the plan and its states are a fixed point.
 
@@ -125,30 +144,33 @@ class RealTimeIteration:
         fixed point is the problem's solution (an inexact model would move it); Anderson mixing
         (:mod:`anderson`) makes the iteration converge where plain Gauss-Newton steps circle it.
         It stops when no force (N) nor predicted state (m, rad, m/s, rad/s) moves by more than
-        :data:`CONVERGED_CHANGE`, after :data:`MAX_ITERATIONS` QPs, or at a failed QP (then with
-        the last solved answer, or the failure if there is none). The intervals' models are
-        those of the last QP's linearisation point.
+        :data:`CONVERGED_CHANGE`, after ``iterations`` QPs (a bound below
+        :data:`MAX_ITERATIONS` is the caller's budget, reached without a message), or at a failed
+        QP (then with the last solved answer, or the failure if there is none). The intervals'
+        models are those of the last QP's linearisation point.
         """
         n = self.problem.settings.horizon
         mixing = AndersonMixing()
         answer = self.qp.solve(memory, x0, intervals, target, hold)
         iterate = np.concatenate([intervals.plan.ravel(), intervals.states[1:].ravel()])
-        iterations = 1
+        done = 1
         while answer.forces is not None:
             image = np.concatenate([answer.forces, answer.predicted.ravel()])
             change = float(np.max(np.abs(image - iterate)))
             if change <= CONVERGED_CHANGE:
-                return dataclasses.replace(answer, iterations=iterations)
-            if iterations == MAX_ITERATIONS:
-                message = f"the first plan did not converge in {iterations} iterations (last change {change:.3g})"
-                return dataclasses.replace(answer, iterations=iterations, message=message)
+                return dataclasses.replace(answer, iterations=done)
+            if done == iterations:
+                if iterations < MAX_ITERATIONS:  # the budget, spent: the real-time iteration goes on from here
+                    return dataclasses.replace(answer, iterations=done)
+                message = f"the first plan did not converge in {done} iterations (last change {change:.3g})"
+                return dataclasses.replace(answer, iterations=done, message=message)
             iterate = mixing.next(iterate, image)
             plan, states = iterate[: 6 * n].reshape(n, 6), iterate[6 * n :].reshape(n, 12)
             intervals = self.shooting.linearise_every(memory, plan, np.vstack([x0[None, :], states]), exact=True)
             trial = self.qp.solve(memory, x0, intervals, target, hold)
-            iterations += 1
+            done += 1
             if trial.forces is None:  # keep the last solved plan (the models are then one iterate on)
-                message = f"iteration {iterations} of the first plan failed ({trial.message}): kept the one before"
-                return dataclasses.replace(answer, iterations=iterations, message=message)
+                message = f"iteration {done} of the first plan failed ({trial.message}): kept the one before"
+                return dataclasses.replace(answer, iterations=done, message=message)
             answer = trial
         return answer
