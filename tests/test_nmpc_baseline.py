@@ -46,7 +46,9 @@ def test_residual_derivatives_match_finite_differences(derivatives: ResidualFunc
 class _OneIteration(RealTimeIteration):
     """The real-time iteration with a first step of one Gauss-Newton step (as before it converged)."""
 
-    solve_converged = RealTimeIteration.solve
+    def solve_converged(self, memory, x0, intervals, target, hold, iterations=0):  # noqa: ANN001, ANN201, ARG002
+        """One QP, whatever the budget."""
+        return self.solve(memory, x0, intervals, target, hold)
 
 
 @pytest.mark.parametrize("trajectory", ["circle", "eight"])

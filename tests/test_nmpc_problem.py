@@ -135,7 +135,7 @@ def _first_step_by_ipopt(
     )
     given, solve = {}, ipopt.solver.solve
 
-    def keep(memory, x0, intervals, target, hold):  # noqa: ANN001, ANN202 - the solver's own signature
+    def keep(memory, x0, intervals, target, hold, *budget):  # noqa: ANN001, ANN002, ANN202 - the solver's signature
         given.update(x0=x0, target=target, hold=hold, terminal=memory.terminal_weight)
         return solve(memory, x0, intervals, target, hold)
 
