@@ -321,6 +321,7 @@ def _write_mp4(
         pix_fmt_out="yuv420p",
         macro_block_size=2,
         output_params=["-f", "mp4", "-preset", "veryfast"],  # (the default preset halves the frame rate)
+        ffmpeg_log_level="fatal",  # (its stderr is ours: an interrupted movie ends with our one line, not its)
     )
     writer.send(None)
     try:
