@@ -13,19 +13,7 @@
 
 #include "fmi2Functions.h"
 
-#ifdef _WIN32 /* also built with mingw-w64 for the win64 binary, run under wine */
-#include <windows.h>
-#define OPEN(path) ((void *)LoadLibraryA(path))
-#define SYMBOL(library, name) ((void *)GetProcAddress((HMODULE)(library), name))
-#define CLOSE(library) FreeLibrary((HMODULE)(library))
-#define OPEN_ERROR "LoadLibrary failed"
-#else
-#include <dlfcn.h>
-#define OPEN(path) dlopen(path, RTLD_NOW | RTLD_LOCAL)
-#define SYMBOL(library, name) dlsym(library, name)
-#define CLOSE(library) dlclose(library)
-#define OPEN_ERROR dlerror()
-#endif
+#include "dynamic_library.h"
 
 #define LOAD(name) name##TYPE *name = (name##TYPE *)SYMBOL(library, #name)
 #define CHECK(condition, ...)                 \

@@ -196,6 +196,7 @@ def variables_header(guid: str, variant: Variant) -> str:
         f"#define N_STRING_SLOTS {max(slots, 1)}",
         f"#define STRING_CAPACITY {STRING_CAPACITY}",
         f"#define PROVIDES_DIRECTIONAL_DERIVATIVES {int(twin.derivatives)}",
+        f"#define TUNABLE_PARAMETERS {int(any(v.tunable for v in variables if v.causality == 'parameter'))}",
         f"#define MAX_ABS_PITCH {MAX_ABS_PITCH_RAD!r}",
         f"#define MAX_STEP_SIZE {float(MAX_STEP_SIZE_S)!r}",
         f"#define NOMINAL_STEP {NOMINAL_STEP_S!r}",

@@ -151,14 +151,23 @@ int core_check_range(Core *core, const char *call_name, int vr) {
     return CORE_OK;
 }
 
+int core_check_ranges(Core *core, const char *call_name, const int *vr, size_t n) {
+    size_t k;
+    for (k = 0; k < n; ++k)
+        if (core_check_range(core, call_name, vr[k])) return CORE_ERROR;
+    return CORE_OK;
+}
+
 static void remember_parameters(Core *core) { memcpy(core->now.accepted, core->now.values, sizeof core->now.values); }
 
+#if TUNABLE_PARAMETERS
 static int parameters_changed(const Core *core) {
     int k;
     for (k = 0; k < N_VARIABLES; ++k)
         if (VARIABLES[k].causality == CAUSALITY_PARAMETER && core->now.values[k] != core->now.accepted[k]) return 1;
     return 0;
 }
+#endif
 
 /* The model started from the parameters: its state made, its outputs published. */
 static int start_model(Core *core, const char *call_name) {
@@ -404,10 +413,12 @@ int core_do_step(Core *core, const char *call_name, double current, double step)
     if (!(isfinite(step) && step > 0 && step <= MAX_STEP_SIZE))
         return core_fail(core, "%s: step size = %.4g s is out of range; allowed: greater than 0 and at most %g s",
                          call_name, step, MAX_STEP_SIZE);
+#if TUNABLE_PARAMETERS /* (fixed ones cannot change after initialization: a set is refused) */
     if (parameters_changed(core)) {
         if (model_parameters_changed(core, call_name)) return CORE_ERROR;
         remember_parameters(core);
     }
+#endif
     if (model_step(core, call_name, current, step)) return CORE_ERROR;
     core->now.time = current + step;
     core->now.last_step = step;
@@ -416,11 +427,14 @@ int core_do_step(Core *core, const char *call_name, double current, double step)
 
 int core_directional_derivative(Core *core, const char *call_name, const unsigned *unknowns, size_t n_unknowns,
                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity) {
-    if (!PROVIDES_DIRECTIONAL_DERIVATIVES)
-        return core_fail(core, "%s: not provided by this FMU (providesDirectionalDerivative is false)", call_name);
+#if PROVIDES_DIRECTIONAL_DERIVATIVES
     if (core->now.mode != STEPPING || !core->now.started)
         return core_fail(core, "%s: the %s is not initialized", call_name, CORE_NAME);
     return model_directional_derivative(core, call_name, unknowns, n_unknowns, knowns, n_knowns, seed, sensitivity);
+#else
+    (void)unknowns, (void)n_unknowns, (void)knowns, (void)n_knowns, (void)seed, (void)sensitivity;
+    return core_fail(core, "%s: not provided by this FMU (providesDirectionalDerivative is false)", call_name);
+#endif
 }
 
 /* -- FMU state: blocks of sizeof(SavedState) bytes, serializable as they are --------------------- */

@@ -39,9 +39,7 @@ static void publish(Core *core, double time) {
 
 int model_start(Core *core, const char *call_name) {
     ModelState *state = core_model(core);
-    size_t k;
-    for (k = 0; k < sizeof SETTINGS / sizeof *SETTINGS; ++k)
-        if (core_check_range(core, call_name, SETTINGS[k])) return CORE_ERROR;
+    if (core_check_ranges(core, call_name, SETTINGS, sizeof SETTINGS / sizeof *SETTINGS)) return CORE_ERROR;
     noise_seed(&state->generator, (uint32_t)core_values(core)[VR_seed]);
     memset(state->filtered, 0, sizeof state->filtered);
     publish(core, core_start_time(core));
@@ -49,11 +47,6 @@ int model_start(Core *core, const char *call_name) {
 }
 
 void model_outputs_in_initialization(Core *core) { (void)model_start(core, "get"); }
-
-int model_parameters_changed(Core *core, const char *call_name) {
-    (void)core, (void)call_name; /* its parameters are fixed */
-    return CORE_OK;
-}
 
 int model_step(Core *core, const char *call_name, double current, double step) {
     const double *values = core_values(core);
@@ -67,10 +60,4 @@ int model_step(Core *core, const char *call_name, double current, double step) {
     }
     publish(core, end);
     return CORE_OK;
-}
-
-int model_directional_derivative(Core *core, const char *call_name, const unsigned *unknowns, size_t n_unknowns,
-                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity) {
-    (void)unknowns, (void)n_unknowns, (void)knowns, (void)n_knowns, (void)seed, (void)sensitivity;
-    return core_fail(core, "%s: not provided by this FMU", call_name);
 }

@@ -23,12 +23,16 @@ int model_start(Core *core, const char *call);
 /* A read of an output in initialization mode: the outputs as the parameters set so far make them
    (the core mutes the logger and forgets the state made here). */
 void model_outputs_in_initialization(Core *core);
-/* Tunable parameters changed since they were last accepted: check them (before the step). */
-int model_parameters_changed(Core *core, const char *call);
 /* One step of `step` s from `current` s (the core checked the time and the step size). */
 int model_step(Core *core, const char *call, double current, double step);
+#if TUNABLE_PARAMETERS
+/* Tunable parameters changed since they were last accepted: check them (before the step). */
+int model_parameters_changed(Core *core, const char *call);
+#endif
+#if PROVIDES_DIRECTIONAL_DERIVATIVES
 int model_directional_derivative(Core *core, const char *call, const unsigned *unknowns, size_t n_unknowns,
                                  const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity);
+#endif
 
 /* -- the core's services ---------------------------------------------------------------------- */
 /* The variables by value reference (Reals, Booleans as 0 or 1, Integers), the model's state. */
@@ -41,6 +45,8 @@ double core_start_time(const Core *core);
 void core_call(Core *core, ModelFunction f, const double **inputs, int n_in, double **outputs, int n_out);
 /* CORE_OK, or an error naming the variable, its value and its range (from variables.h). */
 int core_check_range(Core *core, const char *call, int vr);
+/* The same for n variables, in their order: the first out of range is the error. */
+int core_check_ranges(Core *core, const char *call, const int *vr, size_t n);
 /* An error naming a value that is not finite. */
 int core_check_finite(Core *core, const char *call, int vr);
 void core_warn(Core *core, const char *format, ...);

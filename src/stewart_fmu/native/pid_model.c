@@ -18,9 +18,7 @@ const ModelWork MODEL_WORK[] = {native_leg_lengths_work, native_home_legs_work, 
 /* The gains (PidSettings) in their ranges, then the geometry (PlatformParameters, the platform model). */
 static int check_parameters(Core *core, const char *call_name) {
     const int settings[] = {VR_kp, VR_ki, VR_kd, VR_F_limit};
-    size_t k;
-    for (k = 0; k < sizeof settings / sizeof *settings; ++k)
-        if (core_check_range(core, call_name, settings[k])) return CORE_ERROR;
+    if (core_check_ranges(core, call_name, settings, sizeof settings / sizeof *settings)) return CORE_ERROR;
     return platform_check(core, call_name, native_home_legs);
 }
 
@@ -101,10 +99,4 @@ int model_step(Core *core, const char *call_name, double current, double dt) {
     memcpy(state->integral, integral, sizeof integral);
     for (k = 0; k < 6; ++k) values[VR_FORCES + k] = force[k];
     return CORE_OK;
-}
-
-int model_directional_derivative(Core *core, const char *call_name, const unsigned *unknowns, size_t n_unknowns,
-                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity) {
-    (void)unknowns, (void)n_unknowns, (void)knowns, (void)n_knowns, (void)seed, (void)sensitivity;
-    return core_fail(core, "%s: not provided by this FMU", call_name);
 }

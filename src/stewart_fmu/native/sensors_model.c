@@ -25,9 +25,7 @@ static double deviation(const double *values, int k) {
 
 int model_start(Core *core, const char *call_name) {
     ModelState *state = core_model(core);
-    size_t k;
-    for (k = 0; k < sizeof SETTINGS / sizeof *SETTINGS; ++k)
-        if (core_check_range(core, call_name, SETTINGS[k])) return CORE_ERROR;
+    if (core_check_ranges(core, call_name, SETTINGS, sizeof SETTINGS / sizeof *SETTINGS)) return CORE_ERROR;
     noise_seed(&state->generator, (uint32_t)core_values(core)[VR_seed]);
     state->have_previous = state->queued = state->oldest = 0;
     return CORE_OK;
@@ -38,11 +36,6 @@ void model_outputs_in_initialization(Core *core) {
     double *values = core_values(core);
     int k;
     for (k = 0; k < N_CHANNELS; ++k) values[VR_MEASURED + k] = values[VR_TRUE + k];
-}
-
-int model_parameters_changed(Core *core, const char *call_name) {
-    (void)core, (void)call_name; /* its parameters are fixed */
-    return CORE_OK;
 }
 
 int model_step(Core *core, const char *call_name, double current, double dt) {
@@ -75,10 +68,4 @@ int model_step(Core *core, const char *call_name, double current, double dt) {
     ++state->queued;
     for (k = 0; k < N_CHANNELS; ++k) values[VR_MEASURED + k] = state->queue[state->oldest][k];
     return CORE_OK;
-}
-
-int model_directional_derivative(Core *core, const char *call_name, const unsigned *unknowns, size_t n_unknowns,
-                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity) {
-    (void)unknowns, (void)n_unknowns, (void)knowns, (void)n_knowns, (void)seed, (void)sensitivity;
-    return core_fail(core, "%s: not provided by this FMU", call_name);
 }

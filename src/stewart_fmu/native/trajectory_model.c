@@ -51,19 +51,8 @@ int model_start(Core *core, const char *call_name) {
 
 void model_outputs_in_initialization(Core *core) { (void)model_start(core, "get"); }
 
-int model_parameters_changed(Core *core, const char *call_name) {
-    (void)core, (void)call_name; /* its parameters are fixed */
-    return CORE_OK;
-}
-
 int model_step(Core *core, const char *call_name, double current, double step) {
     (void)call_name;
     publish(core, current + step);
     return CORE_OK;
-}
-
-int model_directional_derivative(Core *core, const char *call_name, const unsigned *unknowns, size_t n_unknowns,
-                                 const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity) {
-    (void)unknowns, (void)n_unknowns, (void)knowns, (void)n_knowns, (void)seed, (void)sensitivity;
-    return core_fail(core, "%s: not provided by this FMU", call_name);
 }
