@@ -167,11 +167,17 @@ class _Rows:
 
 @dataclass
 class _Link:
-    """Values copied from one component's outputs to another's inputs, as two index lists."""
+    """Values of one type copied from one component's outputs to another's inputs, as two index lists."""
 
     source: int
+    kind: str
+    """The FMI 2.0 type: ``Real``, ``Integer`` or ``Boolean`` (FMI 3.0's Float64, Int32, Boolean)."""
     source_slots: list[int]
     target_references: list[int]
+
+
+CONNECTABLE = ("Real", "Integer", "Boolean")
+"""The FMI 2.0 types a connection may carry (FMI 3.0's Float64, Int32 and Boolean read as them)."""
 
 
 class _Running:
@@ -255,7 +261,7 @@ class Master:
     def _links(self, running: list[_Running]) -> dict[int, list[_Link]]:
         """For each component, the values to copy into its inputs, grouped by source component."""
         index = {r.spec.name: i for i, r in enumerate(running)}
-        links: dict[int, dict[int, _Link]] = {}
+        links: dict[int, dict[tuple[int, str], _Link]] = {}
         for c in self.scenario.connections:
             for element in (c.start_element, c.end_element):
                 if element not in index:
@@ -263,12 +269,14 @@ class Master:
             source, target = index[c.start_element], index[c.end_element]
             source_variable = running[source].variables[c.start_connector]
             target_variable = running[target].variables[c.end_connector]
-            if not (_is_real(source_variable) and _is_real(target_variable)):
+            kind, other = fmi2_type(source_variable.type), fmi2_type(target_variable.type)
+            if kind != other or kind not in CONNECTABLE:
                 raise ScenarioError(
                     f"scenario {self.scenario.name}: connection {c.start_element}.{c.start_connector} -> "
-                    f"{c.end_element}.{c.end_connector}: only Real connections are supported"
+                    f"{c.end_element}.{c.end_connector} joins a {source_variable.type} to a {target_variable.type}; "
+                    f"allowed: two variables of one type, {', '.join(CONNECTABLE)} (FMI 3.0: Float64, Int32, Boolean)"
                 )
-            link = links.setdefault(target, {}).setdefault(source, _Link(source, [], []))
+            link = links.setdefault(target, {}).setdefault((source, kind), _Link(source, kind, [], []))
             link.source_slots.append(running[source].recorded.index(c.start_connector))
             link.target_references.append(target_variable.valueReference)
         return {target: list(by_source.values()) for target, by_source in links.items()}
@@ -397,9 +405,15 @@ class Master:
     @staticmethod
     def _set_inputs(target: int, running: list[_Running], links: dict[int, list[_Link]], outputs: list) -> None:
         """Set component ``target``'s inputs from ``outputs`` (one array per component)."""
+        slave = running[target].host.slave
         for link in links.get(target, []):
-            values = outputs[link.source][link.source_slots]
-            running[target].host.slave.setReal(link.target_references, list(values))
+            values = outputs[link.source][link.source_slots]  # (recorded as floats: whole for the others)
+            if link.kind == "Real":
+                slave.setReal(link.target_references, list(values))
+            elif link.kind == "Integer":
+                slave.setInteger(link.target_references, [int(v) for v in values])
+            else:
+                slave.setBoolean(link.target_references, [bool(v) for v in values])
 
     def _call(self, component: _Running, call: str, time: float, action: Callable[[], object]) -> None:
         seen = len(component.host.messages)
