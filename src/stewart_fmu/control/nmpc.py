@@ -99,7 +99,6 @@ MAX_REFERENCE_RATE = 10.0
 FORCES_KEPT = 11
 """Forces given out that the controller keeps: enough for the largest fixed ``input_delay`` (10)."""
 
-
 SolverFactory = Callable[[NmpcFunctions, NmpcProblem], NmpcSolver]
 """Makes a solver of a problem (per setting): :class:`RealTimeIteration` by default."""
 

@@ -62,7 +62,7 @@ class Variant:
     @property
     def has_functions(self) -> bool:
         """Whether its model calls generated functions (CasADi's C, ``<model>_functions.c``)."""
-        return bool(self.twin.functions())
+        return self.twin.functions is not None
 
     @property
     def sources(self) -> tuple[str, ...]:

@@ -144,11 +144,6 @@ def _sensors_sizes() -> list[str]:
     return [f"#define N_CHANNELS {len(PLANT_OUTPUT_NAMES)}", f"#define MAX_DELAY {int(delay)}"]
 
 
-def no_functions() -> list[ca.Function]:
-    """A model that calls no generated function."""
-    return []
-
-
 def _trajectory_names() -> list[str]:
     quoted = ", ".join(f'"{name}"' for name in TRAJECTORIES)
     return [
@@ -178,8 +173,9 @@ class NativeTwin:
         The C model's stem: ``<model>_model.c`` and ``<model>_model.h``.
     core_name : str
         What the model is called in messages ("plant", "PID", "trajectory").
-    functions : callable
-        The CasADi functions the model calls (generated into ``<model>_functions.c``).
+    functions : callable or None
+        The CasADi functions the model calls (generated into ``<model>_functions.c``); None for
+        a model that calls none.
     indices : callable
         ``names -> {macro: value reference}``: the variables the model reads by name.
     declared : tuple of type
@@ -199,7 +195,7 @@ class NativeTwin:
     slave: type
     model: str
     core_name: str
-    functions: Callable[[], list[ca.Function]]
+    functions: Callable[[], list[ca.Function]] | None
     indices: Callable[[list[str]], Indices]
     declared: tuple[type, ...] = ()
     platform: bool = False
@@ -248,7 +244,7 @@ TWINS: dict[str, NativeTwin] = {
             Disturbance,
             "disturbance",
             "disturbance",
-            no_functions,
+            None,
             _disturbance_indices,
             (DisturbanceSettings,),
             noise=True,
@@ -258,7 +254,7 @@ TWINS: dict[str, NativeTwin] = {
             Sensors,
             "sensors",
             "sensors",
-            no_functions,
+            None,
             _sensors_indices,
             (SensorSettings,),
             extra=_sensors_sizes,
