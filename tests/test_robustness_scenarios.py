@@ -129,3 +129,20 @@ def test_nmpc_meets_its_robustness_target_through_the_fmus(tmp_path: Path, fmu_d
     assert metrics["rms_position_error_after_1s_m"] < bound
     assert metrics["max_abs_force_N"] <= 20.0
     assert json.dumps(metrics)  # plain data
+
+
+def test_the_robustness_figure_says_which_runs_ended_before_their_rms_after_1_s(tmp_path: Path) -> None:
+    # Runs shorter than 1 s have no RMS after 1 s (None in the table): they are named at the
+    # axis' foot, as failed runs are, where they used to crash the plot.
+    from stewart_fmu.studies.robustness_report import _COLUMNS, plot_robustness
+
+    rms = _COLUMNS[0][1]
+    table = pd.DataFrame(
+        [
+            {"trajectory": "circle", "case": "push", "controller": "NMPC", "run": "completed", rms: None},
+            {"trajectory": "circle", "case": "push", "controller": "PID", "run": "completed", rms: 12.0},
+            {"trajectory": "circle", "case": "sine", "controller": "PID", "run": "failed at 0.30 s", rms: None},
+        ]
+    )
+    path = plot_robustness(table, tmp_path / "robustness.png")
+    assert path.is_file() and path.stat().st_size > 10_000

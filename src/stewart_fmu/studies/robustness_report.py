@@ -118,7 +118,7 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
     width = 0.8 / len(controllers)
     for ax, trajectory in zip(axes.flat, trajectories, strict=False):
         part = table[table["trajectory"] == trajectory]
-        early = []  # runs that failed before 1 s: no RMS after 1 s to draw, said at the axis' foot
+        early = []  # runs with no RMS after 1 s to draw (failed or ended before 1 s), said at the axis' foot
         for k, controller in enumerate(controllers):
             of = part[part["controller"] == controller].set_index("case")
             for i, case in enumerate(cases):
@@ -126,9 +126,9 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
                     continue
                 failed = of.loc[case, "run"] != STATUS_COMPLETED
                 x = i + (k - (len(controllers) - 1) / 2) * width
-                value = of.loc[case, rms]
-                if failed and not np.isfinite(value):
-                    early.append((x, controller, str(of.loc[case, "run"])))
+                value = float(pd.to_numeric(of.loc[case, rms], errors="coerce"))  # (None: no such metric)
+                if not np.isfinite(value):
+                    early.append((x, controller, str(of.loc[case, "run"]) if failed else "under 1 s"))
                     continue
                 ax.bar(x, value, width, color=colours[controller], hatch="//" if failed else None, edgecolor="white")
                 if failed:
