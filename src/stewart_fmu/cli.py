@@ -204,6 +204,16 @@ def _add_fmu_option(command: argparse.ArgumentParser) -> None:
     )
 
 
+def _native_notes(scenarios: list[str]) -> None:
+    """Warn once of each component of ``scenarios`` that has no native twin (``--native`` runs it as it is)."""
+    from stewart_fmu.cosim.native_twins import use_native_twins
+    from stewart_fmu.cosim.ssp import load_scenario
+
+    notes = dict.fromkeys(note for folder in scenarios for note in use_native_twins(load_scenario(folder)))
+    for note in notes:
+        _warn(note)
+
+
 def _add_native_option(command: argparse.ArgumentParser) -> None:
     command.add_argument(
         "--native",
@@ -266,6 +276,8 @@ def _sweep(args: argparse.Namespace) -> None:
         raise StewartError("--workers and --scheduler exclude each other (the scheduler's cluster has its workers)")
     start = time.perf_counter()
     sweep = check_sweep(load_sweep(args.sweep).with_settings(_settings(args)).natively(args.native))
+    if args.native:
+        _native_notes(sweep.scenarios)
     out = args.out or Path("results") / "sweeps" / args.sweep.stem
     if not 0 < args.scheduler_timeout < math.inf:
         raise StewartError(f"--scheduler-timeout {args.scheduler_timeout:g} s; allowed: a time > 0 s")
@@ -303,6 +315,8 @@ def _robustness(args: argparse.Namespace) -> None:
     if args.set:
         sweep = check_sweep(sweep.with_settings(_settings(args)))
     sweep = sweep.natively(args.native)
+    if args.native:
+        _native_notes(sweep.scenarios)
     table = run_robustness(sweep, args.out, args.workers, args.resume, not args.no_progress)
     failed = int((table["run"] != STATUS_COMPLETED).sum())
     elapsed = time.perf_counter() - start
