@@ -251,7 +251,6 @@ def test_a_prepared_first_step_in_gauss_seidel_order_runs_one_qp(nmpc_functions:
     converged = cold.step(state, ahead[0], ahead_rate[0])
     assert first.iterations == 1 and converged.iterations > 10 and not first.message
     assert np.abs(first.force - converged.force).max() < 0.02  # N (measured 5.3e-3)
-    assert prepared.memory.first_plan is None  # (not kept: not in the FMU's state)
 
 
 def _cold_first_step_in_jacobi_order(

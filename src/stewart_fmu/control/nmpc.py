@@ -82,7 +82,7 @@ from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, FORCE_CHANGES, Bound, CostTerm, NmpcProblem
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.riccati import solve_dare
-from stewart_fmu.control.rti import MAX_ITERATIONS, NmpcSolver, RealTimeIteration
+from stewart_fmu.control.rti import MAX_ITERATIONS, Guess, NmpcSolver, RealTimeIteration
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import PlatformParameters
@@ -138,7 +138,7 @@ class PreparedStep:
     """The measured state and the reference pose and rate it was solved for (24)."""
     memory: NmpcMemory
     result: NmpcStep
-    guesses: dict[int, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    guesses: dict[int, Guess] = dataclasses.field(default_factory=dict)
     """By the reference's lag (1: Jacobi order, 0: Gauss-Seidel), the plan and states a first step
     with other inputs starts from."""
 
@@ -302,19 +302,18 @@ class Nmpc:
             return dataclasses.replace(prepared.result, solve_time=time.perf_counter() - start)
         self._prepare_next()  # when the caller did not (before learning, as if it had)
         memory = self.memory
-        # A first step starts cold and is solved to convergence: its forces are the problem's,
-        # and depend on its inputs alone (not on a preparation or its guess).
-        first = memory.previous_force is None
+        # A first step starts from the plan prepared for its step order within its budget, or
+        # cold and solved to convergence: then its forces are the problem's, its inputs' alone.
+        first, guess = memory.previous_force is None, None
         if first:
             self._begin(reference)
             guess = None if prepared is None else prepared.guesses.get(int(memory.reference_lag))
-            memory.first_plan, memory.first_states = (None, None) if guess is None else guess
         self._learn(measured)
         x0 = self._propagate()
         pose_preview, rate_preview, acceleration_preview = self._preview(reference)
         hold = self._hold(pose_preview, rate_preview, acceleration_preview)
         own_hold = hold - memory.disturbance  # u_s: what the controller adds to the disturbance
-        intervals = self.solver.intervals(memory, x0, own_hold)
+        intervals = self.solver.intervals(memory, x0, own_hold, guess)
         if memory.terminal_weight is None:  # once per run (the linearisation at rest tracks worse)
             memory.terminal_weight = self._riccati(pose_preview[-1], rate_preview[-1], hold[-1])
         target = np.hstack([pose_preview - memory.bias, rate_preview])  # the pose less the bias
@@ -323,10 +322,8 @@ class Nmpc:
         # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
         with np.errstate(invalid="ignore", over="ignore"):
             if first:  # from a plan solved ahead within the sample's budget, else cold to convergence
-                budget = s.first_step_qps if memory.first_plan is not None else 0
-                budget = budget or MAX_ITERATIONS
+                budget = (s.first_step_qps if guess is not None else 0) or MAX_ITERATIONS
                 answer = self.solver.solve_converged(memory, x0, intervals, target, own_hold, budget)
-                memory.first_plan = memory.first_states = None
             else:
                 answer = self.solver.solve(memory, x0, intervals, target, own_hold)
         force, status, message = self._apply(x0, answer, intervals.plan, intervals.states)

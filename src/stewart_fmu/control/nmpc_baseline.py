@@ -24,6 +24,7 @@ from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, Bound, CostTerm, NmpcProblem, StageMap
 from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.control.rti import Guess
 from stewart_fmu.control.shooting import Shooting
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.model.dynamics import dynamics_expressions
@@ -247,8 +248,10 @@ class IpoptSolver:
     def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
         """Nothing prepared to move: each solve reads the estimate."""
 
-    def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
-        """The points to start IPOPT from; it needs no linearisation."""
+    def intervals(
+        self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray, guess: Guess | None = None
+    ) -> ShootingIntervals:
+        """The points to start IPOPT from; it needs no linearisation (nor a guess: it converges anyway)."""
         return self.shooting.at_points(*self.shooting.points(memory, x0, hold))
 
     def solve_converged(

@@ -74,11 +74,6 @@ class NmpcMemory:
     first step, as in Jacobi order; -1 before the first step)."""
     initial_reference: np.ndarray | None = None
     """The reference set before the first step (in initialization), 12."""
-    first_plan: np.ndarray | None = None
-    """The plan (N, 6) a first step in Gauss-Seidel order starts its converging iteration from,
-    solved ahead by :meth:`~stewart_fmu.control.nmpc.Nmpc.prepare` (None: it starts cold) ..."""
-    first_states: np.ndarray | None = None
-    """... and its states (N + 1, 12)."""
     delay_found: np.ndarray = field(default_factory=lambda: np.array(-1))
     """The loop delay whose one-step predictions fit the data best, held with hysteresis (samples)."""
     delay_candidate: np.ndarray = field(default_factory=lambda: np.array(-1))

@@ -28,6 +28,9 @@ CONVERGED_CHANGE = 1e-10
 MAX_ITERATIONS = 100
 """The most QPs a converging solve runs."""
 
+Guess = tuple[np.ndarray, np.ndarray]
+"""A plan (N, 6) and its states (N + 1, 12) to start a first step from."""
+
 
 class NmpcSolver(Protocol):
     """What the controller needs of a solver of its problem (built per setting)."""
@@ -40,8 +43,13 @@ class NmpcSolver(Protocol):
     def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
         """The disturbance estimate changed by ``change`` (6, N) since the preparation."""
 
-    def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
-        """The step's linearisation points from the measured ``x0`` (``hold``: the forces ``u_s``)."""
+    def intervals(
+        self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray, guess: Guess | None = None
+    ) -> ShootingIntervals:
+        """The step's linearisation points from the measured ``x0`` (``hold``: the forces ``u_s``).
+
+        ``guess``: a first step's plan and states solved ahead, to start from.
+        """
 
     def solve(
         self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
@@ -109,18 +117,20 @@ class RealTimeIteration:
         if prepared is not None and memory.model_b is not None:
             prepared.ends[1:] += memory.model_b[1:] @ change
 
-    def intervals(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
+    def intervals(
+        self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray, guess: Guess | None = None
+    ) -> ShootingIntervals:
         """The step's intervals: as prepared, with the first linearised now from ``x0``, else all now.
 
-        A first step with a plan solved ahead (:attr:`NmpcMemory.first_plan`) linearises every
+        A first step given a plan solved ahead (``guess``: plan and states) linearises every
         interval exactly at it, as the converging iteration's later iterates are.
         """
         intervals, memory.next = memory.next, None
         if intervals is not None:
             return self.shooting.linearise_first(memory, intervals, x0)
-        if memory.plan is None and memory.first_plan is not None:
-            states = np.vstack([x0[None, :], memory.first_states[1:]])
-            return self.shooting.linearise_every(memory, memory.first_plan, states, exact=True)
+        if guess is not None:
+            plan, states = guess
+            return self.shooting.linearise_every(memory, plan, np.vstack([x0[None, :], states[1:]]), exact=True)
         return self.shooting.linearise_all(memory, x0, hold)
 
     def solve(
