@@ -27,7 +27,7 @@ int model_start(Core *core, const char *call_name) {
     ModelState *state = core_model(core);
     if (core_check_ranges(core, call_name, SETTINGS, sizeof SETTINGS / sizeof *SETTINGS)) return CORE_ERROR;
     noise_seed(&state->generator, (uint32_t)core_values(core)[VR_seed]);
-    state->have_previous = state->queued = state->oldest = 0;
+    state->have_previous = state->filled = state->newest = 0;
     return CORE_OK;
 }
 
@@ -57,15 +57,13 @@ int model_step(Core *core, const char *call_name, double current, double dt) {
         memcpy(state->previous_lengths, measured + 12, sizeof state->previous_lengths);
         state->have_previous = 1;
     }
-    if (state->queued == 0) /* the first measurement stands in for the ones before it */
-        for (k = 0; k < delay; ++k) memcpy(state->queue[k], measured, sizeof measured);
-    if (state->queued == 0) state->queued = delay;
-    if (state->queued == slots) { /* full: the oldest leaves */
-        state->oldest = (state->oldest + 1) % slots;
-        --state->queued;
+    if (!state->filled) { /* the first measurement stands in for the ones before it */
+        for (k = 0; k < slots; ++k) memcpy(state->queue[k], measured, sizeof measured);
+        state->filled = 1;
+    } else { /* the oldest gives way to the newest */
+        state->newest = (state->newest + 1) % slots;
+        memcpy(state->queue[state->newest], measured, sizeof measured);
     }
-    memcpy(state->queue[(state->oldest + state->queued) % slots], measured, sizeof measured);
-    ++state->queued;
-    for (k = 0; k < N_CHANNELS; ++k) values[VR_MEASURED + k] = state->queue[state->oldest][k];
+    for (k = 0; k < N_CHANNELS; ++k) values[VR_MEASURED + k] = state->queue[(state->newest + 1) % slots][k];
     return CORE_OK;
 }

@@ -8,7 +8,7 @@ struct ModelState {
     NoiseGenerator generator;
     double previous_lengths[6]; /* the last measured leg lengths (m), for the rates from the lengths */
     int have_previous;
-    int queued, oldest;                       /* measurements in the delay line, and where the oldest is */
+    int filled, newest;                       /* the delay line has its first measurement; where its newest is */
     double queue[MAX_DELAY + 1][N_CHANNELS]; /* a ring of the last delay_samples + 1 measurements */
 };
 
