@@ -259,7 +259,7 @@ class Master:
         self.warn = warn or (lambda message: None)
 
     def _links(self, running: list[_Running]) -> dict[int, list[_Link]]:
-        """For each component, the values to copy into its inputs, grouped by source component."""
+        """For each component, the values to copy into its inputs, grouped by source component and type."""
         index = {r.spec.name: i for i, r in enumerate(running)}
         links: dict[int, dict[tuple[int, str], _Link]] = {}
         for c in self.scenario.connections:

@@ -8,6 +8,7 @@ generated here from the same CasADi expressions the Python core evaluates).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -90,7 +91,17 @@ def trajectory_functions() -> list[ca.Function]:
 
 def _plant_indices(names: list[str]) -> Indices:
     initial = tuple(f"{name}0" for name in POSE_NAMES + RATE_NAMES)
-    named = ("L_min", "L_max", "d_lower_pod", "d_upper_pod", "I_platform_xx", "I_platform_yy", "I_platform_zz")
+    named = (
+        "L_min",
+        "L_max",
+        "d_lower_pod",
+        "d_upper_pod",
+        "I_platform_xx",
+        "I_platform_yy",
+        "I_platform_zz",
+        "I_pod_axial",
+        "I_pod_transverse",
+    )
     return {
         "VR_FORCES": run_of(names, FORCE_NAMES),
         "VR_WRENCH": run_of(names, WRENCH_NAMES),
@@ -99,7 +110,7 @@ def _plant_indices(names: list[str]) -> Indices:
         "VR_LEG_RATES": run_of(names, LEG_RATE_NAMES),
         "VR_INITIAL": run_of(names, initial),
         "VR_STROKE_POLICY": names.index("stroke_limit_is_error"),
-        **{f"VR_{name}": names.index(name) for name in (*named, "I_pod_axial", "I_pod_transverse")},
+        **{f"VR_{name}": names.index(name) for name in named},
     }
 
 
@@ -127,7 +138,7 @@ def _disturbance_indices(names: list[str]) -> Indices:
     return {
         "VR_WRENCH": run_of(names, WRENCH_NAMES),
         "VR_AMPLITUDES": run_of(names, AMPLITUDE_NAMES),
-        **{f"VR_{name}": names.index(name) for name in DisturbanceSettings.__dataclass_fields__},
+        **{f"VR_{spec.name}": names.index(spec.name) for spec in dataclasses.fields(DisturbanceSettings)},
     }
 
 
@@ -135,12 +146,12 @@ def _sensors_indices(names: list[str]) -> Indices:
     return {
         "VR_TRUE": run_of(names, PLANT_OUTPUT_NAMES),
         "VR_MEASURED": run_of(names, MEASURED),
-        **{f"VR_{name}": names.index(name) for name in SensorSettings.__dataclass_fields__},
+        **{f"VR_{spec.name}": names.index(spec.name) for spec in dataclasses.fields(SensorSettings)},
     }
 
 
 def _sensors_sizes() -> list[str]:
-    delay = SensorSettings.__dataclass_fields__["delay_samples"].metadata["high"]
+    delay = next(spec for spec in dataclasses.fields(SensorSettings) if spec.name == "delay_samples").metadata["high"]
     return [f"#define N_CHANNELS {len(PLANT_OUTPUT_NAMES)}", f"#define MAX_DELAY {int(delay)}"]
 
 
