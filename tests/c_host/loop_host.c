@@ -31,6 +31,7 @@ typedef fmi2Status Status;
 #define STATUS_OK fmi2OK
 #define STATUS_ERROR fmi2Error
 #endif
+#include "host_logger.h"
 
 #define CHECK(condition, ...)             \
     do {                                  \
@@ -40,8 +41,6 @@ typedef fmi2Status Status;
             exit(1);                      \
         }                                 \
     } while (0)
-
-static int errors_logged = 0;
 
 typedef struct {
     void *library;
@@ -57,12 +56,6 @@ static void *symbol(const Fmu *fmu, const char *name) {
 #define CALL(fmu, function) ((function##TYPE *)symbol(fmu, #function))
 
 #if FMI_VERSION == 3
-static void logger(fmi3InstanceEnvironment environment, fmi3Status status, fmi3String category, fmi3String message) {
-    (void)category;
-    if (status >= fmi3Error) ++errors_logged;
-    fprintf(stderr, "[%s %d] %s\n", (const char *)environment, status, message);
-}
-
 static Instance instantiate(Fmu *fmu, const char *token) {
     return CALL(fmu, fmi3InstantiateCoSimulation)(fmu->name, token, NULL, fmi3False, fmi3False, fmi3False, fmi3False,
                                                    NULL, 0, (void *)fmu->name, logger, NULL);
@@ -91,18 +84,6 @@ static void finish(Fmu *fmu) {
     CALL(fmu, fmi3FreeInstance)(fmu->instance);
 }
 #else
-static void logger(fmi2ComponentEnvironment environment, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    va_list args;
-    (void)environment, (void)category;
-    if (status >= fmi2Error) ++errors_logged;
-    va_start(args, message);
-    fprintf(stderr, "[%s %d] ", name, status);
-    vfprintf(stderr, message, args);
-    fprintf(stderr, "\n");
-    va_end(args);
-}
-
 static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL};
 
 static Instance instantiate(Fmu *fmu, const char *token) {

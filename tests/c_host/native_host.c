@@ -14,6 +14,7 @@
 #include "fmi2Functions.h"
 
 #include "dynamic_library.h"
+#include "host_logger.h"
 
 #define LOAD(name) name##TYPE *name = (name##TYPE *)SYMBOL(library, #name)
 #define CHECK(condition, ...)                 \
@@ -24,20 +25,6 @@
             return 1;                         \
         }                                     \
     } while (0)
-
-static int errors_logged = 0;
-
-static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                   fmi2String message, ...) {
-    va_list args;
-    (void)env, (void)category;
-    if (status >= fmi2Error) ++errors_logged;
-    va_start(args, message);
-    fprintf(stderr, "[%s %d] ", name, status);
-    vfprintf(stderr, message, args);
-    fprintf(stderr, "\n");
-    va_end(args);
-}
 
 int main(int argc, char **argv) {
     const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
