@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -108,6 +110,22 @@ def test_a_write_that_fails_leaves_the_old_file_and_no_partial_one(tmp_path: Pat
         temporary.write_text("half of a new fi")
         raise KeyboardInterrupt
     assert target.read_text() == "old\n" and sorted(p.name for p in tmp_path.iterdir()) == ["table.csv"]
+
+
+def test_a_written_file_has_the_permissions_a_plain_write_gives(tmp_path: Path) -> None:
+    fresh, kept = tmp_path / "fresh.json", tmp_path / "private.json"
+    kept.write_text("old")
+    kept.chmod(0o600)
+    previous = os.umask(0o027)
+    try:
+        for target in (fresh, kept):
+            with atomic_path(target) as temporary:
+                temporary.write_text("new")
+    finally:
+        os.umask(previous)
+    assert stat.S_IMODE(fresh.stat().st_mode) == 0o640  # 0o666 less the umask, as open() gives
+    assert stat.S_IMODE(kept.stat().st_mode) == 0o600  # a replaced file keeps its own
+    assert fresh.read_text() == kept.read_text() == "new"
 
 
 def test_an_interrupted_movie_leaves_the_old_movie(tmp_path: Path, fmu_dir: Path) -> None:

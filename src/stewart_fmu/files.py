@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
+import stat
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -21,19 +22,36 @@ class OutputError(StewartError):
     """An output that may not be written there (an input of the same command, the file system's root)."""
 
 
+def _new_temporary(path: Path) -> Path:
+    """An empty file of a name no one else has, beside ``path``.
+
+    Created with mode 0o666 less the umask, as ``open`` creates files: ``tempfile.mkstemp``'s
+    0o600 would make every result private to its writer.
+    """
+    for _ in range(100):
+        name = path.parent / f".{path.stem}.{secrets.token_hex(6)}.partial{path.suffix}"
+        try:
+            os.close(os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        except FileExistsError:
+            continue
+        return name
+    raise OutputError(f"{path}: could not create a temporary file beside it")  # 100 name clashes in a row
+
+
 @contextlib.contextmanager
 def atomic_path(path: Path | str) -> Iterator[Path]:
     """A temporary path beside ``path`` (with its suffix) to write to; renamed onto ``path`` when the block ends.
 
     The file is flushed to disk before the rename. If the block raises (also on Ctrl-C), the
-    temporary file is removed and ``path`` is left as it was.
+    temporary file is removed and ``path`` is left as it was. The file gets the permissions of
+    the file it replaces, or a new file's (the user's umask), as a plain ``open`` would give.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{path.suffix}", dir=path.parent)
-    os.close(handle)
-    temporary = Path(name)
+    temporary = _new_temporary(path)
     try:
+        if path.exists():
+            os.chmod(temporary, stat.S_IMODE(path.stat().st_mode))
         yield temporary
         with open(temporary, "rb+") as written:
             os.fsync(written.fileno())
