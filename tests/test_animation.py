@@ -33,6 +33,7 @@ def test_gif_has_a_frame_per_sample_and_legs_end_at_the_joints(run_folder: Path,
     assert main(["animate", str(run_folder), "--out", str(out), "--fps", "10", "--trail", "--no-progress"]) == 0
     with Image.open(out) as movie:
         assert movie.n_frames == 7  # t = 0, 0.1, ..., 0.6 s
+        assert movie.size[0] >= 2 * 464 and movie.size[1] >= 2 * 528  # twice the first movies' size per side
     frame = pd.read_csv(run_folder / "results.csv")
     model = StewartPlatformModel()
     animation = PlatformAnimation({"run": frame}, model, fps=10.0)

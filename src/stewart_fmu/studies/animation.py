@@ -31,8 +31,8 @@ from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES
 COLOURINGS = ("force", "stroke")
 MAX_FPS = 120.0
 """Most frames per second a movie may have."""
-DPI = 120.0
-"""The movies' resolution (dots per inch): 696 x 792 pixels for one run, 1272 x 792 for two."""
+DPI = 160.0
+"""The movies' resolution (dots per inch): 928 x 1056 pixels for one run, 1696 x 1056 for two."""
 MAX_FRAMES = 36_000
 """Most frames one movie may have (20 minutes at 30 frames/s)."""
 
@@ -150,6 +150,8 @@ class PlatformAnimation:
             top_view = self.figure.add_subplot(grid[1, i])
             top_view.plot(*(1e3 * motion.all_reference[:, :2].T), color="tab:green", lw=0.8, ls="--", label="reference")
             path_so_far = top_view.plot([], [], color="tab:purple", lw=1.0, label="travelled")[0]
+            top_view.update_datalim(1e3 * motion.pose[:, :2])  # the path drawn later stays inside the axes
+            top_view.autoscale_view()
             top_view.legend(loc="upper right", fontsize=7)  # (here, not in 3-D: there it covers ticks or text)
             here = top_view.plot([], [], "o", color="k", ms=4)[0]
             top_view.set_aspect("equal", adjustable="datalim")
