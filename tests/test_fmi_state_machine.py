@@ -10,6 +10,7 @@ from __future__ import annotations
 import ctypes
 import gc
 import os
+import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -255,14 +256,18 @@ def _resident() -> int:
 
 
 @pytest.mark.parametrize(
-    ("name", "cycles", "per_cycle_bytes"), [("StewartPlatform", 200, 4000), ("Trajectory", 200, 4000)]
+    ("name", "warm_up", "cycles", "per_cycle_bytes"),
+    [("Trajectory", 300, 1000, 64), ("Disturbance", 300, 1000, 64), ("StewartPlatform", 30, 200, 4000)],
 )
 def test_instances_made_and_freed_keep_the_memory_flat(
-    fmus: dict[str, Path], tmp_path: Path, name: str, cycles: int, per_cycle_bytes: int
+    fmus: dict[str, Path], tmp_path: Path, name: str, warm_up: int, cycles: int, per_cycle_bytes: int
 ) -> None:
-    # Before, 24 to 42 kB stayed per instantiate and free: PythonFMU defined a new class (and
-    # variable table) from the adapter script at each instantiation. What is left (1.2 to 1.4 kB)
-    # is PythonFMU's own library (the reprs its findClass never releases).
+    # PythonFMU 0.7.0 runs the entry script at each instantiation and keeps what it finds there.
+    # Before, a script that defined the class kept 24 to 42 kB per cycle, and one that imported it
+    # 1.2 to 2.8 kB (the reprs of its MRO, and the resources folder's sys.path string). 64 bytes a
+    # cycle over 1000 is 16 pages: flat, but for the allocator's own bookkeeping. The plant builds
+    # its symbolic model per instance, and its memory settles only after some 400 cycles (then 0 to
+    # 61 bytes a cycle, measured): too long here, so it has the looser bound.
     folder = tmp_path / "unpacked"
     fmpy.extract(str(fmus[name]), str(folder))
 
@@ -271,13 +276,14 @@ def test_instances_made_and_freed_keep_the_memory_flat(
         host.initialize(0.0, None, **_valid_inputs(name))
         host.close()
 
-    for _ in range(30):  # the first instances load the libraries and warm the caches
+    for _ in range(warm_up):  # the first instances load the libraries and fill the allocator's pools
         cycle()
-    start = _resident()
+    start, entries = _resident(), len(sys.path)
     for _ in range(cycles):
         cycle()
     grown = _resident() - start
     assert grown < cycles * per_cycle_bytes, f"{grown / cycles:.0f} bytes per cycle"
+    assert len(sys.path) == entries  # the resources folder is on it once
 
 
 def test_the_native_plant_frees_the_states_the_host_left_at_free_instance(fmus: dict[str, Path]) -> None:

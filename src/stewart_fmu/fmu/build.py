@@ -115,26 +115,44 @@ def compile_shim(inner_library: str, model_identifier: str, guid: str, output: P
 ENTRY_SCRIPT = '''"""PythonFMU's entry to the {identifier} FMU (written by stewart_fmu.fmu.build)."""
 
 import ctypes
+import sys
 
-from {module} import {identifier}
+# PythonFMU 0.7.0's library runs this script again at each instantiation, with a dictionary of
+# its own for what the script defines, and looks for the slave class there. What it finds costs
+# memory it never gives back (the repr of every class in the class's MRO), so the script binds
+# no class there: it puts the adapter class in the module's own dictionary, under its name (for
+# PythonFMU's builder) and under "", which is where the library, having found none, looks.
+globals()[""] = globals()["{identifier}"] = __import__("{module}", fromlist=["{identifier}"]).{identifier}
 
-# PythonFMU's findClass drops one reference to this module's dict after running this script
-# (a borrowed one it never took): take it here, or the dict is freed under the module.
+# The library also drops one reference to this module's dictionary after running the script (a
+# borrowed one it never took): take it here, or the dictionary is freed under the module.
 ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))
 
-__all__ = ["{identifier}"]
+
+def _drop_repeated_resources_entry() -> None:
+    """Drop the resources folder's entry that the library just put first on sys.path, if it is there already.
+
+    The library makes a new string for it at each instantiation and never releases its reference;
+    it is released here when that reference is the only one left besides this function's.
+    """
+    entry = sys.path.pop(0)
+    if entry in sys.path and sys.getrefcount(entry) == 3:  # this name, getrefcount's argument, the library's
+        ctypes.pythonapi.Py_DecRef(ctypes.py_object(entry))
+    else:
+        sys.path.insert(0, entry)
+
+
+_drop_repeated_resources_entry()
 '''
 
 
 def entry_script(recipe: FmuRecipe, folder: Path) -> Path:
-    """The script PythonFMU runs: it imports the adapter class from its module.
+    """The script PythonFMU runs: it names the adapter class in its module, and defines none.
 
     PythonFMU 0.7.0's library executes the script again at every instantiation and keeps what
-    it defined; a script that imports the class gets the one class object Python cached, where
-    the adapter module itself would define a new class and variable table each time (24 to
-    42 kB per instantiate and free, never freed). Its ``findClass`` also releases a reference
-    to the script module's dict that it never took; the script takes one for it each time it
-    runs (the new class's methods used to hold it).
+    it finds there: a class defined in the script would be a new class and variable table each
+    time (24 to 42 kB per instantiate and free), an imported one the reprs of its MRO (1 to 3 kB).
+    The script also makes up for two reference counts the library gets wrong (see its comments).
     """
     folder.mkdir(parents=True, exist_ok=True)
     script = folder / f"{recipe.model_identifier}_entry.py"
