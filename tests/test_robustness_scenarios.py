@@ -110,8 +110,7 @@ ROBUSTNESS_TARGETS = {
 }
 """RMS position error after 1 s (m) on circle_osc: the issue's targets (1.25 x the 10 um of the nominal case);
 for all at once (payload, encoder noise with differenced rates, Jacobi order behind the Sensors: a loop delay
-of 2 to find), within half a millimetre over these 3 s (it left the stroke within a second before; over 20 s
-a late wrong switch still loses it on the oscillating trajectories: README, "Known failure")."""
+of 2 to find), within half a millimetre over these 3 s (it left the stroke within a second before)."""
 LOOP_DELAYS = {"jacobi": 1, "delay2": 2, "combined": 2}
 """The loop delay each case has (the others: none)."""
 
@@ -129,6 +128,19 @@ def test_nmpc_meets_its_robustness_target_through_the_fmus(tmp_path: Path, fmu_d
     assert metrics["rms_position_error_after_1s_m"] < bound
     assert metrics["max_abs_force_N"] <= 20.0
     assert json.dumps(metrics)  # plain data
+
+
+def test_the_combined_case_keeps_the_delay_it_confirmed_through_a_long_run(tmp_path: Path, fmu_dir: Path) -> None:
+    # Before, a wrong switch to 3 samples at 9.24 s lost the platform at 9.48 s: the 30 % heavier
+    # platform answers later, which the next larger delay's predictions fitted better for over a second.
+    scenario = load_scenario(_robustness(tmp_path, fmu_dir, "eight_osc_combined_nmpc"))
+    frame = Master(scenario, scenario.algorithm or "gauss-seidel", progress=False).run(10.5)
+    from stewart_fmu.cosim.metrics import compute_metrics
+
+    metrics = compute_metrics(frame)
+    assert frame["time"].iloc[-1] >= 10.5 - 1e-9  # no leg left its stroke
+    assert metrics["loop_delay_samples"] == 2 and metrics["loop_delay_switches"] <= 1
+    assert metrics["rms_position_error_after_1s_m"] < ROBUSTNESS_TARGETS["combined"]
 
 
 def test_the_robustness_figure_says_which_runs_ended_before_their_rms_after_1_s(tmp_path: Path) -> None:

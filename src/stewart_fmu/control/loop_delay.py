@@ -17,6 +17,13 @@ found changes to the best hypothesis only when its score has been below ``SWITCH
 current one's for ``DWELL_STEPS`` steps in a row: under sensor noise, which every hypothesis
 sees alike, the scores stay close and nothing switches.
 
+A delay found is kept for the rest of the run once it has been the clear best (its score below
+``SWITCH_RATIO`` of every other's) on ``CONFIRMED_STEPS`` steps: a loop's delay is the host's step
+order and the sensors', which do not change within a run, while a model error can pass for one.
+A heavier platform answers later, as if the forces came later, and in the study's combined case
+(30 % more mass, encoder noise) the next larger delay fit better for more than a second late in
+the run; followed, it lost the platform. A reset starts the search again.
+
 While the forces do not change (holding still) every hypothesis predicts the same and the
 delay found stays; the platform's first motion tells them apart within a few samples.
 
@@ -43,6 +50,8 @@ SWITCH_RATIO = 0.3
 """A hypothesis replaces the delay found when its score is below this share of the found one's ..."""
 DWELL_STEPS = 5
 """... for this many steps in a row."""
+CONFIRMED_STEPS = 50
+"""Steps on which the delay found must be the clear best before it is kept for the run."""
 HYPOTHESES = MAX_LOOP_DELAY + 1
 
 
@@ -78,6 +87,7 @@ class LoopDelaySearch:
         memory.delay_found = np.array(delay)
         memory.delay_candidate = np.array(-1)
         memory.delay_count = np.array(0)
+        memory.delay_confirmed = np.array(0)
         memory.hypothesis_disturbances = np.zeros((HYPOTHESES, 6))
         memory.hypothesis_scores = np.zeros(HYPOTHESES)
         memory.hypothesis_predictions = None
@@ -107,7 +117,12 @@ class LoopDelaySearch:
         weight = np.exp(-sample_time / WINDOW_S)
         memory.hypothesis_scores = weight * memory.hypothesis_scores + (1 - weight) * np.sum(as_force**2, axis=1)
         scores, found = memory.hypothesis_scores, int(memory.delay_found)
+        confirmed = int(memory.delay_confirmed)
+        if confirmed >= CONFIRMED_STEPS:
+            return False  # kept for the run (the scores are still kept, for the state and the reports)
         best = int(np.argmin(scores))
+        if best == found and scores[found] < SWITCH_RATIO * np.partition(scores, 1)[1]:
+            memory.delay_confirmed = np.array(confirmed + 1)
         if best == found or not scores[best] < SWITCH_RATIO * scores[found]:
             memory.delay_candidate, memory.delay_count = np.array(-1), np.array(0)
             return False
@@ -116,6 +131,7 @@ class LoopDelaySearch:
         if count < DWELL_STEPS:
             return False
         memory.delay_found = np.array(best)
+        memory.delay_confirmed = np.array(0)
         memory.delay_candidate, memory.delay_count = np.array(-1), np.array(0)
         return True
 

@@ -80,6 +80,9 @@ class NmpcMemory:
     """A delay that has fit better than the one found, and for how many steps in a row ..."""
     delay_count: np.ndarray = field(default_factory=lambda: np.array(0))
     """... (a switch needs :data:`~stewart_fmu.control.loop_delay.DWELL_STEPS`)."""
+    delay_confirmed: np.ndarray = field(default_factory=lambda: np.array(0))
+    """Steps on which the delay found was the clear best; at
+    :data:`~stewart_fmu.control.loop_delay.CONFIRMED_STEPS` it is kept for the run."""
     hypothesis_disturbances: np.ndarray | None = None
     """Each delay hypothesis's own leg-force disturbance estimate ((MAX_LOOP_DELAY + 1) x 6, N) ..."""
     hypothesis_predictions: np.ndarray | None = None
