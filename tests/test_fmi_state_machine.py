@@ -11,7 +11,9 @@ import ctypes
 import gc
 import os
 import sys
+import tracemalloc
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -255,35 +257,85 @@ def _resident() -> int:
     return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-@pytest.mark.parametrize(
-    ("name", "warm_up", "cycles", "per_cycle_bytes"),
-    [("Trajectory", 300, 1000, 64), ("Disturbance", 300, 1000, 64), ("StewartPlatform", 30, 200, 4000)],
-)
-def test_instances_made_and_freed_keep_the_memory_flat(
-    fmus: dict[str, Path], tmp_path: Path, name: str, warm_up: int, cycles: int, per_cycle_bytes: int
-) -> None:
-    # PythonFMU 0.7.0 runs the entry script at each instantiation and keeps what it finds there.
-    # Before, a script that defined the class kept 24 to 42 kB per cycle, and one that imported it
-    # 1.2 to 2.8 kB (the reprs of its MRO, and the resources folder's sys.path string). 64 bytes a
-    # cycle over 1000 is 16 pages: flat, but for the allocator's own bookkeeping. The plant builds
-    # its symbolic model per instance, and its memory settles only after some 400 cycles (then 0 to
-    # 61 bytes a cycle, measured): too long here, so it has the looser bound.
+def _cycles(fmus: dict[str, Path], tmp_path: Path, name: str) -> Callable[[int], None]:
+    """``cycles(n)``: make, initialize and free ``n`` instances of the FMU ``name``, one after the other."""
     folder = tmp_path / "unpacked"
     fmpy.extract(str(fmus[name]), str(folder))
 
-    def cycle() -> None:
-        host = FmuHost(fmus[name], "cycle", unzip_dir=str(folder), logging_on=False)
-        host.initialize(0.0, None, **_valid_inputs(name))
-        host.close()
+    def cycles(count: int) -> None:
+        for _ in range(count):
+            host = FmuHost(fmus[name], "cycle", unzip_dir=str(folder), logging_on=False)
+            host.initialize(0.0, None, **_valid_inputs(name))
+            host.close()
 
-    for _ in range(warm_up):  # the first instances load the libraries and fill the allocator's pools
-        cycle()
+    return cycles
+
+
+@pytest.mark.parametrize("name", ["Trajectory", "Disturbance"])
+def test_instances_made_and_freed_keep_no_python_objects(fmus: dict[str, Path], tmp_path: Path, name: str) -> None:
+    # PythonFMU 0.7.0 runs the entry script at each instantiation and keeps what it finds there.
+    # Before, a script that defined the class kept 24 to 42 kB per cycle, and one that imported it
+    # 1.2 to 2.8 kB (the reprs of its MRO, the resources folder's sys.path string): 1150 bytes of
+    # Python objects a cycle for the Disturbance. Counted with tracemalloc, which is exact; the
+    # process's resident memory also moves with the allocator's pools, so it gets a loose bound.
+    cycles = _cycles(fmus, tmp_path, name)
+    cycles(300)  # the first instances load the libraries and fill the caches and pools
     start, entries = _resident(), len(sys.path)
-    for _ in range(cycles):
-        cycle()
-    grown = _resident() - start
-    assert grown < cycles * per_cycle_bytes, f"{grown / cycles:.0f} bytes per cycle"
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        cycles(1000)
+        gc.collect()
+        kept = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    assert kept < 1000 * 256, f"{kept / 1000:.0f} bytes of Python objects per cycle"
+    assert _resident() - start < 1000 * 4096  # tracemalloc's own records included
     assert len(sys.path) == entries  # the resources folder is on it once
+
+
+def test_plant_instances_made_and_freed_keep_the_memory_bounded(fmus: dict[str, Path], tmp_path: Path) -> None:
+    # The plant builds its symbolic model per instance; its memory settles only after some 1000
+    # cycles (then 0 to 49 bytes a cycle, measured), too many here: the bound is looser.
+    cycles = _cycles(fmus, tmp_path, "StewartPlatform")
+    cycles(30)
+    start = _resident()
+    cycles(200)
+    grown = _resident() - start
+    assert grown < 200 * 4000, f"{grown / 200:.0f} bytes per cycle"
+
+
+def test_messages_logged_leave_no_memory_behind(fmus: dict[str, Path]) -> None:
+    # PythonFMU 0.7.0's library keeps a reference to each message's text: before, every refused
+    # step of the PID kept 466 bytes. The host's own list of messages is emptied before measuring.
+    host = FmuHost(fmus["PID"], "messages", logging_on=False)
+    try:
+        host.initialize(0.0, None, **_valid_inputs("PID"))
+        host.set(**{REFERENCE_POSE_NAMES[0]: 5.0})  # unreachable: every step is refused with a message
+
+        def refused() -> int:
+            return _status(lambda: host.slave.doStep(0.0, STEP))
+
+        for _ in range(300):
+            assert refused() == fmi2Error
+        host.messages.clear()
+        gc.collect()
+        tracemalloc.start()
+        try:
+            before = tracemalloc.get_traced_memory()[0]
+            for _ in range(3000):
+                refused()
+            texts = {text for _, text in host.messages}
+            count = len(host.messages)
+            host.messages.clear()
+            gc.collect()
+            grown = tracemalloc.get_traced_memory()[0] - before
+        finally:
+            tracemalloc.stop()
+        assert count == 3000 and len(texts) == 1 and "outside the stroke" in texts.pop()  # every message intact
+        assert grown < 3000 * 64, f"{grown / 3000:.0f} bytes per message"
+    finally:
+        host.close()
 
 
 def test_the_native_plant_frees_the_states_the_host_left_at_free_instance(fmus: dict[str, Path]) -> None:

@@ -20,11 +20,13 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from pythonfmu import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
 
 from stewart_fmu.errors import ParameterError, check_step_size
 from stewart_fmu.fmu.access import CheckedAccess
 from stewart_fmu.fmu.guard import run_guarded
 from stewart_fmu.fmu.lifecycle import Lifecycle, Phase
+from stewart_fmu.fmu.logged_messages import LoggedMessages, interned_category, private_text
 from stewart_fmu.fmu.state import capture, restore
 from stewart_fmu.fmu.variables import Variable, register_variables
 
@@ -79,6 +81,7 @@ class CoreSlave(CheckedAccess):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        self._logged = LoggedMessages(self.log_queue)
         _move_to_end_of_sys_path(self.resources)
         self.values: dict[str, Any] = {}
         hook = self._outputs_in_initialization if self.OUTPUTS_IN_INITIALIZATION else None
@@ -86,6 +89,13 @@ class CoreSlave(CheckedAccess):
         self.core: Any = None
         self.start_time = 0.0
         self._initial_key: tuple[Any, ...] | None = None
+
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug: Any = None) -> None:
+        """Log ``msg`` to the host as PythonFMU does, without the memory its library keeps of each message."""
+        self._logged.release()
+        category = sys.intern(category) if category else interned_category(status.name, self.log_categories)
+        super().log(private_text(msg), status, category, debug)
+        self._logged.handed(self.log_queue[-1])
 
     # -- what an adapter supplies --------------------------------------------------------
     @abstractmethod
