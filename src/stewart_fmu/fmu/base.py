@@ -97,6 +97,12 @@ class CoreSlave(CheckedAccess):
         super().log(private_text(msg), status, category, debug)
         self._logged.handed(self.log_queue[-1])
 
+    def __del__(self) -> None:
+        # The library reads the last call's messages before it lets the instance go: release them.
+        logged = getattr(self, "_logged", None)
+        if logged is not None:
+            logged.release()
+
     # -- what an adapter supplies --------------------------------------------------------
     @abstractmethod
     def _make_core(self) -> Any:
