@@ -5,10 +5,12 @@ Its parameters are the gains and the platform geometry that its inverse kinemati
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from stewart_fmu.control.pid import Pid, PidSettings
-from stewart_fmu.fmu.base import CoreSlave
+from stewart_fmu.fmu.base import CoreSlave, shipped_library
+from stewart_fmu.fmu.resources import load_resource_library
 from stewart_fmu.fmu.variables import (
     DeclaredGroup,
     Variable,
@@ -16,9 +18,14 @@ from stewart_fmu.fmu.variables import (
     group,
     platform_parameter_variables,
 )
+from stewart_fmu.model.compiled import compile_function
+from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import GEOMETRY_NAMES, PlatformParameters
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_UNITS, REFERENCE_POSE_NAMES
+
+MODEL_LIBRARY = "model_functions.so"
+"""File name, in the FMU's resources, of the model's compiled functions (built by `make fmus`)."""
 
 
 def _variables() -> list[Variable]:
@@ -43,10 +50,22 @@ class PID(CoreSlave):
         super().__init__(**kwargs)
         self.gains = DeclaredGroup(PidSettings, self.values)
         self.geometry = DeclaredGroup(PlatformParameters, self.values)
+        self._functions: StewartModel | None = None  # loaded once per instance, at the first initialization
 
     def _make_core(self) -> Pid:
         """Check the gains and the geometry; the integrators start at zero."""
-        return Pid(self.gains.read(), StewartPlatformModel(self.geometry.read()))
+        if self._functions is None:  # the compiled library, else built (slower, the same numbers)
+            self._functions = load_resource_library(self, MODEL_LIBRARY, StewartModel.load) or StewartModel()
+        return Pid(self.gains.read(), StewartPlatformModel(self.geometry.read(), functions=self._functions))
+
+    @classmethod
+    def compiled_libraries(cls, cache: Path) -> dict[str, Path]:
+        """The model's functions (inverse and forward kinematics) as compiled C (cached by content in ``cache``)."""
+        built = compile_function(StewartModel().all(), cache, "stewart_model")
+        return shipped_library("PID", "model functions", MODEL_LIBRARY, built)
+
+    def _release(self) -> None:
+        self._functions = None
 
     def _apply_parameter_changes(self, core: Pid) -> None:
         """Tunable gains and geometry: validated and applied only when they changed."""

@@ -36,7 +36,7 @@ _INITIAL_POSE = tuple(f"{name}0" for name in POSE_NAMES)
 _INITIAL_RATES = tuple(f"{name}0" for name in RATE_NAMES)
 _STROKE_POLICY = "stroke_limit_is_error"
 COMPILED_STEP_LIBRARY = "plant_step.so"
-"""File name, in the FMU's resources, of the compiled plant step (built by `make fmus`)."""
+"""File name, in the FMU's resources, of the compiled plant step and model functions (built by `make fmus`)."""
 
 
 def _variables() -> list[Variable]:
@@ -88,7 +88,7 @@ class StewartPlatform(CoreSlave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.platform_parameters = DeclaredGroup(PlatformParameters, self.values)
-        self._functions: StewartModel | None = None  # built once per instance, at the first initialization
+        self._functions: StewartModel | None = None  # loaded once per instance, at the first initialization
         self._step_function: Any = None
 
     def _publish_initial(self, core: Plant) -> None:
@@ -100,15 +100,17 @@ class StewartPlatform(CoreSlave):
         ):
             self.values.update(zip(names, (float(v) for v in values), strict=True))
 
-    def _compiled_step(self) -> Any:
-        """The compiled plant step shipped in the FMU's resources, or None (then uncompiled)."""
-        return load_resource_library(self, COMPILED_STEP_LIBRARY, lambda path: load_step(Path(path)))
+    def _load_functions(self) -> None:
+        """The model and its step from the library in the FMU's resources, else built (uncompiled, slower)."""
+        loaded = load_resource_library(
+            self, COMPILED_STEP_LIBRARY, lambda path: (StewartModel.load(path), load_step(Path(path)))
+        )
+        self._functions, self._step_function = loaded or (StewartModel(), None)
 
     def _make_core(self) -> Plant:
         """The model (CasADi functions) and the initial state from the parameters."""
         if self._functions is None:
-            self._functions = StewartModel()
-            self._step_function = self._compiled_step()
+            self._load_functions()
         return Plant(
             StewartPlatformModel(self.platform_parameters.read(), functions=self._functions),
             q0=[self.values[name] for name in _INITIAL_POSE],
@@ -132,7 +134,7 @@ class StewartPlatform(CoreSlave):
 
     @classmethod
     def compiled_libraries(cls, cache: Path) -> dict[str, Path]:
-        """The plant's RK4 step as compiled C (cached by content in ``cache``)."""
+        """The plant's RK4 step and the model's functions as compiled C (cached by content in ``cache``)."""
         built = compile_step(StewartModel(), cache)
         return shipped_library("StewartPlatform", "plant step", COMPILED_STEP_LIBRARY, built)
 

@@ -86,6 +86,26 @@ class StewartModel:
     """
 
     n_params: int = len(PlatformParameters.names())
+    FUNCTION_NAMES: tuple[str, ...] = (
+        "leg_vectors",
+        "joints",
+        "leg_lengths",
+        "leg_jacobian",
+        "leg_rates",
+        "mass_matrix",
+        "coriolis",
+        "gravity",
+        "friction",
+        "energy",
+        "friction_power",
+        "wrench_map",
+        "forward_dynamics",
+        "generalised_force",
+        "geometry",
+        "prepared_loaded_ode",
+        "ode",
+    )
+    """Every function of the model, each by its attribute's name (also its name in a compiled library)."""
 
     def __init__(self) -> None:
         q = ca.SX.sym("q", 6)
@@ -119,6 +139,22 @@ class StewartModel:
             "generalised_force", [q, qd, qdd, p], [needed], ["q", "qd", "qdd", "p"], ["tau"]
         )
         self._ode_expressions = (ca.vertcat(q, qd), force, wrench, p, ca.vertcat(qd, acceleration))
+
+    def all(self) -> list[ca.Function]:
+        """The model's functions (:attr:`FUNCTION_NAMES`), for a compiled library that :meth:`load` reads."""
+        return [getattr(self, name) for name in self.FUNCTION_NAMES]
+
+    @classmethod
+    def load(cls, library: str) -> StewartModel:
+        """The model with every function loaded from a compiled library of :meth:`all` (RuntimeError if it cannot).
+
+        No expression is built: a few milliseconds instead of the symbolic build's hundred, and
+        no symbolic graph kept per instance (what an FMU made and freed in a loop would hold).
+        """
+        model = cls.__new__(cls)
+        for name in cls.FUNCTION_NAMES:  # the cached properties' values too: they are never built
+            model.__dict__[name] = ca.external(name, library)
+        return model
 
     @functools.cached_property
     def geometry(self) -> ca.Function:
