@@ -257,15 +257,20 @@ def _resident() -> int:
     return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
-def _cycles(fmus: dict[str, Path], tmp_path: Path, name: str) -> Callable[[int], None]:
+def _cycles(
+    fmus: dict[str, Path], tmp_path: Path, name: str, parameters: dict[str, float] | None = None
+) -> Callable[[int], None]:
     """``cycles(n)``: make, initialize and free ``n`` instances of the FMU ``name``, one after the other."""
     folder = tmp_path / "unpacked"
     fmpy.extract(str(fmus[name]), str(folder))
+    inputs = _valid_inputs(name)
 
     def cycles(count: int) -> None:
         for _ in range(count):
             host = FmuHost(fmus[name], "cycle", unzip_dir=str(folder), logging_on=False)
-            host.initialize(0.0, None, **_valid_inputs(name))
+            if parameters:
+                host.set(**parameters)
+            host.initialize(0.0, None, **inputs)
             host.close()
 
     return cycles
@@ -294,15 +299,25 @@ def test_instances_made_and_freed_keep_no_python_objects(fmus: dict[str, Path], 
     assert len(sys.path) == entries  # the resources folder is on it once
 
 
-def test_plant_instances_made_and_freed_keep_the_memory_bounded(fmus: dict[str, Path], tmp_path: Path) -> None:
-    # The plant builds its symbolic model per instance; its memory settles only after some 1000
-    # cycles (then 0 to 49 bytes a cycle, measured), too many here: the bound is looser.
-    cycles = _cycles(fmus, tmp_path, "StewartPlatform")
-    cycles(30)
+@pytest.mark.parametrize(
+    ("name", "parameters"),
+    [("StewartPlatform", None), ("Sensors", None), ("PID", None), ("NMPC", {"horizon": 2})],
+)
+def test_instances_made_and_freed_keep_the_resident_memory_flat(
+    fmus: dict[str, Path], tmp_path: Path, name: str, parameters: dict[str, float] | None
+) -> None:
+    # The FMUs whose cycles tracemalloc makes 3 to 40 times slower (the plant, the PID and the
+    # NMPC load compiled CasADi functions per instance; the NMPC builds its QPs and DAQP solvers
+    # around them, of the same kinds at any horizon: 2 keeps a cycle at 50 ms), measured by their
+    # resident memory: after the warm-up, 0 to 184 bytes a cycle in blocks of 200. The plant and
+    # the PID built the model symbolically per instance before: 2 kB a cycle over the plant's
+    # first 500 cycles.
+    cycles = _cycles(fmus, tmp_path, name, parameters)
+    cycles(300)
     start = _resident()
-    cycles(200)
+    cycles(1000)
     grown = _resident() - start
-    assert grown < 200 * 4000, f"{grown / 200:.0f} bytes per cycle"
+    assert grown < 1000 * 512, f"{grown / 1000:.0f} bytes per cycle"
 
 
 def test_messages_logged_leave_no_memory_behind(fmus: dict[str, Path]) -> None:
