@@ -36,13 +36,13 @@ class CompileError(RuntimeError):
 def compile_cached(
     compiler: str, flags: Sequence[str], source: Path, cache_dir: Path, stem: str, suffix: str
 ) -> tuple[Path, bool]:
-    """``compiler flags source -o cache_dir/<stem>_<hash of source><suffix>``, unless that file is there already.
+    """``compiler flags source -o cache_dir/<stem>_<hash><suffix>`` unless there already (the hash: source and flags).
 
     Returns the file and whether it was compiled now. The output is written under a
     temporary name and renamed into place, so that a concurrent build never loads half a
     file. Raises :class:`CompileError`.
     """
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()[:16]
+    digest = hashlib.sha256(b"\0".join([source.read_bytes(), *(flag.encode() for flag in flags)])).hexdigest()[:16]
     target = cache_dir / f"{stem}_{digest}{suffix}"
     if target.exists():
         return target, False
@@ -56,7 +56,10 @@ def compile_cached(
 
 
 def compile_function(
-    function: ca.Function | Sequence[ca.Function], cache_dir: Path, name: str | None = None
+    function: ca.Function | Sequence[ca.Function],
+    cache_dir: Path,
+    name: str | None = None,
+    flags: Sequence[str] = (),
 ) -> tuple[Path | None, str]:
     """Generate C for ``function`` (or several) and compile it into ``cache_dir`` (reused when present).
 
@@ -68,6 +71,8 @@ def compile_function(
         Where libraries are kept, named by the hash of their C source.
     name : str, optional
         Library name (default: the name of the first function).
+    flags : sequence of str
+        More compiler arguments (include folders, other sources, a later ``-O``).
 
     Returns
     -------
@@ -87,7 +92,9 @@ def compile_function(
         generator.generate(f"{temp}/")
         source = Path(temp) / f"{name}.c"
         try:
-            library, built = compile_cached(compiler, ["-O1", "-shared", "-fPIC"], source, cache_dir, name, ".so")
+            library, built = compile_cached(
+                compiler, ["-O1", "-shared", "-fPIC", *flags], source, cache_dir, name, ".so"
+            )
         except CompileError as error:
             return None, str(error)
     return library, f"{'compiled' if built else 'reused'} {library}"
