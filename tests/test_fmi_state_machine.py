@@ -309,15 +309,16 @@ def test_instances_made_and_freed_keep_the_resident_memory_flat(
     # The FMUs whose cycles tracemalloc makes 3 to 40 times slower (the plant, the PID and the
     # NMPC load compiled CasADi functions per instance; the NMPC builds its QPs and DAQP solvers
     # around them, of the same kinds at any horizon: 2 keeps a cycle at 50 ms), measured by their
-    # resident memory: after the warm-up, 0 to 184 bytes a cycle in blocks of 200. The plant and
-    # the PID built the model symbolically per instance before: 2 kB a cycle over the plant's
-    # first 500 cycles.
+    # resident memory: after the warm-up, 0 to 61 bytes a cycle in most blocks of 200, and now and
+    # then a step of the allocator's pools (up to 270 kB, also with the native twins). The plant
+    # and the PID built the model symbolically per instance before: 2 kB a cycle over the
+    # plant's first 500 cycles.
     cycles = _cycles(fmus, tmp_path, name, parameters)
     cycles(300)
     start = _resident()
     cycles(1000)
     grown = _resident() - start
-    assert grown < 1000 * 512, f"{grown / 1000:.0f} bytes per cycle"
+    assert grown < 1000 * 1024, f"{grown / 1000:.0f} bytes per cycle"
 
 
 def test_messages_logged_leave_no_memory_behind(fmus: dict[str, Path]) -> None:
