@@ -6,6 +6,8 @@ change bound (the tracking QP) and a soft workspace bound (the full QP with slac
 
 from __future__ import annotations
 
+import io
+import tarfile
 from pathlib import Path
 
 import casadi as ca
@@ -18,6 +20,7 @@ from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.staged_qp import StagedQp
 from stewart_fmu.model.compiled import c_compiler
+from stewart_fmu.native import daqp
 from stewart_fmu.native.daqp import DAQP_VERSION, DaqpUnavailableError, casadi_daqp_headers, check_headers, daqp_sources
 from stewart_fmu.native.nmpc_qp import SolvedQp, compile_qps, record_qps
 
@@ -43,7 +46,7 @@ def test_the_fetched_sources_are_the_release_casadi_carries(daqp_cache: Path) ->
     assert not [p for p in daqp_cache.iterdir() if p.name.startswith(".daqp-")]  # no staging folder left
 
 
-def test_a_changed_header_is_refused(daqp_cache: Path, tmp_path: Path) -> None:
+def test_a_changed_header_is_refused(tmp_path: Path) -> None:
     headers = tmp_path / "daqp"
     headers.mkdir()
     for header in casadi_daqp_headers().glob("*.h"):
@@ -51,6 +54,25 @@ def test_a_changed_header_is_refused(daqp_cache: Path, tmp_path: Path) -> None:
     (headers / "constants.h").write_text("#define DEFAULT_ITER_LIMIT 10\n")
     with pytest.raises(DaqpUnavailableError, match=r"constants\.h differ"):
         check_headers(headers)
+
+
+def _archive(path: Path, names: list[str]) -> Path:
+    with tarfile.open(path, "w:gz") as tar:
+        for name in names:
+            info = tarfile.TarInfo(name)
+            info.size = 3
+            tar.addfile(info, io.BytesIO(b"int"))
+    return path
+
+
+def test_only_the_c_sources_are_unpacked_and_the_entries_are_bounded(tmp_path: Path) -> None:
+    names = ["d/csrc/src/api.c", "d/csrc/include/api.h", "d/setup.py", "d/csrc/src/../../evil.c", "/d/csrc/src/x.c"]
+    daqp._unpack_c_sources(_archive(tmp_path / "a.tar.gz", names), tmp_path / "staged")
+    written = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file() and p.suffix != ".gz")
+    assert written == ["staged/include/daqp/api.h", "staged/src/api.c"]
+    many = _archive(tmp_path / "many.tar.gz", [f"d/csrc/src/f{i}.txt" for i in range(daqp.MAX_MEMBERS + 1)])
+    with pytest.raises(DaqpUnavailableError, match="entries"):
+        daqp._unpack_c_sources(many, tmp_path / "other")
 
 
 def test_the_generated_qps_solve_the_nmpcs_qps_as_the_plugin_does(

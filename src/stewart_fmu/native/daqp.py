@@ -25,9 +25,11 @@ from stewart_fmu.model.compiled import CACHE_DIR
 DAQP_VERSION = "0.5.1"
 """The DAQP release whose headers CasADi's wheel carries."""
 MAX_ARCHIVE_BYTES = 5 * 2**20
-"""Largest source archive accepted from pip (DAQP 0.5.1's is 60 kB)."""
+"""Largest source archive accepted from pip (DAQP 0.5.1's is 130 kB)."""
 MAX_FILE_BYTES = 2**20
 """Largest C file or header taken from it."""
+MAX_MEMBERS = 10_000
+"""Most entries read from it (0.5.1's has 37): a small archive may list millions, each kept in memory."""
 FETCH_TIMEOUT_S = 300.0
 """How long pip may take to fetch the archive."""
 
@@ -106,7 +108,9 @@ def _unpack_c_sources(archive: Path, staged: Path) -> None:
     (staged / "include" / "daqp").mkdir(parents=True, exist_ok=True)
     (staged / "src").mkdir(exist_ok=True)
     with tarfile.open(archive) as tar:
-        for member in tar.getmembers():
+        for count, member in enumerate(tar, start=1):
+            if count > MAX_MEMBERS:
+                raise DaqpUnavailableError(f"DAQP's source archive has over {MAX_MEMBERS} entries: refused")
             parts = PurePosixPath(member.name).parts
             if len(parts) != 4 or parts[1] != "csrc" or not member.isfile():
                 continue
