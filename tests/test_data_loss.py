@@ -22,6 +22,7 @@ from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.metrics import compute_metrics
 from stewart_fmu.cosim.ssp import SSD_FILE, ScenarioError, load_scenario
 from stewart_fmu.files import atomic_path
+from stewart_fmu.studies.animation import PlatformAnimation
 from stewart_fmu.studies.catalogue import LoopSpec, scenario_xml, system_xml
 from stewart_fmu.sweep.runner import ROWS, run_sweep
 from stewart_fmu.sweep.spec import SweepError, load_sweep
@@ -153,6 +154,45 @@ def test_an_interrupted_movie_leaves_the_old_movie(tmp_path: Path, fmu_dir: Path
     assert error.strip() == "error: interrupted by SIGINT"
     assert movie.read_bytes() == b"the old movie"
     assert {p.name for p in tmp_path.iterdir()} == known
+
+
+def test_a_sigint_while_animate_loads_its_libraries_is_not_lost(
+    tmp_path: Path, fmu_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Before, a SIGINT inside a C extension's import became an ImportError that the library's
+    # optional import swallowed, and the movie went on rendering: 2 in 45 interrupts in the first
+    # 4 s of `animate` were lost, and the test above hung once that way.
+    run = tmp_path / "run"
+    assert (
+        main(
+            [
+                "run",
+                str(_pid_scenario(tmp_path / "circle_pid", fmu_dir, 25.0)),
+                "--out",
+                str(run),
+                "--stop-time",
+                "1",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    movie = tmp_path / "movie.mp4"
+    movie.write_bytes(b"the old movie")
+    loads = PlatformAnimation.__init__
+
+    def loading_a_library_that_swallows_the_interrupt(self: PlatformAnimation, *args: object, **kw: object) -> None:
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)  # (where the handler runs)
+        except KeyboardInterrupt:
+            pass
+        loads(self, *args, **kw)
+
+    monkeypatch.setattr(PlatformAnimation, "__init__", loading_a_library_that_swallows_the_interrupt)
+    assert main(["animate", str(run), "--out", str(movie), "--no-progress"]) == 128 + signal.SIGINT
+    assert movie.read_bytes() == b"the old movie"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["circle_pid", "movie.mp4", "run"]
 
 
 def test_results_keep_every_time_of_a_run_that_starts_at_epoch_time(tmp_path: Path, fmu_dir: Path) -> None:

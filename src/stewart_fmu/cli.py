@@ -22,6 +22,7 @@ import pandas as pd
 
 from stewart_fmu.errors import ResultsError, StewartError
 from stewart_fmu.files import output_folder, refuse_overwriting, write_text_atomically
+from stewart_fmu.interrupts import HeldSignals
 from stewart_fmu.sweep import SCHEDULER_TIMEOUT_S
 from stewart_fmu.trajectories import TRAJECTORIES
 
@@ -98,25 +99,37 @@ def _plot_plant(args: argparse.Namespace) -> None:
     print(f"wrote {out}")
 
 
-def _animate(args: argparse.Namespace) -> None:
-    from stewart_fmu.studies.animation import animate_runs
+def _raise_if_received(signals: HeldSignals) -> None:
+    """Stop the command as the signal held in ``signals`` asks (KeyboardInterrupt or SIGTERM's unwinding)."""
+    if signals.received == signal.SIGINT:
+        raise KeyboardInterrupt
+    if signals.received:
+        raise _Terminated
 
-    runs, folders = {}, [args.run_dir, *([args.compare] if args.compare else [])]
-    out = args.out or args.run_dir / "platform.mp4"
-    refuse_overwriting(out, [folder / "results.csv" for folder in folders])
-    for folder in folders:
-        label = folder.resolve().name
-        runs[label if label not in runs else f"{label} (2)"] = _read_csv(folder / "results.csv")
-    path, frames = animate_runs(
-        runs,
-        out,
-        progress=not args.no_progress,
-        fps=args.fps,
-        speed=args.speed,
-        trail=args.trail,
-        colour=args.colour,
-        duration=args.duration,
-    )
+
+def _animate(args: argparse.Namespace) -> None:
+    # A signal while the libraries load is held, not lost in an import; it stops the next frame.
+    with HeldSignals() as signals:
+        from stewart_fmu.studies.animation import animate_runs
+
+        runs, folders = {}, [args.run_dir, *([args.compare] if args.compare else [])]
+        out = args.out or args.run_dir / "platform.mp4"
+        refuse_overwriting(out, [folder / "results.csv" for folder in folders])
+        for folder in folders:
+            label = folder.resolve().name
+            runs[label if label not in runs else f"{label} (2)"] = _read_csv(folder / "results.csv")
+        _raise_if_received(signals)
+        path, frames = animate_runs(
+            runs,
+            out,
+            progress=not args.no_progress,
+            between_frames=lambda: _raise_if_received(signals),
+            fps=args.fps,
+            speed=args.speed,
+            trail=args.trail,
+            colour=args.colour,
+            duration=args.duration,
+        )
     print(f"wrote {path}: {frames} frames at {args.fps:g} frames/s")
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import shutil
 import signal
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -39,6 +38,7 @@ from stewart_fmu.cosim.fmi3_slave import fmi2_type
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.run_options import Engine, RunOptions, Sink
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
+from stewart_fmu.interrupts import HeldSignals
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 """The master's step orders (the first is its default)."""
@@ -103,33 +103,6 @@ class InterruptedRunError(StoppedRunError):
     def failure(self) -> dict[str, object]:
         """The time, the signal and the message."""
         return {"time_s": self.time, "signal": self.signal, "message": str(self)}
-
-
-class _StopOnSignals:
-    """While active (in the main thread), SIGINT and SIGTERM only set :attr:`received`.
-
-    So an interrupt never lands inside FMU code (where PythonFMU would destroy the instance and
-    the cleanup crash the process): the master stops between steps and keeps what it made.
-    """
-
-    _SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.received = 0
-        self._previous: dict[int, object] = {}
-
-    def _note(self, number: int, frame: object) -> None:
-        self.received = self.received or number
-
-    def __enter__(self) -> _StopOnSignals:
-        if threading.current_thread() is threading.main_thread():
-            for number in self._SIGNALS:
-                self._previous[number] = signal.signal(number, self._note)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for number, handler in self._previous.items():
-            signal.signal(number, handler)
 
 
 class _Rows:
@@ -329,7 +302,9 @@ class Master:
         rows = _Rows(columns, keep, sink)
         time = s.start_time
         try:
-            with _StopOnSignals() as signals:
+            # So an interrupt never lands inside FMU code (where PythonFMU would destroy the instance
+            # and the cleanup crash the process): the master stops between steps, keeping its rows.
+            with HeldSignals() as signals:
                 for component in running:
                     component.start()
                 for component in running:

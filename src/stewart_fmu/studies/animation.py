@@ -351,15 +351,28 @@ def _write_gif(
 
 
 def animate_runs(
-    runs: dict[str, pd.DataFrame], out: Path, progress: bool = True, dpi: float = DPI, **options: object
+    runs: dict[str, pd.DataFrame],
+    out: Path,
+    progress: bool = True,
+    dpi: float = DPI,
+    between_frames: Callable[[], None] | None = None,
+    **options: object,
 ) -> tuple[Path, int]:
     """Write the movie of ``runs`` to ``out`` with a progress bar; the path and the frame count.
 
-    ``options`` are :class:`PlatformAnimation`'s; ``dpi`` sets the movie's size.
+    ``options`` are :class:`PlatformAnimation`'s; ``dpi`` sets the movie's size;
+    ``between_frames()`` is called after each frame (it may raise to stop the movie, which then
+    leaves ``out`` as it was).
     """
     from tqdm import tqdm
 
     movie = PlatformAnimation(runs, **options)
+
+    def after_frame(index: int, total: int) -> None:
+        bar.update()
+        if between_frames is not None:
+            between_frames()
+
     with tqdm(total=len(movie.times), desc=out.name, unit="frame", disable=not progress, leave=False) as bar:
-        movie.save(out, lambda i, n: bar.update(), dpi)
+        movie.save(out, after_frame, dpi)
     return out, len(movie.times)
