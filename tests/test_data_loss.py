@@ -160,7 +160,7 @@ def test_a_sigint_while_animate_loads_its_libraries_is_not_lost(
     tmp_path: Path, fmu_dir: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # Before, a SIGINT inside a C extension's import became an ImportError that the library's
-    # optional import swallowed, and the movie went on rendering: 2 in 45 interrupts in the first
+    # optional import swallowed, and the movie went on rendering: 2 in 75 interrupts in the first
     # 4 s of `animate` were lost, and the test above hung once that way.
     run = tmp_path / "run"
     assert (
