@@ -1,4 +1,4 @@
-"""The compiled plant step and model functions (generated C, as shipped in the FMU) equal the uncompiled ones."""
+"""The compiled plant step and model functions (generated C, as shipped in the FMUs) equal the uncompiled ones."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from stewart_fmu.fmu.build import COMPILE_CACHE
+from stewart_fmu.fmu.resources import compile_model
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.plant import Plant, compile_step, load_step
 from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
@@ -28,8 +29,8 @@ def test_compiled_and_uncompiled_steps_agree(model: StewartPlatformModel, fmu_di
 
 
 def test_the_loaded_model_computes_what_the_symbolic_one_does(model: StewartPlatformModel, fmu_dir: Path) -> None:
-    # What the plant FMU runs: every function of the model read from the step's library.
-    library, message = compile_step(model.functions, COMPILE_CACHE)
+    # What the plant and PID FMUs run: every function of the model read from the library they ship.
+    library, message = compile_model(COMPILE_CACHE, model.functions)
     if library is None:
         pytest.skip(f"no compiled step on this machine: {message}")
     loaded = StewartModel.load(str(library))

@@ -10,7 +10,7 @@ from typing import Any
 
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.fmu.base import CoreSlave, shipped_library
-from stewart_fmu.fmu.resources import load_resource_library
+from stewart_fmu.fmu.resources import MODEL_LIBRARY, compile_model, load_model
 from stewart_fmu.fmu.variables import (
     DeclaredGroup,
     Variable,
@@ -18,14 +18,10 @@ from stewart_fmu.fmu.variables import (
     group,
     platform_parameter_variables,
 )
-from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import GEOMETRY_NAMES, PlatformParameters
 from stewart_fmu.model.platform import StewartPlatformModel
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, LEG_RATE_NAMES, POSE_UNITS, REFERENCE_POSE_NAMES
-
-MODEL_LIBRARY = "model_functions.so"
-"""File name, in the FMU's resources, of the model's compiled functions (built by `make fmus`)."""
 
 
 def _variables() -> list[Variable]:
@@ -54,15 +50,14 @@ class PID(CoreSlave):
 
     def _make_core(self) -> Pid:
         """Check the gains and the geometry; the integrators start at zero."""
-        if self._functions is None:  # the compiled library, else built (slower, the same numbers)
-            self._functions = load_resource_library(self, MODEL_LIBRARY, StewartModel.load) or StewartModel()
+        if self._functions is None:
+            self._functions = load_model(self)
         return Pid(self.gains.read(), StewartPlatformModel(self.geometry.read(), functions=self._functions))
 
     @classmethod
     def compiled_libraries(cls, cache: Path) -> dict[str, Path]:
         """The model's functions (inverse and forward kinematics) as compiled C (cached by content in ``cache``)."""
-        built = compile_function(StewartModel().all(), cache, "stewart_model")
-        return shipped_library("PID", "model functions", MODEL_LIBRARY, built)
+        return shipped_library("PID", "model functions", MODEL_LIBRARY, compile_model(cache))
 
     def _release(self) -> None:
         self._functions = None

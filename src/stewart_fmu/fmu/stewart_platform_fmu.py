@@ -14,7 +14,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 from stewart_fmu.fmu.base import CoreSlave, shipped_library
-from stewart_fmu.fmu.resources import load_resource_library
+from stewart_fmu.fmu.resources import MODEL_LIBRARY, compile_model, load_model, load_resource_library
 from stewart_fmu.fmu.variables import DeclaredGroup, Variable, group, platform_parameter_variables
 from stewart_fmu.model.model import StewartModel
 from stewart_fmu.model.parameters import PlatformParameters
@@ -36,7 +36,7 @@ _INITIAL_POSE = tuple(f"{name}0" for name in POSE_NAMES)
 _INITIAL_RATES = tuple(f"{name}0" for name in RATE_NAMES)
 _STROKE_POLICY = "stroke_limit_is_error"
 COMPILED_STEP_LIBRARY = "plant_step.so"
-"""File name, in the FMU's resources, of the compiled plant step and model functions (built by `make fmus`)."""
+"""File name, in the FMU's resources, of the compiled plant step (built by `make fmus`)."""
 
 
 def _variables() -> list[Variable]:
@@ -100,17 +100,15 @@ class StewartPlatform(CoreSlave):
         ):
             self.values.update(zip(names, (float(v) for v in values), strict=True))
 
-    def _load_functions(self) -> None:
-        """The model and its step from the library in the FMU's resources, else built (uncompiled, slower)."""
-        loaded = load_resource_library(
-            self, COMPILED_STEP_LIBRARY, lambda path: (StewartModel.load(path), load_step(Path(path)))
-        )
-        self._functions, self._step_function = loaded or (StewartModel(), None)
+    def _compiled_step(self) -> Any:
+        """The compiled plant step shipped in the FMU's resources, or None (then uncompiled)."""
+        return load_resource_library(self, COMPILED_STEP_LIBRARY, lambda path: load_step(Path(path)))
 
     def _make_core(self) -> Plant:
         """The model (CasADi functions) and the initial state from the parameters."""
         if self._functions is None:
-            self._load_functions()
+            self._functions = load_model(self)
+            self._step_function = self._compiled_step()
         return Plant(
             StewartPlatformModel(self.platform_parameters.read(), functions=self._functions),
             q0=[self.values[name] for name in _INITIAL_POSE],
@@ -135,8 +133,11 @@ class StewartPlatform(CoreSlave):
     @classmethod
     def compiled_libraries(cls, cache: Path) -> dict[str, Path]:
         """The plant's RK4 step and the model's functions as compiled C (cached by content in ``cache``)."""
-        built = compile_step(StewartModel(), cache)
-        return shipped_library("StewartPlatform", "plant step", COMPILED_STEP_LIBRARY, built)
+        model = StewartModel()
+        return {
+            **shipped_library("StewartPlatform", "plant step", COMPILED_STEP_LIBRARY, compile_step(model, cache)),
+            **shipped_library("StewartPlatform", "model functions", MODEL_LIBRARY, compile_model(cache, model)),
+        }
 
     def _release(self) -> None:
         self._functions = None

@@ -64,12 +64,11 @@ def rk4_step_function(functions: StewartModel, substeps: int = SUBSTEPS) -> ca.F
 
 
 def compile_step(functions: StewartModel, cache_dir: Path) -> tuple[Path | None, str]:
-    """Compile the plant's step (:func:`rk4_step_function`) and the model's functions into ``cache_dir``.
+    """Compile the plant's step (:func:`rk4_step_function`) into ``cache_dir``: the library, or None and why.
 
-    Returns the library, or None and why. What the plant FMU ships: :func:`load_step` loads the
-    step from it and :meth:`StewartModel.load` the model (see :func:`compile_function`).
+    What the plant FMU ships; :func:`load_step` loads it (see :func:`compile_function`).
     """
-    return compile_function([rk4_step_function(functions), *functions.all()], cache_dir)
+    return compile_function(rk4_step_function(functions), cache_dir)
 
 
 def load_step(library: Path) -> ca.Function:

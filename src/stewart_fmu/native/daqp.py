@@ -64,7 +64,7 @@ def casadi_daqp_headers() -> Path:
     return Path(ca.__file__).resolve().parent / "include" / "daqp"
 
 
-def check_headers(headers: Path, reference: Path | None = None) -> list[str]:
+def check_headers(headers: Path) -> list[str]:
     """The headers of ``headers`` that CasADi's wheel also has, each checked to be the same file.
 
     Raises
@@ -74,7 +74,7 @@ def check_headers(headers: Path, reference: Path | None = None) -> list[str]:
         none is shared.
 
     """
-    reference = reference or casadi_daqp_headers()
+    reference = casadi_daqp_headers()
     shared = sorted(p.name for p in headers.glob("*.h") if (reference / p.name).is_file())
     differing = [name for name in shared if (headers / name).read_bytes() != (reference / name).read_bytes()]
     if differing or not shared:
