@@ -34,21 +34,35 @@ class CompileError(RuntimeError):
 
 
 def compile_cached(
-    compiler: str, flags: Sequence[str], source: Path, cache_dir: Path, stem: str, suffix: str
+    compiler: str,
+    flags: Sequence[str],
+    source: Path,
+    cache_dir: Path,
+    stem: str,
+    suffix: str,
+    also: Sequence[Path] = (),
+    headers: Sequence[Path] = (),
 ) -> tuple[Path, bool]:
-    """``compiler flags source -o cache_dir/<stem>_<hash><suffix>`` unless there already (the hash: source and flags).
+    """``compiler flags source also -o cache_dir/<stem>_<hash><suffix>`` unless there already.
+
+    The hash covers the flags and the content of ``source``, of the other inputs ``also`` (more
+    C files, object files) and of the ``headers`` they include.
 
     Returns the file and whether it was compiled now. The output is written under a
     temporary name and renamed into place, so that a concurrent build never loads half a
     file. Raises :class:`CompileError`.
     """
-    digest = hashlib.sha256(b"\0".join([source.read_bytes(), *(flag.encode() for flag in flags)])).hexdigest()[:16]
+    contents = [path.read_bytes() for path in (source, *also, *headers)]
+    digest = hashlib.sha256(b"\0".join([*contents, *(flag.encode() for flag in flags)])).hexdigest()[:16]
     target = cache_dir / f"{stem}_{digest}{suffix}"
     if target.exists():
         return target, False
     with atomic_path(target) as partial:  # a unique name: concurrent builds do not share it
         result = subprocess.run(
-            [compiler, *flags, str(source), "-o", str(partial)], capture_output=True, text=True, check=False
+            [compiler, *flags, str(source), *(str(path) for path in also), "-o", str(partial)],
+            capture_output=True,
+            text=True,
+            check=False,
         )
         if result.returncode != 0:
             raise CompileError(f"{Path(compiler).name} failed: {result.stderr.strip()[:500]}")

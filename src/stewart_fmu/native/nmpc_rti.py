@@ -1,0 +1,477 @@
+"""The NMPC's real-time iteration as compiled C (``nmpc_rti.c``), and a solver of the Python NMPC that runs it.
+
+The C is the twin of :mod:`~stewart_fmu.control.shooting` and
+:mod:`~stewart_fmu.control.staged_qp`: CasADi's generated C of the prediction model's functions,
+DAQP's C API for the QPs (its sources, :mod:`stewart_fmu.native.daqp`), and hand-written glue
+between them. :class:`NativeRealTimeIteration` is a drop-in solver of
+:class:`~stewart_fmu.control.nmpc.Nmpc` whose shooting and QP are that C, so the rest of the
+controller (the estimator, the delay search, the first step's iteration) stays the Python
+controller's: what the native NMPC FMU's core is checked against, step by step.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from stewart_fmu.control.intervals import ShootingIntervals
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_memory import NmpcMemory
+from stewart_fmu.control.nmpc_problem import COST_TERMS, FORCES, NmpcProblem, StageMap
+from stewart_fmu.control.rti import RealTimeIteration
+from stewart_fmu.control.staged_qp import QpAnswer
+from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached
+from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
+
+HERE = Path(__file__).parent
+RTI_SOURCES = ("nmpc_rti.h", "nmpc_rti.c")
+"""The hand-written C, beside this module."""
+GENERATED = "nmpc_functions"
+"""Stem of CasADi's generated C of the model's functions (``nmpc_functions.c`` and ``.h``)."""
+RTI_FUNCTIONS = ("stage", "exact_stage", "interval", "legs", "lq_matrix", "lq_vector", "lq_forward")
+"""The :class:`NmpcFunctions` fields the C calls (as ``nmpc_<field>``)."""
+MESSAGE_SIZE = 256
+
+
+def rti_functions(functions: NmpcFunctions) -> list[ca.Function]:
+    """The functions the C calls (it reads every entry of an output: they must be dense).
+
+    Raises
+    ------
+    ValueError
+        An output is sparse.
+
+    """
+    chosen = [getattr(functions, field) for field in RTI_FUNCTIONS]
+    for function in chosen:
+        if not all(function.sparsity_out(i).is_dense() for i in range(function.n_out())):
+            raise ValueError(f"{function.name()} has a sparse output; the C reads dense ones")
+    return chosen
+
+
+def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> list[Path]:
+    """Write the C of the real-time iteration into ``folder``: generated functions, glue; the C files."""
+    generator = ca.CodeGenerator(f"{GENERATED}.c", {"with_header": True})
+    for function in rti_functions(functions):
+        generator.add(function)
+    generator.generate(f"{folder}/")
+    for name in RTI_SOURCES:
+        (folder / name).write_text((HERE / name).read_text())
+    return [folder / f"{GENERATED}.c", folder / "nmpc_rti.c"]
+
+
+def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = None) -> Path:
+    """The real-time iteration as a shared library in ``cache_dir`` (compiled once per content).
+
+    ``functions``: symbolic ones to generate C from (built when omitted; loaded ones cannot be).
+    The generated functions are compiled at -O1, as fast as -O3 for them in a quarter of the
+    time; the glue and DAQP at -O3 (DAQP runs half as fast at -O1: docs/benchmarks.md).
+
+    Raises
+    ------
+    CompileError
+        No C compiler, or it failed.
+    DaqpUnavailableError
+        DAQP's sources cannot be had here.
+
+    """
+    compiler = c_compiler()
+    if compiler is None:
+        raise CompileError("no C compiler (gcc) found")
+    daqp = daqp_sources(cache_dir)
+    with tempfile.TemporaryDirectory(prefix="stewart_fmu_rti_") as temp:
+        generated, glue = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
+        model, _ = compile_cached(compiler, ["-O1", "-fPIC", "-c"], generated, cache_dir, GENERATED, ".o")
+        # (the glue includes the generated header from its own folder: no temporary path in the flags,
+        # which are part of the cache key)
+        flags = ["-O3", "-shared", "-fPIC", f"-I{daqp.include}", f"-I{daqp.include / 'daqp'}"]
+        library, _ = compile_cached(
+            compiler,
+            flags,
+            glue,
+            cache_dir,
+            f"nmpc_rti_daqp{DAQP_VERSION.replace('.', '_')}",
+            ".so",
+            also=[*daqp.sources, model],
+            headers=[glue.with_suffix(".h"), *sorted((daqp.include / "daqp").glob("*.h"))],
+        )
+    return library
+
+
+# -- the C structures (nmpc_rti.h) ---------------------------------------------------------------
+_DOUBLES = ctypes.POINTER(ctypes.c_double)
+
+
+class _Map(ctypes.Structure):
+    _fields_ = [("size", ctypes.c_int), ("c_x", _DOUBLES), ("c_u", _DOUBLES), ("c_v", _DOUBLES)]
+
+
+class _CostTerm(ctypes.Structure):
+    _fields_ = [("map", _Map), ("weight", _DOUBLES), ("tracks", ctypes.c_int)]
+
+
+class _Bound(ctypes.Structure):
+    _fields_ = [
+        ("legs", ctypes.c_int),
+        ("force_range", ctypes.c_int),
+        ("map", _Map),
+        ("lower", _DOUBLES),
+        ("upper", _DOUBLES),
+        ("slack_weight", _DOUBLES),
+    ]
+
+
+class _Problem(ctypes.Structure):
+    _fields_ = [
+        ("horizon", ctypes.c_int),
+        ("sample_time", ctypes.c_double),
+        ("n_params", ctypes.c_int),
+        ("params", _DOUBLES),
+        ("n_terms", ctypes.c_int),
+        ("terms", ctypes.POINTER(_CostTerm)),
+        ("n_bounds", ctypes.c_int),
+        ("bounds", ctypes.POINTER(_Bound)),
+    ]
+
+
+_STEP_FIELDS = (
+    "x0",
+    "plan",
+    "states",
+    "ends",
+    "lengths",
+    "leg_jacobians",
+    "values",
+    "gains",
+    "inverses",
+    "model_a",
+    "model_b",
+    "terminal",
+    "previous_force",
+    "bias",
+    "target",
+    "hold",
+)
+
+
+class _Step(ctypes.Structure):
+    _fields_ = [(name, _DOUBLES) for name in _STEP_FIELDS]
+
+
+def _pointer(array: np.ndarray | None) -> _DOUBLES:
+    """A pointer to a C-ordered float64 array's data (NULL for None); the caller keeps the array alive."""
+    if array is None:
+        return _DOUBLES()
+    if array.dtype != np.float64 or not array.flags.c_contiguous:
+        raise ValueError("the C takes C-ordered float64 arrays")
+    return array.ctypes.data_as(_DOUBLES)
+
+
+def _contiguous(array: np.ndarray | None) -> np.ndarray | None:
+    return None if array is None else np.ascontiguousarray(array, dtype=np.float64)
+
+
+def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
+    pointer, integers = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int)
+    library.rti_new.restype = pointer
+    library.rti_new.argtypes = [ctypes.POINTER(_Problem), ctypes.c_char_p, ctypes.c_size_t]
+    library.rti_free.argtypes = [pointer]
+    library.rti_linearise.argtypes = [pointer, ctypes.c_int, integers, *[_DOUBLES] * 3, ctypes.c_int, *[_DOUBLES] * 3]
+    library.rti_ends.argtypes = [pointer, ctypes.c_int, integers, *[_DOUBLES] * 4]
+    library.rti_legs.argtypes = [pointer, *[_DOUBLES] * 3]
+    library.rti_rollout.argtypes = [pointer, *[_DOUBLES] * 4]
+    library.rti_riccati_matrices.argtypes = [pointer, *[_DOUBLES] * 6]
+    library.rti_solve.argtypes = [
+        pointer,
+        ctypes.POINTER(_Step),
+        _DOUBLES,
+        _DOUBLES,
+        integers,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]
+    return library
+
+
+class NativeRti:
+    """The C real-time iteration for one problem, called on numpy arrays laid out as the Python controller's.
+
+    Parameters
+    ----------
+    library : Path
+        From :func:`compile_rti`.
+    problem : NmpcProblem
+        The declaration with its numbers (only :data:`COST_TERMS`: the compiled Riccati stages are theirs).
+
+    Raises
+    ------
+    ValueError
+        A declaration the C cannot take, or no memory for its horizon.
+
+    """
+
+    def __init__(self, library: Path, problem: NmpcProblem) -> None:
+        if problem.cost_terms != COST_TERMS:
+            raise ValueError("the native real-time iteration takes the declared cost terms only (COST_TERMS)")
+        self.library = _bind(ctypes.CDLL(str(library)))
+        self.problem = problem
+        self.n = problem.horizon
+        self._keep: list[np.ndarray] = []  # the declaration's arrays, alive while the C copies them
+        terms = (_CostTerm * len(problem.cost_terms))()
+        for slot, term, weight in zip(terms, problem.cost_terms, problem.term_weights, strict=True):
+            slot.map = self._map(term.quantity)
+            slot.weight = self._held(weight)
+            slot.tracks = int(term.tracks)
+        bounds = (_Bound * len(problem.bounds))()
+        for slot, bound in zip(bounds, problem.bounds, strict=True):
+            lower, upper = problem.limits(bound)
+            slot.legs = int(bound.quantity is None)
+            slot.force_range = int(bound.quantity == FORCES and not bound.soft)
+            if bound.quantity is not None:
+                slot.map = self._map(bound.quantity)
+            slot.lower, slot.upper = self._held(lower), self._held(upper)
+            slot.slack_weight = self._held(problem.values(bound.slack_weight)) if bound.soft else _DOUBLES()
+        declared = _Problem(
+            self.n,
+            problem.settings.sample_time,
+            problem.p.size,
+            self._held(problem.p),
+            len(terms),
+            terms,
+            len(bounds),
+            bounds,
+        )
+        message = ctypes.create_string_buffer(MESSAGE_SIZE)
+        self._solver = self.library.rti_new(ctypes.byref(declared), message, MESSAGE_SIZE)
+        self._keep.clear()
+        if not self._solver:
+            raise ValueError(message.value.decode() or "the native real-time iteration could not be made")
+        self._forces = np.zeros(6 * self.n)
+        self._predicted = np.zeros((self.n, 12))
+
+    def __del__(self) -> None:
+        solver, self._solver = getattr(self, "_solver", None), None
+        if solver:
+            self.library.rti_free(solver)
+
+    def _held(self, values: np.ndarray) -> _DOUBLES:
+        array = np.ascontiguousarray(values, dtype=np.float64)
+        self._keep.append(array)
+        return _pointer(array)
+
+    def _map(self, quantity: StageMap) -> _Map:
+        return _Map(quantity.size, self._held(quantity.c_x), self._held(quantity.c_u), self._held(quantity.c_v))
+
+    @staticmethod
+    def _indices(which: np.ndarray) -> ctypes.Array:
+        return (ctypes.c_int * which.size)(*(int(j) for j in which))
+
+    def linearise(
+        self, intervals: ShootingIntervals, memory: NmpcMemory, which: np.ndarray, exact: bool, disturbance: np.ndarray
+    ) -> None:
+        """End states and fresh models of the intervals ``which`` (into ``intervals.ends`` and the memory's models)."""
+        self.library.rti_linearise(
+            self._solver,
+            which.size,
+            self._indices(which),
+            _pointer(intervals.states),
+            _pointer(intervals.plan),
+            _pointer(disturbance),
+            int(exact),
+            _pointer(intervals.ends),
+            _pointer(memory.model_a),
+            _pointer(memory.model_b),
+        )
+
+    def ends(self, intervals: ShootingIntervals, which: np.ndarray, disturbance: np.ndarray) -> None:
+        """End states alone of the intervals ``which``."""
+        self.library.rti_ends(
+            self._solver,
+            which.size,
+            self._indices(which),
+            _pointer(intervals.states),
+            _pointer(intervals.plan),
+            _pointer(disturbance),
+            _pointer(intervals.ends),
+        )
+
+    def legs(self, node_states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Leg lengths (N, 6) and Jacobians (N, 6, 6) at the node states (N, 12)."""
+        lengths, jacobians = np.empty((self.n, 6)), np.empty((self.n, 6, 6))
+        states = np.ascontiguousarray(node_states)
+        self.library.rti_legs(self._solver, _pointer(states), _pointer(lengths), _pointer(jacobians))
+        return lengths, jacobians
+
+    def rollout(self, x0: np.ndarray, plan: np.ndarray, disturbance: np.ndarray) -> np.ndarray:
+        """The states (N, 12) of the intervals from ``x0`` under ``plan`` (N, 6)."""
+        states = np.empty((self.n, 12))
+        x0, plan = np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(plan, dtype=float)
+        self.library.rti_rollout(self._solver, _pointer(x0), _pointer(plan), _pointer(disturbance), _pointer(states))
+        return states
+
+    def riccati_matrices(
+        self, terminal: np.ndarray, a_rest: np.ndarray, b_rest: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The Riccati equation over stages 1..N-1: ``W``, ``K``, ``H_inv`` laid out as the Python solver's."""
+        blocks = self.n - 1
+        values, gains, inverses = np.empty((18, 18 * blocks)), np.empty((6, 18 * blocks)), np.empty((6, 6 * blocks))
+        terminal, a_rest, b_rest = (np.ascontiguousarray(m, dtype=float) for m in (terminal, a_rest, b_rest))
+        self.library.rti_riccati_matrices(
+            self._solver, *(_pointer(m) for m in (terminal, a_rest, b_rest, values, gains, inverses))
+        )
+        return values, gains, inverses
+
+    def solve(self, arrays: dict[str, np.ndarray | None]) -> tuple[QpAnswer, int]:
+        """The staged QP on the step's arrays (:data:`_STEP_FIELDS`): the answer and the stage that gave it."""
+        held = {name: _contiguous(arrays.get(name)) for name in _STEP_FIELDS}
+        step = _Step(*(_pointer(held[name]) for name in _STEP_FIELDS))
+        stage = ctypes.c_int(0)
+        message = ctypes.create_string_buffer(MESSAGE_SIZE)
+        failed = self.library.rti_solve(
+            self._solver,
+            ctypes.byref(step),
+            _pointer(self._forces),
+            _pointer(self._predicted),
+            ctypes.byref(stage),
+            message,
+            MESSAGE_SIZE,
+        )
+        if failed:
+            return QpAnswer(None, None, message.value.decode()), stage.value
+        return QpAnswer(self._forces.copy(), self._predicted.copy()), stage.value
+
+
+class NativeShooting:
+    """:class:`~stewart_fmu.control.shooting.Shooting`'s methods on the C real-time iteration."""
+
+    def __init__(self, native: NativeRti, problem: NmpcProblem) -> None:
+        self.native = native
+        self.problem = problem
+        self.fresh = min(problem.settings.relinearise, problem.horizon)
+
+    def points(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`Shooting.points`."""
+        if memory.plan is None:
+            plan = np.clip(hold, *self.problem.force_range)
+            return plan, np.vstack([x0[None, :], self.native.rollout(x0, plan, memory.disturbance)])
+        plan = np.vstack([memory.plan[1:], memory.plan[-1:]])
+        return plan, np.vstack([x0[None, :], memory.states[2:], memory.states[-1:]])
+
+    def at_points(self, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """As :meth:`Shooting.at_points`."""
+        plan, states = np.ascontiguousarray(plan, dtype=float), np.ascontiguousarray(states, dtype=float)
+        lengths, jacobians = self.native.legs(states[1:])
+        return ShootingIntervals(plan, states, np.full((self.problem.horizon, 12), np.nan), lengths, jacobians)
+
+    def linearise_all(self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray) -> ShootingIntervals:
+        """As :meth:`Shooting.linearise_all`."""
+        return self.linearise_every(memory, *self.points(memory, x0, hold))
+
+    def linearise_every(
+        self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray, exact: bool = False
+    ) -> ShootingIntervals:
+        """As :meth:`Shooting.linearise_every`."""
+        n = self.problem.horizon
+        memory.model_a, memory.model_b = np.empty((n, 12, 12)), np.empty((n, 12, 6))
+        intervals = self.at_points(plan, states)
+        self.native.linearise(intervals, memory, np.arange(n), exact, memory.disturbance)
+        return intervals
+
+    def linearise_first(self, memory: NmpcMemory, intervals: ShootingIntervals, x0: np.ndarray) -> ShootingIntervals:
+        """As :meth:`Shooting.linearise_first`."""
+        intervals.states[0] = x0
+        self.native.linearise(intervals, memory, np.array([0]), False, memory.disturbance)
+        return intervals
+
+    def linearise_others(self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """As :meth:`Shooting.linearise_others`."""
+        n = self.problem.horizon
+        intervals = self.at_points(plan, states)
+        others = (int(memory.cursor) + np.arange(self.fresh - 1)) % (n - 1) + 1
+        memory.cursor = np.array(int(others[-1]))
+        self.native.linearise(intervals, memory, others, False, memory.disturbance)
+        kept = np.setdiff1d(np.arange(1, n), others)
+        if kept.size:
+            self.native.ends(intervals, kept, memory.disturbance)
+        return intervals
+
+
+class NativeStagedQp:
+    """:class:`~stewart_fmu.control.staged_qp.StagedQp`'s methods on the C real-time iteration."""
+
+    def __init__(self, native: NativeRti, problem: NmpcProblem) -> None:
+        self.native = native
+        self.problem = problem
+        self.stages: list[int] = []
+        """Which stage answered each QP solved (1 unbounded, 2 tracking QP, 3 full QP)."""
+
+    def riccati_matrices(
+        self, terminal: np.ndarray, a_rest: np.ndarray, b_rest: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As :meth:`StagedQp.riccati_matrices`."""
+        return self.native.riccati_matrices(terminal, a_rest, b_rest)
+
+    def solve(
+        self, memory: NmpcMemory, x0: np.ndarray, intervals: ShootingIntervals, target: np.ndarray, hold: np.ndarray
+    ) -> QpAnswer:
+        """As :meth:`StagedQp.solve`."""
+        riccati = intervals.riccati or (None, None, None)
+        answer, stage = self.native.solve(
+            {
+                "x0": x0,
+                "plan": intervals.plan,
+                "states": intervals.states,
+                "ends": intervals.ends,
+                "lengths": intervals.lengths,
+                "leg_jacobians": intervals.leg_jacobians,
+                "values": riccati[0],
+                "gains": riccati[1],
+                "inverses": riccati[2],
+                "model_a": memory.model_a,
+                "model_b": memory.model_b,
+                "terminal": memory.terminal_weight,
+                "previous_force": memory.previous_force,
+                "bias": memory.bias,
+                "target": target,
+                "hold": hold,
+            }
+        )
+        self.stages.append(stage)
+        return answer
+
+
+class NativeRealTimeIteration(RealTimeIteration):
+    """The real-time iteration with its shooting and QP in C: a solver for :class:`~stewart_fmu.control.nmpc.Nmpc`.
+
+    Parameters
+    ----------
+    functions : NmpcFunctions
+        The prediction model's functions (unused: the C has its own, generated from the model).
+    problem : NmpcProblem
+        Weights, bounds, horizon and the model's parameters.
+    cache_dir : Path
+        Where the compiled library is kept.
+
+    """
+
+    def __init__(self, functions: NmpcFunctions, problem: NmpcProblem, cache_dir: Path = CACHE_DIR) -> None:
+        self._library = compile_rti(cache_dir)
+        self._make(problem)
+
+    def _make(self, problem: NmpcProblem) -> None:
+        native = NativeRti(self._library, problem)
+        self.shooting = NativeShooting(native, problem)
+        self.qp = NativeStagedQp(native, problem)
+
+    @property
+    def problem(self) -> NmpcProblem:
+        """The problem solved (new model parameters remake the C solver with them)."""
+        return self.qp.problem
+
+    @problem.setter
+    def problem(self, problem: NmpcProblem) -> None:
+        self._make(problem)
