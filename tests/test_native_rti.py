@@ -20,6 +20,7 @@ from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.rti import RealTimeIteration
+from stewart_fmu.fmu.build import COMPILE_CACHE
 from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.native.daqp import DaqpUnavailableError
@@ -32,16 +33,15 @@ POSE_TOLERANCE = 1e-9
 
 
 @pytest.fixture(scope="module")
-def rti_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A cache holding the compiled real-time iteration (and DAQP's sources)."""
+def rti_cache() -> Path:
+    """The cache holding the compiled real-time iteration (the build's: its object is the NMPC FMU's)."""
     if c_compiler() is None:
         pytest.skip("no C compiler here")
-    cache = tmp_path_factory.mktemp("rti_cache")
     try:
-        compile_rti(cache)
+        compile_rti(COMPILE_CACHE)
     except DaqpUnavailableError as error:
         pytest.skip(str(error))
-    return cache
+    return COMPILE_CACHE
 
 
 def _pair(settings: NmpcSettings, functions: NmpcFunctions, cache: Path, params: PlatformParameters | None = None):

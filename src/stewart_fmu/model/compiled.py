@@ -69,11 +69,39 @@ def compile_cached(
     return target, True
 
 
+OBJECT_FLAGS = ("-O1", "-fPIC", "-c")
+"""How generated C is compiled to an object (the cache key of the object, shared by every library that links it)."""
+
+
+def compile_object(compiler: str, source: Path, cache_dir: Path, include: Sequence[Path] = ()) -> Path:
+    """``source`` (generated C) compiled to a cached object ``<stem>_<hash>.o`` (raises :class:`CompileError`).
+
+    One object serves every library built from the same generated C: the NMPC's functions
+    take gcc about a minute, so the NMPC FMU's library and the native real-time iteration
+    (:mod:`stewart_fmu.native.nmpc_rti`) compile them once between them.
+    """
+    flags = [*OBJECT_FLAGS, *(f"-I{folder}" for folder in include)]
+    return compile_cached(compiler, flags, source, cache_dir, source.stem, ".o")[0]
+
+
+def generate_c(functions: Sequence[ca.Function], folder: Path, name: str, header: bool = False) -> Path:
+    """Write CasADi's C of ``functions`` to ``folder/<name>.c`` (and ``.h`` with ``header``); the C file.
+
+    The C file is the same with or without the header, so its object is shared.
+    """
+    generator = ca.CodeGenerator(f"{name}.c", {"with_header": header})
+    for item in functions:
+        generator.add(item)
+    generator.generate(f"{folder}/")
+    return folder / f"{name}.c"
+
+
 def compile_function(
     function: ca.Function | Sequence[ca.Function],
     cache_dir: Path,
     name: str | None = None,
     flags: Sequence[str] = (),
+    include: Sequence[Path] = (),
 ) -> tuple[Path | None, str]:
     """Generate C for ``function`` (or several) and compile it into ``cache_dir`` (reused when present).
 
@@ -82,11 +110,13 @@ def compile_function(
     function : casadi.Function or sequence of them
         What goes into the library; each keeps its name.
     cache_dir : Path
-        Where libraries are kept, named by the hash of their C source.
+        Where objects and libraries are kept, named by the hash of what they are made of.
     name : str, optional
         Library name (default: the name of the first function).
     flags : sequence of str
-        More compiler arguments (include folders, other sources, a later ``-O``).
+        More arguments of the link (other sources, with their ``-O`` and include folders).
+    include : sequence of Path
+        Folders of the headers the generated C includes (a QP solver's).
 
     Returns
     -------
@@ -97,18 +127,13 @@ def compile_function(
     compiler = c_compiler()
     if compiler is None:
         return None, "no C compiler (gcc) found"
+    functions = [function] if isinstance(function, ca.Function) else list(function)
+    name = name or functions[0].name()
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_codegen_") as temp:
-        functions = [function] if isinstance(function, ca.Function) else list(function)
-        name = name or functions[0].name()
-        generator = ca.CodeGenerator(f"{name}.c")
-        for item in functions:
-            generator.add(item)
-        generator.generate(f"{temp}/")
-        source = Path(temp) / f"{name}.c"
+        source = generate_c(functions, Path(temp), name)
         try:
-            library, built = compile_cached(
-                compiler, ["-O1", "-shared", "-fPIC", *flags], source, cache_dir, name, ".so"
-            )
+            model = compile_object(compiler, source, cache_dir, include)
+            library, built = compile_cached(compiler, ["-shared", "-fPIC", *flags], model, cache_dir, name, ".so")
         except CompileError as error:
             return None, str(error)
     return library, f"{'compiled' if built else 'reused'} {library}"

@@ -54,9 +54,14 @@ class DaqpSources:
         """DAQP's C files."""
         return sorted((self.root / "src").glob("*.c"))
 
+    @property
+    def include_folders(self) -> list[Path]:
+        """The include folders of code that calls DAQP (CasADi's has ``<daqp/api.h>``, DAQP's own ``"api.h"``)."""
+        return [self.include, self.include / "daqp"]
+
     def compiler_flags(self) -> list[str]:
-        """Compiler arguments that build DAQP into a library with CasADi's generated solver code."""
-        return [f"-I{self.include}", f"-I{self.include / 'daqp'}", *(str(source) for source in self.sources)]
+        """Compiler arguments that build DAQP into a library with code that calls it."""
+        return [*(f"-I{folder}" for folder in self.include_folders), *(str(source) for source in self.sources)]
 
 
 def casadi_daqp_headers() -> Path:

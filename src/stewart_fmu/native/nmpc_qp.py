@@ -65,4 +65,5 @@ def compile_qps(staged: StagedQp, cache_dir: Path = CACHE_DIR) -> tuple[Path | N
     """
     daqp = daqp_sources(cache_dir)
     stem = f"{QP_LIBRARY}_daqp{DAQP_VERSION.replace('.', '_')}"
-    return compile_function(qp_functions(staged), cache_dir, stem, flags=["-O3", *daqp.compiler_flags()])
+    flags = ["-O3", *daqp.compiler_flags()]
+    return compile_function(qp_functions(staged), cache_dir, stem, flags=flags, include=daqp.include_folders)

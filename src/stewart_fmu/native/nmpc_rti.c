@@ -311,7 +311,7 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     s->free_states = malloc(sizeof(double) * (size_t)n * N_X);
     s->hessian = malloc(sizeof(double) * (size_t)nu * nu);
     s->gradient = malloc(sizeof(double) * (size_t)nu);
-    s->scratch = malloc(sizeof(double) * (size_t)n * N_Z);
+    s->scratch = malloc(sizeof(double) * (size_t)n * N_Z); /* (>= 6N: a row in the forces) */
     s->qp_n = nu + s->slacks;
     s->qp_m = s->qp_n + total_rows;
     s->qp_h = malloc(sizeof(double) * (size_t)s->qp_n * s->qp_n);
@@ -615,9 +615,9 @@ static void condense(RtiSolver *s, const RtiStep *step) {
         const double *a = step->model_a + N_X * N_X * j, *b = step->model_b + N_X * N_U * j;
         double *now = g + (size_t)N_X * nu * j;
         for (r = 0; r < N_X; ++r) {
-            for (c = 0; c < nu; ++c) {
+            for (c = 0; c < nu; ++c) { /* (the columns of later intervals stay zero) */
                 double sum = 0.0;
-                if (j)
+                if (j && c < N_U * j)
                     for (k = 0; k < N_X; ++k) sum += a[r * N_X + k] * g[(size_t)N_X * nu * (j - 1) + k * nu + c];
                 now[r * nu + c] = sum;
             }
@@ -645,23 +645,25 @@ static void objective(RtiSolver *s, const RtiStep *step) {
         const RtiCostTerm *term = &s->terms[t];
         if (!on_state(&term->map)) continue;
         for (j = 0; j < tracked; ++j) {
+            /* node j + 1 depends on the forces of intervals 0..j alone: G_j's other columns are zero */
             const double *gj = s->sensitivity + (size_t)N_X * nu * j;
+            int width = N_U * (j + 1);
             for (i = 0; i < term->map.size; ++i) {
-                double w = term->weight[i], residual = 0.0;
+                double w = term->weight[i], residual = 0.0, *row = s->scratch;
                 for (k = 0; k < N_X; ++k) {
                     double reference = term->tracks ? step->target[N_X * j + k] : 0.0;
                     residual += term->map.c_x[i * N_X + k] * (s->free_states[N_X * j + k] - reference);
                 }
-                for (a = 0; a < nu; ++a) {
-                    double ra = 0.0;
-                    for (k = 0; k < N_X; ++k) ra += term->map.c_x[i * N_X + k] * gj[k * nu + a];
-                    if (ra == 0.0) continue;
-                    g[a] += ra * w * residual;
-                    for (b = 0; b < nu; ++b) {
-                        double rb = 0.0;
-                        for (k = 0; k < N_X; ++k) rb += term->map.c_x[i * N_X + k] * gj[k * nu + b];
-                        h[a * nu + b] += ra * w * rb;
-                    }
+                for (a = 0; a < width; ++a) {
+                    double sum = 0.0;
+                    for (k = 0; k < N_X; ++k) sum += term->map.c_x[i * N_X + k] * gj[k * nu + a];
+                    row[a] = sum;
+                }
+                for (a = 0; a < width; ++a) {
+                    double left = row[a] * w;
+                    if (left == 0.0) continue;
+                    g[a] += left * residual;
+                    for (b = 0; b < width; ++b) h[a * nu + b] += left * row[b];
                 }
             }
         }

@@ -15,61 +15,52 @@ import ctypes
 import tempfile
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from stewart_fmu.control.intervals import ShootingIntervals
-from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import COST_TERMS, FORCES, NmpcProblem, StageMap
 from stewart_fmu.control.rti import RealTimeIteration
 from stewart_fmu.control.staged_qp import QpAnswer
-from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached
+from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached, compile_object, generate_c
 from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
 
 HERE = Path(__file__).parent
 RTI_SOURCES = ("nmpc_rti.h", "nmpc_rti.c")
 """The hand-written C, beside this module."""
-GENERATED = "nmpc_functions"
-"""Stem of CasADi's generated C of the model's functions (``nmpc_functions.c`` and ``.h``)."""
 RTI_FUNCTIONS = ("stage", "exact_stage", "interval", "legs", "lq_matrix", "lq_vector", "lq_forward")
 """The :class:`NmpcFunctions` fields the C calls (as ``nmpc_<field>``)."""
 MESSAGE_SIZE = 256
 
 
-def rti_functions(functions: NmpcFunctions) -> list[ca.Function]:
-    """The functions the C calls (it reads every entry of an output: they must be dense).
-
-    Raises
-    ------
-    ValueError
-        An output is sparse.
-
-    """
-    chosen = [getattr(functions, field) for field in RTI_FUNCTIONS]
-    for function in chosen:
+def _check_dense(functions: NmpcFunctions) -> None:
+    """The C reads every entry of the outputs of the functions it calls: they must be dense."""
+    for field in RTI_FUNCTIONS:
+        function = getattr(functions, field)
         if not all(function.sparsity_out(i).is_dense() for i in range(function.n_out())):
             raise ValueError(f"{function.name()} has a sparse output; the C reads dense ones")
-    return chosen
 
 
-def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> list[Path]:
-    """Write the C of the real-time iteration into ``folder``: generated functions, glue; the C files."""
-    generator = ca.CodeGenerator(f"{GENERATED}.c", {"with_header": True})
-    for function in rti_functions(functions):
-        generator.add(function)
-    generator.generate(f"{folder}/")
+def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, Path]:
+    """Write the C of the real-time iteration into ``folder``: the generated functions and the glue.
+
+    The generated C is that of every NMPC function (:meth:`NmpcFunctions.all`), the same file
+    the NMPC FMU's library compiles, so the two share one object.
+    """
+    _check_dense(functions)
+    generated = generate_c(functions.all(), folder, LIBRARY_NAME, header=True)
     for name in RTI_SOURCES:
         (folder / name).write_text((HERE / name).read_text())
-    return [folder / f"{GENERATED}.c", folder / "nmpc_rti.c"]
+    return generated, folder / "nmpc_rti.c"
 
 
 def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = None) -> Path:
     """The real-time iteration as a shared library in ``cache_dir`` (compiled once per content).
 
     ``functions``: symbolic ones to generate C from (built when omitted; loaded ones cannot be).
-    The generated functions are compiled at -O1, as fast as -O3 for them in a quarter of the
-    time; the glue and DAQP at -O3 (DAQP runs half as fast at -O1: docs/benchmarks.md).
+    The generated functions are the object the NMPC FMU's library is made of (-O1); the glue and
+    DAQP are compiled at -O3 (DAQP runs half as fast at -O1: docs/benchmarks.md).
 
     Raises
     ------
@@ -85,10 +76,10 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
     daqp = daqp_sources(cache_dir)
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_rti_") as temp:
         generated, glue = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
-        model, _ = compile_cached(compiler, ["-O1", "-fPIC", "-c"], generated, cache_dir, GENERATED, ".o")
-        # (the glue includes the generated header from its own folder: no temporary path in the flags,
-        # which are part of the cache key)
-        flags = ["-O3", "-shared", "-fPIC", f"-I{daqp.include}", f"-I{daqp.include / 'daqp'}"]
+        model = compile_object(compiler, generated, cache_dir)
+        # (the glue includes the generated header from its own folder: no temporary path in the
+        # flags, which are part of the cache key)
+        flags = ["-O3", "-shared", "-fPIC", *(f"-I{folder}" for folder in daqp.include_folders)]
         library, _ = compile_cached(
             compiler,
             flags,
@@ -97,7 +88,7 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
             f"nmpc_rti_daqp{DAQP_VERSION.replace('.', '_')}",
             ".so",
             also=[*daqp.sources, model],
-            headers=[glue.with_suffix(".h"), *sorted((daqp.include / "daqp").glob("*.h"))],
+            headers=[glue.with_suffix(".h"), generated.with_suffix(".h"), *sorted(daqp.include_folders[1].glob("*.h"))],
         )
     return library
 
