@@ -27,8 +27,8 @@ from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, comp
 from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
 
 HERE = Path(__file__).parent
-RTI_SOURCES = ("nmpc_rti.h", "nmpc_rti.c")
-"""The hand-written C, beside this module."""
+RTI_SOURCES = ("nmpc_rti.h", "nmpc_rti.c", "nmpc_estimate.h", "nmpc_estimate.c")
+"""The hand-written C, beside this module: the real-time iteration, the estimator and terminal weight."""
 RTI_FUNCTIONS = ("stage", "exact_stage", "interval", "legs", "lq_matrix", "lq_vector", "lq_forward")
 """The :class:`NmpcFunctions` fields the C calls (as ``nmpc_<field>``)."""
 MESSAGE_SIZE = 256
@@ -42,8 +42,8 @@ def _check_dense(functions: NmpcFunctions) -> None:
             raise ValueError(f"{function.name()} has a sparse output; the C reads dense ones")
 
 
-def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, Path]:
-    """Write the C of the real-time iteration into ``folder``: the generated functions and the glue.
+def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, list[Path]]:
+    """Write the C of the real-time iteration into ``folder``: the generated functions and the glue's C files.
 
     The generated C is that of every NMPC function (:meth:`NmpcFunctions.all`), the same file
     the NMPC FMU's library compiles, so the two share one object.
@@ -52,7 +52,7 @@ def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, 
     generated = generate_c(functions.all(), folder, LIBRARY_NAME, header=True)
     for name in RTI_SOURCES:
         (folder / name).write_text((HERE / name).read_text())
-    return generated, folder / "nmpc_rti.c"
+    return generated, [folder / name for name in RTI_SOURCES if name.endswith(".c")]
 
 
 def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = None) -> Path:
@@ -75,7 +75,7 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
         raise CompileError("no C compiler (gcc) found")
     daqp = daqp_sources(cache_dir)
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_rti_") as temp:
-        generated, glue = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
+        generated, (glue, *more) = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
         model = compile_object(compiler, generated, cache_dir)
         # (the glue includes the generated header from its own folder: no temporary path in the
         # flags, which are part of the cache key)
@@ -87,8 +87,11 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
             cache_dir,
             f"nmpc_rti_daqp{DAQP_VERSION.replace('.', '_')}",
             ".so",
-            also=[*daqp.sources, model],
-            headers=[glue.with_suffix(".h"), generated.with_suffix(".h"), *sorted(daqp.include_folders[1].glob("*.h"))],
+            also=[*more, *daqp.sources, model],
+            headers=[
+                *(c.with_suffix(".h") for c in (glue, *more, generated)),
+                *sorted(daqp.include_folders[1].glob("*.h")),
+            ],
         )
     return library
 
