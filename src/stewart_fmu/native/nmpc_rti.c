@@ -421,6 +421,12 @@ void rti_legs(RtiSolver *s, const double *node_states, double *lengths, double *
     }
 }
 
+void rti_interval(RtiSolver *s, const double *x, const double *u, double *x_next) {
+    const double *in[4] = {x, u, s->params, &s->h};
+    double *out[1] = {x_next};
+    call(s, nmpc_interval, in, 4, out, 1);
+}
+
 void rti_rollout(RtiSolver *s, const double *x0, const double *plan, const double *disturbance, double *states) {
     double u[N_U];
     int j;

@@ -69,6 +69,8 @@ void rti_ends(RtiSolver *solver, int count, const int *which, const double *stat
               const double *disturbance, double *ends);
 /* Leg lengths (N x 6, m) and their Jacobians (N x 6 x 6) at the node states (N x 12). */
 void rti_legs(RtiSolver *solver, const double *node_states, double *lengths, double *jacobians);
+/* One RK4 interval of the sample time from x (12) under the forces u (6, N). */
+void rti_interval(RtiSolver *solver, const double *x, const double *u, double *x_next);
 /* The states (N x 12) of RK4 intervals from x0 under `plan` plus `disturbance`. */
 void rti_rollout(RtiSolver *solver, const double *x0, const double *plan, const double *disturbance,
                  double *states);

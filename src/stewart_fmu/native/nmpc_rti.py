@@ -27,8 +27,11 @@ from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, comp
 from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
 
 HERE = Path(__file__).parent
-RTI_SOURCES = ("nmpc_rti.h", "nmpc_rti.c", "nmpc_estimate.h", "nmpc_estimate.c")
-"""The hand-written C, beside this module: the real-time iteration, the estimator and terminal weight."""
+RTI_SOURCES = tuple(
+    f"{stem}.{suffix}" for stem in ("nmpc_rti", "nmpc_estimate", "nmpc_search", "nmpc_linalg") for suffix in "hc"
+)
+"""The hand-written C, beside this module: the real-time iteration, the estimator and terminal weight,
+the delay search and Anderson mixing, and the linear algebra they share."""
 RTI_FUNCTIONS = ("stage", "exact_stage", "interval", "legs", "lq_matrix", "lq_vector", "lq_forward")
 """The :class:`NmpcFunctions` fields the C calls (as ``nmpc_<field>``)."""
 MESSAGE_SIZE = 256
@@ -251,6 +254,11 @@ class NativeRti:
         solver, self._solver = getattr(self, "_solver", None), None
         if solver:
             self.library.rti_free(solver)
+
+    @property
+    def solver(self) -> int:
+        """The C solver's address (for the other C functions of the library that take it)."""
+        return self._solver
 
     def _held(self, values: np.ndarray) -> _DOUBLES:
         array = np.ascontiguousarray(values, dtype=np.float64)
