@@ -12,18 +12,23 @@ soft workspace bound (the full QP), and print the medians, 99th percentiles and 
 from __future__ import annotations
 
 import argparse
+import copy
 import time
+from collections.abc import Callable
 
 import numpy as np
 from bench_nmpc import closed_loop, compiled_plant_step
 
+from stewart_fmu.control import kalman
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.fmu.build import COMPILE_CACHE
 from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.native.daqp import DaqpUnavailableError
+from stewart_fmu.native.nmpc_estimate import NativeEstimator
 from stewart_fmu.native.nmpc_rti import NativeRealTimeIteration, compile_rti
+from stewart_fmu.native.nmpc_search import NativeDelaySearch
 
 CASES = {"tracking": (NmpcSettings(), 1000), "workspace": (NmpcSettings(x_max=0.03), 400)}
 """Settings and steps of each circle run."""
@@ -44,6 +49,103 @@ def _solve_time(controller: Nmpc, rounds: int) -> float:
     return float(np.median(times))
 
 
+def _median(call: Callable[[], object], rounds: int) -> float:
+    """The median wall time of ``call()`` (s)."""
+    times = []
+    for _ in range(rounds):
+        start = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def _pieces(python: Nmpc, c: Nmpc, library: object, rounds: int) -> dict[str, tuple[float, float]]:
+    """Each piece of a tracking step in Python and in C on the same memory (median s each).
+
+    The C is called through ctypes, whose own cost (some microseconds a call) is included.
+    """
+    memory = python.memory
+    problem, h = python.problem, python.settings.sample_time
+    x0 = memory.states[1]
+    n = python.settings.horizon
+    target, hold = np.hstack([memory.states[1:, :6], memory.states[1:, 6:]]), np.tile(memory.previous_force, (n, 1))
+
+    def preparation(controller: Nmpc) -> Callable[[], object]:
+        def run() -> None:
+            fresh = copy.deepcopy(memory)
+            fresh.next = None
+            controller.solver.prepare_next(fresh)
+
+        return run
+
+    def feedback(controller: Nmpc) -> Callable[[], object]:
+        prepared = copy.deepcopy(memory)
+        prepared.next = None
+        controller.solver.prepare_next(prepared)
+        intervals = prepared.next
+
+        def run() -> None:
+            fresh = copy.deepcopy(prepared)
+            fresh.next = copy.deepcopy(intervals)
+            controller.solver.solve(fresh, x0, controller.solver.intervals(fresh, x0, hold), target, hold)
+
+        return run
+
+    f = kalman.transition(memory.model_a[0], memory.model_b[0], h)
+    process, noise = kalman.process_noise(python.settings), kalman.measurement_noise(python.settings, None)
+    estimator = NativeEstimator(library)
+    search = NativeDelaySearch(c.solver.qp.native)
+    searched = copy.deepcopy(memory)
+    copying = _median(lambda: copy.deepcopy(memory), rounds)  # (each step piece copies the memory first)
+    pieces = {
+        "preparation (shooting, Riccati)": (
+            _median(preparation(python), rounds) - copying,
+            _median(preparation(c), rounds) - copying,
+        ),
+        "feedback (first interval, QP)": (
+            _median(feedback(python), rounds) - 2 * copying,
+            _median(feedback(c), rounds) - 2 * copying,
+        ),
+        "Kalman gain": (
+            _median(lambda: kalman.prepare_update(memory.covariance, f, process, noise), rounds),
+            _median(lambda: estimator.prepare_update(memory.covariance, f, process, noise, kalman.STATE), rounds),
+        ),
+        "delay hypotheses' predictions": (
+            _median(lambda: python._delay_search.predict(searched, problem.p, h), rounds),
+            _median(lambda: search.predict(searched), rounds),
+        ),
+    }
+    return pieces
+
+
+def _model_costs(c: Nmpc, rounds: int) -> dict[str, float]:
+    """The C's cost per call of the generated model functions (s), from calls over the whole horizon.
+
+    What a native step cannot go below: the feedback linearises one interval, the preparation
+    ``relinearise - 1`` more, the other intervals' end states and the Riccati stages.
+    """
+    native, memory = c.solver.qp.native, copy.deepcopy(c.memory)
+    n = c.settings.horizon
+    intervals = c.solver.shooting.at_points(memory.plan, memory.states)
+    every = np.arange(n)
+    a_rest, b_rest = memory.model_a[1:], memory.model_b[1:]
+    return {
+        "nmpc_stage (frozen sensitivities)": _median(
+            lambda: native.linearise(intervals, memory, every, False, memory.disturbance), rounds
+        )
+        / n,
+        "nmpc_exact_stage (a first step's)": _median(
+            lambda: native.linearise(intervals, memory, every, True, memory.disturbance), rounds
+        )
+        / n,
+        "nmpc_interval (an end state)": _median(lambda: native.ends(intervals, every, memory.disturbance), rounds) / n,
+        "nmpc_lq_matrix (a Riccati stage)": _median(
+            lambda: native.riccati_matrices(memory.terminal_weight, a_rest, b_rest), rounds
+        )
+        / (n - 1),
+    }
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print the comparison (see the module's docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -53,7 +155,7 @@ def main(argv: list[str] | None = None) -> None:
     if library is None:
         raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
     try:
-        compile_rti(COMPILE_CACHE)
+        rti = compile_rti(COMPILE_CACHE)
     except DaqpUnavailableError as error:
         raise SystemExit(f"error: {error}") from error
     functions, plant_step = NmpcFunctions.load(str(library)), compiled_plant_step()
@@ -63,6 +165,7 @@ def main(argv: list[str] | None = None) -> None:
         times: dict[str, list[np.ndarray]] = {name: [] for name in solvers}
         solves: dict[str, list[float]] = {name: [] for name in solvers}
         rms: dict[str, float] = {}
+        controllers: dict[str, Nmpc] = {}
         for _ in range(args.rounds):
             for name, solver in solvers.items():
                 extra = {} if solver is None else {"solver": solver}
@@ -71,12 +174,21 @@ def main(argv: list[str] | None = None) -> None:
                 times[name].append(run["times"][1:])  # (the first step is the prepared one)
                 solves[name].append(_solve_time(controller, 50))
                 rms[name] = run["rms"]
+                controllers[name] = controller
         for name in solvers:
             step = np.concatenate(times[name]) * 1e3
             print(
                 f"  {case:>9} {name:>6}: median {np.median(step):.3f}  p99 {np.percentile(step, 99):.3f}  "
                 f"max {step.max():.3f}  QP stage {np.median(solves[name]) * 1e3:.3f}  RMS {rms[name] * 1e3:.5f} mm"
             )
+        if case == "tracking":
+            print("  the pieces of a tracking step (ms, median; the C through ctypes):")
+            for piece, (in_python, in_c) in _pieces(controllers["python"], controllers["c"], rti, 200).items():
+                ratio = in_python / in_c
+                print(f"    {piece:>32}: python {in_python * 1e3:.4f}  c {in_c * 1e3:.4f}  ratio {ratio:.1f} x")
+            print("  the generated model functions in the C (us per call):")
+            for function, cost in _model_costs(controllers["c"], 100).items():
+                print(f"    {function:>34}: {cost * 1e6:.1f}")
         python, c = (np.concatenate(times[n]) for n in solvers)
         ratio = np.median(python) / np.median(c)
         qp_ratio = np.median(solves["python"]) / np.median(solves["c"])
