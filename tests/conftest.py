@@ -188,7 +188,7 @@ def nmpc_closed_loop(
         measurements.append(state)
         state = measurements[max(0, len(measurements) - 1 - sensor_delay)]
         result = controller.step(state, pose[0], rate[0])
-        delays.append(int(controller.memory.loop_delay))
+        delays.append(int(controller.memory.loop_delay) if hasattr(controller, "memory") else -1)  # (C: none)
         if not jacobi:
             acting = result.force
         plant.step(acting, STEP, np.zeros(6) if wrench is None else wrench(k * STEP))

@@ -201,7 +201,7 @@ static int make_force_hessian(RtiSolver *s, int has_previous) {
 static int largest_work(RtiSolver *s) {
     static const GeneratedWork works[] = {nmpc_stage_work,     nmpc_exact_stage_work, nmpc_interval_work,
                                           nmpc_legs_work,      nmpc_lq_matrix_work,   nmpc_lq_vector_work,
-                                          nmpc_lq_forward_work};
+                                          nmpc_lq_forward_work, nmpc_hold_work};
     casadi_int most[4] = {0, 0, 0, 0}, sizes[4];
     size_t k;
     int i;
@@ -425,6 +425,25 @@ void rti_interval(RtiSolver *s, const double *x, const double *u, double *x_next
     const double *in[4] = {x, u, s->params, &s->h};
     double *out[1] = {x_next};
     call(s, nmpc_interval, in, 4, out, 1);
+}
+
+void rti_leg(RtiSolver *s, const double *x, double *lengths, double *jacobian) {
+    double columns[N_U * N_U];
+    const double *in[2] = {x, s->params};
+    double *out[2] = {lengths, columns};
+    call(s, nmpc_legs, in, 2, out, 2);
+    from_columns(jacobian, columns, N_U, N_U);
+}
+
+void rti_hold(RtiSolver *s, const double *pose, const double *rate, const double *acceleration, double *force) {
+    const double *in[4] = {pose, rate, acceleration, s->params};
+    double *out[1] = {force};
+    call(s, nmpc_hold, in, 4, out, 1);
+}
+
+void rti_force_range(const RtiSolver *s, double *low, double *high) {
+    memcpy(low, s->force_low, sizeof s->force_low);
+    memcpy(high, s->force_high, sizeof s->force_high);
 }
 
 void rti_rollout(RtiSolver *s, const double *x0, const double *plan, const double *disturbance, double *states) {

@@ -71,6 +71,12 @@ void rti_ends(RtiSolver *solver, int count, const int *which, const double *stat
 void rti_legs(RtiSolver *solver, const double *node_states, double *lengths, double *jacobians);
 /* One RK4 interval of the sample time from x (12) under the forces u (6, N). */
 void rti_interval(RtiSolver *solver, const double *x, const double *u, double *x_next);
+/* Leg lengths (6, m) and their Jacobian dL/dq (6 x 6) at the pose of x (12). */
+void rti_leg(RtiSolver *solver, const double *x, double *lengths, double *jacobian);
+/* The forces (6, N) that give the acceleration at the pose and rate (inverse dynamics: u_s). */
+void rti_hold(RtiSolver *solver, const double *pose, const double *rate, const double *acceleration, double *force);
+/* The hard range of every force (6 each, N; infinite where none is declared). */
+void rti_force_range(const RtiSolver *solver, double *low, double *high);
 /* The states (N x 12) of RK4 intervals from x0 under `plan` plus `disturbance`. */
 void rti_rollout(RtiSolver *solver, const double *x0, const double *plan, const double *disturbance,
                  double *states);

@@ -28,11 +28,13 @@ from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
 
 HERE = Path(__file__).parent
 RTI_SOURCES = tuple(
-    f"{stem}.{suffix}" for stem in ("nmpc_rti", "nmpc_estimate", "nmpc_search", "nmpc_linalg") for suffix in "hc"
+    f"{stem}.{suffix}"
+    for stem in ("nmpc_rti", "nmpc_estimate", "nmpc_search", "nmpc_linalg", "nmpc_controller")
+    for suffix in "hc"
 )
 """The hand-written C, beside this module: the real-time iteration, the estimator and terminal weight,
-the delay search and Anderson mixing, and the linear algebra they share."""
-RTI_FUNCTIONS = ("stage", "exact_stage", "interval", "legs", "lq_matrix", "lq_vector", "lq_forward")
+the delay search and Anderson mixing, the linear algebra they share, and the controller around them."""
+RTI_FUNCTIONS = ("stage", "exact_stage", "interval", "legs", "hold", "lq_matrix", "lq_vector", "lq_forward")
 """The :class:`NmpcFunctions` fields the C calls (as ``nmpc_<field>``)."""
 MESSAGE_SIZE = 256
 
@@ -194,6 +196,61 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     return library
 
 
+class Declared:
+    """A problem as the C reads it (:attr:`problem`), with the arrays it points into kept alive.
+
+    Parameters
+    ----------
+    problem : NmpcProblem
+        The declaration with its numbers (only :data:`COST_TERMS`: the compiled Riccati stages are theirs).
+
+    Raises
+    ------
+    ValueError
+        A declaration the C cannot take.
+
+    """
+
+    def __init__(self, problem: NmpcProblem) -> None:
+        if problem.cost_terms != COST_TERMS:
+            raise ValueError("the native real-time iteration takes the declared cost terms only (COST_TERMS)")
+        self._keep: list[np.ndarray] = []
+        terms = (_CostTerm * len(problem.cost_terms))()
+        for slot, term, weight in zip(terms, problem.cost_terms, problem.term_weights, strict=True):
+            slot.map = self._map(term.quantity)
+            slot.weight = self.held(weight)
+            slot.tracks = int(term.tracks)
+        bounds = (_Bound * len(problem.bounds))()
+        for slot, bound in zip(bounds, problem.bounds, strict=True):
+            lower, upper = problem.limits(bound)
+            slot.legs = int(bound.quantity is None)
+            slot.force_range = int(bound.quantity == FORCES and not bound.soft)
+            if bound.quantity is not None:
+                slot.map = self._map(bound.quantity)
+            slot.lower, slot.upper = self.held(lower), self.held(upper)
+            slot.slack_weight = self.held(problem.values(bound.slack_weight)) if bound.soft else _DOUBLES()
+        self._structures = (terms, bounds)
+        self.problem = _Problem(
+            problem.horizon,
+            problem.settings.sample_time,
+            problem.p.size,
+            self.held(problem.p),
+            len(terms),
+            terms,
+            len(bounds),
+            bounds,
+        )
+
+    def held(self, values: np.ndarray) -> _DOUBLES:
+        """A pointer to a copy of ``values`` that lives as long as this object."""
+        array = np.ascontiguousarray(values, dtype=np.float64)
+        self._keep.append(array)
+        return _pointer(array)
+
+    def _map(self, quantity: StageMap) -> _Map:
+        return _Map(quantity.size, self.held(quantity.c_x), self.held(quantity.c_u), self.held(quantity.c_v))
+
+
 class NativeRti:
     """The C real-time iteration for one problem, called on numpy arrays laid out as the Python controller's.
 
@@ -212,39 +269,12 @@ class NativeRti:
     """
 
     def __init__(self, library: Path, problem: NmpcProblem) -> None:
-        if problem.cost_terms != COST_TERMS:
-            raise ValueError("the native real-time iteration takes the declared cost terms only (COST_TERMS)")
+        declared = Declared(problem)  # (the C copies what it needs)
         self.library = _bind(ctypes.CDLL(str(library)))
         self.problem = problem
         self.n = problem.horizon
-        self._keep: list[np.ndarray] = []  # the declaration's arrays, alive while the C copies them
-        terms = (_CostTerm * len(problem.cost_terms))()
-        for slot, term, weight in zip(terms, problem.cost_terms, problem.term_weights, strict=True):
-            slot.map = self._map(term.quantity)
-            slot.weight = self._held(weight)
-            slot.tracks = int(term.tracks)
-        bounds = (_Bound * len(problem.bounds))()
-        for slot, bound in zip(bounds, problem.bounds, strict=True):
-            lower, upper = problem.limits(bound)
-            slot.legs = int(bound.quantity is None)
-            slot.force_range = int(bound.quantity == FORCES and not bound.soft)
-            if bound.quantity is not None:
-                slot.map = self._map(bound.quantity)
-            slot.lower, slot.upper = self._held(lower), self._held(upper)
-            slot.slack_weight = self._held(problem.values(bound.slack_weight)) if bound.soft else _DOUBLES()
-        declared = _Problem(
-            self.n,
-            problem.settings.sample_time,
-            problem.p.size,
-            self._held(problem.p),
-            len(terms),
-            terms,
-            len(bounds),
-            bounds,
-        )
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
-        self._solver = self.library.rti_new(ctypes.byref(declared), message, MESSAGE_SIZE)
-        self._keep.clear()
+        self._solver = self.library.rti_new(ctypes.byref(declared.problem), message, MESSAGE_SIZE)
         if not self._solver:
             raise ValueError(message.value.decode() or "the native real-time iteration could not be made")
         self._forces = np.zeros(6 * self.n)
@@ -259,14 +289,6 @@ class NativeRti:
     def solver(self) -> int:
         """The C solver's address (for the other C functions of the library that take it)."""
         return self._solver
-
-    def _held(self, values: np.ndarray) -> _DOUBLES:
-        array = np.ascontiguousarray(values, dtype=np.float64)
-        self._keep.append(array)
-        return _pointer(array)
-
-    def _map(self, quantity: StageMap) -> _Map:
-        return _Map(quantity.size, self._held(quantity.c_x), self._held(quantity.c_u), self._held(quantity.c_v))
 
     @staticmethod
     def _indices(which: np.ndarray) -> ctypes.Array:

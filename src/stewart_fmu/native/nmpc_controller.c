@@ -1,0 +1,669 @@
+/* The NMPC controller in C (nmpc_controller.h), step for step as control/nmpc.py's Nmpc. */
+#include "nmpc_controller.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "nmpc_estimate.h"
+#include "nmpc_linalg.h"
+#include "nmpc_search.h"
+
+#define FORCES_KEPT 11           /* forces given out that are kept (the largest fixed input_delay is 10) */
+#define MAX_REFERENCE_RATE 10.0  /* m/s, rad/s */
+#define CONVERGED_CHANGE 1e-10   /* a first step's plan is converged when nothing moves more (N, SI) */
+#define MAX_ITERATIONS 100       /* QPs a first step may run */
+#define KZ KALMAN_SIZE
+
+static const char *const REFERENCE_NAMES[12] = {"x_ref",      "y_ref",      "z_ref",     "roll_ref",
+                                                "pitch_ref",  "yaw_ref",    "vx_ref",    "vy_ref",
+                                                "vz_ref",     "droll_ref",  "dpitch_ref", "dyaw_ref"};
+static const char *const STATE_NAMES[12] = {"x", "y", "z", "roll", "pitch", "yaw",
+                                            "vx", "vy", "vz", "droll", "dpitch", "dyaw"};
+static const char *const RATE_UNITS[6] = {"m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"};
+
+/* One step's intervals at their linearisation points (control/intervals.py). */
+typedef struct {
+    double *plan, *states, *ends, *lengths, *leg_jacobians, *values, *gains, *inverses;
+    int has_riccati;
+} Intervals;
+
+struct NmpcController {
+    RtiSolver *solver;
+    NmpcNumbers numbers;
+    double *tables; /* the numbers' matrices, copied */
+    int n;
+    double h, force_low[6], force_high[6], change_low[6], change_high[6];
+    int has_change;
+    Anderson *mixing;
+    /* the memory (control/nmpc_memory.py); has_* where Python has None */
+    double *plan, *states, *model_a, *model_b;
+    int has_plan, has_models, cursor, has_next;
+    Intervals next, iterate; /* the prepared (then the step's) intervals; a first step's iterates */
+    double previous_force[6], previous_rate_ref[6], previous_acceleration_ref[6], measured[12];
+    int has_previous_force, has_previous_rate, has_previous_acceleration, has_measured;
+    double predicted_state[12], predicted_transition[144], predicted_sensitivity[72], predicted_inverse[72];
+    int has_prediction, has_inverse;
+    double bias[6], disturbance[6], estimate[KZ], covariance[KZ * KZ], gain[KZ * 12];
+    int has_estimate, has_covariance, has_gain;
+    double forces_out[FORCES_KEPT * 6];
+    int loop_delay, reference_lag;
+    DelaySearch search;
+    int has_search;
+    double hypothesis_predictions[HYPOTHESES * 12];
+    int has_hypotheses;
+    double terminal[144];
+    int has_terminal;
+    /* scratch */
+    double *answer_forces, *answer_predicted, *mixed, *image, *previous_iterate, *hold, *own_hold, *target;
+    double *pose_preview, *rate_preview, *acceleration_preview, *shifted_plan, *shifted_states;
+    int *which;
+};
+
+static void say(char *message, size_t size, const char *format, ...) {
+    va_list args;
+    if (!message || !size) return;
+    va_start(args, format);
+    vsnprintf(message, size, format, args);
+    va_end(args);
+}
+
+static double clip(double value, double low, double high) { return value < low ? low : (value > high ? high : value); }
+
+static int make_intervals(Intervals *v, int n) {
+    v->plan = malloc(sizeof(double) * (size_t)n * 6);
+    v->states = malloc(sizeof(double) * (size_t)(n + 1) * 12);
+    v->ends = malloc(sizeof(double) * (size_t)n * 12);
+    v->lengths = malloc(sizeof(double) * (size_t)n * 6);
+    v->leg_jacobians = malloc(sizeof(double) * (size_t)n * 36);
+    v->values = malloc(sizeof(double) * (size_t)18 * 18 * n);
+    v->gains = malloc(sizeof(double) * (size_t)6 * 18 * n);
+    v->inverses = malloc(sizeof(double) * (size_t)6 * 6 * n);
+    v->has_riccati = 0;
+    return !(v->plan && v->states && v->ends && v->lengths && v->leg_jacobians && v->values && v->gains &&
+             v->inverses);
+}
+
+static void free_intervals(Intervals *v) {
+    free(v->plan);
+    free(v->states);
+    free(v->ends);
+    free(v->lengths);
+    free(v->leg_jacobians);
+    free(v->values);
+    free(v->gains);
+    free(v->inverses);
+}
+
+NmpcController *nmpc_new(const RtiProblem *problem, const NmpcNumbers *numbers, char *message, size_t size) {
+    NmpcController *c = calloc(1, sizeof *c);
+    int n = problem->horizon, k;
+    double *cursor;
+    if (!c) return NULL;
+    c->solver = rti_new(problem, message, size);
+    if (!c->solver) {
+        free(c);
+        return NULL;
+    }
+    c->n = n;
+    c->h = problem->sample_time;
+    c->numbers = *numbers;
+    c->tables = cursor = malloc(sizeof(double) * (3 * KZ * KZ + 12 * 12 * 2 + 36));
+    c->mixing = anderson_new(18 * n, 5, 0.5);
+    if (!c->tables || !c->mixing) goto no_memory;
+#define COPY(field, count)                                                   \
+    do {                                                                     \
+        memcpy(cursor, numbers->field, sizeof(double) * (size_t)(count));     \
+        c->numbers.field = cursor;                                           \
+        cursor += (count);                                                   \
+    } while (0)
+    COPY(process, KZ * KZ);
+    COPY(initial_covariance, KZ * KZ);
+    COPY(state_noise, 144);
+    COPY(state_weight, 144);
+    COPY(force_weight, 36);
+#undef COPY
+    c->has_change = numbers->change_low != NULL;
+    for (k = 0; k < 6 && c->has_change; ++k) {
+        c->change_low[k] = numbers->change_low[k];
+        c->change_high[k] = numbers->change_high[k];
+    }
+    c->numbers.change_low = c->numbers.change_high = NULL;
+    rti_force_range(c->solver, c->force_low, c->force_high);
+    c->plan = malloc(sizeof(double) * (size_t)n * 6);
+    c->states = malloc(sizeof(double) * (size_t)(n + 1) * 12);
+    c->model_a = malloc(sizeof(double) * (size_t)n * 144);
+    c->model_b = malloc(sizeof(double) * (size_t)n * 72);
+    c->answer_forces = malloc(sizeof(double) * (size_t)n * 6);
+    c->answer_predicted = malloc(sizeof(double) * (size_t)n * 12);
+    c->mixed = malloc(sizeof(double) * (size_t)n * 18);
+    c->image = malloc(sizeof(double) * (size_t)n * 18);
+    c->previous_iterate = malloc(sizeof(double) * (size_t)n * 18);
+    c->hold = malloc(sizeof(double) * (size_t)n * 6);
+    c->own_hold = malloc(sizeof(double) * (size_t)n * 6);
+    c->target = malloc(sizeof(double) * (size_t)n * 12);
+    c->pose_preview = malloc(sizeof(double) * (size_t)n * 6);
+    c->rate_preview = malloc(sizeof(double) * (size_t)n * 6);
+    c->acceleration_preview = malloc(sizeof(double) * (size_t)n * 6);
+    c->shifted_plan = malloc(sizeof(double) * (size_t)n * 6);
+    c->shifted_states = malloc(sizeof(double) * (size_t)(n + 1) * 12);
+    c->which = malloc(sizeof(int) * (size_t)n);
+    if (make_intervals(&c->next, n) || make_intervals(&c->iterate, n) || !c->plan || !c->states || !c->model_a ||
+        !c->model_b || !c->answer_forces || !c->answer_predicted || !c->mixed || !c->image ||
+        !c->previous_iterate || !c->hold || !c->own_hold || !c->target || !c->pose_preview || !c->rate_preview ||
+        !c->acceleration_preview || !c->shifted_plan || !c->shifted_states || !c->which)
+        goto no_memory;
+    c->loop_delay = c->reference_lag = -1;
+    return c;
+no_memory:
+    nmpc_free(c);
+    say(message, size, "not enough memory for the NMPC with horizon %d", n);
+    return NULL;
+}
+
+void nmpc_free(NmpcController *c) {
+    if (!c) return;
+    rti_free(c->solver);
+    anderson_free(c->mixing);
+    free_intervals(&c->next);
+    free_intervals(&c->iterate);
+    free(c->tables);
+    free(c->plan);
+    free(c->states);
+    free(c->model_a);
+    free(c->model_b);
+    free(c->answer_forces);
+    free(c->answer_predicted);
+    free(c->mixed);
+    free(c->image);
+    free(c->previous_iterate);
+    free(c->hold);
+    free(c->own_hold);
+    free(c->target);
+    free(c->pose_preview);
+    free(c->rate_preview);
+    free(c->acceleration_preview);
+    free(c->shifted_plan);
+    free(c->shifted_states);
+    free(c->which);
+    free(c);
+}
+
+/* -- the shooting (control/shooting.py) over the controller's buffers -------------------------- */
+static void forget_models(NmpcController *c) {
+    c->has_models = 0;
+    c->cursor = 0;
+    c->has_next = 0;
+}
+
+/* Intervals at plan (N x 6) and states ((N + 1) x 12): the legs at nodes 1..N, no end states yet. */
+static void at_points(NmpcController *c, Intervals *v, const double *plan, const double *states) {
+    int k;
+    if (v->plan != plan) memcpy(v->plan, plan, sizeof(double) * (size_t)c->n * 6);
+    if (v->states != states) memcpy(v->states, states, sizeof(double) * (size_t)(c->n + 1) * 12);
+    for (k = 0; k < c->n * 12; ++k) v->ends[k] = NAN;
+    rti_legs(c->solver, v->states + 12, v->lengths, v->leg_jacobians);
+    v->has_riccati = 0;
+}
+
+static void linearise_every(NmpcController *c, Intervals *v, const double *plan, const double *states, int exact) {
+    int j;
+    c->has_models = 1;
+    at_points(c, v, plan, states);
+    for (j = 0; j < c->n; ++j) c->which[j] = j;
+    rti_linearise(c->solver, c->n, c->which, v->states, v->plan, c->disturbance, exact, v->ends, c->model_a,
+                  c->model_b);
+}
+
+/* The points to linearise at from x0 when none were prepared (Shooting.points), into the shifted buffers. */
+static void points(NmpcController *c, const double *x0, const double *hold) {
+    int n = c->n, j, k;
+    memcpy(c->shifted_states, x0, sizeof(double) * 12);
+    if (!c->has_plan) {
+        for (j = 0; j < n; ++j)
+            for (k = 0; k < 6; ++k) c->shifted_plan[6 * j + k] = clip(hold[6 * j + k], c->force_low[k], c->force_high[k]);
+        rti_rollout(c->solver, x0, c->shifted_plan, c->disturbance, c->shifted_states + 12);
+        return;
+    }
+    memcpy(c->shifted_plan, c->plan + 6, sizeof(double) * (size_t)(n - 1) * 6);
+    memcpy(c->shifted_plan + 6 * (n - 1), c->plan + 6 * (n - 1), sizeof(double) * 6);
+    memcpy(c->shifted_states + 12, c->states + 24, sizeof(double) * (size_t)(n - 1) * 12);
+    memcpy(c->shifted_states + 12 * n, c->states + 12 * n, sizeof(double) * 12);
+}
+
+/* -- the solver's phases (control/rti.py) ---------------------------------------------------------- */
+static void solver_prepare_next(NmpcController *c) {
+    int n = c->n, fresh = c->numbers.relinearise < n ? c->numbers.relinearise : n, count = fresh - 1, k, j;
+    int *kept;
+    if (c->has_next || !c->has_plan || !c->has_models) return;
+    memmove(c->model_a, c->model_a + 144, sizeof(double) * (size_t)(n - 1) * 144);
+    memmove(c->model_b, c->model_b + 72, sizeof(double) * (size_t)(n - 1) * 72);
+    memcpy(c->shifted_plan, c->plan + 6, sizeof(double) * (size_t)(n - 1) * 6);
+    memcpy(c->shifted_plan + 6 * (n - 1), c->plan + 6 * (n - 1), sizeof(double) * 6);
+    memcpy(c->shifted_states, c->states + 12, sizeof(double) * (size_t)n * 12);
+    memcpy(c->shifted_states + 12 * n, c->states + 12 * n, sizeof(double) * 12);
+    at_points(c, &c->next, c->shifted_plan, c->shifted_states);
+    for (k = 0; k < count; ++k) c->which[k] = (c->cursor + k) % (n - 1) + 1;
+    if (count > 0) c->cursor = c->which[count - 1];
+    rti_linearise(c->solver, count, c->which, c->next.states, c->next.plan, c->disturbance, 0, c->next.ends,
+                  c->model_a, c->model_b);
+    kept = c->which + count; /* the others' end states, without sensitivities */
+    {
+        int m = 0;
+        for (j = 1; j < n; ++j) {
+            int fresh_one = 0;
+            for (k = 0; k < count; ++k) fresh_one |= c->which[k] == j;
+            if (!fresh_one) kept[m++] = j;
+        }
+        if (m) rti_ends(c->solver, m, kept, c->next.states, c->next.plan, c->disturbance, c->next.ends);
+    }
+    c->has_next = 1;
+    if (c->has_terminal) {
+        rti_riccati_matrices(c->solver, c->terminal, c->model_a + 144, c->model_b + 72, c->next.values,
+                             c->next.gains, c->next.inverses);
+        c->next.has_riccati = 1;
+    }
+}
+
+/* The step's intervals: as prepared with the first linearised now from x0, else all now (cold). */
+static void step_intervals(NmpcController *c, const double *x0, const double *hold) {
+    if (c->has_next) {
+        int first = 0;
+        c->has_next = 0;
+        memcpy(c->next.states, x0, sizeof(double) * 12);
+        rti_linearise(c->solver, 1, &first, c->next.states, c->next.plan, c->disturbance, 0, c->next.ends,
+                      c->model_a, c->model_b);
+        return;
+    }
+    points(c, x0, hold);
+    linearise_every(c, &c->next, c->shifted_plan, c->shifted_states, 0);
+}
+
+static int qp_solve(NmpcController *c, const Intervals *v, const double *x0, char *message, size_t size) {
+    RtiStep step;
+    int stage;
+    step.x0 = x0;
+    step.plan = v->plan;
+    step.states = v->states;
+    step.ends = v->ends;
+    step.lengths = v->lengths;
+    step.leg_jacobians = v->leg_jacobians;
+    step.values = v->has_riccati ? v->values : NULL;
+    step.gains = v->has_riccati ? v->gains : NULL;
+    step.inverses = v->has_riccati ? v->inverses : NULL;
+    step.model_a = c->model_a;
+    step.model_b = c->model_b;
+    step.terminal = c->terminal;
+    step.previous_force = c->has_previous_force ? c->previous_force : NULL;
+    step.bias = c->bias;
+    step.target = c->target;
+    step.hold = c->own_hold;
+    return rti_solve(c->solver, &step, c->answer_forces, c->answer_predicted, &stage, message, size);
+}
+
+/* SQP iterations until the plan is a fixed point (RealTimeIteration.solve_converged). 0 with the answer
+   in answer_*, or 1 (no answer); message: why not converged or failed. */
+static int solve_converged(NmpcController *c, const double *x0, int budget, int *done, char *message, size_t size) {
+    int n = c->n, unknowns = 18 * n, k;
+    char why[RTI_MESSAGE];
+    anderson_free(c->mixing);
+    c->mixing = anderson_new(unknowns, 5, 0.5);
+    if (!c->mixing) {
+        say(message, size, "no memory for the first step's iteration");
+        return 1;
+    }
+    if (qp_solve(c, &c->next, x0, message, size)) {
+        *done = 1;
+        return 1;
+    }
+    memcpy(c->previous_iterate, c->next.plan, sizeof(double) * (size_t)n * 6);
+    memcpy(c->previous_iterate + 6 * n, c->next.states + 12, sizeof(double) * (size_t)n * 12);
+    *done = 1;
+    for (;;) {
+        double change = 0.0;
+        memcpy(c->image, c->answer_forces, sizeof(double) * (size_t)n * 6);
+        memcpy(c->image + 6 * n, c->answer_predicted, sizeof(double) * (size_t)n * 12);
+        for (k = 0; k < unknowns; ++k) {
+            double d = fabs(c->image[k] - c->previous_iterate[k]);
+            if (d > change || isnan(d)) change = d;
+        }
+        if (change <= CONVERGED_CHANGE) return 0;
+        if (*done == budget) {
+            if (budget < MAX_ITERATIONS) return 0;
+            say(message, size, "the first plan did not converge in %d iterations (last change %.3g)", *done, change);
+            return 0;
+        }
+        if (anderson_next(c->mixing, c->previous_iterate, c->image, c->mixed)) {
+            say(message, size, "no memory for the first step's iteration");
+            return 0;
+        }
+        memcpy(c->previous_iterate, c->mixed, sizeof(double) * (size_t)unknowns);
+        memcpy(c->iterate.states, x0, sizeof(double) * 12);
+        memcpy(c->iterate.states + 12, c->mixed + 6 * n, sizeof(double) * (size_t)n * 12);
+        linearise_every(c, &c->iterate, c->mixed, c->iterate.states, 1);
+        {
+            double *forces = c->answer_forces, *predicted = c->answer_predicted;
+            double *kept_forces = c->image, *kept_predicted = c->image + 6 * n; /* the last answer, kept */
+            memcpy(kept_forces, forces, sizeof(double) * (size_t)n * 6);
+            memcpy(kept_predicted, predicted, sizeof(double) * (size_t)n * 12);
+            *done += 1;
+            if (qp_solve(c, &c->iterate, x0, why, sizeof why)) {
+                memcpy(forces, kept_forces, sizeof(double) * (size_t)n * 6);
+                memcpy(predicted, kept_predicted, sizeof(double) * (size_t)n * 12);
+                say(message, size, "iteration %d of the first plan failed (%s): kept the one before", *done, why);
+                return 0;
+            }
+        }
+    }
+}
+
+/* -- the controller (control/nmpc.py) ---------------------------------------------------------------- */
+static void one_interval(NmpcController *c, const double *state, const double *force, const double *disturbance,
+                         double *end, double *a, double *b) {
+    double u[6], plan[6], ends[12];
+    int k, first = 0;
+    for (k = 0; k < 6; ++k) {
+        plan[k] = force[k];
+        u[k] = disturbance[k];
+    }
+    rti_linearise(c->solver, 1, &first, state, plan, u, 0, ends, a, b);
+    memcpy(end, ends, sizeof ends);
+}
+
+static int check_reference(NmpcController *c, const double *reference, char *message, size_t size) {
+    double x[12] = {0}, lengths[6], jacobian[36];
+    int k;
+    for (k = 0; k < 6; ++k)
+        if (fabs(reference[6 + k]) > MAX_REFERENCE_RATE) {
+            say(message, size, "%s = %g %s is out of range; allowed range [-%g, %g] %s", REFERENCE_NAMES[6 + k],
+                reference[6 + k], RATE_UNITS[k], MAX_REFERENCE_RATE, MAX_REFERENCE_RATE, RATE_UNITS[k]);
+            return 1;
+        }
+    memcpy(x, reference, sizeof(double) * 6);
+    rti_leg(c->solver, x, lengths, jacobian);
+    for (k = 0; k < 6; ++k)
+        if (!(lengths[k] >= c->numbers.leg_min && lengths[k] <= c->numbers.leg_max)) {
+            say(message, size,
+                "the reference pose (x_ref .. yaw_ref = [%.4g, %.4g, %.4g, %.4g, %.4g, %.4g]) is outside the "
+                "workspace: leg %d would be %.4g m long; allowed stroke [%g, %g] m",
+                reference[0], reference[1], reference[2], reference[3], reference[4], reference[5], k + 1, lengths[k],
+                c->numbers.leg_min, c->numbers.leg_max);
+            return 1;
+        }
+    return 0;
+}
+
+static void begin(NmpcController *c) {
+    int delay;
+    c->reference_lag = 0; /* (no reference set in initialization: the preparation is not here yet) */
+    delay = c->numbers.input_delay >= 0 ? c->numbers.input_delay : c->reference_lag;
+    c->loop_delay = delay;
+    memset(c->forces_out, 0, sizeof c->forces_out);
+    memset(&c->search, 0, sizeof c->search);
+    c->search.found = delay;
+    c->search.candidate = -1;
+    c->has_search = 1;
+    c->has_hypotheses = 0;
+}
+
+static void change_delay(NmpcController *c, int delay) {
+    int k;
+    c->loop_delay = delay;
+    forget_models(c);
+    if (c->numbers.offset_free && c->has_search)
+        for (k = 0; k < 6; ++k) {
+            c->estimate[12 + k] = c->search.disturbances[delay * 6 + k];
+            c->estimate[18 + k] = 0.0;
+        }
+}
+
+static void learn(NmpcController *c, const double *measured) {
+    const NmpcNumbers *s = &c->numbers;
+    double limit[6], ahead[6], change[6];
+    int k, j, rows = s->rates_from_lengths ? 6 : 12;
+    int stale = c->has_measured && !memcmp(measured, c->measured, sizeof c->measured);
+    memset(c->bias, 0, sizeof c->bias);
+    if (c->has_prediction && s->bias_correction)
+        for (k = 0; k < 6; ++k) c->bias[k] = measured[k] - c->predicted_state[k];
+    for (k = 0; k < 6; ++k) limit[k] = c->force_high[k] - c->force_low[k];
+    if (!s->offset_free || !c->has_prediction || !c->has_estimate || !c->has_gain) {
+        memset(c->estimate, 0, sizeof c->estimate);
+        memcpy(c->estimate, measured, sizeof(double) * 12);
+        if (s->offset_free) {
+            memcpy(c->covariance, s->initial_covariance, sizeof c->covariance);
+            c->has_covariance = 1;
+        }
+        c->has_estimate = 1;
+    } else if (stale) {
+        memcpy(c->estimate, measured, sizeof(double) * 12);
+    } else {
+        double before[KZ], after[KZ];
+        memcpy(before, c->predicted_state, sizeof(double) * 12);
+        for (k = 0; k < 6; ++k) {
+            before[12 + k] = c->estimate[12 + k] + c->h * c->estimate[18 + k];
+            before[18 + k] = c->estimate[18 + k];
+        }
+        kalman_update(before, c->gain, rows, measured, after);
+        for (k = 0; k < 6; ++k) after[12 + k] = clip(after[12 + k], -limit[k], limit[k]);
+        memcpy(c->estimate, after, sizeof after);
+    }
+    c->has_gain = 0;
+    if (!stale && c->has_hypotheses && c->has_inverse &&
+        delay_learn(&c->search, c->hypothesis_predictions, c->predicted_inverse, measured, limit, c->h) &&
+        s->input_delay < 0)
+        change_delay(c, c->search.found);
+    c->has_hypotheses = 0;
+    memcpy(c->measured, measured, sizeof c->measured);
+    c->has_measured = 1;
+    for (k = 0; k < 6; ++k) {
+        ahead[k] = clip(c->estimate[12 + k] + c->loop_delay * c->h * c->estimate[18 + k], -limit[k], limit[k]);
+        change[k] = ahead[k] - c->disturbance[k];
+    }
+    if (c->has_next && c->has_models) /* the prepared end states, moved to first order */
+        for (j = 1; j < c->n; ++j)
+            for (k = 0; k < 12; ++k) {
+                double sum = 0.0;
+                int i;
+                for (i = 0; i < 6; ++i) sum += c->model_b[72 * j + 6 * k + i] * change[i];
+                c->next.ends[12 * j + k] += sum;
+            }
+    memcpy(c->disturbance, ahead, sizeof ahead);
+}
+
+/* The state when the next force takes effect (Nmpc._propagate), into x0. */
+static void propagate(NmpcController *c, double *x0) {
+    double state[12], next[12], a[144], b[72], disturbance[6];
+    int delay = c->loop_delay, k, i;
+    memcpy(state, c->estimate, sizeof state);
+    for (k = 0; k < delay; ++k) {
+        const double *force = c->forces_out + 6 * (FORCES_KEPT - delay + k);
+        for (i = 0; i < 6; ++i) disturbance[i] = c->estimate[12 + i] + k * c->h * c->estimate[18 + i];
+        one_interval(c, state, force, disturbance, next, a, b);
+        memcpy(state, next, sizeof state);
+        if (k == 0) {
+            memcpy(c->predicted_state, state, sizeof state);
+            memcpy(c->predicted_transition, a, sizeof a);
+            memcpy(c->predicted_sensitivity, b, sizeof b);
+            c->has_prediction = 1;
+            c->has_inverse = 0;
+        }
+    }
+    memcpy(x0, state, sizeof state);
+}
+
+static int reference_lead(const NmpcController *c) {
+    int lag = c->reference_lag > 0 ? c->reference_lag : 0, delay = c->loop_delay > 0 ? c->loop_delay : 0;
+    return lag + (lag < delay ? lag : delay);
+}
+
+static void preview(NmpcController *c, const double *reference) {
+    double acceleration[6] = {0}, jerk[6] = {0};
+    int lead = reference_lead(c), j, k;
+    if (c->has_previous_rate) {
+        for (k = 0; k < 6; ++k) acceleration[k] = (reference[6 + k] - c->previous_rate_ref[k]) / c->h;
+        if (c->has_previous_acceleration && lead)
+            for (k = 0; k < 6; ++k) jerk[k] = (acceleration[k] - c->previous_acceleration_ref[k]) / c->h;
+        memcpy(c->previous_acceleration_ref, acceleration, sizeof acceleration);
+        c->has_previous_acceleration = 1;
+    }
+    memcpy(c->previous_rate_ref, reference + 6, sizeof(double) * 6);
+    c->has_previous_rate = 1;
+    for (k = 0; k < 6; ++k) acceleration[k] += 0.5 * c->h * jerk[k];
+    for (j = 0; j < c->n; ++j) {
+        double ahead = c->h * (j + lead);
+        for (k = 0; k < 6; ++k) {
+            c->pose_preview[6 * j + k] = reference[k] + ahead * reference[6 + k] + ahead * ahead / 2 * acceleration[k] +
+                                         ahead * ahead * ahead / 6 * jerk[k];
+            c->rate_preview[6 * j + k] = reference[6 + k] + ahead * acceleration[k] + ahead * ahead / 2 * jerk[k];
+            c->acceleration_preview[6 * j + k] = acceleration[k] + ahead * jerk[k];
+        }
+    }
+}
+
+static void terminal_weight(NmpcController *c) {
+    double x[12], end[12], a[144], b[72], zero[6] = {0};
+    memcpy(x, c->pose_preview + 6 * (c->n - 1), sizeof(double) * 6);
+    memcpy(x + 6, c->rate_preview + 6 * (c->n - 1), sizeof(double) * 6);
+    memcpy(c->terminal, c->numbers.state_weight, sizeof c->terminal);
+    c->has_terminal = 1;
+    if (!c->numbers.terminal_cost) return;
+    one_interval(c, x, c->hold + 6 * (c->n - 1), zero, end, a, b);
+    if (riccati_solve(12, 6, a, b, c->numbers.state_weight, c->numbers.force_weight, 100, c->terminal))
+        memcpy(c->terminal, c->numbers.state_weight, sizeof c->terminal);
+}
+
+/* Keep a solved plan or fall back (Nmpc._apply); the status. */
+static int apply(NmpcController *c, const double *x0, int solved, double *force) {
+    int n = c->n, k;
+    if (solved) {
+        memcpy(c->plan, c->answer_forces, sizeof(double) * (size_t)n * 6);
+        memcpy(c->states, x0, sizeof(double) * 12);
+        memcpy(c->states + 12, c->answer_predicted, sizeof(double) * (size_t)n * 12);
+        c->has_plan = 1;
+        memcpy(force, c->plan, sizeof(double) * 6);
+        return 0;
+    }
+    {
+        int finite = 1;
+        for (k = 0; k < 6; ++k) finite &= isfinite(c->next.plan[k]) != 0;
+        for (k = 0; k < 6; ++k) {
+            double value = finite ? c->next.plan[k] : (c->has_previous_force ? c->previous_force[k] : 0.0);
+            value = clip(value, c->force_low[k], c->force_high[k]);
+            if (c->has_previous_force && c->has_change)
+                value = clip(value, c->previous_force[k] + c->change_low[k], c->previous_force[k] + c->change_high[k]);
+            force[k] = value;
+        }
+    }
+    memcpy(c->plan, c->next.plan, sizeof(double) * (size_t)n * 6);
+    memcpy(c->states, c->next.states, sizeof(double) * (size_t)(n + 1) * 12);
+    c->has_plan = 1;
+    return 1;
+}
+
+static void expect(NmpcController *c, const double *x0, const double *force, int solved) {
+    if (solved && c->has_models) {
+        memcpy(c->predicted_state, c->answer_predicted, sizeof(double) * 12);
+        memcpy(c->predicted_transition, c->model_a, sizeof c->predicted_transition);
+        memcpy(c->predicted_sensitivity, c->model_b, sizeof c->predicted_sensitivity);
+    } else {
+        one_interval(c, x0, force, c->disturbance, c->predicted_state, c->predicted_transition,
+                     c->predicted_sensitivity);
+    }
+    c->has_prediction = 1;
+    c->has_inverse = 0;
+}
+
+void nmpc_prepare_next(NmpcController *c) {
+    const NmpcNumbers *s = &c->numbers;
+    solver_prepare_next(c);
+    if (c->has_prediction && !c->has_inverse) {
+        double measured[72];
+        int k;
+        memcpy(measured, c->predicted_sensitivity, sizeof measured);
+        if (s->rates_from_lengths) /* a differenced rate is the mean over the sample */
+            for (k = 36; k < 72; ++k) measured[k] *= 0.5;
+        if (!linalg_pseudo_inverse(12, 6, measured, c->predicted_inverse)) c->has_inverse = 1;
+    }
+    if (s->offset_free && !c->has_gain && c->has_covariance && c->has_prediction) {
+        double f[KZ * KZ], noise[144], after[KZ * KZ];
+        int rows = s->rates_from_lengths ? 6 : 12;
+        kalman_transition(c->predicted_transition, c->predicted_sensitivity, c->h, f);
+        if (s->legs_only) {
+            double lengths[6], jacobian[36], identity[36] = {0}, inverse[36], legs[36];
+            int i, j;
+            for (i = 0; i < 6; ++i) identity[7 * i] = 1.0;
+            rti_leg(c->solver, c->predicted_state, lengths, jacobian);
+            if (linalg_solve(6, 6, jacobian, identity, inverse)) linalg_pseudo_inverse(6, 6, jacobian, inverse);
+            linalg_multiply_by_transposed(6, 6, 6, inverse, inverse, legs);
+            memset(noise, 0, sizeof noise);
+            for (i = 0; i < 6; ++i)
+                for (j = 0; j < 6; ++j) {
+                    noise[12 * i + j] = s->noise_leg * s->noise_leg * legs[6 * i + j];
+                    noise[12 * (6 + i) + 6 + j] = s->noise_leg_rate * s->noise_leg_rate * legs[6 * i + j];
+                }
+        } else {
+            memcpy(noise, s->state_noise, sizeof noise);
+        }
+        kalman_prepare_update(c->covariance, f, s->process, noise, rows, c->gain, after);
+        memcpy(c->covariance, after, sizeof after);
+        c->has_gain = 1;
+    }
+    if (!c->has_hypotheses && c->has_measured && c->has_search) {
+        delay_predict(&c->search, c->solver, c->measured, c->forces_out, FORCES_KEPT, s->rates_from_lengths,
+                      c->hypothesis_predictions);
+        c->has_hypotheses = 1;
+    }
+}
+
+int nmpc_step(NmpcController *c, const double *measured, const double *reference, double *force, int *status,
+              int *iterations, char *message, size_t size) {
+    double x0[12];
+    int k, j, first, solved;
+    if (message && size) message[0] = '\0';
+    for (k = 0; k < 24; ++k) {
+        double value = k < 12 ? measured[k] : reference[k - 12];
+        if (!isfinite(value)) { /* (as Python writes a float: nan, inf, -inf) */
+            say(message, size, "%s = %s is not finite; allowed: a finite real number",
+                k < 12 ? STATE_NAMES[k] : REFERENCE_NAMES[k - 12], isnan(value) ? "nan" : value > 0 ? "inf" : "-inf");
+            return 3;
+        }
+    }
+    if (check_reference(c, reference, message, size)) return 3;
+    nmpc_prepare_next(c); /* when the caller did not */
+    first = !c->has_previous_force;
+    if (first) begin(c);
+    learn(c, measured);
+    propagate(c, x0);
+    preview(c, reference);
+    for (j = 0; j < c->n; ++j) {
+        rti_hold(c->solver, c->pose_preview + 6 * j, c->rate_preview + 6 * j, c->acceleration_preview + 6 * j,
+                 c->hold + 6 * j);
+        for (k = 0; k < 6; ++k) c->own_hold[6 * j + k] = c->hold[6 * j + k] - c->disturbance[k];
+    }
+    step_intervals(c, x0, c->own_hold);
+    if (!c->has_terminal) terminal_weight(c);
+    for (j = 0; j < c->n; ++j)
+        for (k = 0; k < 6; ++k) {
+            c->target[12 * j + k] = c->pose_preview[6 * j + k] - c->bias[k];
+            c->target[12 * j + 6 + k] = c->rate_preview[6 * j + k];
+        }
+    *iterations = 1;
+    if (first) {
+        solved = !solve_converged(c, x0, MAX_ITERATIONS, iterations, message, size);
+    } else {
+        solved = !qp_solve(c, &c->next, x0, message, size);
+    }
+    *status = apply(c, x0, solved, force);
+    if (*status) { /* (as the Python controller says it) */
+        size_t used = message ? strlen(message) : 0;
+        if (message && used < size) snprintf(message + used, size - used, ": applied the shifted previous plan");
+    }
+    if (!c->loop_delay) expect(c, x0, force, solved);
+    memmove(c->forces_out, c->forces_out + 6, sizeof(double) * (FORCES_KEPT - 1) * 6);
+    memcpy(c->forces_out + 6 * (FORCES_KEPT - 1), force, sizeof(double) * 6);
+    memcpy(c->previous_force, force, sizeof c->previous_force);
+    c->has_previous_force = 1;
+    return 0;
+}

@@ -1,0 +1,45 @@
+/* The NMPC controller in C: the twin of control/nmpc.py's Nmpc.step and Nmpc.prepare_next
+ * around the C real-time iteration (nmpc_rti.h), estimator (nmpc_estimate.h), delay search and
+ * Anderson mixing (nmpc_search.h).
+ *
+ * Not yet here: the first step prepared in initialization (Nmpc.prepare: a first step here
+ * iterates from cold, as the Python one without a preparation does), the state from leg
+ * lengths (forward kinematics), new settings or parameters within a run, the FMU state.
+ */
+#ifndef NMPC_CONTROLLER_H
+#define NMPC_CONTROLLER_H
+
+#include <stddef.h>
+
+#include "nmpc_rti.h"
+
+/* The settings the step reads, with the numbers Python derives from them (row-major matrices). */
+typedef struct {
+    int horizon, relinearise, offset_free, bias_correction, input_delay, terminal_cost, legs_only;
+    int rates_from_lengths; /* legs_only with leg_rates_from_lengths: the filter reads the pose alone */
+    double sample_time;     /* s */
+    double leg_min, leg_max; /* the reference's legs must be within (m) */
+    double noise_leg, noise_leg_rate;
+    const double *process;            /* 24 x 24 */
+    const double *initial_covariance; /* 24 x 24 */
+    const double *state_noise;        /* 12 x 12 */
+    const double *state_weight;       /* 12 x 12: the Riccati equation's Q */
+    const double *force_weight;       /* 6 x 6: its R */
+    const double *change_low, *change_high; /* the force change's hard range (6 each), or NULL */
+} NmpcNumbers;
+
+typedef struct NmpcController NmpcController;
+
+/* A controller on the problem (the C solver's) and numbers, or NULL with why in message. */
+NmpcController *nmpc_new(const RtiProblem *problem, const NmpcNumbers *numbers, char *message, size_t size);
+void nmpc_free(NmpcController *controller);
+
+/* The feedback phase: the forces (6, N) from the measured state (12) and the reference pose and rate (12).
+   0 and the status (0 solved, 1 the shifted plan applied) with the QPs it took; else 3 and why in message
+   (bad input: the controller is unchanged). */
+int nmpc_step(NmpcController *controller, const double *measured, const double *reference, double *force,
+              int *status, int *iterations, char *message, size_t size);
+/* The preparation phase (does nothing when done already). */
+void nmpc_prepare_next(NmpcController *controller);
+
+#endif

@@ -1,0 +1,112 @@
+"""The NMPC controller in C (``nmpc_controller.c``) steers the closed loops as the Python controller does.
+
+Everything of the step is C here: the checks, the estimator, the delay search, the preview,
+the real-time iteration and the first step's converging iteration. Both controllers run the
+same loops from rest (a cold first step: the preparation in initialization is not in the C
+yet), and their forces and the plant's poses are compared at every step.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import nmpc_closed_loop
+
+from stewart_fmu.control.nmpc import Nmpc
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.errors import ParameterError
+from stewart_fmu.fmu.build import COMPILE_CACHE
+from stewart_fmu.model.compiled import c_compiler
+from stewart_fmu.native.daqp import DaqpUnavailableError
+from stewart_fmu.native.nmpc_controller import NativeNmpc
+from stewart_fmu.native.nmpc_rti import compile_rti
+
+FORCE_TOLERANCE = 1e-8
+"""N: the same algorithm, only rounding differs (issue 24's bound)."""
+POSE_TOLERANCE = 1e-9
+"""m, rad."""
+
+
+@pytest.fixture(scope="module")
+def library() -> Path:
+    if c_compiler() is None:
+        pytest.skip("no C compiler here")
+    try:
+        return compile_rti(COMPILE_CACHE)
+    except DaqpUnavailableError as error:
+        pytest.skip(str(error))
+
+
+def _runs(library: Path, functions: NmpcFunctions, settings: NmpcSettings, steps: int, **loop: object) -> list:
+    python = Nmpc(settings, functions=functions)
+    native = NativeNmpc(library, python.problem)
+    return [nmpc_closed_loop(c, "circle", steps, **loop) for c in (python, native)]
+
+
+def _gaps(python: dict, native: dict) -> tuple[np.ndarray, float]:
+    """The largest force difference at each step (N) and the largest pose difference (m, rad)."""
+    assert np.array_equal(python["status"], native["status"])
+    forces = np.abs(python["forces"] - native["forces"]).max(axis=1)
+    return forces, float(np.abs(python["poses"] - native["poses"]).max())
+
+
+@pytest.mark.parametrize(
+    ("settings", "loop"),
+    [
+        (NmpcSettings(), {"prepare_next": True}),  # tracking (and the cold first step)
+        (NmpcSettings(dF_max=1.0), {"prepare_next": True}),  # the tracking QP
+        (NmpcSettings(x_max=0.03), {"prepare_next": True}),  # the full QP with slacks
+        (NmpcSettings(offset_free=False, bias_correction=True), {"prepare_next": True}),  # the paper's bias
+        (NmpcSettings(input_delay=1), {"prepare_next": True, "jacobi": True}),  # a fixed loop delay
+        (NmpcSettings(noise_position=1e-5, noise_velocity=1e-3), {}),  # the step prepares itself
+        (NmpcSettings(legs_only=True, leg_rates_from_lengths=True, noise_leg=1e-5), {"prepare_next": True}),
+        (NmpcSettings(horizon=5, relinearise=5), {"prepare_next": True}),
+    ],
+    ids=["tracking", "force-change", "workspace", "bias", "fixed-delay", "noise", "legs", "short-horizon"],
+)
+def test_the_c_controller_steers_as_the_python_one(
+    library: Path, nmpc_functions: NmpcFunctions, settings: NmpcSettings, loop: dict
+) -> None:
+    forces, poses = _gaps(*_runs(library, nmpc_functions, settings, 150, **loop))
+    assert forces.max() <= FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart (step {forces.argmax()})"
+    assert poses <= POSE_TOLERANCE, f"poses {poses:.3g} m apart"
+
+
+def test_the_c_controller_finds_the_loop_delay_as_the_python_one(library: Path, nmpc_functions: NmpcFunctions) -> None:
+    """Jacobi order, a sensor a sample late: the delay found moves from 1 to 2 within the first steps.
+
+    While the search tells the hypotheses apart, each takes a whole one-step error as a force, so
+    rounding is amplified (1.8e-8 N measured at step 8); once settled the loops agree to rounding.
+    """
+    forces, poses = _gaps(
+        *_runs(library, nmpc_functions, NmpcSettings(), 200, prepare_next=True, jacobi=True, sensor_delay=1)
+    )
+    assert forces.max() <= 10 * FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart"
+    assert forces[100:].max() <= 1e-10, f"forces {forces[100:].max():.3g} N apart once settled"
+    assert poses <= POSE_TOLERANCE
+
+
+def test_bad_input_is_refused_with_the_pythons_message_and_changes_nothing(
+    library: Path, nmpc_functions: NmpcFunctions
+) -> None:
+    python = Nmpc(NmpcSettings(), functions=nmpc_functions)
+    native = NativeNmpc(library, python.problem)
+    home, rest = np.r_[0.0, 0.0, 0.55, np.zeros(9)], np.zeros(6)
+    bad_inputs = [
+        (np.r_[np.nan, home[1:]], home[:6], rest),
+        (home, np.r_[home[:5], np.inf], rest),
+        (home, home[:6], np.r_[0.0, 0.0, -11.0, 0.0, 0.0, 0.0]),  # too fast
+        (home, np.r_[0.0, 0.0, 2.0, 0.0, 0.0, 0.0], rest),  # unreachable
+    ]
+    for state, pose, rate in bad_inputs:
+        with pytest.raises(ParameterError) as expected:
+            python.step(state, pose, rate)
+        with pytest.raises(ParameterError) as got:
+            native.step(state, pose, rate)
+        assert str(got.value) == str(expected.value)
+    # neither remembers the refused steps: the same first step from here
+    first = [c.step(home, home[:6], rest).force for c in (python, native)]
+    np.testing.assert_allclose(first[1], first[0], rtol=0, atol=FORCE_TOLERANCE)
