@@ -41,6 +41,7 @@ bench: fmus
 	$(BIN)/python benchmarks/bench_native.py
 	$(BIN)/python benchmarks/bench_native_qp.py
 	$(BIN)/python benchmarks/bench_native_rti.py
+	$(BIN)/python benchmarks/bench_native_nmpc.py
 	$(BIN)/python benchmarks/bench_robust.py
 	$(BIN)/python benchmarks/long_run.py
 	$(BIN)/python benchmarks/bench_sweep.py
