@@ -1,9 +1,9 @@
 """The NMPC controller in C (``nmpc_controller.c``) steers the closed loops as the Python controller does.
 
 Everything of the step is C here: the checks, the estimator, the delay search, the preview,
-the real-time iteration and the first step's converging iteration. Both controllers run the
-same loops from rest (a cold first step: the preparation in initialization is not in the C
-yet), and their forces and the plant's poses are compared at every step.
+the real-time iteration, the first step solved ahead or its converging iteration. Both
+controllers run the same loops from rest, and their forces and the plant's poses are compared
+at every step.
 """
 
 from __future__ import annotations
@@ -73,6 +73,33 @@ def test_the_c_controller_steers_as_the_python_one(
     forces, poses = _gaps(*_runs(library, nmpc_functions, settings, 150, **loop))
     assert forces.max() <= FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart (step {forces.argmax()})"
     assert poses <= POSE_TOLERANCE, f"poses {poses:.3g} m apart"
+
+
+@pytest.mark.parametrize("jacobi", [False, True], ids=["gauss-seidel", "jacobi"])
+def test_the_first_step_prepared_ahead_is_the_pythons_in_both_orders(
+    library: Path, nmpc_functions: NmpcFunctions, jacobi: bool
+) -> None:
+    """Prepared as the FMU prepares it: Jacobi order's first step is the one solved ahead, Gauss-Seidel's
+    starts from the plan solved for its order and runs one QP (``first_step_qps``)."""
+    runs = _runs(library, nmpc_functions, NmpcSettings(), 120, prepare=True, prepare_next=True, jacobi=jacobi)
+    forces, poses = _gaps(*runs)
+    assert forces.max() <= FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart (step {forces.argmax()})"
+    assert poses <= POSE_TOLERANCE
+
+
+def test_a_first_step_with_other_inputs_than_prepared_starts_from_the_guess(
+    library: Path, nmpc_functions: NmpcFunctions
+) -> None:
+    python = Nmpc(NmpcSettings(), functions=nmpc_functions)
+    native = NativeNmpc(library, python.problem)
+    home, rest = np.r_[0.0, 0.0, 0.55, np.zeros(9)], np.zeros(6)
+    moved = home + np.r_[1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, np.zeros(5)]  # not the state prepared for
+    steps = []
+    for controller in (python, native):
+        controller.prepare(home, home[:6], rest)
+        steps.append([controller.step(moved, home[:6] + 1e-4, rest) for _ in range(1)][0])
+    assert steps[1].iterations == steps[0].iterations
+    np.testing.assert_allclose(steps[1].force, steps[0].force, rtol=0, atol=FORCE_TOLERANCE)
 
 
 def test_the_c_controller_finds_the_loop_delay_as_the_python_one(library: Path, nmpc_functions: NmpcFunctions) -> None:

@@ -30,18 +30,12 @@ typedef struct {
     int has_riccati;
 } Intervals;
 
-struct NmpcController {
-    RtiSolver *solver;
-    NmpcNumbers numbers;
-    double *tables; /* the numbers' matrices, copied */
-    int n;
-    double h, force_low[6], force_high[6], change_low[6], change_high[6];
-    int has_change;
-    Anderson *mixing;
-    /* the memory (control/nmpc_memory.py); has_* where Python has None */
-    double *plan, *states, *model_a, *model_b;
-    int has_plan, has_models, cursor, has_next;
-    Intervals next, iterate; /* the prepared (then the step's) intervals; a first step's iterates */
+/* What the controller remembers from one step to the next (control/nmpc_memory.py) but the arrays
+   sized by the horizon, which are in the controller's block: a plain struct, so that a copy of it and
+   of the block is a copy of the memory (the prepared first step, an FMU state). has_* where Python
+   has None. */
+typedef struct {
+    int has_plan, has_models, cursor, has_next, next_riccati;
     double previous_force[6], previous_rate_ref[6], previous_acceleration_ref[6], measured[12];
     int has_previous_force, has_previous_rate, has_previous_acceleration, has_measured;
     double predicted_state[12], predicted_transition[144], predicted_sensitivity[72], predicted_inverse[72];
@@ -56,11 +50,41 @@ struct NmpcController {
     int has_hypotheses;
     double terminal[144];
     int has_terminal;
+    double initial_reference[12];
+    int has_initial_reference;
+} Memory;
+
+/* A first step solved ahead (Nmpc.prepare): its inputs, result, the memory it left, and by the
+   reference's lag (1: Jacobi order, 0: Gauss-Seidel) the plan and states another first step starts from. */
+typedef struct {
+    int ready, status, iterations, has_guess[2];
+    double inputs[24], force[6];
+    char message[RTI_MESSAGE];
+    Memory memory;
+} Prepared;
+
+struct NmpcController {
+    RtiSolver *solver;
+    NmpcNumbers numbers;
+    double *tables; /* the numbers' matrices, copied */
+    int n;
+    size_t block_size; /* doubles in the memory's block */
+    double h, force_low[6], force_high[6], change_low[6], change_high[6];
+    int has_change;
+    Anderson *mixing;
+    Memory m;
+    double *block; /* the memory's arrays: */
+    double *plan, *states, *model_a, *model_b;
+    Intervals next, iterate; /* the prepared (then the step's) intervals (in the block); a first step's iterates */
+    Prepared prepared;
+    double *prepared_block, *guess_plan[2], *guess_states[2];
     /* scratch */
     double *answer_forces, *answer_predicted, *mixed, *image, *previous_iterate, *hold, *own_hold, *target;
     double *pose_preview, *rate_preview, *acceleration_preview, *shifted_plan, *shifted_states;
     int *which;
 };
+
+static void start_from(NmpcController *c, const double *initial_reference);
 
 static void say(char *message, size_t size, const char *format, ...) {
     va_list args;
@@ -68,6 +92,14 @@ static void say(char *message, size_t size, const char *format, ...) {
     va_start(args, format);
     vsnprintf(message, size, format, args);
     va_end(args);
+}
+
+/* Whether two arrays hold the same numbers (numpy's array_equal: 0.0 and -0.0 are the same). */
+static int same(const double *a, const double *b, int count) {
+    int k;
+    for (k = 0; k < count; ++k)
+        if (a[k] != b[k]) return 0;
+    return 1;
 }
 
 static double clip(double value, double low, double high) { return value < low ? low : (value > high ? high : value); }
@@ -132,10 +164,30 @@ NmpcController *nmpc_new(const RtiProblem *problem, const NmpcNumbers *numbers, 
     }
     c->numbers.change_low = c->numbers.change_high = NULL;
     rti_force_range(c->solver, c->force_low, c->force_high);
-    c->plan = malloc(sizeof(double) * (size_t)n * 6);
-    c->states = malloc(sizeof(double) * (size_t)(n + 1) * 12);
-    c->model_a = malloc(sizeof(double) * (size_t)n * 144);
-    c->model_b = malloc(sizeof(double) * (size_t)n * 72);
+    /* the memory's arrays, one block: plan, states, models, the prepared intervals */
+    c->block_size = (size_t)n * (6 + 144 + 72) + (size_t)(n + 1) * 12 + (size_t)n * (6 + 12 + 6 + 36) +
+                    (size_t)(n + 1) * 12 + (size_t)n * (18 * 18 + 6 * 18 + 36);
+    c->block = calloc(c->block_size, sizeof(double));
+    c->prepared_block = calloc(c->block_size, sizeof(double));
+    if (!c->block || !c->prepared_block) goto no_memory;
+    cursor = c->block;
+    c->plan = cursor, cursor += n * 6;
+    c->states = cursor, cursor += (n + 1) * 12;
+    c->model_a = cursor, cursor += n * 144;
+    c->model_b = cursor, cursor += n * 72;
+    c->next.plan = cursor, cursor += n * 6;
+    c->next.states = cursor, cursor += (n + 1) * 12;
+    c->next.ends = cursor, cursor += n * 12;
+    c->next.lengths = cursor, cursor += n * 6;
+    c->next.leg_jacobians = cursor, cursor += n * 36;
+    c->next.values = cursor, cursor += n * 18 * 18;
+    c->next.gains = cursor, cursor += n * 6 * 18;
+    c->next.inverses = cursor, cursor += n * 36;
+    for (k = 0; k < 2; ++k) {
+        c->guess_plan[k] = malloc(sizeof(double) * (size_t)n * 6);
+        c->guess_states[k] = malloc(sizeof(double) * (size_t)(n + 1) * 12);
+        if (!c->guess_plan[k] || !c->guess_states[k]) goto no_memory;
+    }
     c->answer_forces = malloc(sizeof(double) * (size_t)n * 6);
     c->answer_predicted = malloc(sizeof(double) * (size_t)n * 12);
     c->mixed = malloc(sizeof(double) * (size_t)n * 18);
@@ -150,12 +202,11 @@ NmpcController *nmpc_new(const RtiProblem *problem, const NmpcNumbers *numbers, 
     c->shifted_plan = malloc(sizeof(double) * (size_t)n * 6);
     c->shifted_states = malloc(sizeof(double) * (size_t)(n + 1) * 12);
     c->which = malloc(sizeof(int) * (size_t)n);
-    if (make_intervals(&c->next, n) || make_intervals(&c->iterate, n) || !c->plan || !c->states || !c->model_a ||
-        !c->model_b || !c->answer_forces || !c->answer_predicted || !c->mixed || !c->image ||
+    if (make_intervals(&c->iterate, n) || !c->answer_forces || !c->answer_predicted || !c->mixed || !c->image ||
         !c->previous_iterate || !c->hold || !c->own_hold || !c->target || !c->pose_preview || !c->rate_preview ||
         !c->acceleration_preview || !c->shifted_plan || !c->shifted_states || !c->which)
         goto no_memory;
-    c->loop_delay = c->reference_lag = -1;
+    start_from(c, NULL);
     return c;
 no_memory:
     nmpc_free(c);
@@ -167,13 +218,14 @@ void nmpc_free(NmpcController *c) {
     if (!c) return;
     rti_free(c->solver);
     anderson_free(c->mixing);
-    free_intervals(&c->next);
     free_intervals(&c->iterate);
     free(c->tables);
-    free(c->plan);
-    free(c->states);
-    free(c->model_a);
-    free(c->model_b);
+    free(c->block);
+    free(c->prepared_block);
+    free(c->guess_plan[0]);
+    free(c->guess_plan[1]);
+    free(c->guess_states[0]);
+    free(c->guess_states[1]);
     free(c->answer_forces);
     free(c->answer_predicted);
     free(c->mixed);
@@ -193,9 +245,9 @@ void nmpc_free(NmpcController *c) {
 
 /* -- the shooting (control/shooting.py) over the controller's buffers -------------------------- */
 static void forget_models(NmpcController *c) {
-    c->has_models = 0;
-    c->cursor = 0;
-    c->has_next = 0;
+    c->m.has_models = 0;
+    c->m.cursor = 0;
+    c->m.has_next = 0;
 }
 
 /* Intervals at plan (N x 6) and states ((N + 1) x 12): the legs at nodes 1..N, no end states yet. */
@@ -210,10 +262,10 @@ static void at_points(NmpcController *c, Intervals *v, const double *plan, const
 
 static void linearise_every(NmpcController *c, Intervals *v, const double *plan, const double *states, int exact) {
     int j;
-    c->has_models = 1;
+    c->m.has_models = 1;
     at_points(c, v, plan, states);
     for (j = 0; j < c->n; ++j) c->which[j] = j;
-    rti_linearise(c->solver, c->n, c->which, v->states, v->plan, c->disturbance, exact, v->ends, c->model_a,
+    rti_linearise(c->solver, c->n, c->which, v->states, v->plan, c->m.disturbance, exact, v->ends, c->model_a,
                   c->model_b);
 }
 
@@ -221,10 +273,10 @@ static void linearise_every(NmpcController *c, Intervals *v, const double *plan,
 static void points(NmpcController *c, const double *x0, const double *hold) {
     int n = c->n, j, k;
     memcpy(c->shifted_states, x0, sizeof(double) * 12);
-    if (!c->has_plan) {
+    if (!c->m.has_plan) {
         for (j = 0; j < n; ++j)
             for (k = 0; k < 6; ++k) c->shifted_plan[6 * j + k] = clip(hold[6 * j + k], c->force_low[k], c->force_high[k]);
-        rti_rollout(c->solver, x0, c->shifted_plan, c->disturbance, c->shifted_states + 12);
+        rti_rollout(c->solver, x0, c->shifted_plan, c->m.disturbance, c->shifted_states + 12);
         return;
     }
     memcpy(c->shifted_plan, c->plan + 6, sizeof(double) * (size_t)(n - 1) * 6);
@@ -237,7 +289,7 @@ static void points(NmpcController *c, const double *x0, const double *hold) {
 static void solver_prepare_next(NmpcController *c) {
     int n = c->n, fresh = c->numbers.relinearise < n ? c->numbers.relinearise : n, count = fresh - 1, k, j;
     int *kept;
-    if (c->has_next || !c->has_plan || !c->has_models) return;
+    if (c->m.has_next || !c->m.has_plan || !c->m.has_models) return;
     memmove(c->model_a, c->model_a + 144, sizeof(double) * (size_t)(n - 1) * 144);
     memmove(c->model_b, c->model_b + 72, sizeof(double) * (size_t)(n - 1) * 72);
     memcpy(c->shifted_plan, c->plan + 6, sizeof(double) * (size_t)(n - 1) * 6);
@@ -245,9 +297,9 @@ static void solver_prepare_next(NmpcController *c) {
     memcpy(c->shifted_states, c->states + 12, sizeof(double) * (size_t)n * 12);
     memcpy(c->shifted_states + 12 * n, c->states + 12 * n, sizeof(double) * 12);
     at_points(c, &c->next, c->shifted_plan, c->shifted_states);
-    for (k = 0; k < count; ++k) c->which[k] = (c->cursor + k) % (n - 1) + 1;
-    if (count > 0) c->cursor = c->which[count - 1];
-    rti_linearise(c->solver, count, c->which, c->next.states, c->next.plan, c->disturbance, 0, c->next.ends,
+    for (k = 0; k < count; ++k) c->which[k] = (c->m.cursor + k) % (n - 1) + 1;
+    if (count > 0) c->m.cursor = c->which[count - 1];
+    rti_linearise(c->solver, count, c->which, c->next.states, c->next.plan, c->m.disturbance, 0, c->next.ends,
                   c->model_a, c->model_b);
     kept = c->which + count; /* the others' end states, without sensitivities */
     {
@@ -257,24 +309,31 @@ static void solver_prepare_next(NmpcController *c) {
             for (k = 0; k < count; ++k) fresh_one |= c->which[k] == j;
             if (!fresh_one) kept[m++] = j;
         }
-        if (m) rti_ends(c->solver, m, kept, c->next.states, c->next.plan, c->disturbance, c->next.ends);
+        if (m) rti_ends(c->solver, m, kept, c->next.states, c->next.plan, c->m.disturbance, c->next.ends);
     }
-    c->has_next = 1;
-    if (c->has_terminal) {
-        rti_riccati_matrices(c->solver, c->terminal, c->model_a + 144, c->model_b + 72, c->next.values,
+    c->m.has_next = 1;
+    if (c->m.has_terminal) {
+        rti_riccati_matrices(c->solver, c->m.terminal, c->model_a + 144, c->model_b + 72, c->next.values,
                              c->next.gains, c->next.inverses);
         c->next.has_riccati = 1;
     }
 }
 
-/* The step's intervals: as prepared with the first linearised now from x0, else all now (cold). */
-static void step_intervals(NmpcController *c, const double *x0, const double *hold) {
-    if (c->has_next) {
+/* The step's intervals: as prepared with the first linearised now from x0; a first step's at the plan
+   solved ahead for its order (guess >= 0), exactly; else all now (cold). */
+static void step_intervals(NmpcController *c, const double *x0, const double *hold, int guess) {
+    if (c->m.has_next) {
         int first = 0;
-        c->has_next = 0;
+        c->m.has_next = 0;
         memcpy(c->next.states, x0, sizeof(double) * 12);
-        rti_linearise(c->solver, 1, &first, c->next.states, c->next.plan, c->disturbance, 0, c->next.ends,
+        rti_linearise(c->solver, 1, &first, c->next.states, c->next.plan, c->m.disturbance, 0, c->next.ends,
                       c->model_a, c->model_b);
+        return;
+    }
+    if (guess >= 0) {
+        memcpy(c->shifted_states, x0, sizeof(double) * 12);
+        memcpy(c->shifted_states + 12, c->guess_states[guess] + 12, sizeof(double) * (size_t)c->n * 12);
+        linearise_every(c, &c->next, c->guess_plan[guess], c->shifted_states, 1);
         return;
     }
     points(c, x0, hold);
@@ -295,9 +354,9 @@ static int qp_solve(NmpcController *c, const Intervals *v, const double *x0, cha
     step.inverses = v->has_riccati ? v->inverses : NULL;
     step.model_a = c->model_a;
     step.model_b = c->model_b;
-    step.terminal = c->terminal;
-    step.previous_force = c->has_previous_force ? c->previous_force : NULL;
-    step.bias = c->bias;
+    step.terminal = c->m.terminal;
+    step.previous_force = c->m.has_previous_force ? c->m.previous_force : NULL;
+    step.bias = c->m.bias;
     step.target = c->target;
     step.hold = c->own_hold;
     return rti_solve(c->solver, &step, c->answer_forces, c->answer_predicted, &stage, message, size);
@@ -395,27 +454,53 @@ static int check_reference(NmpcController *c, const double *reference, char *mes
     return 0;
 }
 
-static void begin(NmpcController *c) {
+/* Forget everything: a cold start next (Nmpc.reset); the reference set before the first step is kept. */
+static void start_from(NmpcController *c, const double *initial_reference) {
+    memset(&c->m, 0, sizeof c->m);
+    c->m.loop_delay = c->m.reference_lag = -1;
+    c->m.search.found = c->m.search.candidate = -1;
+    c->next.has_riccati = 0;
+    if (initial_reference) {
+        memcpy(c->m.initial_reference, initial_reference, sizeof c->m.initial_reference);
+        c->m.has_initial_reference = 1;
+    }
+}
+
+static void save_memory(const NmpcController *c, Memory *memory, double *block) {
+    *memory = c->m;
+    memory->next_riccati = c->next.has_riccati;
+    memcpy(block, c->block, sizeof(double) * c->block_size);
+}
+
+static void restore_memory(NmpcController *c, const Memory *memory, const double *block) {
+    c->m = *memory;
+    c->next.has_riccati = memory->next_riccati;
+    memcpy(c->block, block, sizeof(double) * c->block_size);
+}
+
+/* A run's first step: the reference's lag (1 when it is still the one set in initialization, as in
+   Jacobi order), the loop delay to start from, no forces given out yet. */
+static void begin(NmpcController *c, const double *reference) {
     int delay;
-    c->reference_lag = 0; /* (no reference set in initialization: the preparation is not here yet) */
-    delay = c->numbers.input_delay >= 0 ? c->numbers.input_delay : c->reference_lag;
-    c->loop_delay = delay;
-    memset(c->forces_out, 0, sizeof c->forces_out);
-    memset(&c->search, 0, sizeof c->search);
-    c->search.found = delay;
-    c->search.candidate = -1;
-    c->has_search = 1;
-    c->has_hypotheses = 0;
+    c->m.reference_lag = c->m.has_initial_reference && same(c->m.initial_reference, reference, 12);
+    delay = c->numbers.input_delay >= 0 ? c->numbers.input_delay : c->m.reference_lag;
+    c->m.loop_delay = delay;
+    memset(c->m.forces_out, 0, sizeof c->m.forces_out);
+    memset(&c->m.search, 0, sizeof c->m.search);
+    c->m.search.found = delay;
+    c->m.search.candidate = -1;
+    c->m.has_search = 1;
+    c->m.has_hypotheses = 0;
 }
 
 static void change_delay(NmpcController *c, int delay) {
     int k;
-    c->loop_delay = delay;
+    c->m.loop_delay = delay;
     forget_models(c);
-    if (c->numbers.offset_free && c->has_search)
+    if (c->numbers.offset_free && c->m.has_search)
         for (k = 0; k < 6; ++k) {
-            c->estimate[12 + k] = c->search.disturbances[delay * 6 + k];
-            c->estimate[18 + k] = 0.0;
+            c->m.estimate[12 + k] = c->m.search.disturbances[delay * 6 + k];
+            c->m.estimate[18 + k] = 0.0;
         }
 }
 
@@ -423,45 +508,45 @@ static void learn(NmpcController *c, const double *measured) {
     const NmpcNumbers *s = &c->numbers;
     double limit[6], ahead[6], change[6];
     int k, j, rows = s->rates_from_lengths ? 6 : 12;
-    int stale = c->has_measured && !memcmp(measured, c->measured, sizeof c->measured);
-    memset(c->bias, 0, sizeof c->bias);
-    if (c->has_prediction && s->bias_correction)
-        for (k = 0; k < 6; ++k) c->bias[k] = measured[k] - c->predicted_state[k];
+    int stale = c->m.has_measured && same(measured, c->m.measured, 12);
+    memset(c->m.bias, 0, sizeof c->m.bias);
+    if (c->m.has_prediction && s->bias_correction)
+        for (k = 0; k < 6; ++k) c->m.bias[k] = measured[k] - c->m.predicted_state[k];
     for (k = 0; k < 6; ++k) limit[k] = c->force_high[k] - c->force_low[k];
-    if (!s->offset_free || !c->has_prediction || !c->has_estimate || !c->has_gain) {
-        memset(c->estimate, 0, sizeof c->estimate);
-        memcpy(c->estimate, measured, sizeof(double) * 12);
+    if (!s->offset_free || !c->m.has_prediction || !c->m.has_estimate || !c->m.has_gain) {
+        memset(c->m.estimate, 0, sizeof c->m.estimate);
+        memcpy(c->m.estimate, measured, sizeof(double) * 12);
         if (s->offset_free) {
-            memcpy(c->covariance, s->initial_covariance, sizeof c->covariance);
-            c->has_covariance = 1;
+            memcpy(c->m.covariance, s->initial_covariance, sizeof c->m.covariance);
+            c->m.has_covariance = 1;
         }
-        c->has_estimate = 1;
+        c->m.has_estimate = 1;
     } else if (stale) {
-        memcpy(c->estimate, measured, sizeof(double) * 12);
+        memcpy(c->m.estimate, measured, sizeof(double) * 12);
     } else {
         double before[KZ], after[KZ];
-        memcpy(before, c->predicted_state, sizeof(double) * 12);
+        memcpy(before, c->m.predicted_state, sizeof(double) * 12);
         for (k = 0; k < 6; ++k) {
-            before[12 + k] = c->estimate[12 + k] + c->h * c->estimate[18 + k];
-            before[18 + k] = c->estimate[18 + k];
+            before[12 + k] = c->m.estimate[12 + k] + c->h * c->m.estimate[18 + k];
+            before[18 + k] = c->m.estimate[18 + k];
         }
-        kalman_update(before, c->gain, rows, measured, after);
+        kalman_update(before, c->m.gain, rows, measured, after);
         for (k = 0; k < 6; ++k) after[12 + k] = clip(after[12 + k], -limit[k], limit[k]);
-        memcpy(c->estimate, after, sizeof after);
+        memcpy(c->m.estimate, after, sizeof after);
     }
-    c->has_gain = 0;
-    if (!stale && c->has_hypotheses && c->has_inverse &&
-        delay_learn(&c->search, c->hypothesis_predictions, c->predicted_inverse, measured, limit, c->h) &&
+    c->m.has_gain = 0;
+    if (!stale && c->m.has_hypotheses && c->m.has_inverse &&
+        delay_learn(&c->m.search, c->m.hypothesis_predictions, c->m.predicted_inverse, measured, limit, c->h) &&
         s->input_delay < 0)
-        change_delay(c, c->search.found);
-    c->has_hypotheses = 0;
-    memcpy(c->measured, measured, sizeof c->measured);
-    c->has_measured = 1;
+        change_delay(c, c->m.search.found);
+    c->m.has_hypotheses = 0;
+    memcpy(c->m.measured, measured, sizeof c->m.measured);
+    c->m.has_measured = 1;
     for (k = 0; k < 6; ++k) {
-        ahead[k] = clip(c->estimate[12 + k] + c->loop_delay * c->h * c->estimate[18 + k], -limit[k], limit[k]);
-        change[k] = ahead[k] - c->disturbance[k];
+        ahead[k] = clip(c->m.estimate[12 + k] + c->m.loop_delay * c->h * c->m.estimate[18 + k], -limit[k], limit[k]);
+        change[k] = ahead[k] - c->m.disturbance[k];
     }
-    if (c->has_next && c->has_models) /* the prepared end states, moved to first order */
+    if (c->m.has_next && c->m.has_models) /* the prepared end states, moved to first order */
         for (j = 1; j < c->n; ++j)
             for (k = 0; k < 12; ++k) {
                 double sum = 0.0;
@@ -469,47 +554,47 @@ static void learn(NmpcController *c, const double *measured) {
                 for (i = 0; i < 6; ++i) sum += c->model_b[72 * j + 6 * k + i] * change[i];
                 c->next.ends[12 * j + k] += sum;
             }
-    memcpy(c->disturbance, ahead, sizeof ahead);
+    memcpy(c->m.disturbance, ahead, sizeof ahead);
 }
 
 /* The state when the next force takes effect (Nmpc._propagate), into x0. */
 static void propagate(NmpcController *c, double *x0) {
     double state[12], next[12], a[144], b[72], disturbance[6];
-    int delay = c->loop_delay, k, i;
-    memcpy(state, c->estimate, sizeof state);
+    int delay = c->m.loop_delay, k, i;
+    memcpy(state, c->m.estimate, sizeof state);
     for (k = 0; k < delay; ++k) {
-        const double *force = c->forces_out + 6 * (FORCES_KEPT - delay + k);
-        for (i = 0; i < 6; ++i) disturbance[i] = c->estimate[12 + i] + k * c->h * c->estimate[18 + i];
+        const double *force = c->m.forces_out + 6 * (FORCES_KEPT - delay + k);
+        for (i = 0; i < 6; ++i) disturbance[i] = c->m.estimate[12 + i] + k * c->h * c->m.estimate[18 + i];
         one_interval(c, state, force, disturbance, next, a, b);
         memcpy(state, next, sizeof state);
         if (k == 0) {
-            memcpy(c->predicted_state, state, sizeof state);
-            memcpy(c->predicted_transition, a, sizeof a);
-            memcpy(c->predicted_sensitivity, b, sizeof b);
-            c->has_prediction = 1;
-            c->has_inverse = 0;
+            memcpy(c->m.predicted_state, state, sizeof state);
+            memcpy(c->m.predicted_transition, a, sizeof a);
+            memcpy(c->m.predicted_sensitivity, b, sizeof b);
+            c->m.has_prediction = 1;
+            c->m.has_inverse = 0;
         }
     }
     memcpy(x0, state, sizeof state);
 }
 
 static int reference_lead(const NmpcController *c) {
-    int lag = c->reference_lag > 0 ? c->reference_lag : 0, delay = c->loop_delay > 0 ? c->loop_delay : 0;
+    int lag = c->m.reference_lag > 0 ? c->m.reference_lag : 0, delay = c->m.loop_delay > 0 ? c->m.loop_delay : 0;
     return lag + (lag < delay ? lag : delay);
 }
 
 static void preview(NmpcController *c, const double *reference) {
     double acceleration[6] = {0}, jerk[6] = {0};
     int lead = reference_lead(c), j, k;
-    if (c->has_previous_rate) {
-        for (k = 0; k < 6; ++k) acceleration[k] = (reference[6 + k] - c->previous_rate_ref[k]) / c->h;
-        if (c->has_previous_acceleration && lead)
-            for (k = 0; k < 6; ++k) jerk[k] = (acceleration[k] - c->previous_acceleration_ref[k]) / c->h;
-        memcpy(c->previous_acceleration_ref, acceleration, sizeof acceleration);
-        c->has_previous_acceleration = 1;
+    if (c->m.has_previous_rate) {
+        for (k = 0; k < 6; ++k) acceleration[k] = (reference[6 + k] - c->m.previous_rate_ref[k]) / c->h;
+        if (c->m.has_previous_acceleration && lead)
+            for (k = 0; k < 6; ++k) jerk[k] = (acceleration[k] - c->m.previous_acceleration_ref[k]) / c->h;
+        memcpy(c->m.previous_acceleration_ref, acceleration, sizeof acceleration);
+        c->m.has_previous_acceleration = 1;
     }
-    memcpy(c->previous_rate_ref, reference + 6, sizeof(double) * 6);
-    c->has_previous_rate = 1;
+    memcpy(c->m.previous_rate_ref, reference + 6, sizeof(double) * 6);
+    c->m.has_previous_rate = 1;
     for (k = 0; k < 6; ++k) acceleration[k] += 0.5 * c->h * jerk[k];
     for (j = 0; j < c->n; ++j) {
         double ahead = c->h * (j + lead);
@@ -526,12 +611,12 @@ static void terminal_weight(NmpcController *c) {
     double x[12], end[12], a[144], b[72], zero[6] = {0};
     memcpy(x, c->pose_preview + 6 * (c->n - 1), sizeof(double) * 6);
     memcpy(x + 6, c->rate_preview + 6 * (c->n - 1), sizeof(double) * 6);
-    memcpy(c->terminal, c->numbers.state_weight, sizeof c->terminal);
-    c->has_terminal = 1;
+    memcpy(c->m.terminal, c->numbers.state_weight, sizeof c->m.terminal);
+    c->m.has_terminal = 1;
     if (!c->numbers.terminal_cost) return;
     one_interval(c, x, c->hold + 6 * (c->n - 1), zero, end, a, b);
-    if (riccati_solve(12, 6, a, b, c->numbers.state_weight, c->numbers.force_weight, 100, c->terminal))
-        memcpy(c->terminal, c->numbers.state_weight, sizeof c->terminal);
+    if (riccati_solve(12, 6, a, b, c->numbers.state_weight, c->numbers.force_weight, 100, c->m.terminal))
+        memcpy(c->m.terminal, c->numbers.state_weight, sizeof c->m.terminal);
 }
 
 /* Keep a solved plan or fall back (Nmpc._apply); the status. */
@@ -541,7 +626,7 @@ static int apply(NmpcController *c, const double *x0, int solved, double *force)
         memcpy(c->plan, c->answer_forces, sizeof(double) * (size_t)n * 6);
         memcpy(c->states, x0, sizeof(double) * 12);
         memcpy(c->states + 12, c->answer_predicted, sizeof(double) * (size_t)n * 12);
-        c->has_plan = 1;
+        c->m.has_plan = 1;
         memcpy(force, c->plan, sizeof(double) * 6);
         return 0;
     }
@@ -549,52 +634,52 @@ static int apply(NmpcController *c, const double *x0, int solved, double *force)
         int finite = 1;
         for (k = 0; k < 6; ++k) finite &= isfinite(c->next.plan[k]) != 0;
         for (k = 0; k < 6; ++k) {
-            double value = finite ? c->next.plan[k] : (c->has_previous_force ? c->previous_force[k] : 0.0);
+            double value = finite ? c->next.plan[k] : (c->m.has_previous_force ? c->m.previous_force[k] : 0.0);
             value = clip(value, c->force_low[k], c->force_high[k]);
-            if (c->has_previous_force && c->has_change)
-                value = clip(value, c->previous_force[k] + c->change_low[k], c->previous_force[k] + c->change_high[k]);
+            if (c->m.has_previous_force && c->has_change)
+                value = clip(value, c->m.previous_force[k] + c->change_low[k], c->m.previous_force[k] + c->change_high[k]);
             force[k] = value;
         }
     }
     memcpy(c->plan, c->next.plan, sizeof(double) * (size_t)n * 6);
     memcpy(c->states, c->next.states, sizeof(double) * (size_t)(n + 1) * 12);
-    c->has_plan = 1;
+    c->m.has_plan = 1;
     return 1;
 }
 
 static void expect(NmpcController *c, const double *x0, const double *force, int solved) {
-    if (solved && c->has_models) {
-        memcpy(c->predicted_state, c->answer_predicted, sizeof(double) * 12);
-        memcpy(c->predicted_transition, c->model_a, sizeof c->predicted_transition);
-        memcpy(c->predicted_sensitivity, c->model_b, sizeof c->predicted_sensitivity);
+    if (solved && c->m.has_models) {
+        memcpy(c->m.predicted_state, c->answer_predicted, sizeof(double) * 12);
+        memcpy(c->m.predicted_transition, c->model_a, sizeof c->m.predicted_transition);
+        memcpy(c->m.predicted_sensitivity, c->model_b, sizeof c->m.predicted_sensitivity);
     } else {
-        one_interval(c, x0, force, c->disturbance, c->predicted_state, c->predicted_transition,
-                     c->predicted_sensitivity);
+        one_interval(c, x0, force, c->m.disturbance, c->m.predicted_state, c->m.predicted_transition,
+                     c->m.predicted_sensitivity);
     }
-    c->has_prediction = 1;
-    c->has_inverse = 0;
+    c->m.has_prediction = 1;
+    c->m.has_inverse = 0;
 }
 
 void nmpc_prepare_next(NmpcController *c) {
     const NmpcNumbers *s = &c->numbers;
     solver_prepare_next(c);
-    if (c->has_prediction && !c->has_inverse) {
+    if (c->m.has_prediction && !c->m.has_inverse) {
         double measured[72];
         int k;
-        memcpy(measured, c->predicted_sensitivity, sizeof measured);
+        memcpy(measured, c->m.predicted_sensitivity, sizeof measured);
         if (s->rates_from_lengths) /* a differenced rate is the mean over the sample */
             for (k = 36; k < 72; ++k) measured[k] *= 0.5;
-        if (!linalg_pseudo_inverse(12, 6, measured, c->predicted_inverse)) c->has_inverse = 1;
+        if (!linalg_pseudo_inverse(12, 6, measured, c->m.predicted_inverse)) c->m.has_inverse = 1;
     }
-    if (s->offset_free && !c->has_gain && c->has_covariance && c->has_prediction) {
+    if (s->offset_free && !c->m.has_gain && c->m.has_covariance && c->m.has_prediction) {
         double f[KZ * KZ], noise[144], after[KZ * KZ];
         int rows = s->rates_from_lengths ? 6 : 12;
-        kalman_transition(c->predicted_transition, c->predicted_sensitivity, c->h, f);
+        kalman_transition(c->m.predicted_transition, c->m.predicted_sensitivity, c->h, f);
         if (s->legs_only) {
             double lengths[6], jacobian[36], identity[36] = {0}, inverse[36], legs[36];
             int i, j;
             for (i = 0; i < 6; ++i) identity[7 * i] = 1.0;
-            rti_leg(c->solver, c->predicted_state, lengths, jacobian);
+            rti_leg(c->solver, c->m.predicted_state, lengths, jacobian);
             if (linalg_solve(6, 6, jacobian, identity, inverse)) linalg_pseudo_inverse(6, 6, jacobian, inverse);
             linalg_multiply_by_transposed(6, 6, 6, inverse, inverse, legs);
             memset(noise, 0, sizeof noise);
@@ -606,21 +691,21 @@ void nmpc_prepare_next(NmpcController *c) {
         } else {
             memcpy(noise, s->state_noise, sizeof noise);
         }
-        kalman_prepare_update(c->covariance, f, s->process, noise, rows, c->gain, after);
-        memcpy(c->covariance, after, sizeof after);
-        c->has_gain = 1;
+        kalman_prepare_update(c->m.covariance, f, s->process, noise, rows, c->m.gain, after);
+        memcpy(c->m.covariance, after, sizeof after);
+        c->m.has_gain = 1;
     }
-    if (!c->has_hypotheses && c->has_measured && c->has_search) {
-        delay_predict(&c->search, c->solver, c->measured, c->forces_out, FORCES_KEPT, s->rates_from_lengths,
-                      c->hypothesis_predictions);
-        c->has_hypotheses = 1;
+    if (!c->m.has_hypotheses && c->m.has_measured && c->m.has_search) {
+        delay_predict(&c->m.search, c->solver, c->m.measured, c->m.forces_out, FORCES_KEPT, s->rates_from_lengths,
+                      c->m.hypothesis_predictions);
+        c->m.has_hypotheses = 1;
     }
 }
 
 int nmpc_step(NmpcController *c, const double *measured, const double *reference, double *force, int *status,
               int *iterations, char *message, size_t size) {
     double x0[12];
-    int k, j, first, solved;
+    int k, j, first, solved, had, guess = -1;
     if (message && size) message[0] = '\0';
     for (k = 0; k < 24; ++k) {
         double value = k < 12 ? measured[k] : reference[k - 12];
@@ -631,27 +716,41 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
         }
     }
     if (check_reference(c, reference, message, size)) return 3;
+    had = c->prepared.ready;
+    c->prepared.ready = 0; /* (used by this step or never) */
+    if (had && same(c->prepared.inputs, measured, 12) && same(c->prepared.inputs + 12, reference, 12)) {
+        restore_memory(c, &c->prepared.memory, c->prepared_block);
+        memcpy(force, c->prepared.force, sizeof(double) * 6);
+        *status = c->prepared.status;
+        *iterations = c->prepared.iterations;
+        say(message, size, "%s", c->prepared.message);
+        return 0;
+    }
     nmpc_prepare_next(c); /* when the caller did not */
-    first = !c->has_previous_force;
-    if (first) begin(c);
+    first = !c->m.has_previous_force;
+    if (first) {
+        begin(c, reference);
+        if (had && c->prepared.has_guess[c->m.reference_lag]) guess = c->m.reference_lag;
+    }
     learn(c, measured);
     propagate(c, x0);
     preview(c, reference);
     for (j = 0; j < c->n; ++j) {
         rti_hold(c->solver, c->pose_preview + 6 * j, c->rate_preview + 6 * j, c->acceleration_preview + 6 * j,
                  c->hold + 6 * j);
-        for (k = 0; k < 6; ++k) c->own_hold[6 * j + k] = c->hold[6 * j + k] - c->disturbance[k];
+        for (k = 0; k < 6; ++k) c->own_hold[6 * j + k] = c->hold[6 * j + k] - c->m.disturbance[k];
     }
-    step_intervals(c, x0, c->own_hold);
-    if (!c->has_terminal) terminal_weight(c);
+    step_intervals(c, x0, c->own_hold, guess);
+    if (!c->m.has_terminal) terminal_weight(c);
     for (j = 0; j < c->n; ++j)
         for (k = 0; k < 6; ++k) {
-            c->target[12 * j + k] = c->pose_preview[6 * j + k] - c->bias[k];
+            c->target[12 * j + k] = c->pose_preview[6 * j + k] - c->m.bias[k];
             c->target[12 * j + 6 + k] = c->rate_preview[6 * j + k];
         }
     *iterations = 1;
-    if (first) {
-        solved = !solve_converged(c, x0, MAX_ITERATIONS, iterations, message, size);
+    if (first) { /* from a plan solved ahead within the sample's budget, else cold to convergence */
+        int budget = guess >= 0 && c->numbers.first_step_qps ? c->numbers.first_step_qps : MAX_ITERATIONS;
+        solved = !solve_converged(c, x0, budget, iterations, message, size);
     } else {
         solved = !qp_solve(c, &c->next, x0, message, size);
     }
@@ -660,10 +759,49 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
         size_t used = message ? strlen(message) : 0;
         if (message && used < size) snprintf(message + used, size - used, ": applied the shifted previous plan");
     }
-    if (!c->loop_delay) expect(c, x0, force, solved);
-    memmove(c->forces_out, c->forces_out + 6, sizeof(double) * (FORCES_KEPT - 1) * 6);
-    memcpy(c->forces_out + 6 * (FORCES_KEPT - 1), force, sizeof(double) * 6);
-    memcpy(c->previous_force, force, sizeof c->previous_force);
-    c->has_previous_force = 1;
+    if (!c->m.loop_delay) expect(c, x0, force, solved);
+    memmove(c->m.forces_out, c->m.forces_out + 6, sizeof(double) * (FORCES_KEPT - 1) * 6);
+    memcpy(c->m.forces_out + 6 * (FORCES_KEPT - 1), force, sizeof(double) * 6);
+    memcpy(c->m.previous_force, force, sizeof c->m.previous_force);
+    c->m.has_previous_force = 1;
+    return 0;
+}
+
+int nmpc_prepare(NmpcController *c, const double *state, const double *reference, char *message, size_t size) {
+    double force[6], ahead[12];
+    int status, iterations, k, failed;
+    char ignored[RTI_MESSAGE];
+    Prepared *p = &c->prepared;
+    if (c->m.has_previous_force) return 0; /* stepped already: nothing to prepare */
+    p->ready = 0;
+    start_from(c, reference);
+    failed = nmpc_step(c, state, reference, force, &status, &iterations, p->message, sizeof p->message);
+    if (failed) {
+        say(message, size, "%s", p->message);
+        start_from(c, reference); /* (the reference is kept: it tells the step order) */
+        return failed;
+    }
+    save_memory(c, &p->memory, c->prepared_block);
+    memcpy(p->force, force, sizeof force);
+    p->status = status;
+    p->iterations = iterations;
+    memcpy(c->guess_plan[1], c->plan, sizeof(double) * (size_t)c->n * 6);
+    memcpy(c->guess_states[1], c->states, sizeof(double) * (size_t)(c->n + 1) * 12);
+    p->has_guess[1] = 1;
+    /* Gauss-Seidel order's first reference is the next sample's: the one given, a sample on */
+    for (k = 0; k < 6; ++k) {
+        ahead[k] = reference[k] + c->h * reference[6 + k];
+        ahead[6 + k] = reference[6 + k];
+    }
+    start_from(c, reference);
+    p->has_guess[0] = !nmpc_step(c, state, ahead, force, &status, &iterations, ignored, sizeof ignored);
+    if (p->has_guess[0]) {
+        memcpy(c->guess_plan[0], c->plan, sizeof(double) * (size_t)c->n * 6);
+        memcpy(c->guess_states[0], c->states, sizeof(double) * (size_t)(c->n + 1) * 12);
+    }
+    start_from(c, reference);
+    memcpy(p->inputs, state, sizeof(double) * 12);
+    memcpy(p->inputs + 12, reference, sizeof(double) * 12);
+    p->ready = 1;
     return 0;
 }

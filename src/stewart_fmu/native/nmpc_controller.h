@@ -2,9 +2,8 @@
  * around the C real-time iteration (nmpc_rti.h), estimator (nmpc_estimate.h), delay search and
  * Anderson mixing (nmpc_search.h).
  *
- * Not yet here: the first step prepared in initialization (Nmpc.prepare: a first step here
- * iterates from cold, as the Python one without a preparation does), the state from leg
- * lengths (forward kinematics), new settings or parameters within a run, the FMU state.
+ * Not yet here: the state from leg lengths (forward kinematics), new settings or parameters
+ * within a run, the FMU state.
  */
 #ifndef NMPC_CONTROLLER_H
 #define NMPC_CONTROLLER_H
@@ -15,7 +14,7 @@
 
 /* The settings the step reads, with the numbers Python derives from them (row-major matrices). */
 typedef struct {
-    int horizon, relinearise, offset_free, bias_correction, input_delay, terminal_cost, legs_only;
+    int horizon, relinearise, offset_free, bias_correction, input_delay, terminal_cost, legs_only, first_step_qps;
     int rates_from_lengths; /* legs_only with leg_rates_from_lengths: the filter reads the pose alone */
     double sample_time;     /* s */
     double leg_min, leg_max; /* the reference's legs must be within (m) */
@@ -39,6 +38,10 @@ void nmpc_free(NmpcController *controller);
    (bad input: the controller is unchanged). */
 int nmpc_step(NmpcController *controller, const double *measured, const double *reference, double *force,
               int *status, int *iterations, char *message, size_t size);
+/* The first step solved ahead for the state (12) and reference (12) expected at it (Nmpc.prepare):
+   0, or 3 and why in message (the reference is kept either way: it tells the step order). */
+int nmpc_prepare(NmpcController *controller, const double *state, const double *reference, char *message,
+                 size_t size);
 /* The preparation phase (does nothing when done already). */
 void nmpc_prepare_next(NmpcController *controller);
 

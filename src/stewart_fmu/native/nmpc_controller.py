@@ -36,6 +36,7 @@ class _Numbers(ctypes.Structure):
                 "input_delay",
                 "terminal_cost",
                 "legs_only",
+                "first_step_qps",
                 "rates_from_lengths",
             )
         ],
@@ -96,6 +97,8 @@ class NativeNmpc:
         lib.nmpc_step.argtypes += [ctypes.c_char_p, ctypes.c_size_t]
         lib.nmpc_step.restype = ctypes.c_int
         lib.nmpc_prepare_next.argtypes = [ctypes.c_void_p]
+        lib.nmpc_prepare.argtypes = [ctypes.c_void_p, _DOUBLES, _DOUBLES, ctypes.c_char_p, ctypes.c_size_t]
+        lib.nmpc_prepare.restype = ctypes.c_int
         self.library = lib
         declared = Declared(problem)
         s, params = problem.settings, problem.params
@@ -109,6 +112,7 @@ class NativeNmpc:
             s.input_delay,
             int(s.terminal_cost),
             int(s.legs_only),
+            s.first_step_qps,
             int(rows != kalman.STATE),
             s.sample_time,
             params.L_min,
@@ -133,6 +137,34 @@ class NativeNmpc:
         if controller:
             self.library.nmpc_free(controller)
 
+    @staticmethod
+    def _inputs(state: object, pose_ref: object, rate_ref: object) -> tuple[np.ndarray, np.ndarray]:
+        measured = np.ascontiguousarray(np.ravel(state), dtype=np.float64)
+        reference = np.ascontiguousarray(np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]), dtype=np.float64)
+        if measured.size != 12 or reference.size != 12:
+            raise ParameterError(f"the state has {measured.size} entries and the reference {reference.size}; 12 each")
+        return measured, reference
+
+    def prepare(self, state: object, pose_ref: object, rate_ref: object) -> None:
+        """As :meth:`Nmpc.prepare`: the first step solved ahead (both step orders).
+
+        Raises
+        ------
+        ParameterError
+            Bad input (the C's message).
+
+        """
+        measured, reference = self._inputs(state, pose_ref, rate_ref)
+        message = ctypes.create_string_buffer(MESSAGE_SIZE)
+        if self.library.nmpc_prepare(
+            self._controller,
+            measured.ctypes.data_as(_DOUBLES),
+            reference.ctypes.data_as(_DOUBLES),
+            message,
+            MESSAGE_SIZE,
+        ):
+            raise ParameterError(message.value.decode())
+
     def step(self, state: object, pose_ref: object, rate_ref: object) -> NativeStep:
         """As :meth:`Nmpc.step`: the forces for the next sample.
 
@@ -142,10 +174,7 @@ class NativeNmpc:
             Bad input (the C's message); the controller is unchanged.
 
         """
-        measured = np.ascontiguousarray(np.ravel(state), dtype=np.float64)
-        reference = np.ascontiguousarray(np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]), dtype=np.float64)
-        if measured.size != 12 or reference.size != 12:
-            raise ParameterError(f"the state has {measured.size} entries and the reference {reference.size}; 12 each")
+        measured, reference = self._inputs(state, pose_ref, rate_ref)
         force, status, iterations = np.zeros(6), ctypes.c_int(0), ctypes.c_int(0)
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
         failed = self.library.nmpc_step(
