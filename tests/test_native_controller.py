@@ -137,3 +137,33 @@ def test_bad_input_is_refused_with_the_pythons_message_and_changes_nothing(
     # neither remembers the refused steps: the same first step from here
     first = [c.step(home, home[:6], rest).force for c in (python, native)]
     np.testing.assert_allclose(first[1], first[0], rtol=0, atol=FORCE_TOLERANCE)
+
+
+def test_a_state_taken_and_restored_replays_the_run(library: Path, nmpc_functions: NmpcFunctions) -> None:
+    """Mid-run state, ten steps on, back, the same ten steps: the same forces to the bit; a foreign state is refused."""
+    controller = NativeNmpc(library, Nmpc(NmpcSettings(), functions=nmpc_functions).problem)
+    home, rest = np.r_[0.0, 0.0, 0.55, np.zeros(9)], np.zeros(6)
+    controller.prepare(home, home[:6], rest)
+    state = home.copy()
+    for k in range(30):
+        state[2] = 0.55 + 1e-4 * k
+        controller.step(state, home[:6] + np.r_[0, 0, 1e-4 * (k + 1), 0, 0, 0], rest)
+        controller.prepare_next()
+    saved = controller.snapshot()
+
+    def ten_steps() -> np.ndarray:
+        forces = []
+        for k in range(30, 40):
+            state[2] = 0.55 + 1e-4 * k
+            forces.append(controller.step(state, home[:6] + np.r_[0, 0, 1e-4 * (k + 1), 0, 0, 0], rest).force)
+            controller.prepare_next()
+        return np.array(forces)
+
+    first = ten_steps()
+    controller.restore(saved)
+    np.testing.assert_array_equal(ten_steps(), first)
+    other = NativeNmpc(library, Nmpc(NmpcSettings(horizon=10), functions=nmpc_functions).problem)
+    with pytest.raises(ParameterError, match="bytes|horizon"):
+        other.restore(saved)
+    with pytest.raises(ParameterError, match="horizon"):
+        controller.restore(b"\0" * len(saved))

@@ -805,3 +805,77 @@ int nmpc_prepare(NmpcController *c, const double *state, const double *reference
     p->ready = 1;
     return 0;
 }
+
+/* -- the state as bytes (an FMU state's serialization) ---------------------------------------- */
+#define STATE_MAGIC 0x4e4d5043u /* "NMPC" */
+
+typedef struct {
+    unsigned magic, horizon;
+    unsigned long long block_size, memory_size, prepared_size;
+} StateHeader;
+
+size_t nmpc_state_size(const NmpcController *c) {
+    return sizeof(StateHeader) + sizeof(Memory) + sizeof(Prepared) + sizeof(double) * c->block_size * 2 +
+           sizeof(double) * (size_t)2 * (c->n * 6 + (c->n + 1) * 12);
+}
+
+/* Append `count` bytes at *cursor. */
+static void put(unsigned char **cursor, const void *from, size_t count) {
+    memcpy(*cursor, from, count);
+    *cursor += count;
+}
+
+static void take(const unsigned char **cursor, void *to, size_t count) {
+    memcpy(to, *cursor, count);
+    *cursor += count;
+}
+
+int nmpc_get_state(const NmpcController *c, unsigned char *bytes, size_t size) {
+    StateHeader header = {STATE_MAGIC, (unsigned)c->n, c->block_size, sizeof(Memory), sizeof(Prepared)};
+    Memory memory;
+    unsigned char *cursor = bytes;
+    int k;
+    if (size < nmpc_state_size(c)) return 1;
+    memory = c->m;
+    memory.next_riccati = c->next.has_riccati;
+    put(&cursor, &header, sizeof header);
+    put(&cursor, &memory, sizeof memory);
+    put(&cursor, &c->prepared, sizeof c->prepared);
+    put(&cursor, c->block, sizeof(double) * c->block_size);
+    put(&cursor, c->prepared_block, sizeof(double) * c->block_size);
+    for (k = 0; k < 2; ++k) {
+        put(&cursor, c->guess_plan[k], sizeof(double) * (size_t)c->n * 6);
+        put(&cursor, c->guess_states[k], sizeof(double) * (size_t)(c->n + 1) * 12);
+    }
+    return 0;
+}
+
+int nmpc_set_state(NmpcController *c, const unsigned char *bytes, size_t size, char *message, size_t message_size) {
+    StateHeader header;
+    Memory memory;
+    const unsigned char *cursor = bytes;
+    int k;
+    if (size != nmpc_state_size(c)) {
+        say(message, message_size, "the NMPC state has %zu bytes; this controller's has %zu", size,
+            nmpc_state_size(c));
+        return 3;
+    }
+    take(&cursor, &header, sizeof header);
+    if (header.magic != STATE_MAGIC || header.horizon != (unsigned)c->n || header.block_size != c->block_size ||
+        header.memory_size != sizeof(Memory) || header.prepared_size != sizeof(Prepared)) {
+        say(message, message_size, "the NMPC state is not one of this controller's (horizon %u, here %d)",
+            header.horizon, c->n);
+        return 3;
+    }
+    take(&cursor, &memory, sizeof memory);
+    take(&cursor, &c->prepared, sizeof c->prepared);
+    take(&cursor, c->block, sizeof(double) * c->block_size);
+    take(&cursor, c->prepared_block, sizeof(double) * c->block_size);
+    for (k = 0; k < 2; ++k) {
+        take(&cursor, c->guess_plan[k], sizeof(double) * (size_t)c->n * 6);
+        take(&cursor, c->guess_states[k], sizeof(double) * (size_t)(c->n + 1) * 12);
+    }
+    c->m = memory;
+    c->next.has_riccati = memory.next_riccati;
+    return 0;
+}

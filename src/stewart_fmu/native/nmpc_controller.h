@@ -3,7 +3,7 @@
  * Anderson mixing (nmpc_search.h).
  *
  * Not yet here: the state from leg lengths (forward kinematics), new settings or parameters
- * within a run, the FMU state.
+ * within a run.
  */
 #ifndef NMPC_CONTROLLER_H
 #define NMPC_CONTROLLER_H
@@ -44,5 +44,13 @@ int nmpc_prepare(NmpcController *controller, const double *state, const double *
                  size_t size);
 /* The preparation phase (does nothing when done already). */
 void nmpc_prepare_next(NmpcController *controller);
+
+/* The controller's state as bytes (an FMU state): its memory, its prepared first step. The size, then
+   get (0, or 1 when `size` is too small) and set (0, or 3 and why when the bytes are not a state of a
+   controller of this horizon: the controller is then unchanged). */
+size_t nmpc_state_size(const NmpcController *controller);
+int nmpc_get_state(const NmpcController *controller, unsigned char *bytes, size_t size);
+int nmpc_set_state(NmpcController *controller, const unsigned char *bytes, size_t size, char *message,
+                   size_t message_size);
 
 #endif

@@ -99,6 +99,12 @@ class NativeNmpc:
         lib.nmpc_prepare_next.argtypes = [ctypes.c_void_p]
         lib.nmpc_prepare.argtypes = [ctypes.c_void_p, _DOUBLES, _DOUBLES, ctypes.c_char_p, ctypes.c_size_t]
         lib.nmpc_prepare.restype = ctypes.c_int
+        lib.nmpc_state_size.restype = ctypes.c_size_t
+        lib.nmpc_state_size.argtypes = [ctypes.c_void_p]
+        lib.nmpc_get_state.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t]
+        lib.nmpc_set_state.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p]
+        lib.nmpc_set_state.argtypes += [ctypes.c_size_t]
+        lib.nmpc_set_state.restype = ctypes.c_int
         self.library = lib
         declared = Declared(problem)
         s, params = problem.settings, problem.params
@@ -190,6 +196,26 @@ class NativeNmpc:
         if failed:
             raise ParameterError(message.value.decode())
         return NativeStep(force, status.value, iterations.value, message.value.decode())
+
+    def snapshot(self) -> bytes:
+        """The controller's whole state as bytes (as an FMU state is serialized)."""
+        size = self.library.nmpc_state_size(self._controller)
+        buffer = ctypes.create_string_buffer(size)
+        self.library.nmpc_get_state(self._controller, buffer, size)
+        return buffer.raw
+
+    def restore(self, state: bytes) -> None:
+        """Go back to a :meth:`snapshot`.
+
+        Raises
+        ------
+        ParameterError
+            The bytes are not a state of a controller of this horizon (unchanged then).
+
+        """
+        message = ctypes.create_string_buffer(MESSAGE_SIZE)
+        if self.library.nmpc_set_state(self._controller, state, len(state), message, MESSAGE_SIZE):
+            raise ParameterError(message.value.decode())
 
     def prepare_next(self) -> None:
         """As :meth:`Nmpc.prepare_next`."""
