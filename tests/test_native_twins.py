@@ -555,6 +555,31 @@ def test_the_native_sensors_refuse_a_nan_input_and_stay_usable(fmu_dir: Path) ->
     assert messages[0] == messages[1] == "fmi2DoStep: dL3 = nan is not finite; allowed: a finite real number"
 
 
+def test_the_sensors_take_absurd_leg_lengths_as_their_python_twin(fmu_dir: Path) -> None:
+    """A length too large to count in resolution steps is kept; rates from lengths that overflow are refused.
+
+    (Found by the random bad-input test: 1.8e299 m at a 1e-9 m resolution gave an infinite measurement.)
+    """
+    messages, kept = [], []
+    for fmu in ("SensorsNative", "Sensors"):
+        host = FmuHost(fmu_dir / f"{fmu}.fmu", fmu)
+        try:
+            host.initialize(leg_resolution=1e-9, leg_rates_from_lengths=True)
+            host.set(**{**dict.fromkeys(PLANT_OUTPUT_NAMES, 0.5), "L1": 1.8e299})
+            host.slave.doStep(0.0, 0.01)
+            kept.append(host.get("L1_measured", "L2_measured", "dL1_measured"))
+            host.set(L1=-1.7e308)  # from 1.8e299 in 0.01 s: an infinite rate
+            messages.append(expect_fmi2_error(host, lambda h=host: h.slave.doStep(0.01, 0.01)))
+            host.set(L1=0.5)
+            host.slave.doStep(0.01, 0.01)  # still usable
+            assert np.isfinite(host.get(*(f"{name}_measured" for name in PLANT_OUTPUT_NAMES))).all()
+        finally:
+            host.close()
+    assert kept[0] == kept[1] and kept[0][0] == 1.8e299 and kept[0][1] == 0.5
+    assert messages[0] == messages[1], messages
+    assert messages[0].startswith("fmi2DoStep: dL1 from the lengths is not finite: L1 went from 1.8e+299 m")
+
+
 def test_a_sweep_with_native_runs_its_runs_on_the_twins_with_the_same_metrics(tmp_path: Path, fmu_dir: Path) -> None:
     from stewart_fmu.sweep.check import check_sweep
     from stewart_fmu.sweep.runner import run_sweep

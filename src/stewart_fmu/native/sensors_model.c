@@ -50,10 +50,23 @@ int model_step(Core *core, const char *call_name, double current, double dt) {
     for (k = 0; k < N_CHANNELS; ++k) /* (no draw at all without noise: exact pass-through) */
         if (deviation(values, k) > 0) measured[k] += deviation(values, k) * noise_standard_normal(&state->generator);
     if (resolution > 0)
-        for (k = 0; k < 6; ++k) measured[12 + k] = nearbyint(measured[12 + k] / resolution) * resolution;
+        for (k = 0; k < 6; ++k) { /* (a length whose count of steps overflows is coarser than the resolution: kept) */
+            double count = measured[12 + k] / resolution;
+            if (isfinite(count)) measured[12 + k] = nearbyint(count) * resolution;
+        }
     if (values[VR_leg_rates_from_lengths] != 0.0) {
         if (state->have_previous)
-            for (k = 0; k < 6; ++k) measured[18 + k] = (measured[12 + k] - state->previous_lengths[k]) / dt;
+            for (k = 0; k < 6; ++k) {
+                measured[18 + k] = (measured[12 + k] - state->previous_lengths[k]) / dt;
+                if (!isfinite(measured[18 + k])) {
+                    char before[32], after[32], step[32];
+                    return core_fail(core,
+                                     "%s: dL%d from the lengths is not finite: L%d went from %s m to %s m in %s s; "
+                                     "allowed: lengths whose change over the step is finite",
+                                     call_name, k + 1, k + 1, python_float(state->previous_lengths[k], before),
+                                     python_float(measured[12 + k], after), python_float(dt, step));
+                }
+            }
         memcpy(state->previous_lengths, measured + 12, sizeof state->previous_lengths);
         state->have_previous = 1;
     }

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stewart_fmu.errors import check_finite, check_step_size
+from stewart_fmu.errors import ParameterError, check_finite, check_step_size
 from stewart_fmu.model.parameters import declare, validate_declared
 from stewart_fmu.names import PLANT_OUTPUT_NAMES
 
@@ -25,6 +25,18 @@ _LEG_RATES = slice(18, 24)
 
 def _noise(unit: str, what: str) -> float:
     return declare(0.0, unit, f"Standard deviation of the white noise on {what}", 0.0, 1e3)
+
+
+def _check_rates(rates: np.ndarray, before: np.ndarray, after: np.ndarray, dt: float) -> None:
+    """Refuse leg rates from the lengths that overflow (lengths too far apart for the step)."""
+    bad = np.flatnonzero(~np.isfinite(rates))
+    if bad.size:
+        i = int(bad[0])
+        raise ParameterError(
+            f"{PLANT_OUTPUT_NAMES[18 + i]} from the lengths is not finite: {PLANT_OUTPUT_NAMES[12 + i]} went from "
+            f"{float(before[i])!r} m to {float(after[i])!r} m in {float(dt)!r} s; "
+            "allowed: lengths whose change over the step is finite"
+        )
 
 
 @dataclass(frozen=True)
@@ -93,11 +105,17 @@ class Sensors:
         if noisy.any():  # (no draw at all without noise: exact pass-through)
             values[noisy] += self._deviations[noisy] * self._rng.standard_normal(int(noisy.sum()))
         if s.leg_resolution > 0:
-            values[_LEGS] = np.round(values[_LEGS] / s.leg_resolution) * s.leg_resolution
+            with np.errstate(over="ignore"):
+                counts = values[_LEGS] / s.leg_resolution
+            # (a length whose count of resolution steps overflows is coarser than the resolution: kept)
+            values[_LEGS] = np.where(np.isfinite(counts), np.round(counts) * s.leg_resolution, values[_LEGS])
         if s.leg_rates_from_lengths:
             lengths = values[_LEGS].copy()
             if self._previous_lengths is not None:
-                values[_LEG_RATES] = (lengths - self._previous_lengths) / dt
+                with np.errstate(over="ignore", invalid="ignore"):
+                    rates = (lengths - self._previous_lengths) / dt
+                _check_rates(rates, self._previous_lengths, lengths, dt)
+                values[_LEG_RATES] = rates
             self._previous_lengths = lengths
         if not self._queue:
             self._queue.extend([values] * s.delay_samples)
