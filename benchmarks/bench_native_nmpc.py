@@ -14,14 +14,12 @@ import argparse
 import time
 
 import numpy as np
-from bench_nmpc import compiled_plant_step
+from bench_nmpc import compiled_nmpc_functions, compiled_plant_step
 from tqdm import tqdm
 
 from stewart_fmu.control.nmpc import Nmpc
-from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.native.daqp import DaqpUnavailableError
 from stewart_fmu.native.nmpc_controller import NativeNmpc
@@ -62,14 +60,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2, help="runs of each case by each controller, in turn")
     args = parser.parse_args(argv)
-    library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
-    if library is None:
-        raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
+    functions = compiled_nmpc_functions()
     try:
         native_library = compile_rti(COMPILE_CACHE)
     except DaqpUnavailableError as error:
         raise SystemExit(f"error: {error}") from error
-    functions, plant_step = NmpcFunctions.load(str(library)), compiled_plant_step()
+    plant_step = compiled_plant_step()
     print("the NMPC's step from rest on the circle (ms): Python controller against the controller in C")
     for case, (settings, steps) in CASES.items():
         runs: dict[str, list[dict]] = {"python": [], "c": []}

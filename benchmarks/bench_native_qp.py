@@ -13,14 +13,12 @@ import time
 
 import casadi as ca
 import numpy as np
-from bench_nmpc import closed_loop, compiled_plant_step
+from bench_nmpc import closed_loop, compiled_nmpc_functions, compiled_plant_step
 
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.nmpc import Nmpc
-from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.native.daqp import DAQP_VERSION, DaqpUnavailableError
 from stewart_fmu.native.nmpc_qp import SolvedQp, compile_qps, record_qps
 
@@ -43,10 +41,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=20, help="solves of each QP by each solver (default 20)")
     args = parser.parse_args(argv)
-    library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
-    if library is None:
-        raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
-    functions, plant_step = NmpcFunctions.load(str(library)), compiled_plant_step()
+    functions = compiled_nmpc_functions()
+    plant_step = compiled_plant_step()
     print(f"the NMPC's QPs on the circle: CasADi's DAQP plugin against its generated C with DAQP {DAQP_VERSION}")
     for name, (settings, steps) in CASES.items():
         controller = Nmpc(settings, functions=functions)

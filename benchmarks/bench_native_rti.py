@@ -17,14 +17,12 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from bench_nmpc import closed_loop, compiled_plant_step
+from bench_nmpc import closed_loop, compiled_nmpc_functions, compiled_plant_step
 
 from stewart_fmu.control import kalman
 from stewart_fmu.control.nmpc import Nmpc
-from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.native.daqp import DaqpUnavailableError
 from stewart_fmu.native.nmpc_estimate import NativeEstimator
 from stewart_fmu.native.nmpc_rti import NativeRealTimeIteration, compile_rti
@@ -151,14 +149,12 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2, help="runs of each case by each solver, in turn")
     args = parser.parse_args(argv)
-    library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
-    if library is None:
-        raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
+    functions = compiled_nmpc_functions()
     try:
         rti = compile_rti(COMPILE_CACHE)
     except DaqpUnavailableError as error:
         raise SystemExit(f"error: {error}") from error
-    functions, plant_step = NmpcFunctions.load(str(library)), compiled_plant_step()
+    plant_step = compiled_plant_step()
     solvers = {"python": None, "c": lambda f, p: NativeRealTimeIteration(f, p, COMPILE_CACHE)}
     print("the NMPC's step (feedback + preparation, ms) with its real-time iteration in Python and in C")
     for case, (settings, steps) in CASES.items():

@@ -44,6 +44,14 @@ REPO = Path(__file__).resolve().parents[1]
 STEP = 0.01
 
 
+def compiled_nmpc_functions() -> NmpcFunctions:
+    """The NMPC's prediction functions, compiled as the NMPC FMU ships them (exits where gcc fails)."""
+    library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
+    if library is None:
+        raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
+    return NmpcFunctions.load(str(library))
+
+
 def compiled_plant_step() -> object:
     """The plant's compiled RK4 step, as the plant FMU runs it (None where gcc is missing)."""
     library, _ = compile_step(StewartPlatformModel().functions, COMPILE_CACHE)

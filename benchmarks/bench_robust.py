@@ -15,14 +15,12 @@ import argparse
 import timeit
 
 import numpy as np
-from bench_nmpc import closed_loop, compiled_plant_step
+from bench_nmpc import closed_loop, compiled_nmpc_functions, compiled_plant_step
 
 from stewart_fmu.control import kalman
 from stewart_fmu.control.nmpc import Nmpc
-from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
-from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import compile_function
 from stewart_fmu.trajectories import TRAJECTORIES
 
 PAPER = NmpcSettings(offset_free=False, bias_correction=True)
@@ -35,10 +33,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=300, help="closed-loop steps per run (default 300)")
     parser.add_argument("--rounds", type=int, default=5, help="runs of each controller per trajectory (default 5)")
     args = parser.parse_args(argv)
-    library, message = compile_function(NmpcFunctions.build().all(), COMPILE_CACHE, LIBRARY_NAME)
-    if library is None:
-        raise SystemExit(f"error: cannot compile the NMPC functions: {message}")
-    functions = NmpcFunctions.load(str(library))
+    functions = compiled_nmpc_functions()
     plant_step = compiled_plant_step()
     print(
         f"nominal loop, {args.rounds} runs of {args.steps} steps of each controller per trajectory, alternating; "

@@ -52,6 +52,21 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def native_nmpc_library() -> Path:
+    """The NMPC's C (real-time iteration, estimator, search, controller), compiled into the build's cache."""
+    from stewart_fmu.fmu.build import COMPILE_CACHE
+    from stewart_fmu.native.daqp import DaqpUnavailableError
+    from stewart_fmu.native.nmpc_rti import compile_rti
+
+    if c_compiler() is None:
+        pytest.skip("no C compiler here")
+    try:
+        return compile_rti(COMPILE_CACHE)
+    except DaqpUnavailableError as error:
+        pytest.skip(str(error))
+
+
+@pytest.fixture(scope="session")
 def nmpc_functions():
     """The NMPC's prediction functions, compiled (cached like `make fmus` caches them)."""
     from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions

@@ -18,26 +18,12 @@ from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.errors import ParameterError
-from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import c_compiler
-from stewart_fmu.native.daqp import DaqpUnavailableError
 from stewart_fmu.native.nmpc_controller import NativeNmpc
-from stewart_fmu.native.nmpc_rti import compile_rti
 
 FORCE_TOLERANCE = 1e-8
 """N: the same algorithm, only rounding differs (issue 24's bound)."""
 POSE_TOLERANCE = 1e-9
 """m, rad."""
-
-
-@pytest.fixture(scope="module")
-def library() -> Path:
-    if c_compiler() is None:
-        pytest.skip("no C compiler here")
-    try:
-        return compile_rti(COMPILE_CACHE)
-    except DaqpUnavailableError as error:
-        pytest.skip(str(error))
 
 
 def _runs(library: Path, functions: NmpcFunctions, settings: NmpcSettings, steps: int, **loop: object) -> list:
@@ -68,30 +54,32 @@ def _gaps(python: dict, native: dict) -> tuple[np.ndarray, float]:
     ids=["tracking", "force-change", "workspace", "bias", "fixed-delay", "noise", "legs", "short-horizon"],
 )
 def test_the_c_controller_steers_as_the_python_one(
-    library: Path, nmpc_functions: NmpcFunctions, settings: NmpcSettings, loop: dict
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions, settings: NmpcSettings, loop: dict
 ) -> None:
-    forces, poses = _gaps(*_runs(library, nmpc_functions, settings, 150, **loop))
+    forces, poses = _gaps(*_runs(native_nmpc_library, nmpc_functions, settings, 150, **loop))
     assert forces.max() <= FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart (step {forces.argmax()})"
     assert poses <= POSE_TOLERANCE, f"poses {poses:.3g} m apart"
 
 
 @pytest.mark.parametrize("jacobi", [False, True], ids=["gauss-seidel", "jacobi"])
 def test_the_first_step_prepared_ahead_is_the_pythons_in_both_orders(
-    library: Path, nmpc_functions: NmpcFunctions, jacobi: bool
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions, jacobi: bool
 ) -> None:
     """Prepared as the FMU prepares it: Jacobi order's first step is the one solved ahead, Gauss-Seidel's
     starts from the plan solved for its order and runs one QP (``first_step_qps``)."""
-    runs = _runs(library, nmpc_functions, NmpcSettings(), 120, prepare=True, prepare_next=True, jacobi=jacobi)
+    runs = _runs(
+        native_nmpc_library, nmpc_functions, NmpcSettings(), 120, prepare=True, prepare_next=True, jacobi=jacobi
+    )
     forces, poses = _gaps(*runs)
     assert forces.max() <= FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart (step {forces.argmax()})"
     assert poses <= POSE_TOLERANCE
 
 
 def test_a_first_step_with_other_inputs_than_prepared_starts_from_the_guess(
-    library: Path, nmpc_functions: NmpcFunctions
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions
 ) -> None:
     python = Nmpc(NmpcSettings(), functions=nmpc_functions)
-    native = NativeNmpc(library, python.problem)
+    native = NativeNmpc(native_nmpc_library, python.problem)
     home, rest = np.r_[0.0, 0.0, 0.55, np.zeros(9)], np.zeros(6)
     moved = home + np.r_[1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, np.zeros(5)]  # not the state prepared for
     steps = []
@@ -102,14 +90,16 @@ def test_a_first_step_with_other_inputs_than_prepared_starts_from_the_guess(
     np.testing.assert_allclose(steps[1].force, steps[0].force, rtol=0, atol=FORCE_TOLERANCE)
 
 
-def test_the_c_controller_finds_the_loop_delay_as_the_python_one(library: Path, nmpc_functions: NmpcFunctions) -> None:
+def test_the_c_controller_finds_the_loop_delay_as_the_python_one(
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions
+) -> None:
     """Jacobi order, a sensor a sample late: the delay found moves from 1 to 2 within the first steps.
 
     While the search tells the hypotheses apart, each takes a whole one-step error as a force, so
     rounding is amplified (1.8e-8 N measured at step 8); once settled the loops agree to rounding.
     """
     forces, poses = _gaps(
-        *_runs(library, nmpc_functions, NmpcSettings(), 200, prepare_next=True, jacobi=True, sensor_delay=1)
+        *_runs(native_nmpc_library, nmpc_functions, NmpcSettings(), 200, prepare_next=True, jacobi=True, sensor_delay=1)
     )
     assert forces.max() <= 10 * FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart"
     assert forces[100:].max() <= 1e-10, f"forces {forces[100:].max():.3g} N apart once settled"
@@ -117,10 +107,10 @@ def test_the_c_controller_finds_the_loop_delay_as_the_python_one(library: Path, 
 
 
 def test_bad_input_is_refused_with_the_pythons_message_and_changes_nothing(
-    library: Path, nmpc_functions: NmpcFunctions
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions
 ) -> None:
     python = Nmpc(NmpcSettings(), functions=nmpc_functions)
-    native = NativeNmpc(library, python.problem)
+    native = NativeNmpc(native_nmpc_library, python.problem)
     home, rest = np.r_[0.0, 0.0, 0.55, np.zeros(9)], np.zeros(6)
     bad_inputs = [
         (np.r_[np.nan, home[1:]], home[:6], rest),
@@ -139,9 +129,9 @@ def test_bad_input_is_refused_with_the_pythons_message_and_changes_nothing(
     np.testing.assert_allclose(first[1], first[0], rtol=0, atol=FORCE_TOLERANCE)
 
 
-def test_a_state_taken_and_restored_replays_the_run(library: Path, nmpc_functions: NmpcFunctions) -> None:
+def test_a_state_taken_and_restored_replays_the_run(native_nmpc_library: Path, nmpc_functions: NmpcFunctions) -> None:
     """Mid-run state, ten steps on, back, the same ten steps: the same forces to the bit; a foreign state is refused."""
-    controller = NativeNmpc(library, Nmpc(NmpcSettings(), functions=nmpc_functions).problem)
+    controller = NativeNmpc(native_nmpc_library, Nmpc(NmpcSettings(), functions=nmpc_functions).problem)
     home, rest = np.r_[0.0, 0.0, 0.55, np.zeros(9)], np.zeros(6)
     controller.prepare(home, home[:6], rest)
     state = home.copy()
@@ -162,7 +152,7 @@ def test_a_state_taken_and_restored_replays_the_run(library: Path, nmpc_function
     first = ten_steps()
     controller.restore(saved)
     np.testing.assert_array_equal(ten_steps(), first)
-    other = NativeNmpc(library, Nmpc(NmpcSettings(horizon=10), functions=nmpc_functions).problem)
+    other = NativeNmpc(native_nmpc_library, Nmpc(NmpcSettings(horizon=10), functions=nmpc_functions).problem)
     with pytest.raises(ParameterError, match="bytes|horizon"):
         other.restore(saved)
     with pytest.raises(ParameterError, match="horizon"):

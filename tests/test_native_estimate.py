@@ -7,6 +7,8 @@ checked on the matrices it will meet, not on random ones.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import nmpc_closed_loop
@@ -16,24 +18,15 @@ from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.riccati import solve_dare
-from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import c_compiler
-from stewart_fmu.native.daqp import DaqpUnavailableError
 from stewart_fmu.native.nmpc_estimate import NativeEstimator
-from stewart_fmu.native.nmpc_rti import compile_rti
 
 NOISY = {"noise_position": 1e-5, "noise_angle": 1e-4, "noise_velocity": 1e-3, "noise_angular_rate": 1e-2}
 """Sensor noise (m, rad, m/s, rad/s) so that the filter weighs the measurement."""
 
 
 @pytest.fixture(scope="module")
-def estimator() -> NativeEstimator:
-    if c_compiler() is None:
-        pytest.skip("no C compiler here")
-    try:
-        return NativeEstimator(compile_rti(COMPILE_CACHE))
-    except DaqpUnavailableError as error:
-        pytest.skip(str(error))
+def estimator(native_nmpc_library: Path) -> NativeEstimator:
+    return NativeEstimator(native_nmpc_library)
 
 
 def _recorded_updates(settings: NmpcSettings, functions: NmpcFunctions, steps: int) -> list[tuple]:

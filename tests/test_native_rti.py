@@ -21,9 +21,7 @@ from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.rti import RealTimeIteration
 from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import c_compiler
 from stewart_fmu.model.parameters import PlatformParameters
-from stewart_fmu.native.daqp import DaqpUnavailableError
 from stewart_fmu.native.nmpc_rti import NativeRealTimeIteration, NativeRti, compile_rti
 
 FORCE_TOLERANCE = 1e-8
@@ -33,14 +31,8 @@ POSE_TOLERANCE = 1e-9
 
 
 @pytest.fixture(scope="module")
-def rti_cache() -> Path:
+def rti_cache(native_nmpc_library: Path) -> Path:
     """The cache holding the compiled real-time iteration (the build's: its object is the NMPC FMU's)."""
-    if c_compiler() is None:
-        pytest.skip("no C compiler here")
-    try:
-        compile_rti(COMPILE_CACHE)
-    except DaqpUnavailableError as error:
-        pytest.skip(str(error))
     return COMPILE_CACHE
 
 

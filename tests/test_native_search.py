@@ -9,6 +9,7 @@ step's converging iteration.
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,24 +21,11 @@ from stewart_fmu.control.loop_delay import LoopDelaySearch
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
-from stewart_fmu.fmu.build import COMPILE_CACHE
-from stewart_fmu.model.compiled import c_compiler
-from stewart_fmu.native.daqp import DaqpUnavailableError
-from stewart_fmu.native.nmpc_rti import NativeRti, compile_rti
+from stewart_fmu.native.nmpc_rti import NativeRti
 from stewart_fmu.native.nmpc_search import NativeAnderson, NativeDelaySearch
 
 DELAY_FIELDS = ("delay_found", "delay_candidate", "delay_count", "delay_confirmed")
 ARRAY_FIELDS = ("hypothesis_disturbances", "hypothesis_scores", "hypothesis_rate_changes", "hypothesis_predictions")
-
-
-@pytest.fixture(scope="module")
-def library():
-    if c_compiler() is None:
-        pytest.skip("no C compiler here")
-    try:
-        return compile_rti(COMPILE_CACHE)
-    except DaqpUnavailableError as error:
-        pytest.skip(str(error))
 
 
 def _recorded_search(controller: Nmpc, **loop: object) -> list[tuple[str, object, tuple]]:
@@ -68,12 +56,12 @@ def _recorded_search(controller: Nmpc, **loop: object) -> list[tuple[str, object
     ids=["state", "differenced-rates"],
 )
 def test_the_delay_search_is_the_pythons_on_every_call(
-    library, nmpc_functions: NmpcFunctions, settings: NmpcSettings, loop: dict
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions, settings: NmpcSettings, loop: dict
 ) -> None:
     controller = Nmpc(settings, functions=nmpc_functions)
     calls = _recorded_search(controller, **loop)
     python = LoopDelaySearch(nmpc_functions.interval.map(6), controller._delay_search.differenced)
-    native = NativeDelaySearch(NativeRti(library, controller.problem), controller._delay_search.differenced)
+    native = NativeDelaySearch(NativeRti(native_nmpc_library, controller.problem), controller._delay_search.differenced)
     changes = 0
     for name, memory, args in calls:
         expected, got = copy.deepcopy(memory), copy.deepcopy(memory)
@@ -96,7 +84,9 @@ def test_the_delay_search_is_the_pythons_on_every_call(
         assert changes >= 1  # the delay found moved, in both
 
 
-def test_anderson_mixing_is_the_pythons_on_a_first_step(library, nmpc_functions: NmpcFunctions) -> None:
+def test_anderson_mixing_is_the_pythons_on_a_first_step(
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions
+) -> None:
     """The iterates and images of a first step from rest, mixed by both, step by step (restarts included)."""
     pairs = []
     original = rti.AndersonMixing
@@ -114,19 +104,23 @@ def test_anderson_mixing_is_the_pythons_on_a_first_step(library, nmpc_functions:
         rti.AndersonMixing = original
     assert len(pairs) >= 10
     python = AndersonMixing()
-    native = NativeAnderson(NativeRti(library, controller.problem), pairs[0][0].size)
+    native = NativeAnderson(NativeRti(native_nmpc_library, controller.problem), pairs[0][0].size)
     for iterate, image in pairs:
         expected = python.next(iterate, image)
         np.testing.assert_allclose(native.next(iterate, image), expected, rtol=0, atol=1e-9 * np.abs(expected).max())
 
 
-def test_anderson_mixing_restarts_where_the_python_restarts(library, nmpc_functions: NmpcFunctions) -> None:
+def test_anderson_mixing_restarts_where_the_python_restarts(
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions
+) -> None:
     """Residuals that grow past twice the smallest kept (restart) and just short of it (no restart)."""
     rng = np.random.default_rng(11)
     size = 40
     norms = [1.0, 0.8, 1.7, 1.9, 1.5, 3.1, 1.0, 1.99, 0.7, 1.41, 0.6, 1.3]  # restarts at 1.7 (> 1.6) and 3.1 (> 3.0)
     python = AndersonMixing()
-    native = NativeAnderson(NativeRti(library, Nmpc(NmpcSettings(), functions=nmpc_functions).problem), size)
+    native = NativeAnderson(
+        NativeRti(native_nmpc_library, Nmpc(NmpcSettings(), functions=nmpc_functions).problem), size
+    )
     for norm in norms:
         iterate, direction = rng.normal(size=size), rng.normal(size=size)
         image = iterate + norm * direction / np.linalg.norm(direction)

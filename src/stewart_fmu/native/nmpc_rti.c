@@ -921,6 +921,20 @@ static void qp_objective(RtiSolver *s, int n_var) {
     }
 }
 
+/* The hard bounds' rows but the forces' range (the variables' bounds), from row 0 on; the next row. */
+static int set_hard_rows(RtiSolver *s) {
+    int b, r, row = 0, nu = s->nu;
+    for (b = 0; b < s->n_bounds; ++b) {
+        const RtiBound *bound = &s->bounds[b];
+        const Rows *rows = &s->rows[b];
+        if (bound->force_range || bound->slack_weight) continue;
+        for (r = 0; r < rows->count; ++r, ++row)
+            qp_row(s, row, rows->rows + (size_t)r * nu, nu, rows->lower[r] - rows->offset[r],
+                   rows->upper[r] - rows->offset[r]);
+    }
+    return row;
+}
+
 int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predicted, int *stage, char *message,
               size_t size) {
     int n = s->n, nu = s->nu, j, r, k, b, row, column;
@@ -948,15 +962,7 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
         int saved = s->qp_n;
         s->qp_n = nu; /* rows of nu entries */
         qp_objective(s, nu);
-        row = 0;
-        for (b = 0; b < s->n_bounds; ++b) {
-            const RtiBound *bound = &s->bounds[b];
-            const Rows *rows = &s->rows[b];
-            if (bound->force_range || bound->slack_weight) continue;
-            for (r = 0; r < rows->count; ++r, ++row)
-                qp_row(s, row, rows->rows + (size_t)r * nu, nu, rows->lower[r] - rows->offset[r],
-                       rows->upper[r] - rows->offset[r]);
-        }
+        row = set_hard_rows(s);
         k = run_qp(s, nu, row, message, size);
         s->qp_n = saved;
     }
@@ -968,15 +974,7 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
     /* the full QP: the soft bounds' rows with their slacks as well */
     *stage = 3;
     qp_objective(s, s->qp_n);
-    row = 0;
-    for (b = 0; b < s->n_bounds; ++b) {
-        const RtiBound *bound = &s->bounds[b];
-        const Rows *rows = &s->rows[b];
-        if (bound->force_range || bound->slack_weight) continue;
-        for (r = 0; r < rows->count; ++r, ++row)
-            qp_row(s, row, rows->rows + (size_t)r * nu, nu, rows->lower[r] - rows->offset[r],
-                   rows->upper[r] - rows->offset[r]);
-    }
+    row = set_hard_rows(s);
     column = nu;
     for (b = 0; b < s->n_bounds; ++b) {
         const RtiBound *bound = &s->bounds[b];
