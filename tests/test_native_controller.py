@@ -8,6 +8,7 @@ at every step.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -157,3 +158,42 @@ def test_a_state_taken_and_restored_replays_the_run(native_nmpc_library: Path, n
         other.restore(saved)
     with pytest.raises(ParameterError, match="horizon"):
         controller.restore(b"\0" * len(saved))
+
+
+def test_the_state_from_the_legs_is_the_pythons(native_nmpc_library: Path, nmpc_functions: NmpcFunctions) -> None:
+    """Forward kinematics from home, then in a closed loop measured by leg encoders only; refusals alike."""
+    from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
+
+    model = StewartPlatformModel()
+    settings = NmpcSettings(legs_only=True, leg_rates_from_lengths=True, noise_leg=1e-5)
+    python = Nmpc(settings, functions=nmpc_functions)
+    native = NativeNmpc(native_nmpc_library, python.problem)
+    pose, rates = HOME_POSE + np.r_[0.02, -0.01, 0.03, 0.05, -0.04, 0.1], np.r_[0.1, 0.0, -0.2, 0.3, 0.1, 0.0]
+    lengths, leg_rates = model.leg_lengths(pose), model.leg_rates(pose, rates)
+    found = [c.state_from_legs(lengths, leg_rates) for c in (python, native)]
+    np.testing.assert_allclose(found[1], found[0], rtol=0, atol=1e-12)
+    for bad in (([0.1, 2.0] * 3, np.zeros(6)), (lengths, [0, 0, np.nan, 0, 0, 0])):
+        messages = []
+        for controller in (python, native):
+            with pytest.raises(ParameterError) as error:
+                controller.state_from_legs(*bad)
+            messages.append(str(error.value))
+        # (Newton's method diverges on lengths of no pose: where it stops, so the residual shown, is rounding's)
+        parts = [re.sub(r"residual [^ ]+ m", "residual ... m", message) for message in messages]
+        assert parts[0] == parts[1], messages
+
+    def encoders(controller: object, plant: object) -> np.ndarray:  # the legs, differenced at 100 Hz
+        history = encoders.previous.setdefault(id(controller), [])
+        lengths = plant.leg_lengths
+        rates = (lengths - history[-1]) / 0.01 if history else np.zeros(6)
+        history.append(lengths)
+        return controller.state_from_legs(lengths, rates)
+
+    encoders.previous = {}
+    runs = [
+        nmpc_closed_loop(c, "circle", 120, prepare_next=True, sense=encoders)
+        for c in (Nmpc(settings, functions=nmpc_functions), NativeNmpc(native_nmpc_library, python.problem))
+    ]
+    forces, poses = _gaps(*runs)
+    assert forces.max() <= FORCE_TOLERANCE, f"forces {forces.max():.3g} N apart (step {forces.argmax()})"
+    assert poses <= POSE_TOLERANCE

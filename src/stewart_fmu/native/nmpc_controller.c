@@ -16,6 +16,8 @@
 #define CONVERGED_CHANGE 1e-10   /* a first step's plan is converged when nothing moves more (N, SI) */
 #define MAX_ITERATIONS 100       /* QPs a first step may run */
 #define KZ KALMAN_SIZE
+#define NEWTON_TOLERANCE 1e-12 /* m: the largest leg-length residual of a pose found from the legs */
+#define NEWTON_ITERATIONS 20
 
 static const char *const REFERENCE_NAMES[12] = {"x_ref",      "y_ref",      "z_ref",     "roll_ref",
                                                 "pitch_ref",  "yaw_ref",    "vx_ref",    "vy_ref",
@@ -878,4 +880,51 @@ int nmpc_set_state(NmpcController *c, const unsigned char *bytes, size_t size, c
     c->m = memory;
     c->next.has_riccati = memory.next_riccati;
     return 0;
+}
+
+int nmpc_state_from_legs(NmpcController *c, const double *lengths, const double *rates, double *state, char *message,
+                         size_t size) {
+    double pose[6], x[12] = {0}, found[6], jacobian[36], error[6], step[6], residual = INFINITY;
+    int k, iteration;
+    for (k = 0; k < 12; ++k) {
+        double value = k < 6 ? lengths[k] : rates[k - 6];
+        if (!isfinite(value)) {
+            say(message, size, "%sL%d = %s is not finite; allowed: a finite real number", k < 6 ? "" : "d", k % 6 + 1,
+                isnan(value) ? "nan" : value > 0 ? "inf" : "-inf");
+            return 3;
+        }
+    }
+    if (c->m.has_prediction) {
+        memcpy(pose, c->m.predicted_state, sizeof pose);
+    } else {
+        memset(pose, 0, sizeof pose);
+        pose[2] = c->numbers.home_height;
+    }
+    for (iteration = 0; iteration < NEWTON_ITERATIONS; ++iteration) {
+        memcpy(x, pose, sizeof pose);
+        rti_leg(c->solver, x, found, jacobian);
+        residual = 0.0;
+        for (k = 0; k < 6; ++k) {
+            error[k] = found[k] - lengths[k];
+            if (fabs(error[k]) > residual || isnan(error[k])) residual = fabs(error[k]);
+        }
+        if (residual <= NEWTON_TOLERANCE) {
+            if (linalg_solve(6, 1, jacobian, rates, state + 6)) break;
+            memcpy(state, pose, sizeof pose);
+            return 0;
+        }
+        if (linalg_solve(6, 1, jacobian, error, step)) break;
+        for (k = 0; k < 6; ++k) pose[k] -= step[k];
+        {
+            int finite = 1;
+            for (k = 0; k < 6; ++k) finite &= isfinite(pose[k]) != 0;
+            if (!finite || fabs(pose[4]) > c->numbers.max_pitch) break;
+        }
+    }
+    say(message, size,
+        "forward kinematics found no pose for the measured leg lengths L1 .. L6 = [%.6g, %.6g, %.6g, %.6g, %.6g, "
+        "%.6g] m (residual %.3g m, allowed %g m); the measurement is not of this platform's geometry or jumped far "
+        "from the predicted pose",
+        lengths[0], lengths[1], lengths[2], lengths[3], lengths[4], lengths[5], residual, NEWTON_TOLERANCE);
+    return 3;
 }

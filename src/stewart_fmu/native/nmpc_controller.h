@@ -2,8 +2,7 @@
  * around the C real-time iteration (nmpc_rti.h), estimator (nmpc_estimate.h), delay search and
  * Anderson mixing (nmpc_search.h).
  *
- * Not yet here: the state from leg lengths (forward kinematics), new settings or parameters
- * within a run.
+ * Not yet here: new settings or parameters within a run.
  */
 #ifndef NMPC_CONTROLLER_H
 #define NMPC_CONTROLLER_H
@@ -19,6 +18,7 @@ typedef struct {
     double sample_time;     /* s */
     double leg_min, leg_max; /* the reference's legs must be within (m) */
     double noise_leg, noise_leg_rate;
+    double home_height, max_pitch; /* m: home is [0, 0, home_height, 0, 0, 0]; rad: the Euler angles' limit */
     const double *process;            /* 24 x 24 */
     const double *initial_covariance; /* 24 x 24 */
     const double *state_noise;        /* 12 x 12 */
@@ -42,6 +42,10 @@ int nmpc_step(NmpcController *controller, const double *measured, const double *
    0, or 3 and why in message (the reference is kept either way: it tells the step order). */
 int nmpc_prepare(NmpcController *controller, const double *state, const double *reference, char *message,
                  size_t size);
+/* The state [q; q'] (12) whose leg lengths (6, m) and rates (6, m/s) are the measured ones, by Newton's
+   method from the pose predicted for this measurement (home before any): 0, or 3 and why in message. */
+int nmpc_state_from_legs(NmpcController *controller, const double *lengths, const double *rates, double *state,
+                         char *message, size_t size);
 /* The preparation phase (does nothing when done already). */
 void nmpc_prepare_next(NmpcController *controller);
 

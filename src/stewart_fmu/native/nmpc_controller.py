@@ -19,6 +19,7 @@ import numpy as np
 from stewart_fmu.control import kalman
 from stewart_fmu.control.nmpc_problem import FORCE_CHANGES, NmpcProblem
 from stewart_fmu.errors import ParameterError
+from stewart_fmu.model.platform import HOME_POSE, MAX_ABS_PITCH_RAD
 from stewart_fmu.native.nmpc_rti import MESSAGE_SIZE, Declared, _Problem
 
 _DOUBLES = ctypes.POINTER(ctypes.c_double)
@@ -45,6 +46,8 @@ class _Numbers(ctypes.Structure):
         ("leg_max", ctypes.c_double),
         ("noise_leg", ctypes.c_double),
         ("noise_leg_rate", ctypes.c_double),
+        ("home_height", ctypes.c_double),
+        ("max_pitch", ctypes.c_double),
         *[
             (name, _DOUBLES)
             for name in (
@@ -99,6 +102,8 @@ class NativeNmpc:
         lib.nmpc_prepare_next.argtypes = [ctypes.c_void_p]
         lib.nmpc_prepare.argtypes = [ctypes.c_void_p, _DOUBLES, _DOUBLES, ctypes.c_char_p, ctypes.c_size_t]
         lib.nmpc_prepare.restype = ctypes.c_int
+        lib.nmpc_state_from_legs.argtypes = [ctypes.c_void_p, *[_DOUBLES] * 3, ctypes.c_char_p, ctypes.c_size_t]
+        lib.nmpc_state_from_legs.restype = ctypes.c_int
         lib.nmpc_state_size.restype = ctypes.c_size_t
         lib.nmpc_state_size.argtypes = [ctypes.c_void_p]
         lib.nmpc_get_state.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t]
@@ -125,6 +130,8 @@ class NativeNmpc:
             params.L_max,
             s.noise_leg,
             s.noise_leg_rate,
+            float(HOME_POSE[2]),
+            MAX_ABS_PITCH_RAD,
             declared.held(kalman.process_noise(s)),
             declared.held(kalman.initial_covariance(s)),
             declared.held(kalman.measurement_noise(s, None)),
@@ -196,6 +203,25 @@ class NativeNmpc:
         if failed:
             raise ParameterError(message.value.decode())
         return NativeStep(force, status.value, iterations.value, message.value.decode())
+
+    def state_from_legs(self, lengths: object, rates: object) -> np.ndarray:
+        """As :meth:`Nmpc.state_from_legs`: ``[q; q']`` from leg lengths (m) and rates (m/s).
+
+        Raises
+        ------
+        ParameterError
+            A measurement is not finite, or no pose has these leg lengths near the guess.
+
+        """
+        legs = [np.ascontiguousarray(np.ravel(v), dtype=np.float64) for v in (lengths, rates)]
+        if any(v.size != 6 for v in legs):
+            raise ParameterError("six leg lengths and six leg rates are needed")
+        state = np.zeros(12)
+        message = ctypes.create_string_buffer(MESSAGE_SIZE)
+        pointers = [v.ctypes.data_as(_DOUBLES) for v in (*legs, state)]
+        if self.library.nmpc_state_from_legs(self._controller, *pointers, message, MESSAGE_SIZE):
+            raise ParameterError(message.value.decode())
+        return state
 
     def snapshot(self) -> bytes:
         """The controller's whole state as bytes (as an FMU state is serialized)."""
