@@ -26,7 +26,7 @@ CASES = {"nmpc_qp_tracking": (NmpcSettings(dF_max=1.0), 60), "nmpc_qp": (NmpcSet
 """Per QP, the settings and steps of a circle run that needs it."""
 
 
-def _timed(call: object, rounds: int) -> float:
+def median_wall_time(call: object, rounds: int) -> float:
     """The median wall time of ``call()`` over ``rounds`` calls (s)."""
     times = []
     for _ in range(rounds):
@@ -63,8 +63,8 @@ def main(argv: list[str] | None = None) -> None:
             for solver in (plugin, generated):  # each through numpy buffers, as in a step
                 for input_name, array in zip(solver.function.name_in(), solver.inputs, strict=True):
                     array[...] = qp.data[input_name]
-            plugin_times.append(_timed(plugin, args.rounds))
-            generated_times.append(_timed(generated, args.rounds))
+            plugin_times.append(median_wall_time(plugin, args.rounds))
+            generated_times.append(median_wall_time(generated, args.rounds))
             worst = max(worst, float(np.abs(generated.output("x") - qp.x).max()))
         plugin_ms, generated_ms = 1e3 * np.median(plugin_times), 1e3 * np.median(generated_times)
         print(

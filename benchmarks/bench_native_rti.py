@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import argparse
 import copy
-import time
 from collections.abc import Callable
 
 import numpy as np
+from bench_native_qp import median_wall_time
 from bench_nmpc import closed_loop, compiled_nmpc_functions, compiled_plant_step
 
 from stewart_fmu.control import kalman
@@ -39,22 +39,7 @@ def _solve_time(controller: Nmpc, rounds: int) -> float:
     intervals = solver.intervals(memory, memory.states[1], np.zeros((controller.settings.horizon, 6)))
     target = np.hstack([memory.states[1:, :6], memory.states[1:, 6:]])
     hold = np.tile(memory.previous_force, (controller.settings.horizon, 1))
-    times = []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        solver.solve(memory, memory.states[0], intervals, target, hold)
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
-def _median(call: Callable[[], object], rounds: int) -> float:
-    """The median wall time of ``call()`` (s)."""
-    times = []
-    for _ in range(rounds):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    return median_wall_time(lambda: solver.solve(memory, memory.states[0], intervals, target, hold), rounds)
 
 
 def _pieces(python: Nmpc, c: Nmpc, library: object, rounds: int) -> dict[str, tuple[float, float]]:
@@ -94,23 +79,25 @@ def _pieces(python: Nmpc, c: Nmpc, library: object, rounds: int) -> dict[str, tu
     estimator = NativeEstimator(library)
     search = NativeDelaySearch(c.solver.qp.native)
     searched = copy.deepcopy(memory)
-    copying = _median(lambda: copy.deepcopy(memory), rounds)  # (each step piece copies the memory first)
+    copying = median_wall_time(lambda: copy.deepcopy(memory), rounds)  # (each step piece copies the memory first)
     pieces = {
         "preparation (shooting, Riccati)": (
-            _median(preparation(python), rounds) - copying,
-            _median(preparation(c), rounds) - copying,
+            median_wall_time(preparation(python), rounds) - copying,
+            median_wall_time(preparation(c), rounds) - copying,
         ),
         "feedback (first interval, QP)": (
-            _median(feedback(python), rounds) - 2 * copying,
-            _median(feedback(c), rounds) - 2 * copying,
+            median_wall_time(feedback(python), rounds) - 2 * copying,
+            median_wall_time(feedback(c), rounds) - 2 * copying,
         ),
         "Kalman gain": (
-            _median(lambda: kalman.prepare_update(memory.covariance, f, process, noise), rounds),
-            _median(lambda: estimator.prepare_update(memory.covariance, f, process, noise, kalman.STATE), rounds),
+            median_wall_time(lambda: kalman.prepare_update(memory.covariance, f, process, noise), rounds),
+            median_wall_time(
+                lambda: estimator.prepare_update(memory.covariance, f, process, noise, kalman.STATE), rounds
+            ),
         ),
         "delay hypotheses' predictions": (
-            _median(lambda: python._delay_search.predict(searched, problem.p, h), rounds),
-            _median(lambda: search.predict(searched), rounds),
+            median_wall_time(lambda: python._delay_search.predict(searched, problem.p, h), rounds),
+            median_wall_time(lambda: search.predict(searched), rounds),
         ),
     }
     return pieces
@@ -128,16 +115,19 @@ def _model_costs(c: Nmpc, rounds: int) -> dict[str, float]:
     every = np.arange(n)
     a_rest, b_rest = memory.model_a[1:], memory.model_b[1:]
     return {
-        "nmpc_stage (frozen sensitivities)": _median(
+        "nmpc_stage (frozen sensitivities)": median_wall_time(
             lambda: native.linearise(intervals, memory, every, False, memory.disturbance), rounds
         )
         / n,
-        "nmpc_exact_stage (a first step's)": _median(
+        "nmpc_exact_stage (a first step's)": median_wall_time(
             lambda: native.linearise(intervals, memory, every, True, memory.disturbance), rounds
         )
         / n,
-        "nmpc_interval (an end state)": _median(lambda: native.ends(intervals, every, memory.disturbance), rounds) / n,
-        "nmpc_lq_matrix (a Riccati stage)": _median(
+        "nmpc_interval (an end state)": median_wall_time(
+            lambda: native.ends(intervals, every, memory.disturbance), rounds
+        )
+        / n,
+        "nmpc_lq_matrix (a Riccati stage)": median_wall_time(
             lambda: native.riccati_matrices(memory.terminal_weight, a_rest, b_rest), rounds
         )
         / (n - 1),
