@@ -369,12 +369,7 @@ static int qp_solve(NmpcController *c, const Intervals *v, const double *x0, cha
 static int solve_converged(NmpcController *c, const double *x0, int budget, int *done, char *message, size_t size) {
     int n = c->n, unknowns = 18 * n, k;
     char why[RTI_MESSAGE];
-    anderson_free(c->mixing);
-    c->mixing = anderson_new(unknowns, 5, 0.5);
-    if (!c->mixing) {
-        say(message, size, "no memory for the first step's iteration");
-        return 1;
-    }
+    anderson_reset(c->mixing);
     if (qp_solve(c, &c->next, x0, message, size)) {
         *done = 1;
         return 1;

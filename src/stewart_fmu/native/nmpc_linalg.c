@@ -43,7 +43,7 @@ void linalg_multiply_by_transposed(int n, int k, int p, const double *a, const d
 /* x (n x p) = a^-1 b by LU with partial pivoting (a: n x n, kept); 1 when a is singular. */
 int linalg_solve(int n, int p, const double *a, const double *b, double *x) {
     double lu[MAX_N * MAX_N];
-    int pivot[MAX_N], i, j, k;
+    int i, j, k;
     if (n > MAX_N) return 1;
     memcpy(lu, a, sizeof(double) * (size_t)n * n);
     memcpy(x, b, sizeof(double) * (size_t)n * p);
@@ -51,7 +51,6 @@ int linalg_solve(int n, int p, const double *a, const double *b, double *x) {
         int best = k;
         for (i = k + 1; i < n; ++i)
             if (fabs(lu[i * n + k]) > fabs(lu[best * n + k])) best = i;
-        pivot[k] = best;
         if (lu[best * n + k] == 0.0) return 1;
         if (best != k) {
             for (j = 0; j < n; ++j) {
@@ -78,7 +77,6 @@ int linalg_solve(int n, int p, const double *a, const double *b, double *x) {
             for (i = k + 1; i < n; ++i) sum -= lu[k * n + i] * x[i * p + j];
             x[k * p + j] = sum / lu[k * n + k];
         }
-    (void)pivot;
     return 0;
 }
 

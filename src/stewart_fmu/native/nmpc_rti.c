@@ -27,7 +27,7 @@ typedef struct {
 } Rows;
 
 struct RtiSolver {
-    int n, nu, n_params, n_terms, n_bounds, n_weights, hard_rows, soft_rows, slacks;
+    int n, nu, n_params, n_terms, n_bounds, hard_rows, soft_rows, slacks;
     double h;
     double *params;
     RtiCostTerm *terms;
@@ -46,7 +46,8 @@ struct RtiSolver {
     double *force_hessian[2]; /* [has previous], nu x nu */
     /* scratch */
     double *values, *gains, *inverses, *affine, *feedforward, *sensitivity, *free_states, *hessian, *gradient;
-    double *scratch; /* N x 18 */
+    double *scratch;        /* N x 18 */
+    double *terminal_rows; /* 12 x 6N: P G_N, the terminal weight's part of the objective */
     Rows *rows; /* per bound */
     /* the QP handed to DAQP */
     int qp_n, qp_m;
@@ -171,7 +172,7 @@ static void stacked_weight(const RtiSolver *s, const RtiCostTerm *term, int has_
 /* sum E^T W E over the terms of the forces alone. */
 static int make_force_hessian(RtiSolver *s, int has_previous) {
     int nu = s->nu, t, r, a, b;
-    double *w = malloc(sizeof(double) * (size_t)s->n * N_Z * 4);
+    double *w = malloc(sizeof(double) * (size_t)s->n * N_Z); /* (a term's weights over the horizon) */
     double *hessian = calloc((size_t)nu * nu, sizeof(double));
     if (!w || !hessian) {
         free(w);
@@ -244,7 +245,6 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     s->n_params = problem->n_params;
     s->n_terms = problem->n_terms;
     s->n_bounds = problem->n_bounds;
-    s->n_weights = nz_weights;
     s->tables = cursor = calloc(doubles, sizeof(double));
     s->terms = calloc((size_t)problem->n_terms + 1, sizeof *s->terms);
     s->bounds = calloc((size_t)problem->n_bounds + 1, sizeof *s->bounds);
@@ -312,6 +312,7 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     s->hessian = malloc(sizeof(double) * (size_t)nu * nu);
     s->gradient = malloc(sizeof(double) * (size_t)nu);
     s->scratch = malloc(sizeof(double) * (size_t)n * N_Z); /* (>= 6N: a row in the forces) */
+    s->terminal_rows = malloc(sizeof(double) * (size_t)N_X * nu);
     s->qp_n = nu + s->slacks;
     s->qp_m = s->qp_n + total_rows;
     s->qp_h = malloc(sizeof(double) * (size_t)s->qp_n * s->qp_n);
@@ -323,7 +324,7 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     s->qp_lam = malloc(sizeof(double) * (size_t)s->qp_m);
     s->qp_sense = malloc(sizeof(int) * (size_t)s->qp_m);
     if (!s->values || !s->gains || !s->inverses || !s->affine || !s->feedforward || !s->sensitivity ||
-        !s->free_states || !s->hessian || !s->gradient || !s->scratch || !s->qp_h || !s->qp_f || !s->qp_a ||
+        !s->free_states || !s->hessian || !s->gradient || !s->scratch || !s->terminal_rows || !s->qp_h || !s->qp_f || !s->qp_a ||
         !s->qp_lower || !s->qp_upper || !s->qp_x || !s->qp_lam || !s->qp_sense)
         goto no_memory;
     return s;
@@ -365,6 +366,7 @@ void rti_free(RtiSolver *s) {
     free(s->hessian);
     free(s->gradient);
     free(s->scratch);
+    free(s->terminal_rows);
     free(s->qp_h);
     free(s->qp_f);
     free(s->qp_a);
@@ -695,31 +697,28 @@ static void objective(RtiSolver *s, const RtiStep *step) {
     }
     /* the terminal weight: G_N^T P G_N and -G_N^T P (x_ref,N - free_N) */
     {
-        double *pg = malloc(sizeof(double) * (size_t)N_X * nu), error[N_X], perror[N_X];
-        if (pg) {
-            for (i = 0; i < N_X; ++i)
-                for (a = 0; a < nu; ++a) {
-                    double sum = 0.0;
-                    for (k = 0; k < N_X; ++k) sum += terminal[i * N_X + k] * last[k * nu + a];
-                    pg[i * nu + a] = sum;
-                }
-            for (a = 0; a < nu; ++a)
-                for (b = 0; b < nu; ++b) {
-                    double sum = 0.0;
-                    for (k = 0; k < N_X; ++k) sum += last[k * nu + a] * pg[k * nu + b];
-                    h[a * nu + b] += sum;
-                }
-            for (k = 0; k < N_X; ++k) error[k] = step->target[N_X * (n - 1) + k] - s->free_states[N_X * (n - 1) + k];
-            for (i = 0; i < N_X; ++i) {
-                perror[i] = 0.0;
-                for (k = 0; k < N_X; ++k) perror[i] += terminal[i * N_X + k] * error[k];
-            }
+        double *pg = s->terminal_rows, error[N_X], perror[N_X];
+        for (i = 0; i < N_X; ++i)
             for (a = 0; a < nu; ++a) {
                 double sum = 0.0;
-                for (k = 0; k < N_X; ++k) sum += last[k * nu + a] * perror[k];
-                g[a] -= sum;
+                for (k = 0; k < N_X; ++k) sum += terminal[i * N_X + k] * last[k * nu + a];
+                pg[i * nu + a] = sum;
             }
-            free(pg);
+        for (a = 0; a < nu; ++a)
+            for (b = 0; b < nu; ++b) {
+                double sum = 0.0;
+                for (k = 0; k < N_X; ++k) sum += last[k * nu + a] * pg[k * nu + b];
+                h[a * nu + b] += sum;
+            }
+        for (k = 0; k < N_X; ++k) error[k] = step->target[N_X * (n - 1) + k] - s->free_states[N_X * (n - 1) + k];
+        for (i = 0; i < N_X; ++i) {
+            perror[i] = 0.0;
+            for (k = 0; k < N_X; ++k) perror[i] += terminal[i * N_X + k] * error[k];
+        }
+        for (a = 0; a < nu; ++a) {
+            double sum = 0.0;
+            for (k = 0; k < N_X; ++k) sum += last[k * nu + a] * perror[k];
+            g[a] -= sum;
         }
     }
     /* the terms of the forces: their targets, then their fixed Hessian */
@@ -797,12 +796,14 @@ static void bound_rows(RtiSolver *s, int index, const RtiStep *step) {
 }
 
 /* -- the dense QP, by DAQP as CasADi's conic calls it ------------------------------------------ */
-static void qp_row(RtiSolver *s, int row, const double *values, int nu, double lower, double upper) {
-    double *a = s->qp_a + (size_t)row * s->qp_n;
-    memset(a, 0, sizeof(double) * (size_t)s->qp_n);
-    memcpy(a, values, sizeof(double) * (size_t)nu);
-    s->qp_lower[s->qp_n + row] = lower;
-    s->qp_upper[s->qp_n + row] = upper;
+/* Row `row` of a QP of n_var variables: the forces' coefficients (nu), zero for the slacks, its range.
+   The bounds are kept as DAQP reads them, [variables' (n_var); rows']. */
+static void qp_row(RtiSolver *s, int n_var, int row, const double *values, double lower, double upper) {
+    double *a = s->qp_a + (size_t)row * n_var;
+    memset(a, 0, sizeof(double) * (size_t)n_var);
+    memcpy(a, values, sizeof(double) * (size_t)s->nu);
+    s->qp_lower[n_var + row] = lower;
+    s->qp_upper[n_var + row] = upper;
 }
 
 /* Solve the QP of n variables and m rows set in the buffers (H column-major n x n, A row-major): 0 and x, or why not. */
@@ -813,27 +814,10 @@ static int run_qp(RtiSolver *s, int n, int rows, char *message, size_t size) {
     DAQPResult result;
     double setup_time = 0.0;
     int m = n + rows, k, flag;
-    double *lower = malloc(sizeof(double) * (size_t)m), *upper = malloc(sizeof(double) * (size_t)m);
-    if (!lower || !upper) {
-        free(lower);
-        free(upper);
-        say(message, size, "QP rejected: not enough memory");
-        return 1;
-    }
-    /* DAQP reads the bounds as [lb; lbA]: the variables' first, then the rows' */
-    for (k = 0; k < n; ++k) {
-        lower[k] = s->qp_lower[k];
-        upper[k] = s->qp_upper[k];
-    }
-    for (k = 0; k < rows; ++k) {
-        lower[n + k] = s->qp_lower[s->qp_n + k];
-        upper[n + k] = s->qp_upper[s->qp_n + k];
-    }
+    const double *lower = s->qp_lower, *upper = s->qp_upper; /* (DAQP's [lb; lbA], set so by qp_row) */
     for (k = 0; k < m; ++k) {
         if (!(lower[k] <= upper[k] && lower[k] != INFINITY && upper[k] != -INFINITY)) {
             say(message, size, "QP rejected: ill-posed bounds at entry %d (%g, %g)", k, lower[k], upper[k]);
-            free(lower);
-            free(upper);
             return 1;
         }
         s->qp_sense[k] = lower[k] == upper[k] ? 5 : 0;
@@ -847,8 +831,8 @@ static int run_qp(RtiSolver *s, int n, int rows, char *message, size_t size) {
     qp.H = s->qp_h;
     qp.f = s->qp_f;
     qp.A = s->qp_a;
-    qp.blower = lower;
-    qp.bupper = upper;
+    qp.blower = s->qp_lower;
+    qp.bupper = s->qp_upper;
     qp.sense = s->qp_sense;
     daqp_default_settings(&settings);
     work.settings = &settings;
@@ -861,8 +845,6 @@ static int run_qp(RtiSolver *s, int n, int rows, char *message, size_t size) {
         free_daqp_workspace(&work);
     }
     free_daqp_ldp(&work);
-    free(lower);
-    free(upper);
     if (flag < 0) {
         say(message, size, "QP rejected: DAQP's setup failed (%d)", flag);
         return 1;
@@ -922,14 +904,14 @@ static void qp_objective(RtiSolver *s, int n_var) {
 }
 
 /* The hard bounds' rows but the forces' range (the variables' bounds), from row 0 on; the next row. */
-static int set_hard_rows(RtiSolver *s) {
+static int set_hard_rows(RtiSolver *s, int n_var) {
     int b, r, row = 0, nu = s->nu;
     for (b = 0; b < s->n_bounds; ++b) {
         const RtiBound *bound = &s->bounds[b];
         const Rows *rows = &s->rows[b];
         if (bound->force_range || bound->slack_weight) continue;
         for (r = 0; r < rows->count; ++r, ++row)
-            qp_row(s, row, rows->rows + (size_t)r * nu, nu, rows->lower[r] - rows->offset[r],
+            qp_row(s, n_var, row, rows->rows + (size_t)r * nu, rows->lower[r] - rows->offset[r],
                    rows->upper[r] - rows->offset[r]);
     }
     return row;
@@ -938,7 +920,6 @@ static int set_hard_rows(RtiSolver *s) {
 int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predicted, int *stage, char *message,
               size_t size) {
     int n = s->n, nu = s->nu, j, r, k, b, row, column;
-    /* (the buffers' row stride is the full QP's variable count; the tracking QP uses the same A rows) */
     *stage = 1;
     if (message && size) message[0] = '\0';
     for (j = 0; j < n; ++j)
@@ -958,15 +939,9 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
         if (!s->bounds[b].force_range) bound_rows(s, b, step);
     /* the tracking QP: the forces and their hard bounds */
     *stage = 2;
-    {
-        int saved = s->qp_n;
-        s->qp_n = nu; /* rows of nu entries */
-        qp_objective(s, nu);
-        row = set_hard_rows(s);
-        k = run_qp(s, nu, row, message, size);
-        s->qp_n = saved;
-    }
-    if (!k) {
+    qp_objective(s, nu);
+    row = set_hard_rows(s, nu);
+    if (!run_qp(s, nu, row, message, size)) {
         qp_forces(s, forces);
         predict(s, forces, predicted);
         if (all_kept(s, 1, forces, predicted, step)) return 0;
@@ -974,7 +949,7 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
     /* the full QP: the soft bounds' rows with their slacks as well */
     *stage = 3;
     qp_objective(s, s->qp_n);
-    row = set_hard_rows(s);
+    row = set_hard_rows(s, s->qp_n);
     column = nu;
     for (b = 0; b < s->n_bounds; ++b) {
         const RtiBound *bound = &s->bounds[b];
@@ -983,7 +958,8 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
         if (!bound->slack_weight) continue;
         for (sign = 1; sign >= -1; sign -= 2)
             for (r = 0; r < rows->count; ++r, ++row) {
-                qp_row(s, row, rows->rows + (size_t)r * nu, nu, sign > 0 ? rows->lower[r] - rows->offset[r] : -INFINITY,
+                qp_row(s, s->qp_n, row, rows->rows + (size_t)r * nu,
+                       sign > 0 ? rows->lower[r] - rows->offset[r] : -INFINITY,
                        sign > 0 ? INFINITY : rows->upper[r] - rows->offset[r]);
                 s->qp_a[(size_t)row * s->qp_n + column + r % m] = (double)sign;
             }

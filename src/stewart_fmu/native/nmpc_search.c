@@ -117,6 +117,8 @@ void anderson_free(Anderson *a) {
     free(a);
 }
 
+void anderson_reset(Anderson *a) { a->kept = 0; }
+
 static double norm(const double *v, int n) {
     double sum = 0.0;
     int i;

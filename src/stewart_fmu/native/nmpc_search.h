@@ -32,6 +32,8 @@ void delay_predict(DelaySearch *search, RtiSolver *solver, const double *measure
 typedef struct Anderson Anderson;
 Anderson *anderson_new(int size, int depth, double damping);
 void anderson_free(Anderson *mixing);
+/* Forget the history (a new iteration). */
+void anderson_reset(Anderson *mixing);
 /* The next point to evaluate g at, given g(iterate) = image; 0, or 1 when out of memory. */
 int anderson_next(Anderson *mixing, const double *iterate, const double *image, double *next);
 
