@@ -20,9 +20,8 @@ from stewart_fmu.control import kalman
 from stewart_fmu.control.nmpc_problem import FORCE_CHANGES, NmpcProblem
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.platform import HOME_POSE, MAX_ABS_PITCH_RAD
-from stewart_fmu.native.nmpc_rti import MESSAGE_SIZE, Declared, _Problem
-
-_DOUBLES = ctypes.POINTER(ctypes.c_double)
+from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
+from stewart_fmu.native.nmpc_rti import MESSAGE_SIZE, CProblem, Declared
 
 
 class _Numbers(ctypes.Structure):
@@ -49,7 +48,7 @@ class _Numbers(ctypes.Structure):
         ("home_height", ctypes.c_double),
         ("max_pitch", ctypes.c_double),
         *[
-            (name, _DOUBLES)
+            (name, DOUBLES)
             for name in (
                 "process",
                 "initial_covariance",
@@ -93,16 +92,16 @@ class NativeNmpc:
     def __init__(self, library: Path, problem: NmpcProblem) -> None:
         lib = ctypes.CDLL(str(library))
         lib.nmpc_new.restype = ctypes.c_void_p
-        lib.nmpc_new.argtypes = [ctypes.POINTER(_Problem), ctypes.POINTER(_Numbers), ctypes.c_char_p, ctypes.c_size_t]
+        lib.nmpc_new.argtypes = [ctypes.POINTER(CProblem), ctypes.POINTER(_Numbers), ctypes.c_char_p, ctypes.c_size_t]
         lib.nmpc_free.argtypes = [ctypes.c_void_p]
         integer = ctypes.POINTER(ctypes.c_int)
-        lib.nmpc_step.argtypes = [ctypes.c_void_p, _DOUBLES, _DOUBLES, _DOUBLES, integer, integer]
+        lib.nmpc_step.argtypes = [ctypes.c_void_p, DOUBLES, DOUBLES, DOUBLES, integer, integer]
         lib.nmpc_step.argtypes += [ctypes.c_char_p, ctypes.c_size_t]
         lib.nmpc_step.restype = ctypes.c_int
         lib.nmpc_prepare_next.argtypes = [ctypes.c_void_p]
-        lib.nmpc_prepare.argtypes = [ctypes.c_void_p, _DOUBLES, _DOUBLES, ctypes.c_char_p, ctypes.c_size_t]
+        lib.nmpc_prepare.argtypes = [ctypes.c_void_p, DOUBLES, DOUBLES, ctypes.c_char_p, ctypes.c_size_t]
         lib.nmpc_prepare.restype = ctypes.c_int
-        lib.nmpc_state_from_legs.argtypes = [ctypes.c_void_p, *[_DOUBLES] * 3, ctypes.c_char_p, ctypes.c_size_t]
+        lib.nmpc_state_from_legs.argtypes = [ctypes.c_void_p, *[DOUBLES] * 3, ctypes.c_char_p, ctypes.c_size_t]
         lib.nmpc_state_from_legs.restype = ctypes.c_int
         lib.nmpc_state_size.restype = ctypes.c_size_t
         lib.nmpc_state_size.argtypes = [ctypes.c_void_p]
@@ -137,8 +136,8 @@ class NativeNmpc:
             declared.held(kalman.measurement_noise(s, None)),
             declared.held(problem.state_weight),
             declared.held(problem.force_weight),
-            declared.held(change[0]) if change is not None else _DOUBLES(),
-            declared.held(change[1]) if change is not None else _DOUBLES(),
+            declared.held(change[0]) if change is not None else DOUBLES(),
+            declared.held(change[1]) if change is not None else DOUBLES(),
         )
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
         self._controller = lib.nmpc_new(ctypes.byref(declared.problem), ctypes.byref(numbers), message, MESSAGE_SIZE)
@@ -152,8 +151,8 @@ class NativeNmpc:
 
     @staticmethod
     def _inputs(state: object, pose_ref: object, rate_ref: object) -> tuple[np.ndarray, np.ndarray]:
-        measured = np.ascontiguousarray(np.ravel(state), dtype=np.float64)
-        reference = np.ascontiguousarray(np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]), dtype=np.float64)
+        measured = c_array(np.ravel(state))
+        reference = c_array(np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]))
         if measured.size != 12 or reference.size != 12:
             raise ParameterError(f"the state has {measured.size} entries and the reference {reference.size}; 12 each")
         return measured, reference
@@ -171,8 +170,8 @@ class NativeNmpc:
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
         if self.library.nmpc_prepare(
             self._controller,
-            measured.ctypes.data_as(_DOUBLES),
-            reference.ctypes.data_as(_DOUBLES),
+            pointer(measured),
+            pointer(reference),
             message,
             MESSAGE_SIZE,
         ):
@@ -192,9 +191,9 @@ class NativeNmpc:
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
         failed = self.library.nmpc_step(
             self._controller,
-            measured.ctypes.data_as(_DOUBLES),
-            reference.ctypes.data_as(_DOUBLES),
-            force.ctypes.data_as(_DOUBLES),
+            pointer(measured),
+            pointer(reference),
+            pointer(force),
             ctypes.byref(status),
             ctypes.byref(iterations),
             message,
@@ -213,12 +212,12 @@ class NativeNmpc:
             A measurement is not finite, or no pose has these leg lengths near the guess.
 
         """
-        legs = [np.ascontiguousarray(np.ravel(v), dtype=np.float64) for v in (lengths, rates)]
+        legs = [c_array(np.ravel(v)) for v in (lengths, rates)]
         if any(v.size != 6 for v in legs):
             raise ParameterError("six leg lengths and six leg rates are needed")
         state = np.zeros(12)
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
-        pointers = [v.ctypes.data_as(_DOUBLES) for v in (*legs, state)]
+        pointers = [pointer(v) for v in (*legs, state)]
         if self.library.nmpc_state_from_legs(self._controller, *pointers, message, MESSAGE_SIZE):
             raise ParameterError(message.value.decode())
         return state

@@ -14,16 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from stewart_fmu.control import kalman
-
-_DOUBLES = ctypes.POINTER(ctypes.c_double)
-
-
-def _pointer(array: np.ndarray) -> _DOUBLES:
-    return array.ctypes.data_as(_DOUBLES)
-
-
-def _c_array(values: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(values, dtype=np.float64)
+from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
 
 
 class NativeEstimator:
@@ -38,19 +29,19 @@ class NativeEstimator:
 
     def __init__(self, library: Path) -> None:
         lib = ctypes.CDLL(str(library))
-        lib.kalman_transition.argtypes = [_DOUBLES, _DOUBLES, ctypes.c_double, _DOUBLES]
-        lib.kalman_prepare_update.argtypes = [*[_DOUBLES] * 4, ctypes.c_int, _DOUBLES, _DOUBLES]
+        lib.kalman_transition.argtypes = [DOUBLES, DOUBLES, ctypes.c_double, DOUBLES]
+        lib.kalman_prepare_update.argtypes = [*[DOUBLES] * 4, ctypes.c_int, DOUBLES, DOUBLES]
         lib.kalman_prepare_update.restype = ctypes.c_int
-        lib.kalman_update.argtypes = [_DOUBLES, _DOUBLES, ctypes.c_int, _DOUBLES, _DOUBLES]
-        lib.riccati_solve.argtypes = [ctypes.c_int, ctypes.c_int, *[_DOUBLES] * 4, ctypes.c_int, _DOUBLES]
+        lib.kalman_update.argtypes = [DOUBLES, DOUBLES, ctypes.c_int, DOUBLES, DOUBLES]
+        lib.riccati_solve.argtypes = [ctypes.c_int, ctypes.c_int, *[DOUBLES] * 4, ctypes.c_int, DOUBLES]
         lib.riccati_solve.restype = ctypes.c_int
         self.library = lib
 
     def transition(self, a: np.ndarray, b: np.ndarray, sample_time: float) -> np.ndarray:
         """As :func:`kalman.transition`."""
         f = np.empty((kalman.SIZE, kalman.SIZE))
-        a, b = _c_array(a), _c_array(b)
-        self.library.kalman_transition(_pointer(a), _pointer(b), sample_time, _pointer(f))
+        a, b = c_array(a), c_array(b)
+        self.library.kalman_transition(pointer(a), pointer(b), sample_time, pointer(f))
         return f
 
     def prepare_update(
@@ -61,27 +52,25 @@ class NativeEstimator:
         if rows.start != 0 or count not in (6, 12):
             raise ValueError(f"the measured rows are the first 6 or 12 entries, not {rows}")
         gain, after = np.empty((kalman.SIZE, count)), np.empty((kalman.SIZE, kalman.SIZE))
-        inputs = [_c_array(m) for m in (covariance, f, process, noise)]
+        inputs = [c_array(m) for m in (covariance, f, process, noise)]
         singular = self.library.kalman_prepare_update(
-            *(_pointer(m) for m in inputs), count, _pointer(gain), _pointer(after)
+            *(pointer(m) for m in inputs), count, pointer(gain), pointer(after)
         )
         return gain, after, bool(singular)
 
     def update(self, prior: np.ndarray, gain: np.ndarray, measured: np.ndarray) -> np.ndarray:
         """As :func:`kalman.update`."""
         estimate = np.empty(kalman.SIZE)
-        prior, gain, measured = _c_array(prior), _c_array(gain), _c_array(measured)
-        self.library.kalman_update(
-            _pointer(prior), _pointer(gain), gain.shape[1], _pointer(measured), _pointer(estimate)
-        )
+        prior, gain, measured = c_array(prior), c_array(gain), c_array(measured)
+        self.library.kalman_update(pointer(prior), pointer(gain), gain.shape[1], pointer(measured), pointer(estimate))
         return estimate
 
     def solve_dare(
         self, a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray, max_iterations: int = 100
     ) -> np.ndarray | None:
         """As :func:`~stewart_fmu.control.riccati.solve_dare`; None where that raises (no stabilising solution)."""
-        a, b, q, r = (_c_array(m) for m in (a, b, q, r))
+        a, b, q, r = (c_array(m) for m in (a, b, q, r))
         n, m = b.shape
         p = np.empty((n, n))
-        failed = self.library.riccati_solve(n, m, *(_pointer(x) for x in (a, b, q, r)), max_iterations, _pointer(p))
+        failed = self.library.riccati_solve(n, m, *(pointer(x) for x in (a, b, q, r)), max_iterations, pointer(p))
         return None if failed else p

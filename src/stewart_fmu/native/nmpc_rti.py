@@ -24,6 +24,7 @@ from stewart_fmu.control.nmpc_problem import COST_TERMS, FORCES, NmpcProblem, St
 from stewart_fmu.control.rti import RealTimeIteration
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached, compile_object, generate_c
+from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
 from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
 
 HERE = Path(__file__).parent
@@ -102,15 +103,12 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
 
 
 # -- the C structures (nmpc_rti.h) ---------------------------------------------------------------
-_DOUBLES = ctypes.POINTER(ctypes.c_double)
-
-
 class _Map(ctypes.Structure):
-    _fields_ = [("size", ctypes.c_int), ("c_x", _DOUBLES), ("c_u", _DOUBLES), ("c_v", _DOUBLES)]
+    _fields_ = [("size", ctypes.c_int), ("c_x", DOUBLES), ("c_u", DOUBLES), ("c_v", DOUBLES)]
 
 
 class _CostTerm(ctypes.Structure):
-    _fields_ = [("map", _Map), ("weight", _DOUBLES), ("tracks", ctypes.c_int)]
+    _fields_ = [("map", _Map), ("weight", DOUBLES), ("tracks", ctypes.c_int)]
 
 
 class _Bound(ctypes.Structure):
@@ -118,18 +116,20 @@ class _Bound(ctypes.Structure):
         ("legs", ctypes.c_int),
         ("force_range", ctypes.c_int),
         ("map", _Map),
-        ("lower", _DOUBLES),
-        ("upper", _DOUBLES),
-        ("slack_weight", _DOUBLES),
+        ("lower", DOUBLES),
+        ("upper", DOUBLES),
+        ("slack_weight", DOUBLES),
     ]
 
 
-class _Problem(ctypes.Structure):
+class CProblem(ctypes.Structure):
+    """``RtiProblem`` of nmpc_rti.h: the declaration with its numbers, as the C reads it."""
+
     _fields_ = [
         ("horizon", ctypes.c_int),
         ("sample_time", ctypes.c_double),
         ("n_params", ctypes.c_int),
-        ("params", _DOUBLES),
+        ("params", DOUBLES),
         ("n_terms", ctypes.c_int),
         ("terms", ctypes.POINTER(_CostTerm)),
         ("n_bounds", ctypes.c_int),
@@ -158,37 +158,24 @@ _STEP_FIELDS = (
 
 
 class _Step(ctypes.Structure):
-    _fields_ = [(name, _DOUBLES) for name in _STEP_FIELDS]
-
-
-def _pointer(array: np.ndarray | None) -> _DOUBLES:
-    """A pointer to a C-ordered float64 array's data (NULL for None); the caller keeps the array alive."""
-    if array is None:
-        return _DOUBLES()
-    if array.dtype != np.float64 or not array.flags.c_contiguous:
-        raise ValueError("the C takes C-ordered float64 arrays")
-    return array.ctypes.data_as(_DOUBLES)
-
-
-def _contiguous(array: np.ndarray | None) -> np.ndarray | None:
-    return None if array is None else np.ascontiguousarray(array, dtype=np.float64)
+    _fields_ = [(name, DOUBLES) for name in _STEP_FIELDS]
 
 
 def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     pointer, integers = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int)
     library.rti_new.restype = pointer
-    library.rti_new.argtypes = [ctypes.POINTER(_Problem), ctypes.c_char_p, ctypes.c_size_t]
+    library.rti_new.argtypes = [ctypes.POINTER(CProblem), ctypes.c_char_p, ctypes.c_size_t]
     library.rti_free.argtypes = [pointer]
-    library.rti_linearise.argtypes = [pointer, ctypes.c_int, integers, *[_DOUBLES] * 3, ctypes.c_int, *[_DOUBLES] * 3]
-    library.rti_ends.argtypes = [pointer, ctypes.c_int, integers, *[_DOUBLES] * 4]
-    library.rti_legs.argtypes = [pointer, *[_DOUBLES] * 3]
-    library.rti_rollout.argtypes = [pointer, *[_DOUBLES] * 4]
-    library.rti_riccati_matrices.argtypes = [pointer, *[_DOUBLES] * 6]
+    library.rti_linearise.argtypes = [pointer, ctypes.c_int, integers, *[DOUBLES] * 3, ctypes.c_int, *[DOUBLES] * 3]
+    library.rti_ends.argtypes = [pointer, ctypes.c_int, integers, *[DOUBLES] * 4]
+    library.rti_legs.argtypes = [pointer, *[DOUBLES] * 3]
+    library.rti_rollout.argtypes = [pointer, *[DOUBLES] * 4]
+    library.rti_riccati_matrices.argtypes = [pointer, *[DOUBLES] * 6]
     library.rti_solve.argtypes = [
         pointer,
         ctypes.POINTER(_Step),
-        _DOUBLES,
-        _DOUBLES,
+        DOUBLES,
+        DOUBLES,
         integers,
         ctypes.c_char_p,
         ctypes.c_size_t,
@@ -228,9 +215,9 @@ class Declared:
             if bound.quantity is not None:
                 slot.map = self._map(bound.quantity)
             slot.lower, slot.upper = self.held(lower), self.held(upper)
-            slot.slack_weight = self.held(problem.values(bound.slack_weight)) if bound.soft else _DOUBLES()
+            slot.slack_weight = self.held(problem.values(bound.slack_weight)) if bound.soft else DOUBLES()
         self._structures = (terms, bounds)
-        self.problem = _Problem(
+        self.problem = CProblem(
             problem.horizon,
             problem.settings.sample_time,
             problem.p.size,
@@ -241,11 +228,11 @@ class Declared:
             bounds,
         )
 
-    def held(self, values: np.ndarray) -> _DOUBLES:
+    def held(self, values: np.ndarray) -> DOUBLES:
         """A pointer to a copy of ``values`` that lives as long as this object."""
-        array = np.ascontiguousarray(values, dtype=np.float64)
+        array = c_array(values)
         self._keep.append(array)
-        return _pointer(array)
+        return pointer(array)
 
     def _map(self, quantity: StageMap) -> _Map:
         return _Map(quantity.size, self.held(quantity.c_x), self.held(quantity.c_u), self.held(quantity.c_v))
@@ -302,13 +289,13 @@ class NativeRti:
             self._solver,
             which.size,
             self._indices(which),
-            _pointer(intervals.states),
-            _pointer(intervals.plan),
-            _pointer(disturbance),
+            pointer(intervals.states),
+            pointer(intervals.plan),
+            pointer(disturbance),
             int(exact),
-            _pointer(intervals.ends),
-            _pointer(memory.model_a),
-            _pointer(memory.model_b),
+            pointer(intervals.ends),
+            pointer(memory.model_a),
+            pointer(memory.model_b),
         )
 
     def ends(self, intervals: ShootingIntervals, which: np.ndarray, disturbance: np.ndarray) -> None:
@@ -317,24 +304,24 @@ class NativeRti:
             self._solver,
             which.size,
             self._indices(which),
-            _pointer(intervals.states),
-            _pointer(intervals.plan),
-            _pointer(disturbance),
-            _pointer(intervals.ends),
+            pointer(intervals.states),
+            pointer(intervals.plan),
+            pointer(disturbance),
+            pointer(intervals.ends),
         )
 
     def legs(self, node_states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Leg lengths (N, 6) and Jacobians (N, 6, 6) at the node states (N, 12)."""
         lengths, jacobians = np.empty((self.n, 6)), np.empty((self.n, 6, 6))
-        states = np.ascontiguousarray(node_states)
-        self.library.rti_legs(self._solver, _pointer(states), _pointer(lengths), _pointer(jacobians))
+        states = c_array(node_states)
+        self.library.rti_legs(self._solver, pointer(states), pointer(lengths), pointer(jacobians))
         return lengths, jacobians
 
     def rollout(self, x0: np.ndarray, plan: np.ndarray, disturbance: np.ndarray) -> np.ndarray:
         """The states (N, 12) of the intervals from ``x0`` under ``plan`` (N, 6)."""
         states = np.empty((self.n, 12))
-        x0, plan = np.ascontiguousarray(x0, dtype=float), np.ascontiguousarray(plan, dtype=float)
-        self.library.rti_rollout(self._solver, _pointer(x0), _pointer(plan), _pointer(disturbance), _pointer(states))
+        x0, plan = c_array(x0), c_array(plan)
+        self.library.rti_rollout(self._solver, pointer(x0), pointer(plan), pointer(disturbance), pointer(states))
         return states
 
     def riccati_matrices(
@@ -343,23 +330,23 @@ class NativeRti:
         """The Riccati equation over stages 1..N-1: ``W``, ``K``, ``H_inv`` laid out as the Python solver's."""
         blocks = self.n - 1
         values, gains, inverses = np.empty((18, 18 * blocks)), np.empty((6, 18 * blocks)), np.empty((6, 6 * blocks))
-        terminal, a_rest, b_rest = (np.ascontiguousarray(m, dtype=float) for m in (terminal, a_rest, b_rest))
+        terminal, a_rest, b_rest = (c_array(m) for m in (terminal, a_rest, b_rest))
         self.library.rti_riccati_matrices(
-            self._solver, *(_pointer(m) for m in (terminal, a_rest, b_rest, values, gains, inverses))
+            self._solver, *(pointer(m) for m in (terminal, a_rest, b_rest, values, gains, inverses))
         )
         return values, gains, inverses
 
     def solve(self, arrays: dict[str, np.ndarray | None]) -> tuple[QpAnswer, int]:
         """The staged QP on the step's arrays (:data:`_STEP_FIELDS`): the answer and the stage that gave it."""
-        held = {name: _contiguous(arrays.get(name)) for name in _STEP_FIELDS}
-        step = _Step(*(_pointer(held[name]) for name in _STEP_FIELDS))
+        held = {name: c_array(arrays.get(name)) for name in _STEP_FIELDS}
+        step = _Step(*(pointer(held[name]) for name in _STEP_FIELDS))
         stage = ctypes.c_int(0)
         message = ctypes.create_string_buffer(MESSAGE_SIZE)
         failed = self.library.rti_solve(
             self._solver,
             ctypes.byref(step),
-            _pointer(self._forces),
-            _pointer(self._predicted),
+            pointer(self._forces),
+            pointer(self._predicted),
             ctypes.byref(stage),
             message,
             MESSAGE_SIZE,
@@ -387,7 +374,7 @@ class NativeShooting:
 
     def at_points(self, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
         """As :meth:`Shooting.at_points`."""
-        plan, states = np.ascontiguousarray(plan, dtype=float), np.ascontiguousarray(states, dtype=float)
+        plan, states = c_array(plan), c_array(states)
         lengths, jacobians = self.native.legs(states[1:])
         return ShootingIntervals(plan, states, np.full((self.problem.horizon, 12), np.nan), lengths, jacobians)
 

@@ -14,9 +14,8 @@ import numpy as np
 
 from stewart_fmu.control.loop_delay import HYPOTHESES
 from stewart_fmu.control.nmpc_memory import NmpcMemory
+from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
 from stewart_fmu.native.nmpc_rti import NativeRti
-
-_DOUBLES = ctypes.POINTER(ctypes.c_double)
 
 
 class _DelaySearch(ctypes.Structure):
@@ -29,14 +28,6 @@ class _DelaySearch(ctypes.Structure):
         ("scores", ctypes.c_double * HYPOTHESES),
         ("rate_changes", ctypes.c_double * (HYPOTHESES * 6)),
     ]
-
-
-def _pointer(array: np.ndarray) -> _DOUBLES:
-    return array.ctypes.data_as(_DOUBLES)
-
-
-def _c_array(values: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(values, dtype=np.float64)
 
 
 class NativeDelaySearch:
@@ -53,16 +44,16 @@ class NativeDelaySearch:
 
     def __init__(self, native: NativeRti, differenced: bool = False) -> None:
         lib = native.library
-        lib.delay_learn.argtypes = [ctypes.POINTER(_DelaySearch), *[_DOUBLES] * 4, ctypes.c_double]
+        lib.delay_learn.argtypes = [ctypes.POINTER(_DelaySearch), *[DOUBLES] * 4, ctypes.c_double]
         lib.delay_learn.restype = ctypes.c_int
         lib.delay_predict.argtypes = [
             ctypes.POINTER(_DelaySearch),
             ctypes.c_void_p,
-            _DOUBLES,
-            _DOUBLES,
+            DOUBLES,
+            DOUBLES,
             ctypes.c_int,
             ctypes.c_int,
-            _DOUBLES,
+            DOUBLES,
         ]
         self.native = native
         self.differenced = differenced
@@ -91,8 +82,8 @@ class NativeDelaySearch:
         if memory.hypothesis_predictions is None or memory.predicted_inverse is None:
             return False
         search = self._load(memory)
-        arrays = [_c_array(a) for a in (memory.hypothesis_predictions, memory.predicted_inverse, measured, force_limit)]
-        changed = self.native.library.delay_learn(ctypes.byref(search), *(_pointer(a) for a in arrays), sample_time)
+        arrays = [c_array(a) for a in (memory.hypothesis_predictions, memory.predicted_inverse, measured, force_limit)]
+        changed = self.native.library.delay_learn(ctypes.byref(search), *(pointer(a) for a in arrays), sample_time)
         self._store(search, memory)
         return bool(changed)
 
@@ -101,16 +92,16 @@ class NativeDelaySearch:
         if memory.measured is None or memory.forces_out is None or memory.hypothesis_disturbances is None:
             return
         search = self._load(memory)
-        measured, forces = _c_array(memory.measured), _c_array(memory.forces_out)
+        measured, forces = c_array(memory.measured), c_array(memory.forces_out)
         predictions = np.empty((HYPOTHESES, 12))
         self.native.library.delay_predict(
             ctypes.byref(search),
             self.native.solver,
-            _pointer(measured),
-            _pointer(forces),
+            pointer(measured),
+            pointer(forces),
             forces.shape[0],
             int(self.differenced),
-            _pointer(predictions),
+            pointer(predictions),
         )
         self._store(search, memory)
         memory.hypothesis_predictions = predictions
@@ -135,7 +126,7 @@ class NativeAnderson:
         lib.anderson_new.restype = ctypes.c_void_p
         lib.anderson_new.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double]
         lib.anderson_free.argtypes = [ctypes.c_void_p]
-        lib.anderson_next.argtypes = [ctypes.c_void_p, _DOUBLES, _DOUBLES, _DOUBLES]
+        lib.anderson_next.argtypes = [ctypes.c_void_p, DOUBLES, DOUBLES, DOUBLES]
         lib.anderson_next.restype = ctypes.c_int
         self.library = lib
         self.size = size
@@ -150,7 +141,7 @@ class NativeAnderson:
 
     def next(self, iterate: np.ndarray, image: np.ndarray) -> np.ndarray:
         """As :meth:`AndersonMixing.next`."""
-        iterate, image, step = _c_array(iterate), _c_array(image), np.empty(self.size)
-        if self.library.anderson_next(self._mixing, _pointer(iterate), _pointer(image), _pointer(step)):
+        iterate, image, step = c_array(iterate), c_array(image), np.empty(self.size)
+        if self.library.anderson_next(self._mixing, pointer(iterate), pointer(image), pointer(step)):
             raise MemoryError("no memory for Anderson mixing's least squares")
         return step
