@@ -1,7 +1,7 @@
 """The NMPC controller all in C against the Python NMPC, on the same plant (`make bench`).
 
-Both start from rest at home, cold (the C has no preparation in initialization yet, so the
-Python one is run without it too), and step the circle: 1000 steps tracking, 400 with the soft
+Both start from rest at home, cold (no preparation in initialization, so that the first step's
+converging iteration is timed too), and step the circle: 1000 steps tracking, 400 with the soft
 workspace bound ``x_max = 0.03`` (the full QP most steps). Each step is timed from the call to
 the forces (feedback) and with the preparation that follows; the C is called through ctypes,
 whose cost (some microseconds a call) is in its figures. The two run in turn, in one process,
