@@ -43,6 +43,8 @@ typedef struct {
 /* An FMU state as the host holds it: the bytes it serializes, on the list of its instance. */
 typedef struct StateNode {
     SavedState saved;
+    unsigned char *extra; /* the model's own memory (MODEL_OWNS_MEMORY), serialized after `saved` */
+    size_t extra_size;
     struct StateNode *previous, *next;
     Core *owner;
 } StateNode;
@@ -53,6 +55,7 @@ struct Core {
     int logging;
     Snapshot now;
     StateNode *states; /* the FMU states made and not yet freed */
+    void *model_data;  /* the model's own memory (MODEL_OWNS_MEMORY) */
     double *work;
     long long *iwork;
     const double **arg;
@@ -114,9 +117,18 @@ void core_warn(Core *core, const char *format, ...) {
     va_end(args);
 }
 
+void core_note(Core *core, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vlog(core, CORE_OK, "logAll", format, args);
+    va_end(args);
+}
+
 /* -- services to the model ------------------------------------------------------------------ */
 double *core_values(Core *core) { return core->now.values; }
+const double *core_accepted(const Core *core) { return core->now.accepted; }
 ModelState *core_model(Core *core) { return &core->now.model; }
+void **core_model_data(Core *core) { return &core->model_data; }
 const char *core_string(Core *core, unsigned vr) { return core->now.strings[VARIABLES[vr].string_slot]; }
 double core_last_step(const Core *core) { return core->now.last_step; }
 double core_start_time(const Core *core) { return core->now.start_time; }
@@ -206,6 +218,9 @@ void core_free(Core *core) {
         void *state = core->states;
         core_free_state(core, &state);
     }
+#if MODEL_OWNS_MEMORY
+    model_release(core);
+#endif
     free(core->arg), free(core->res), free(core->iwork), free(core->work);
     free(core);
 }
@@ -214,6 +229,9 @@ void core_set_logging(Core *core, int on) { core->logging = on; }
 
 void core_reset(Core *core) {
     int k;
+#if MODEL_OWNS_MEMORY
+    model_release(core);
+#endif
     memset(&core->now, 0, sizeof core->now);
     for (k = 0; k < N_VARIABLES; ++k) {
         core->now.values[k] = VARIABLES[k].start;
@@ -437,10 +455,11 @@ int core_directional_derivative(Core *core, const char *call_name, const unsigne
 #endif
 }
 
-/* -- FMU state: blocks of sizeof(SavedState) bytes, serializable as they are --------------------- */
+/* -- FMU state: blocks of sizeof(SavedState) bytes (then the model's own, MODEL_OWNS_MEMORY), serializable as
+   they are ------------------------------------------------------------------------------------------------ */
 static int check_bytes(Core *core, const char *call_name, const void *bytes, size_t size) {
     const SavedState *saved = bytes;
-    if (saved == NULL || size != sizeof *saved || memcmp(saved->magic, STATE_MAGIC, sizeof saved->magic) != 0 ||
+    if (saved == NULL || size < sizeof *saved || (!MODEL_OWNS_MEMORY && size != sizeof *saved) || memcmp(saved->magic, STATE_MAGIC, sizeof saved->magic) != 0 ||
         memcmp(saved->guid, MODEL_GUID, sizeof saved->guid) != 0)
         return core_fail(core, "%s: not a state saved by %s", call_name, MODEL_IDENTIFIER_TEXT);
     return CORE_OK;
@@ -466,9 +485,24 @@ static StateNode *state_block(Core *core, const char *call_name, void *reuse) {
     return node;
 }
 
+/* The node's room for `size` bytes of the model's own state. */
+static int extra_room(Core *core, const char *call_name, StateNode *node, size_t size) {
+    if (node->extra_size == size) return CORE_OK;
+    free(node->extra);
+    node->extra_size = 0;
+    node->extra = size ? malloc(size) : NULL;
+    if (size && node->extra == NULL) return core_fail(core, "%s: out of memory", call_name);
+    node->extra_size = size;
+    return CORE_OK;
+}
+
 int core_get_state(Core *core, const char *call_name, void **state) {
     StateNode *node = state_block(core, call_name, *state);
     if (node == NULL) return CORE_ERROR;
+#if MODEL_OWNS_MEMORY
+    if (extra_room(core, call_name, node, model_saved_size(core))) return CORE_ERROR;
+    model_save(core, node->extra);
+#endif
     memcpy(node->saved.magic, STATE_MAGIC, sizeof node->saved.magic);
     memcpy(node->saved.guid, MODEL_GUID, sizeof node->saved.guid);
     node->saved.snapshot = core->now;
@@ -477,8 +511,25 @@ int core_get_state(Core *core, const char *call_name, void **state) {
 }
 
 int core_set_state(Core *core, const char *call_name, const void *state) {
+    const StateNode *node = state;
+#if MODEL_OWNS_MEMORY
+    Snapshot *before;
+#endif
     if (check_state(core, call_name, state)) return CORE_ERROR;
-    core->now = ((const StateNode *)state)->saved.snapshot;
+#if MODEL_OWNS_MEMORY
+    before = malloc(sizeof *before);
+    if (before == NULL) return core_fail(core, "%s: out of memory", call_name);
+    *before = core->now;
+    core->now = node->saved.snapshot;
+    if (model_restore(core, call_name, node->extra, node->extra_size)) {
+        core->now = *before; /* (the model kept its own state) */
+        free(before);
+        return CORE_ERROR;
+    }
+    free(before);
+#else
+    core->now = node->saved.snapshot;
+#endif
     return CORE_OK;
 }
 
@@ -490,22 +541,26 @@ void core_free_state(Core *core, void **state) {
     if (node->previous != NULL) node->previous->next = node->next;
     else node->owner->states = node->next; /* freed by another instance than its own: still unlinked */
     if (node->next != NULL) node->next->previous = node->previous;
+    free(node->extra);
     free(node);
     *state = NULL;
 }
 
 int core_state_size(Core *core, const char *call_name, const void *state, size_t *size) {
     if (check_state(core, call_name, state)) return CORE_ERROR;
-    *size = sizeof(SavedState);
+    *size = sizeof(SavedState) + ((const StateNode *)state)->extra_size;
     return CORE_OK;
 }
 
 int core_serialize_state(Core *core, const char *call_name, const void *state, unsigned char *bytes,
                          size_t size) {
+    const StateNode *node = state;
     if (check_state(core, call_name, state)) return CORE_ERROR;
-    if (size < sizeof(SavedState))
-        return core_fail(core, "%s: %zu bytes given, %zu needed", call_name, size, sizeof(SavedState));
-    memcpy(bytes, &((const StateNode *)state)->saved, sizeof(SavedState));
+    if (size < sizeof(SavedState) + node->extra_size)
+        return core_fail(core, "%s: %zu bytes given, %zu needed", call_name, size,
+                         sizeof(SavedState) + node->extra_size);
+    memcpy(bytes, &node->saved, sizeof(SavedState));
+    if (node->extra_size) memcpy(bytes + sizeof(SavedState), node->extra, node->extra_size);
     return CORE_OK;
 }
 
@@ -514,8 +569,9 @@ int core_deserialize_state(Core *core, const char *call_name, const unsigned cha
     StateNode *node;
     if (check_bytes(core, call_name, bytes, size)) return CORE_ERROR;
     node = state_block(core, call_name, *state);
-    if (node == NULL) return CORE_ERROR;
+    if (node == NULL || extra_room(core, call_name, node, size - sizeof(SavedState))) return CORE_ERROR;
     memcpy(&node->saved, bytes, sizeof node->saved);
+    if (node->extra_size) memcpy(node->extra, bytes + sizeof(SavedState), node->extra_size);
     *state = node;
     return CORE_OK;
 }

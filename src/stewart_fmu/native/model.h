@@ -29,6 +29,17 @@ int model_step(Core *core, const char *call, double current, double step);
 /* Tunable parameters changed since they were last accepted: check them (before the step). */
 int model_parameters_changed(Core *core, const char *call);
 #endif
+#if MODEL_OWNS_MEMORY
+/* A model whose state does not fit a plain struct (the NMPC's is sized by its horizon) keeps it in
+   memory of its own, on core_model_data: it frees it here (on a reset and with the instance), ... */
+void model_release(Core *core);
+/* ... writes it after the core's snapshot in an FMU state (its size in bytes, then the bytes), ... */
+size_t model_saved_size(Core *core);
+void model_save(Core *core, unsigned char *bytes);
+/* ... and takes it back with the snapshot already set (the parameters it was saved with): CORE_OK,
+   or an error when the bytes are not its state (the core then puts its snapshot back). */
+int model_restore(Core *core, const char *call, const unsigned char *bytes, size_t size);
+#endif
 #if PROVIDES_DIRECTIONAL_DERIVATIVES
 int model_directional_derivative(Core *core, const char *call, const unsigned *unknowns, size_t n_unknowns,
                                  const unsigned *knowns, size_t n_knowns, const double *seed, double *sensitivity);
@@ -37,7 +48,11 @@ int model_directional_derivative(Core *core, const char *call, const unsigned *u
 /* -- the core's services ---------------------------------------------------------------------- */
 /* The variables by value reference (Reals, Booleans as 0 or 1, Integers), the model's state. */
 double *core_values(Core *core);
+/* The parameters as they were last accepted (validated: by model_start or model_parameters_changed). */
+const double *core_accepted(const Core *core);
 ModelState *core_model(Core *core);
+/* The model's own memory (MODEL_OWNS_MEMORY), NULL until it sets it. */
+void **core_model_data(Core *core);
 const char *core_string(Core *core, unsigned vr);
 /* The size (s) of the last step, the start time (s). */
 double core_last_step(const Core *core);
@@ -50,6 +65,8 @@ int core_check_ranges(Core *core, const char *call, const int *vr, size_t n);
 /* An error naming a value that is not finite. */
 int core_check_finite(Core *core, const char *call, int vr);
 void core_warn(Core *core, const char *format, ...);
+/* A message of status OK (category logAll), shown when logging is on. */
+void core_note(Core *core, const char *format, ...);
 /* x as Python's str(float) writes it (messages read as the PythonFMU twin's); text: >= 32 chars. */
 const char *python_float(double x, char *text);
 

@@ -69,6 +69,7 @@ int platform_check(Core *core, const char *call_name, ModelFunction home_legs) {
         return core_fail(core, "%s: L_max = %s m must be greater than L_min = %s m", call_name,
                          python_float(x[VR_L_max], text), python_float(x[VR_L_min], other));
     if (check_bodies(core, call_name)) return CORE_ERROR;
+    if (home_legs == NULL) return CORE_OK;
     platform_parameters(x, p);
     core_call(core, home_legs, in, 1, out, 1);
     for (k = 0; k < 6; ++k) {
