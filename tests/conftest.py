@@ -9,6 +9,7 @@ from pathlib import Path
 
 import fmpy
 import numpy as np
+import pandas as pd
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi2 import fmi2Error
@@ -153,6 +154,35 @@ def reference_scenario(parent: Path, trajectory: str, controller: str, fmu_dir: 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / SSD_FILE).write_text(scenario_xml(trajectory, controller, fmu_folder=str(fmu_dir)))
     return folder
+
+
+def robustness_scenario(parent: Path, name: str, fmu_dir: Path) -> Path:
+    """The folder ``parent/<name>`` holding robustness scenario ``name`` (20 s), on the FMUs in ``fmu_dir``."""
+    from stewart_fmu.cosim.ssp import SSD_FILE
+    from stewart_fmu.studies.robustness import robustness_xml
+
+    folder = parent / name
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / SSD_FILE).write_text(robustness_xml(name, str(fmu_dir)))
+    return folder
+
+
+def run_loop(folder: Path, native: bool, seconds: float, algorithm: str | None = None) -> pd.DataFrame:
+    """A scenario run by our master, every component on its PythonFMU FMU or (``native``) on its native twin.
+
+    A run the controller cannot hold (a leg out of its stroke) gives what it recorded until then.
+    """
+    from stewart_fmu.cosim.master import Master, StoppedRunError
+    from stewart_fmu.cosim.native_twins import use_native_twins
+    from stewart_fmu.cosim.ssp import load_scenario
+
+    scenario = load_scenario(folder)
+    if native:
+        assert use_native_twins(scenario) == []  # every component has a twin
+    try:
+        return Master(scenario, algorithm, progress=False).run(seconds)
+    except StoppedRunError as stopped:
+        return stopped.frame
 
 
 def without_member(fmu: Path, member: str, folder: Path) -> Path:

@@ -13,12 +13,19 @@ import fmpy
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import Fmi3Host, built_from_sources, expect_fmi2_error, reference_scenario
+from conftest import (
+    Fmi3Host,
+    built_from_sources,
+    expect_fmi2_error,
+    reference_scenario,
+    robustness_scenario,
+    run_loop,
+)
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from stewart_fmu.cosim.host import FmuHost
-from stewart_fmu.cosim.master import Master, StoppedRunError
+from stewart_fmu.cosim.master import Master
 from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.ssp import SSD_FILE, Scenario, ScenarioError, load_scenario
 from stewart_fmu.model.compiled import c_compiler
@@ -29,12 +36,14 @@ from stewart_fmu.names import (
     NATIVE_TWINS,
     PLANT_OUTPUT_NAMES,
     POSE_NAMES,
+    RATE_NAMES,
     REFERENCE_POSE_NAMES,
+    REFERENCE_RATE_NAMES,
 )
 from stewart_fmu.native.build import VARIANTS
 from stewart_fmu.native.twins import TWINS
 from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
-from stewart_fmu.studies.robustness import CASES, robustness_xml
+from stewart_fmu.studies.robustness import CASES
 from stewart_fmu.trajectories import TRAJECTORIES
 
 pytestmark = pytest.mark.skipif(c_compiler() is None, reason="the native FMUs need gcc")
@@ -248,13 +257,18 @@ def test_the_native_trajectory_publishes_the_reference_in_initialization_and_aft
 
 def test_native_runs_every_component_with_a_twin_on_it_and_says_which_have_none(tmp_path: Path, fmu_dir: Path) -> None:
     scenario = load_scenario(reference_scenario(tmp_path, "circle", "nmpc", fmu_dir))
-    notes = use_native_twins(scenario)
+    assert not use_native_twins(scenario)
     assert {c.name: c.source.name for c in scenario.components} == {
         "trajectory": "TrajectoryNative.fmu",
-        "controller": "NMPC.fmu",
+        "controller": "NMPCNative.fmu",
         "platform": "StewartPlatformNative.fmu",
     }
-    assert len(notes) == 1 and "controller (NMPC.fmu) has no native twin" in notes[0]
+    scenario = load_scenario(reference_scenario(tmp_path / "own", "circle", "nmpc", fmu_dir))
+    own = tmp_path / "MyController.fmu"  # an FMU of the user's own, which has no twin
+    own.write_bytes((fmu_dir / "NMPC.fmu").read_bytes())
+    next(c for c in scenario.components if c.name == "controller").source = own
+    notes = use_native_twins(scenario)
+    assert len(notes) == 1 and "controller (MyController.fmu) has no native twin" in notes[0]
     lonely = tmp_path / "lonely"
     lonely.mkdir()
     for name in ("PID", "Trajectory", "StewartPlatform"):
@@ -264,10 +278,11 @@ def test_native_runs_every_component_with_a_twin_on_it_and_says_which_have_none(
         use_native_twins(scenario)
 
 
-def test_the_command_line_runs_the_pid_scenario_natively_and_refuses_it_for_an_ssd_reading_engine(
-    tmp_path: Path, fmu_dir: Path
+@pytest.mark.parametrize("controller", ["pid", "nmpc"])
+def test_the_command_line_runs_a_scenario_natively_and_refuses_it_for_an_ssd_reading_engine(
+    tmp_path: Path, fmu_dir: Path, controller: str
 ) -> None:
-    folder = reference_scenario(tmp_path, "eight", "pid", fmu_dir)
+    folder = reference_scenario(tmp_path, "eight", controller, fmu_dir)
     command = [sys.executable, "-m", "stewart_fmu.cli", "run", str(folder), "--stop-time", "0.5", "--no-progress"]
     done = subprocess.run([*command, "--native", "--out", str(tmp_path / "native")], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
@@ -291,7 +306,7 @@ def test_a_twin_builds_from_its_sources_alone(name: str, fmu_dir: Path, tmp_path
 LOOP_HOST = Path(__file__).parent / "c_host" / "loop_host.c"
 
 
-def _wiring(fmu_dir: Path, suffix: str) -> str:
+def _wiring(fmu_dir: Path, suffix: str, controller: str) -> str:
     """``loop_wiring.h``: the value references the C host connects, from the twins' model descriptions."""
     references = {
         fmu: {
@@ -299,23 +314,27 @@ def _wiring(fmu_dir: Path, suffix: str) -> str:
         }
         for fmu in NATIVE_TWINS
     }
-    trajectory, pid, plant = (references[name] for name in ("Trajectory", "PID", "StewartPlatform"))
-    legs = LEG_NAMES + LEG_RATE_NAMES
+    trajectory, control, plant = (references[name] for name in ("Trajectory", controller, "StewartPlatform"))
+    nmpc = controller == "NMPC"
+    reference = REFERENCE_POSE_NAMES + (REFERENCE_RATE_NAMES if nmpc else ())
+    measured = (POSE_NAMES + RATE_NAMES) if nmpc else (LEG_NAMES + LEG_RATE_NAMES)
 
     def table(name: str, variables: dict[str, int], names: tuple[str, ...]) -> str:
         return f"static const unsigned {name}[{len(names)}] = {{{', '.join(str(variables[n]) for n in names)}}};"
 
+    setting = [] if nmpc else [f"static const unsigned SETTING = {control['kd']};", "#define SETTING_VALUE 25.0"]
     return "\n".join(
         [
-            table("REFERENCE_OUT", trajectory, REFERENCE_POSE_NAMES),
-            table("REFERENCE_IN", pid, REFERENCE_POSE_NAMES),
-            table("LEGS_OUT", plant, legs),
-            table("LEGS_IN", pid, legs),
-            table("FORCES_OUT", pid, FORCE_NAMES),
+            f"#define N_REFERENCE {len(reference)}",
+            f"#define N_MEASURED {len(measured)}",
+            table("REFERENCE_OUT", trajectory, reference),
+            table("REFERENCE_IN", control, reference),
+            table("MEASURED_OUT", plant, measured),
+            table("MEASURED_IN", control, measured),
+            table("FORCES_OUT", control, FORCE_NAMES),
             table("FORCES_IN", plant, FORCE_NAMES),
-            table("POSE_OUT", plant, ("x", "y", "z", "roll", "pitch", "yaw")),
-            f"static const unsigned KD = {pid['kd']};",
-            "#define KD_VALUE 25.0 /* the PID scenarios' binding */",
+            table("POSE_OUT", plant, POSE_NAMES),
+            *setting,  # (kd: the PID scenarios' binding)
             f"#define TRAJECTORY_NUMBER {trajectory['trajectory_number']}",
             "",
         ]
@@ -326,10 +345,12 @@ def _wine() -> str | None:
     return shutil.which("wine64") or next((p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
 
 
-def _loop_host(tmp_path: Path, fmu_dir: Path, version: int, windows: bool) -> tuple[list[str], list[str]]:
+def loop_host(
+    tmp_path: Path, fmu_dir: Path, version: int, windows: bool, controller: str = "PID"
+) -> tuple[list[str], list[str]]:
     """The C loop host built for FMI ``version`` (Linux, or win64 with mingw-w64) and its arguments but the last two."""
     suffix = "Native" if version == 2 else "Native3"
-    (tmp_path / "loop_wiring.h").write_text(_wiring(fmu_dir, suffix))
+    (tmp_path / "loop_wiring.h").write_text(_wiring(fmu_dir, suffix, controller))
     headers = Path(fmpy.__file__).parent / "c-code"
     compiler = "x86_64-w64-mingw32-gcc" if windows else "gcc"
     host = tmp_path / ("loop_host.exe" if windows else "loop_host")
@@ -337,7 +358,7 @@ def _loop_host(tmp_path: Path, fmu_dir: Path, version: int, windows: bool) -> tu
     libraries = [] if windows else ["-ldl", "-lm"]
     subprocess.run([compiler, *flags, str(LOOP_HOST), "-o", str(host), *libraries], check=True)
     arguments = []
-    for name in ("Trajectory", "PID", "StewartPlatform"):
+    for name in ("Trajectory", controller, "StewartPlatform"):
         fmu = fmu_dir / f"{name}{suffix}.fmu"
         folder = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path / fmu.stem)))
         variant = VARIANTS[fmu.stem]
@@ -346,7 +367,7 @@ def _loop_host(tmp_path: Path, fmu_dir: Path, version: int, windows: bool) -> tu
     return ([_wine(), str(host)] if windows else [str(host)]), arguments
 
 
-def _assert_the_loop_host_printed_the_masters_run(
+def assert_the_loop_host_printed_the_masters_run(
     run: subprocess.CompletedProcess, master: pd.DataFrame, tol: float
 ) -> None:
     assert run.returncode == 0, run.stderr[-2000:]
@@ -356,15 +377,18 @@ def _assert_the_loop_host_printed_the_masters_run(
     assert np.abs(printed[:, 1:] - expected.to_numpy()[1:]).max() < tol
 
 
+@pytest.mark.parametrize("controller", ["PID", "NMPC"])
 @pytest.mark.parametrize("version", [2, 3])
-def test_a_plain_c_host_runs_the_all_native_pid_loop_with_the_masters_numbers_and_valgrind_finds_nothing(
-    tmp_path: Path, fmu_dir: Path, version: int
+def test_a_plain_c_host_runs_an_all_native_loop_with_the_masters_numbers_and_valgrind_finds_nothing(
+    tmp_path: Path, fmu_dir: Path, version: int, controller: str
 ) -> None:
-    command, arguments = _loop_host(tmp_path, fmu_dir, version, windows=False)
+    command, arguments = loop_host(tmp_path, fmu_dir, version, windows=False, controller=controller)
     number = str(list(TRAJECTORIES).index("circle_osc") + 1)
     run = subprocess.run([*command, *arguments, number, "2000"], env={}, capture_output=True, text=True)
-    master = _pid_loop(tmp_path, fmu_dir, "circle_osc", 20.0, "")  # the FMI 2.0 twins in our master
-    _assert_the_loop_host_printed_the_masters_run(run, master, 1e-12)
+    scenario = load_scenario(reference_scenario(tmp_path, "circle_osc", controller.lower(), fmu_dir))
+    assert use_native_twins(scenario) == []
+    master = Master(scenario, progress=False).run(20.0)  # the FMI 2.0 twins in our master
+    assert_the_loop_host_printed_the_masters_run(run, master, 1e-12)
     if shutil.which("valgrind") is not None:
         checked = subprocess.run(
             ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", *command, *arguments, number, "300"],
@@ -383,17 +407,17 @@ def test_a_plain_c_host_runs_the_all_native_pid_loop_with_the_masters_numbers_an
 def test_the_win64_twins_run_the_loop_host_under_wine_with_the_linux_numbers(
     tmp_path: Path, fmu_dir: Path, version: int
 ) -> None:
-    command, arguments = _loop_host(tmp_path, fmu_dir, version, windows=True)
+    command, arguments = loop_host(tmp_path, fmu_dir, version, windows=True)
     number = str(list(TRAJECTORIES).index("circle_osc") + 1)
     wine = {"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")}
     run = subprocess.run([*command, *arguments, number, "2000"], env=wine, capture_output=True, text=True, timeout=600)
     master = _pid_loop(tmp_path, fmu_dir, "circle_osc", 20.0, "")
-    _assert_the_loop_host_printed_the_masters_run(run, master, 1e-9)  # (msvcrt's libm, not glibc's)
+    assert_the_loop_host_printed_the_masters_run(run, master, 1e-9)  # (msvcrt's libm, not glibc's)
 
 
-def _native_pid_scenario(tmp_path: Path, fmu_dir: Path, trajectory: str, suffix: str) -> Path:
-    """The PID scenario of ``trajectory`` with an SSD that names the native twins (``<FMU><suffix>.fmu``)."""
-    folder = reference_scenario(tmp_path / f"native{suffix}", trajectory, "pid", fmu_dir)
+def _native_scenario(tmp_path: Path, fmu_dir: Path, trajectory: str, suffix: str, controller: str = "pid") -> Path:
+    """A reference scenario with an SSD that names the native twins (``<FMU><suffix>.fmu``)."""
+    folder = reference_scenario(tmp_path / f"native{suffix}", trajectory, controller, fmu_dir)
     text = (folder / SSD_FILE).read_text()
     for name in NATIVE_TWINS:
         text = text.replace(f'/{name}.fmu"', f'/{name}{suffix}.fmu"')
@@ -422,15 +446,25 @@ def _run_engine(engine: str, scenario: Scenario, seconds: float) -> pd.DataFrame
 
 
 @pytest.mark.parametrize(
-    ("engine", "suffix"),
-    [("libcosim", "Native"), ("ecos", "Native"), ("omsimulator", "Native"), ("omsimulator", "Native3")],
+    ("engine", "suffix", "controller"),
+    [
+        ("libcosim", "Native", "pid"),
+        ("ecos", "Native", "pid"),
+        ("omsimulator", "Native", "pid"),
+        ("omsimulator", "Native3", "pid"),
+        ("libcosim", "Native", "nmpc"),
+        ("ecos", "Native", "nmpc"),
+        ("omsimulator", "Native", "nmpc"),
+        ("omsimulator", "Native3", "nmpc"),
+    ],
 )
-def test_other_engines_run_the_all_native_pid_loop_as_our_master_in_jacobi_order(
-    tmp_path: Path, fmu_dir: Path, engine: str, suffix: str
+def test_other_engines_run_an_all_native_loop_as_our_master_in_jacobi_order(
+    tmp_path: Path, fmu_dir: Path, engine: str, suffix: str, controller: str
 ) -> None:
     seconds = 20.0
-    theirs = _run_engine(engine, load_scenario(_native_pid_scenario(tmp_path, fmu_dir, "eight_osc", suffix)), seconds)
-    scenario = load_scenario(_native_pid_scenario(tmp_path, fmu_dir, "eight_osc", "Native"))
+    folder = _native_scenario(tmp_path, fmu_dir, "eight_osc", suffix, controller)
+    theirs = _run_engine(engine, load_scenario(folder), seconds)
+    scenario = load_scenario(_native_scenario(tmp_path / "ours", fmu_dir, "eight_osc", "Native", controller))
     ours = Master(scenario, "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
     assert list(theirs.columns) == list(ours.columns) and len(theirs) == 2000
     compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
@@ -444,19 +478,9 @@ def test_the_all_native_pid_robustness_cases_give_the_python_loops_numbers(
 ) -> None:
     # Every robustness case of the PID on trajectory IV (noise, delay, push, sine, payload ...),
     # 20 s, every component on its native twin (Disturbance and Sensors too) against PythonFMU.
-    name = f"eight_osc_{case}_pid"
-    (tmp_path / name).mkdir()
-    (tmp_path / name / SSD_FILE).write_text(robustness_xml(name, str(fmu_dir)))
-    runs = {}
-    for native in (False, True):
-        scenario = load_scenario(tmp_path / name)
-        if native:
-            assert use_native_twins(scenario) == []
-        try:
-            runs[native] = Master(scenario, progress=False).run(20.0)
-        except StoppedRunError as stopped:  # (the PID cannot hold some cases: both fail alike)
-            runs[native] = stopped.frame
-    python, native = runs[False], runs[True]
+    # (the PID cannot hold some cases: both stop alike)
+    folder = robustness_scenario(tmp_path, f"eight_osc_{case}_pid", fmu_dir)
+    python, native = (run_loop(folder, native, 20.0) for native in (False, True))
     assert list(native.columns) == list(python.columns) and len(native) == len(python) > 50
     compared = [c for c in python.columns if c not in WALL_TIME_COLUMNS]
     assert np.abs(native[compared].to_numpy() - python[compared].to_numpy()).max() < 1e-9

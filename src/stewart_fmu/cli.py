@@ -231,7 +231,7 @@ def _add_native_option(command: argparse.ArgumentParser) -> None:
     command.add_argument(
         "--native",
         action="store_true",
-        help="run every component that has a native twin (all but the NMPC: C, no Python) on it",
+        help="run every component that has a native twin (C, no Python: all of the project's FMUs) on it",
     )
 
 

@@ -41,7 +41,7 @@ TRAJECTORY, CONTROLLER, PLATFORM = "trajectory", "controller", "platform"
 DISTURBANCE, SENSORS = "disturbance", "sensors"
 """The optional components: an external wrench on the plant, sensors between plant and controller."""
 
-NATIVE_TWINS = ("StewartPlatform", "PID", "Trajectory", "Disturbance", "Sensors")
+NATIVE_TWINS = ("StewartPlatform", "PID", "Trajectory", "Disturbance", "Sensors", "NMPC")
 """The PythonFMU FMUs that have a native twin (C, no Python): ``<name>Native.fmu`` and ``<name>Native3.fmu``."""
 NATIVE_SUFFIX = "Native"
 """What a native twin's model identifier adds to its PythonFMU FMU's (FMI 2.0; FMI 3.0 adds ``Native3``)."""

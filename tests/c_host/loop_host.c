@@ -1,11 +1,13 @@
-/* A plain C host for the whole PID loop, all native: Trajectory, PID and plant, FMI 2.0 or 3.0.
+/* A plain C host for a whole loop, all native: Trajectory, a controller (PID or NMPC) and plant, FMI 2.0 or 3.0.
  *
- * Usage: loop_host TRAJECTORY.so TOKEN PID.so TOKEN PLANT.so TOKEN NUMBER STEPS (.dll on Windows)
+ * Usage: loop_host TRAJECTORY.so TOKEN CONTROLLER.so TOKEN PLANT.so TOKEN NUMBER STEPS (.dll on Windows)
  * Built with -DFMI_VERSION=2 or 3 and the wiring header the test writes (loop_wiring.h: the
- * value references of the connected variables, from the model descriptions). Steps the three in
+ * value references of the connected variables, from the model descriptions: the reference the
+ * controller reads (N_REFERENCE), what it measures of the plant (N_MEASURED: leg lengths and
+ * rates, or the pose and rates), and a setting to bind (SETTING, where there is one)). Steps the three in
  * Gauss-Seidel order as the project's master does (trajectory, controller, plant; each reads the
  * newest outputs), the trajectory chosen by number (no String set), and prints one line per step:
- * the forces and the pose (%.17g). Then checks that a NaN reference is an error that leaves the PID
+ * the forces and the pose (%.17g). Then checks that a NaN reference is an error that leaves the controller
  * usable, and that a wrong token is refused. Exits 0 only when every check held.
  */
 #include <math.h>
@@ -111,10 +113,14 @@ static void finish(Fmu *fmu) {
 #endif
 
 /* The controller's inputs from the trajectory's and the plant's outputs; the plant's from the controller's. */
-static void wire_controller(Fmu *trajectory, Fmu *pid, Fmu *plant) {
-    double reference[6], legs[12];
-    CHECK(get(trajectory, REFERENCE_OUT, 6, reference) == STATUS_OK && set(pid, REFERENCE_IN, 6, reference) == STATUS_OK, "ref");
-    CHECK(get(plant, LEGS_OUT, 12, legs) == STATUS_OK && set(pid, LEGS_IN, 12, legs) == STATUS_OK, "legs");
+static void wire_controller(Fmu *trajectory, Fmu *controller, Fmu *plant) {
+    double reference[N_REFERENCE], measured[N_MEASURED];
+    CHECK(get(trajectory, REFERENCE_OUT, N_REFERENCE, reference) == STATUS_OK &&
+              set(controller, REFERENCE_IN, N_REFERENCE, reference) == STATUS_OK,
+          "ref");
+    CHECK(get(plant, MEASURED_OUT, N_MEASURED, measured) == STATUS_OK &&
+              set(controller, MEASURED_IN, N_MEASURED, measured) == STATUS_OK,
+          "measured");
 }
 static void wire_plant(Fmu *pid, Fmu *plant) {
     double forces[6];
@@ -124,9 +130,9 @@ static void wire_plant(Fmu *pid, Fmu *plant) {
 int main(int argc, char **argv) {
     Fmu fmus[3] = {{NULL, NULL, "trajectory"}, {NULL, NULL, "controller"}, {NULL, NULL, "platform"}};
     Fmu *trajectory = &fmus[0], *pid = &fmus[1], *plant = &fmus[2];
-    double h = 0.01, forces[6], pose[6], nan = NAN, kd = KD_VALUE, stop;
+    double h = 0.01, forces[6], pose[6], nan = NAN, stop;
     int k, steps, errors;
-    CHECK(argc == 9, "usage: loop_host TRAJECTORY.so TOKEN PID.so TOKEN PLANT.so TOKEN NUMBER STEPS");
+    CHECK(argc == 9, "usage: loop_host TRAJECTORY.so TOKEN CONTROLLER.so TOKEN PLANT.so TOKEN NUMBER STEPS");
     steps = atoi(argv[8]);
     stop = steps * h; /* (the host's own stop is a step later: its checks step once more) */
     for (k = 0; k < 3; ++k) {
@@ -138,7 +144,12 @@ int main(int argc, char **argv) {
         CHECK(enter(&fmus[k], stop + h) == STATUS_OK, "%s: entering initialization failed", fmus[k].name);
     }
     CHECK(set_integer(trajectory, TRAJECTORY_NUMBER, atoi(argv[7])) == STATUS_OK, "trajectory_number");
-    CHECK(set(pid, &KD, 1, &kd) == STATUS_OK, "kd");
+#ifdef SETTING_VALUE
+    {
+        double value = SETTING_VALUE;
+        CHECK(set(pid, &SETTING, 1, &value) == STATUS_OK, "the setting");
+    }
+#endif
     /* As the master: the initial values exchanged in order in initialization mode, and again after it. */
     wire_controller(trajectory, pid, plant), wire_plant(pid, plant);
     for (k = 0; k < 3; ++k) CHECK(leave(&fmus[k]) == STATUS_OK, "%s: leaving initialization failed", fmus[k].name);
@@ -156,12 +167,12 @@ int main(int argc, char **argv) {
         for (int j = 0; j < 6; ++j) printf(" %.17g", pose[j]);
         printf("\n");
     }
-    /* A NaN reference: an error with a message, and the PID still steps. */
+    /* A NaN reference: an error with a message, and the controller still steps. */
     errors = errors_logged;
     CHECK(set(pid, REFERENCE_IN, 1, &nan) == STATUS_OK, "set NaN");
     CHECK(step(pid, stop, h) == STATUS_ERROR && errors_logged == errors + 1, "a NaN reference was not an error");
     wire_controller(trajectory, pid, plant);
-    CHECK(step(pid, stop, h) == STATUS_OK, "the PID is not usable after the error");
+    CHECK(step(pid, stop, h) == STATUS_OK, "the controller is not usable after the error");
     CHECK(errors_logged == errors + 1, "errors were logged that should not have been");
     for (k = 0; k < 3; ++k) {
         finish(&fmus[k]);

@@ -27,10 +27,11 @@ import fmpy
 
 from stewart_fmu.errors import MAX_STEP_SIZE_S
 from stewart_fmu.files import atomic_path
-from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached
+from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached, compile_object
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import NOMINAL_STEP_S
 from stewart_fmu.model.platform import MAX_ABS_PITCH_RAD
+from stewart_fmu.native.daqp import daqp_sources
 from stewart_fmu.native.descriptions import build_description, model_description_2, model_description_3
 from stewart_fmu.native.numpy_tables import ziggurat_tables_header
 from stewart_fmu.native.twins import TWINS, NativeTwin
@@ -70,14 +71,16 @@ class Variant:
         platform = ("platform.c",) if self.twin.platform else ()
         noise = ("noise.c",) if self.twin.noise else ()
         generated = (f"{self.generated}.c",) if self.has_functions else ()
-        return (self.layer, "core.c", *platform, *noise, f"{self.twin.model}_model.c", *generated)
+        more = tuple(f"{stem}.c" for stem in self.twin.sources)
+        return (self.layer, "core.c", *platform, *noise, f"{self.twin.model}_model.c", *more, *generated)
 
     @property
     def headers(self) -> tuple[str, ...]:
         """The hand-written headers the sources include."""
         platform = ("platform.h",) if self.twin.platform else ()
         noise = ("noise.h",) if self.twin.noise else ()
-        return ("core.h", "model.h", *platform, *noise, f"{self.twin.model}_model.h")
+        more = tuple(f"{stem}.h" for stem in self.twin.sources)
+        return ("core.h", "model.h", *platform, *noise, f"{self.twin.model}_model.h", *more)
 
     @property
     def fmi3(self) -> bool:
@@ -104,8 +107,17 @@ MODEL_IDENTIFIER_3 = "StewartPlatformNative3"
 """... and its FMI 3.0 variant."""
 
 
-def _compiled_model(compiler: str, source: Path) -> Path:
-    """The generated functions compiled to an object file, cached by the source's hash (gcc takes half a minute)."""
+def _compiled_model(compiler: str, source: Path, shared: bool) -> Path:
+    """The generated functions compiled to an object file, cached by the source's hash (gcc takes half a minute).
+
+    ``shared``: the object the PythonFMU twin's library is made of (its symbols are then hidden
+    by the link's version script instead).
+    """
+    if shared and compiler != WINDOWS_COMPILER:
+        try:
+            return compile_object(compiler, source, CACHE_DIR)
+        except CompileError as error:
+            raise RuntimeError(f"the model: {error}") from None
     position_independent = [] if compiler == WINDOWS_COMPILER else ["-fPIC"]
     stem = f"{source.stem}_hidden_{Path(compiler).name}"
     flags = ["-O2", *position_independent, *HIDDEN, "-c"]
@@ -115,14 +127,22 @@ def _compiled_model(compiler: str, source: Path) -> Path:
         raise RuntimeError(f"the model: {error}") from None
 
 
-def _link(compiler: str, sources: Path, variant: Variant, library: Path) -> None:
-    """Compile the FMI layer and the core with ``compiler`` and link them with the cached model into ``library``."""
+def _link(compiler: str, sources: Path, variant: Variant, files: list[str], library: Path) -> None:
+    """Compile the C ``files`` with ``compiler`` and link them with the cached model into ``library``.
+
+    On Linux a version script leaves only the FMI functions global (whatever an object exports).
+    """
     headers = Path(fmpy.__file__).parent / "c-code"
     windows = compiler == WINDOWS_COMPILER
     command = [compiler, "-O2", "-shared", *([] if windows else ["-fPIC"]), *HIDDEN, f"-I{headers}", f"-I{sources}"]
-    command += [str(sources / name) for name in variant.sources if name != f"{variant.generated}.c"]
+    command += [str(sources / name) for name in files if name != f"{variant.generated}.c"]
     if variant.has_functions:
-        command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c"))]
+        command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c", variant.twin.shared_object))]
+    if not windows:
+        script = library.parent / "exports.map"
+        script.parent.mkdir(parents=True, exist_ok=True)
+        script.write_text("{ global: fmi2*; fmi3*; local: *; };\n")
+        command += [f"-Wl,--version-script={script}"]
     command += ["-o", str(library), "-lm"]
     library.parent.mkdir(parents=True, exist_ok=True)
     result = subprocess.run(command, capture_output=True, text=True)
@@ -196,6 +216,7 @@ def variables_header(guid: str, variant: Variant) -> str:
         f"#define N_STRING_SLOTS {max(slots, 1)}",
         f"#define STRING_CAPACITY {STRING_CAPACITY}",
         f"#define PROVIDES_DIRECTIONAL_DERIVATIVES {int(twin.derivatives)}",
+        f"#define MODEL_OWNS_MEMORY {int(twin.owns_memory)}",
         f"#define TUNABLE_PARAMETERS {int(any(v.tunable for v in variables if v.causality == 'parameter'))}",
         f"#define MAX_ABS_PITCH {MAX_ABS_PITCH_RAD!r}",
         f"#define MAX_STEP_SIZE {float(MAX_STEP_SIZE_S)!r}",
@@ -224,6 +245,20 @@ def variables_header(guid: str, variant: Variant) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _carry_daqp(sources: Path) -> list[Path]:
+    """DAQP's headers and C files copied into ``sources`` side by side; the copies.
+
+    Side by side, because a tool puts that folder alone on the include path.
+    """
+    daqp = daqp_sources(CACHE_DIR)
+    copies = []
+    for path in [*sorted(daqp.include_folders[1].glob("*.h")), *daqp.sources]:
+        if (sources / path.name).exists():
+            raise RuntimeError(f"DAQP's {path.name} has the name of one of the FMU's own sources")
+        copies.append(Path(shutil.copyfile(path, sources / path.name)))
+    return copies
 
 
 def build_native(python_fmu: Path, destination: Path, model_identifier: str = MODEL_IDENTIFIER) -> Path:
@@ -261,19 +296,27 @@ def build_native(python_fmu: Path, destination: Path, model_identifier: str = MO
                 text = (HERE / name).read_text()
                 digest.update(text.encode())
                 (sources / name).write_text(text)
+        names = [v.name for v in twin.slave.VARIABLES]
+        for name, text in (twin.headers(names) if twin.headers else {}).items():
+            digest.update(text.encode())
+            (sources / name).write_text(text)
+        files = list(variant.sources)
+        for copy in _carry_daqp(sources) if twin.daqp else []:
+            digest.update(copy.read_bytes())
+            files += [copy.name] if copy.suffix == ".c" else []
         guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"stewart-fmu:{model_identifier}:{digest.hexdigest()}"))
         (sources / "variables.h").write_text(variables_header(guid, variant))
         if variant.fmi3:
-            (sources / "buildDescription.xml").write_bytes(build_description(model_identifier, variant.sources))
+            (sources / "buildDescription.xml").write_bytes(build_description(model_identifier, files))
             variables = twin.slave.VARIABLES
             description = model_description_3(python_xml, guid, model_identifier, variables, twin.derivatives)
         else:
-            description = model_description_2(python_xml, guid, model_identifier, variant.sources, twin.derivatives)
+            description = model_description_2(python_xml, guid, model_identifier, files, twin.derivatives)
         binaries = {f"binaries/{variant.platform}/{model_identifier}.so": compiler}
         if shutil.which(WINDOWS_COMPILER) is not None:
             binaries[f"binaries/{variant.windows_platform}/{model_identifier}.dll"] = WINDOWS_COMPILER
         for member, tool in binaries.items():
-            _link(tool, sources, variant, Path(temp, member))
+            _link(tool, sources, variant, files, Path(temp, member))
         destination.mkdir(parents=True, exist_ok=True)
         target = destination / f"{model_identifier}.fmu"
         with atomic_path(target) as written, zipfile.ZipFile(written, "w", zipfile.ZIP_DEFLATED) as fmu:

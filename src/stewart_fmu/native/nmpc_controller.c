@@ -923,3 +923,29 @@ int nmpc_state_from_legs(NmpcController *c, const double *lengths, const double 
         lengths[0], lengths[1], lengths[2], lengths[3], lengths[4], lengths[5], residual, NEWTON_TOLERANCE);
     return 3;
 }
+
+/* -- what the NMPC FMU reports, and new settings within a run ----------------------------------- */
+void nmpc_report(const NmpcController *c, NmpcReport *report) {
+    memcpy(report->disturbance, c->m.disturbance, sizeof report->disturbance);
+    if (c->m.has_estimate) memcpy(report->estimate, c->m.estimate, sizeof report->estimate);
+    else memset(report->estimate, 0, sizeof report->estimate);
+    report->loop_delay = c->m.loop_delay;
+    report->delay_found = c->m.search.found;
+    report->reference_lead = reference_lead(c);
+}
+
+void nmpc_forget(NmpcController *c, int settings, int relinearise, int parameters) {
+    c->prepared.ready = 0; /* (Python drops the prepared first step with its guesses) */
+    c->prepared.has_guess[0] = c->prepared.has_guess[1] = 0;
+    c->m.has_terminal = 0;
+    if (settings) {
+        c->m.has_gain = 0; /* made again with the new noise levels */
+        if (relinearise) {
+            forget_models(c);
+            if (c->numbers.input_delay >= 0 && c->m.has_previous_force) c->m.loop_delay = c->numbers.input_delay;
+        } else if (c->m.has_next) {
+            c->next.has_riccati = 0; /* the prepared Riccati matrices used the old weights */
+        }
+    }
+    if (parameters) forget_models(c);
+}

@@ -2,7 +2,8 @@
  * around the C real-time iteration (nmpc_rti.h), estimator (nmpc_estimate.h), delay search and
  * Anderson mixing (nmpc_search.h).
  *
- * Not yet here: new settings or parameters within a run.
+ * New settings or parameters within a run: a controller made with them takes the old one's state
+ * (nmpc_get_state, nmpc_set_state, same horizon) and forgets what the old numbers made (nmpc_forget).
  */
 #ifndef NMPC_CONTROLLER_H
 #define NMPC_CONTROLLER_H
@@ -56,5 +57,19 @@ size_t nmpc_state_size(const NmpcController *controller);
 int nmpc_get_state(const NmpcController *controller, unsigned char *bytes, size_t size);
 int nmpc_set_state(NmpcController *controller, const unsigned char *bytes, size_t size, char *message,
                    size_t message_size);
+
+/* What the NMPC FMU gives out besides the forces: the disturbance the prediction adds (6, N), the
+   Kalman filter's estimate at the last measurement (24: state, disturbance, its rate; zero before any),
+   the loop delay predicted with, the one found (-1: none yet) and the reference preview's lead (samples). */
+typedef struct {
+    double disturbance[6], estimate[24];
+    int loop_delay, delay_found, reference_lead;
+} NmpcReport;
+void nmpc_report(const NmpcController *controller, NmpcReport *report);
+
+/* After nmpc_set_state of the old controller's state into one made with new numbers (Nmpc.set_settings
+   and set_parameters): the prepared first step, terminal weight and filter gain are dropped; with
+   `relinearise` (a new sample time or input delay) or new model `parameters` every interval's model. */
+void nmpc_forget(NmpcController *controller, int settings, int relinearise, int parameters);
 
 #endif

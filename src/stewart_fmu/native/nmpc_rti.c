@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include <daqp/api.h>
+#include "api.h" /* DAQP's (its include folder, or beside this file in an FMU's sources) */
 
 #include "nmpc_functions.h"
 
@@ -850,7 +850,7 @@ static int run_qp(RtiSolver *s, int n, int rows, char *message, size_t size) {
         return 1;
     }
     if (result.exitflag != EXIT_OPTIMAL) {
-        say(message, size, "QP failed (DAQP exit flag %d)", result.exitflag);
+        say(message, size, "QP failed (%d)", result.exitflag); /* (as CasADi's DAQP plugin gives its exit flag) */
         return 1;
     }
     for (k = 0; k < s->nu; ++k) {

@@ -14,8 +14,11 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 
+from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.pid import MAX_LEG_RATE, MEASUREMENT_MARGIN, PidSettings
 from stewart_fmu.fmu.disturbance_fmu import Disturbance
+from stewart_fmu.fmu.nmpc_fmu import NMPC
 from stewart_fmu.fmu.pid_fmu import PID
 from stewart_fmu.fmu.sensors_fmu import MEASURED, Sensors
 from stewart_fmu.fmu.stewart_platform_fmu import StewartPlatform
@@ -25,6 +28,9 @@ from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import rk4_step_function
 from stewart_fmu.model.platform import HOME_POSE
 from stewart_fmu.names import (
+    DISTURBANCE_NAMES,
+    DISTURBANCE_RATE_NAMES,
+    ESTIMATE_NAMES,
     FORCE_NAMES,
     LEG_NAMES,
     LEG_RATE_NAMES,
@@ -35,6 +41,7 @@ from stewart_fmu.names import (
     REFERENCE_RATE_NAMES,
     WRENCH_NAMES,
 )
+from stewart_fmu.native.nmpc_declaration import nmpc_declaration
 from stewart_fmu.signals.disturbance import AMPLITUDE_NAMES, DisturbanceSettings
 from stewart_fmu.signals.sensors import SensorSettings
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -89,6 +96,14 @@ def trajectory_functions() -> list[ca.Function]:
     return functions
 
 
+def nmpc_functions() -> list[ca.Function]:
+    """Every function of the NMPC's prediction model (:meth:`NmpcFunctions.all`), as its PythonFMU twin has them."""
+    return NmpcFunctions.build().all()
+
+
+_BODIES = ("I_platform_xx", "I_platform_yy", "I_platform_zz", "I_pod_axial", "I_pod_transverse")
+
+
 def _plant_indices(names: list[str]) -> Indices:
     initial = tuple(f"{name}0" for name in POSE_NAMES + RATE_NAMES)
     named = (
@@ -96,11 +111,7 @@ def _plant_indices(names: list[str]) -> Indices:
         "L_max",
         "d_lower_pod",
         "d_upper_pod",
-        "I_platform_xx",
-        "I_platform_yy",
-        "I_platform_zz",
-        "I_pod_axial",
-        "I_pod_transverse",
+        *_BODIES,
     )
     return {
         "VR_FORCES": run_of(names, FORCE_NAMES),
@@ -147,6 +158,23 @@ def _sensors_indices(names: list[str]) -> Indices:
         "VR_TRUE": run_of(names, PLANT_OUTPUT_NAMES),
         "VR_MEASURED": run_of(names, MEASURED),
         **{f"VR_{spec.name}": names.index(spec.name) for spec in dataclasses.fields(SensorSettings)},
+    }
+
+
+def _nmpc_indices(names: list[str]) -> Indices:
+    outputs = ("loop_delay", "loop_delay_found", "reference_lead", "solve_time", "preparation_time", "status")
+    return {
+        "VR_REFERENCE": run_of(names, REFERENCE_POSE_NAMES + REFERENCE_RATE_NAMES),
+        "VR_MEASURED": run_of(names, POSE_NAMES + RATE_NAMES),
+        "VR_LEGS": run_of(names, LEG_NAMES),
+        "VR_LEG_RATES": run_of(names, LEG_RATE_NAMES),
+        "VR_FORCES": run_of(names, FORCE_NAMES),
+        "VR_DISTURBANCE": run_of(names, DISTURBANCE_NAMES),
+        "VR_DISTURBANCE_RATE": run_of(names, DISTURBANCE_RATE_NAMES),
+        "VR_ESTIMATE": run_of(names, ESTIMATE_NAMES),
+        **{f"VR_{name}": names.index(name) for name in outputs},
+        **{f"VR_{name}": names.index(name) for name in NmpcSettings.names()},
+        **{f"VR_{name}": names.index(name) for name in ("L_min", "L_max", "d_lower_pod", "d_upper_pod", *_BODIES)},
     }
 
 
@@ -199,6 +227,17 @@ class NativeTwin:
         More lines for ``variables.h``.
     noise : bool
         Whether it draws numpy's normal deviates (then ``noise.c`` and numpy's ziggurat tables).
+    sources : tuple of str
+        More hand-written C beside this module that the model calls (each ``.c`` with its ``.h``).
+    daqp : bool
+        Whether it solves QPs with DAQP (whose C sources it then carries).
+    headers : callable or None
+        ``names -> {file name: text}``: more generated headers (the NMPC's declaration).
+    owns_memory : bool
+        Whether its model keeps state outside the core's snapshot (``MODEL_OWNS_MEMORY``, model.h).
+    shared_object : bool
+        Whether its generated C is compiled as its PythonFMU twin's library compiles it (one cached
+        object for both: the NMPC's functions take gcc over a minute).
 
     """
 
@@ -213,6 +252,11 @@ class NativeTwin:
     derivatives: bool = False
     extra: Callable[[], list[str]] = field(default=list)
     noise: bool = False
+    sources: tuple[str, ...] = ()
+    daqp: bool = False
+    headers: Callable[[list[str]], dict[str, str]] | None = None
+    owns_memory: bool = False
+    shared_object: bool = False
 
 
 TWINS: dict[str, NativeTwin] = {
@@ -270,6 +314,21 @@ TWINS: dict[str, NativeTwin] = {
             (SensorSettings,),
             extra=_sensors_sizes,
             noise=True,
+        ),
+        NativeTwin(
+            "NMPC",
+            NMPC,
+            "nmpc",
+            "NMPC",
+            nmpc_functions,
+            _nmpc_indices,
+            (NmpcSettings, PlatformParameters),
+            platform=True,
+            sources=("nmpc_controller", "nmpc_rti", "nmpc_estimate", "nmpc_search", "nmpc_linalg"),
+            daqp=True,
+            headers=lambda names: {"nmpc_declaration.h": nmpc_declaration(names)},
+            owns_memory=True,
+            shared_object=True,
         ),
     )
 }
