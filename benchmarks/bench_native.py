@@ -1,9 +1,11 @@
-"""Benchmark: the PID loops all native (no Python in any FMU) against the same loops on the PythonFMU FMUs.
+"""Benchmark: the loops all native (no Python in any FMU) against the same loops on the PythonFMU FMUs.
 
-For a reference PID scenario and two robustness cases with the Sensors and Disturbance FMUs,
-20 s each: the wall time of the master's ``Master.run`` and of ``stewart-fmu run`` (with its
-plots and report), PythonFMU first, then ``--native``, in this process and run; the ratios are
-what to read (the machine's speed varies from run to run).
+For reference PID and NMPC scenarios and robustness cases with the Sensors and Disturbance
+FMUs, 20 s each: the wall time of the master's ``Master.run`` and of ``stewart-fmu run`` (with
+its plots and report), PythonFMU first, then ``--native``, in this process and run; the ratios
+are what to read (the machine's speed varies from run to run). Then the NMPC's steps in the
+master, in both step orders, as the FMU reports them (``solve_time``, ``preparation_time``):
+the PythonFMU NMPC against the native one, the rest of the loop native in both.
 
 Usage: ``python benchmarks/bench_native.py [--rounds 2]`` (``make bench`` runs it; needs ``make fmus``).
 """
@@ -17,12 +19,21 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from stewart_fmu.cosim.master import Master, StoppedRunError
 from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.ssp import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
-SCENARIOS = ("circle_osc_pid", "robustness/circle_osc_noise_pid", "robustness/circle_osc_push_pid")
+SCENARIOS = (
+    "circle_osc_pid",
+    "robustness/circle_osc_noise_pid",
+    "robustness/circle_osc_push_pid",
+    "circle_osc_nmpc",
+    "robustness/circle_osc_noise_nmpc",
+    "robustness/circle_osc_combined_nmpc",
+)
 
 
 def master_wall(folder: Path, native: bool, rounds: int) -> float:
@@ -53,6 +64,17 @@ def cli_wall(folder: Path, native: bool, rounds: int) -> float:
     return best
 
 
+def nmpc_steps(folder: Path, controller: str, algorithm: str) -> np.ndarray:
+    """The NMPC's step times (s) in one 20 s run, every other component native: (steps, 2) feedback, whole step."""
+    scenario = load_scenario(folder)
+    use_native_twins(scenario, keep=["controller"])
+    source = next(c for c in scenario.components if c.name == "controller")
+    source.source = source.source.with_name(controller)
+    frame = Master(scenario, algorithm, progress=False).run()
+    feedback = frame["controller.solve_time"].to_numpy()[1:]
+    return np.column_stack([feedback, feedback + frame["controller.preparation_time"].to_numpy()[1:]])
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print the wall times and their ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -61,7 +83,7 @@ def main(argv: list[str] | None = None) -> None:
     if not (REPO / "fmus" / "PIDNative.fmu").is_file():
         print("the native twins are not built: make fmus builds them where gcc is found")
         return
-    print("PID loops, 20 s (2000 steps): PythonFMU FMUs against their native twins (--native), best of", args.rounds)
+    print("loops, 20 s (2000 steps): PythonFMU FMUs against their native twins (--native), best of", args.rounds)
     for name in SCENARIOS:
         folder = REPO / "scenarios" / name
         python, native = (master_wall(folder, flag, args.rounds) for flag in (False, True))
@@ -71,6 +93,21 @@ def main(argv: list[str] | None = None) -> None:
             f"{20 / native:6.0f} x real time)   CLI {python_cli:5.2f} s -> {native_cli:5.2f} s "
             f"({python_cli / native_cli:4.1f} x; native {20 / native_cli:4.1f} x real time)"
         )
+    print("the NMPC's step in the master, circle_osc_nmpc (ms; the first step apart; whole: with the preparation)")
+    for algorithm in ("gauss-seidel", "jacobi"):
+        medians = {}
+        for controller in ("NMPC.fmu", "NMPCNative.fmu"):
+            times = nmpc_steps(REPO / "scenarios" / "circle_osc_nmpc", controller, algorithm) * 1e3
+            feedback, whole = times[1:, 0], times[1:, 1]
+            medians[controller] = np.median(whole)
+            print(
+                f"  {algorithm:12s} {controller:15s} feedback median {np.median(feedback):6.3f} p99 "
+                f"{np.percentile(feedback, 99):6.3f} max {feedback.max():6.3f}   whole median {np.median(whole):6.3f} "
+                f"p99 {np.percentile(whole, 99):6.3f} max {whole.max():6.3f}   first step {times[0, 0]:6.2f} "
+                f"(whole {times[0, 1]:6.2f})"
+            )
+        ratio = medians["NMPC.fmu"] / medians["NMPCNative.fmu"]
+        print(f"  {algorithm:12s} whole step median, PythonFMU / native: {ratio:.1f} x")
 
 
 if __name__ == "__main__":

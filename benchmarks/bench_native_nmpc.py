@@ -5,7 +5,8 @@ converging iteration is timed too), and step the circle: 1000 steps tracking, 40
 workspace bound ``x_max = 0.03`` (the full QP most steps). Each step is timed from the call to
 the forces (feedback) and with the preparation that follows; the C is called through ctypes,
 whose cost (some microseconds a call) is in its figures. The two run in turn, in one process,
-and the ratios are printed.
+and the ratios are printed; then the IPOPT baseline (the same problem solved to convergence
+every step) on the first steps of the tracking case, against both.
 """
 
 from __future__ import annotations
@@ -18,8 +19,12 @@ from bench_nmpc import compiled_nmpc_functions, compiled_plant_step
 from tqdm import tqdm
 
 from stewart_fmu.control.nmpc import Nmpc
+from stewart_fmu.control.nmpc_baseline import LIBRARY_NAME as BASELINE_LIBRARY
+from stewart_fmu.control.nmpc_baseline import IpoptNmpc, ResidualFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.fmu.build import COMPILE_CACHE
+from stewart_fmu.model.compiled import compile_function
+from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import Plant
 from stewart_fmu.native.daqp import DaqpUnavailableError
 from stewart_fmu.native.nmpc_controller import NativeNmpc
@@ -59,6 +64,7 @@ def main(argv: list[str] | None = None) -> None:
     """Print the comparison (see the module's docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2, help="runs of each case by each controller, in turn")
+    parser.add_argument("--ipopt-steps", type=int, default=300, help="steps of the IPOPT baseline (0: skip)")
     args = parser.parse_args(argv)
     functions = compiled_nmpc_functions()
     try:
@@ -67,6 +73,7 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"error: {error}") from error
     plant_step = compiled_plant_step()
     print("the NMPC's step from rest on the circle (ms): Python controller against the controller in C")
+    tracking: dict[str, float] = {}
     for case, (settings, steps) in CASES.items():
         runs: dict[str, list[dict]] = {"python": [], "c": []}
         for _ in range(args.rounds):
@@ -85,6 +92,29 @@ def main(argv: list[str] | None = None) -> None:
                 f"first step {first:.1f}  RMS {done[-1]['rms'] * 1e3:.5f} mm"
             )
         print(f"  {case:>9} python / c: step median {medians['python'] / medians['c']:.2f} x")
+        tracking = medians if case == "tracking" else tracking
+    if args.ipopt_steps:
+        baseline = _ipopt(CASES["tracking"][0], functions)
+        done = _run(baseline, args.ipopt_steps, "tracking ipopt", plant_step)
+        whole = done["whole"] * 1e3
+        print(
+            f"   tracking  ipopt: step median {np.median(whole):.3f}  p99 {np.percentile(whole, 99):.3f}  "
+            f"max {whole.max():.3f}  (its first {args.ipopt_steps} steps; solved to convergence every step)"
+        )
+        print(
+            f"   tracking  ipopt / python: {np.median(whole) / tracking['python']:.0f} x, "
+            f"ipopt / c: {np.median(whole) / tracking['c']:.0f} x (step medians)"
+        )
+
+
+def _ipopt(settings: NmpcSettings, functions: object) -> IpoptNmpc:
+    """The IPOPT baseline with its derivatives compiled (cached; gcc takes minutes the first time)."""
+    derivatives = ResidualFunctions.build(PlatformParameters())
+    library, message = compile_function(derivatives.all(), COMPILE_CACHE, BASELINE_LIBRARY)
+    if library is None:
+        raise SystemExit(f"error: cannot compile the baseline's functions: {message}")
+    compiled = ResidualFunctions.load(str(library), PlatformParameters())
+    return IpoptNmpc(settings, functions=functions, derivatives=compiled)
 
 
 if __name__ == "__main__":
