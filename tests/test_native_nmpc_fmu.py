@@ -163,6 +163,22 @@ def test_a_state_set_again_replays_the_run_and_a_serialized_one_moves_to_another
             host.close()
 
 
+def test_a_reset_instance_starts_again_as_a_new_one(fmu_dir: Path) -> None:
+    nmpc, plant = _hosts(fmu_dir, "NMPCNative", horizon=10)
+    try:
+        first = _loop(nmpc, plant, range(30))
+        for host in (nmpc, plant):
+            host.slave.reset()
+        plant.initialize()
+        nmpc.enter_initialization(horizon=10)
+        nmpc.set(**_reference(-1), **_measured(plant))
+        nmpc.slave.exitInitializationMode()
+        assert np.array_equal(_loop(nmpc, plant, range(30)), first)
+    finally:
+        nmpc.close()
+        plant.close()
+
+
 @pytest.mark.parametrize(
     "settings",
     [
