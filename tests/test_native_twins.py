@@ -390,8 +390,9 @@ def test_a_plain_c_host_runs_an_all_native_loop_with_the_masters_numbers_and_val
     master = Master(scenario, progress=False).run(20.0)  # the FMI 2.0 twins in our master
     assert_the_loop_host_printed_the_masters_run(run, master, 1e-12)
     if shutil.which("valgrind") is not None:
+        checked_steps = "100" if controller == "NMPC" else "300"  # (the NMPC's first second: its first step prepared)
         checked = subprocess.run(
-            ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", *command, *arguments, number, "300"],
+            ["valgrind", "-q", "--error-exitcode=9", "--leak-check=full", *command, *arguments, number, checked_steps],
             env={},
             capture_output=True,
             text=True,

@@ -7,8 +7,9 @@
  * rates, or the pose and rates), and a setting to bind (SETTING, where there is one)). Steps the three in
  * Gauss-Seidel order as the project's master does (trajectory, controller, plant; each reads the
  * newest outputs), the trajectory chosen by number (no String set), and prints one line per step:
- * the forces and the pose (%.17g). Then checks that a NaN reference is an error that leaves the controller
- * usable, and that a wrong token is refused. Exits 0 only when every check held.
+ * the forces and the pose (%.17g). Then takes an FMU state of each FMU, serializes it, steps the loop on,
+ * sets each FMU from its bytes again and checks that the same steps follow, bit for bit; checks that a NaN
+ * reference is an error that leaves the controller usable, and that a wrong token is refused. Exits 0 only when every check held.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -57,6 +58,8 @@ static void *symbol(const Fmu *fmu, const char *name) {
 }
 #define CALL(fmu, function) ((function##TYPE *)symbol(fmu, #function))
 
+#define REPLAYED 5 /* steps made twice: after the FMU states are taken, and after they are set again */
+
 #if FMI_VERSION == 3
 static Instance instantiate(Fmu *fmu, const char *token) {
     return CALL(fmu, fmi3InstantiateCoSimulation)(fmu->name, token, NULL, fmi3False, fmi3False, fmi3False, fmi3False,
@@ -85,6 +88,24 @@ static void finish(Fmu *fmu) {
     CALL(fmu, fmi3Terminate)(fmu->instance);
     CALL(fmu, fmi3FreeInstance)(fmu->instance);
 }
+/* The instance's state as bytes (malloc'd, *size of them). */
+static unsigned char *saved_bytes(Fmu *fmu, size_t *size) {
+    fmi3FMUState state = NULL;
+    unsigned char *bytes;
+    CHECK(CALL(fmu, fmi3GetFMUState)(fmu->instance, &state) == fmi3OK, "%s: get state", fmu->name);
+    CHECK(CALL(fmu, fmi3SerializedFMUStateSize)(fmu->instance, state, size) == fmi3OK, "%s: state size", fmu->name);
+    bytes = malloc(*size);
+    CHECK(bytes != NULL, "no memory");
+    CHECK(CALL(fmu, fmi3SerializeFMUState)(fmu->instance, state, bytes, *size) == fmi3OK, "%s: serialize", fmu->name);
+    CHECK(CALL(fmu, fmi3FreeFMUState)(fmu->instance, &state) == fmi3OK, "%s: free state", fmu->name);
+    return bytes;
+}
+static void set_from_bytes(Fmu *fmu, const unsigned char *bytes, size_t size) {
+    fmi3FMUState state = NULL;
+    CHECK(CALL(fmu, fmi3DeserializeFMUState)(fmu->instance, bytes, size, &state) == fmi3OK, "%s: deserialize", fmu->name);
+    CHECK(CALL(fmu, fmi3SetFMUState)(fmu->instance, state) == fmi3OK, "%s: set state", fmu->name);
+    CHECK(CALL(fmu, fmi3FreeFMUState)(fmu->instance, &state) == fmi3OK, "%s: free state", fmu->name);
+}
 #else
 static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL};
 
@@ -110,6 +131,25 @@ static void finish(Fmu *fmu) {
     CALL(fmu, fmi2Terminate)(fmu->instance);
     CALL(fmu, fmi2FreeInstance)(fmu->instance);
 }
+static unsigned char *saved_bytes(Fmu *fmu, size_t *size) {
+    fmi2FMUstate state = NULL;
+    unsigned char *bytes;
+    CHECK(CALL(fmu, fmi2GetFMUstate)(fmu->instance, &state) == fmi2OK, "%s: get state", fmu->name);
+    CHECK(CALL(fmu, fmi2SerializedFMUstateSize)(fmu->instance, state, size) == fmi2OK, "%s: state size", fmu->name);
+    bytes = malloc(*size);
+    CHECK(bytes != NULL, "no memory");
+    CHECK(CALL(fmu, fmi2SerializeFMUstate)(fmu->instance, state, (fmi2Byte *)bytes, *size) == fmi2OK, "%s: serialize",
+          fmu->name);
+    CHECK(CALL(fmu, fmi2FreeFMUstate)(fmu->instance, &state) == fmi2OK, "%s: free state", fmu->name);
+    return bytes;
+}
+static void set_from_bytes(Fmu *fmu, const unsigned char *bytes, size_t size) {
+    fmi2FMUstate state = NULL;
+    CHECK(CALL(fmu, fmi2DeSerializeFMUstate)(fmu->instance, (const fmi2Byte *)bytes, size, &state) == fmi2OK,
+          "%s: deserialize", fmu->name);
+    CHECK(CALL(fmu, fmi2SetFMUstate)(fmu->instance, state) == fmi2OK, "%s: set state", fmu->name);
+    CHECK(CALL(fmu, fmi2FreeFMUstate)(fmu->instance, &state) == fmi2OK, "%s: free state", fmu->name);
+}
 #endif
 
 /* The controller's inputs from the trajectory's and the plant's outputs; the plant's from the controller's. */
@@ -127,14 +167,29 @@ static void wire_plant(Fmu *pid, Fmu *plant) {
     CHECK(get(pid, FORCES_OUT, 6, forces) == STATUS_OK && set(plant, FORCES_IN, 6, forces) == STATUS_OK, "forces");
 }
 
+/* One step of the loop from sample k in Gauss-Seidel order; the forces and the pose after it. */
+static void loop_step(Fmu *fmus, int k, double h, double *forces, double *pose) {
+    Fmu *trajectory = &fmus[0], *controller = &fmus[1], *plant = &fmus[2];
+    double time = k * h;
+    CHECK(step(trajectory, time, h) == STATUS_OK, "trajectory step %d", k);
+    wire_controller(trajectory, controller, plant);
+    CHECK(step(controller, time, h) == STATUS_OK, "controller step %d", k);
+    wire_plant(controller, plant);
+    CHECK(step(plant, time, h) == STATUS_OK, "platform step %d", k);
+    CHECK(get(controller, FORCES_OUT, 6, forces) == STATUS_OK && get(plant, POSE_OUT, 6, pose) == STATUS_OK,
+          "outputs %d", k);
+}
+
 int main(int argc, char **argv) {
     Fmu fmus[3] = {{NULL, NULL, "trajectory"}, {NULL, NULL, "controller"}, {NULL, NULL, "platform"}};
     Fmu *trajectory = &fmus[0], *pid = &fmus[1], *plant = &fmus[2];
-    double h = 0.01, forces[6], pose[6], nan = NAN, stop;
+    double h = 0.01, forces[6], pose[6], nan = NAN, stop, replayed[REPLAYED][12];
+    unsigned char *bytes[3];
+    size_t sizes[3];
     int k, steps, errors;
     CHECK(argc == 9, "usage: loop_host TRAJECTORY.so TOKEN CONTROLLER.so TOKEN PLANT.so TOKEN NUMBER STEPS");
     steps = atoi(argv[8]);
-    stop = steps * h; /* (the host's own stop is a step later: its checks step once more) */
+    stop = (steps + REPLAYED) * h; /* (the host's own stop is a step later: its checks step once more) */
     for (k = 0; k < 3; ++k) {
         fmus[k].library = OPEN(argv[1 + 2 * k]);
         CHECK(fmus[k].library != NULL, "loading %s: %s", argv[1 + 2 * k], OPEN_ERROR);
@@ -155,17 +210,23 @@ int main(int argc, char **argv) {
     for (k = 0; k < 3; ++k) CHECK(leave(&fmus[k]) == STATUS_OK, "%s: leaving initialization failed", fmus[k].name);
     wire_controller(trajectory, pid, plant), wire_plant(pid, plant);
     for (k = 0; k < steps; ++k) {
-        double time = k * h;
-        CHECK(step(trajectory, time, h) == STATUS_OK, "trajectory step %d", k);
-        wire_controller(trajectory, pid, plant);
-        CHECK(step(pid, time, h) == STATUS_OK, "controller step %d", k);
-        wire_plant(pid, plant);
-        CHECK(step(plant, time, h) == STATUS_OK, "platform step %d", k);
-        CHECK(get(pid, FORCES_OUT, 6, forces) == STATUS_OK && get(plant, POSE_OUT, 6, pose) == STATUS_OK, "outputs %d", k);
+        loop_step(fmus, k, h, forces, pose);
         printf("%d", k + 1);
         for (int j = 0; j < 6; ++j) printf(" %.17g", forces[j]);
         for (int j = 0; j < 6; ++j) printf(" %.17g", pose[j]);
         printf("\n");
+    }
+    /* Every FMU's state as bytes; the loop stepped on; every FMU set from its bytes: the same steps again. */
+    for (k = 0; k < 3; ++k) bytes[k] = saved_bytes(&fmus[k], &sizes[k]);
+    for (k = 0; k < REPLAYED; ++k) loop_step(fmus, steps + k, h, replayed[k], replayed[k] + 6);
+    for (k = 0; k < 3; ++k) {
+        set_from_bytes(&fmus[k], bytes[k], sizes[k]);
+        free(bytes[k]);
+    }
+    for (k = 0; k < REPLAYED; ++k) {
+        loop_step(fmus, steps + k, h, forces, pose);
+        CHECK(memcmp(forces, replayed[k], sizeof forces) == 0 && memcmp(pose, replayed[k] + 6, sizeof pose) == 0,
+              "the step %d after the states were set again is not the one before", steps + k);
     }
     /* A NaN reference: an error with a message, and the controller still steps. */
     errors = errors_logged;
