@@ -22,7 +22,7 @@ from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.model.platform import HOME_POSE
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES, REFERENCE_POSE_NAMES
 
-FMUS = ("StewartPlatform", "StewartPlatformNative", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC")
+FMUS = ("StewartPlatform", "StewartPlatformNative", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC", "NMPCNative")
 EXAMPLES = 60
 TRIED: dict[str, int] = {}
 

@@ -31,14 +31,23 @@ from stewart_fmu.cosim.host import FmuHost, InstantiationError
 from stewart_fmu.model.platform import HOME_POSE, StewartPlatformModel
 from stewart_fmu.names import LEG_NAMES, POSE_NAMES, REFERENCE_POSE_NAMES
 
-FMI2_FMUS = ("StewartPlatform", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC", "StewartPlatformNative")
+FMI2_FMUS = (
+    "StewartPlatform",
+    "Trajectory",
+    "Disturbance",
+    "Sensors",
+    "PID",
+    "NMPC",
+    "StewartPlatformNative",
+    "NMPCNative",
+)
 STEP = 0.01
 
 
 def _valid_inputs(name: str) -> dict[str, float]:
     """Inputs every step of the FMU accepts (the start values of the controllers' are no reachable pose)."""
     home = dict(zip(POSE_NAMES, HOME_POSE, strict=True))
-    if name == "NMPC":
+    if name in ("NMPC", "NMPCNative"):
         return {**{f"{k}_ref": v for k, v in home.items()}, **home}
     if name == "PID":
         legs = StewartPlatformModel().leg_lengths(HOME_POSE)
