@@ -404,15 +404,18 @@ def test_a_plain_c_host_runs_an_all_native_loop_with_the_masters_numbers_and_val
 @pytest.mark.skipif(
     shutil.which("x86_64-w64-mingw32-gcc") is None or _wine() is None, reason="needs mingw-w64 and wine"
 )
+@pytest.mark.parametrize("controller", ["PID", "NMPC"])
 @pytest.mark.parametrize("version", [2, 3])
 def test_the_win64_twins_run_the_loop_host_under_wine_with_the_linux_numbers(
-    tmp_path: Path, fmu_dir: Path, version: int
+    tmp_path: Path, fmu_dir: Path, version: int, controller: str
 ) -> None:
-    command, arguments = loop_host(tmp_path, fmu_dir, version, windows=True)
+    command, arguments = loop_host(tmp_path, fmu_dir, version, windows=True, controller=controller)
     number = str(list(TRAJECTORIES).index("circle_osc") + 1)
     wine = {"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")}
     run = subprocess.run([*command, *arguments, number, "2000"], env=wine, capture_output=True, text=True, timeout=600)
-    master = _pid_loop(tmp_path, fmu_dir, "circle_osc", 20.0, "")
+    scenario = load_scenario(reference_scenario(tmp_path, "circle_osc", controller.lower(), fmu_dir))
+    assert use_native_twins(scenario) == []
+    master = Master(scenario, progress=False).run(20.0)  # the Linux FMI 2.0 twins in our master
     assert_the_loop_host_printed_the_masters_run(run, master, 1e-9)  # (msvcrt's libm, not glibc's)
 
 
