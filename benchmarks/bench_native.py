@@ -68,8 +68,8 @@ def nmpc_steps(folder: Path, controller: str, algorithm: str) -> np.ndarray:
     """The NMPC's step times (s) in one 20 s run, every other component native: (steps, 2) feedback, whole step."""
     scenario = load_scenario(folder)
     use_native_twins(scenario, keep=["controller"])
-    source = next(c for c in scenario.components if c.name == "controller")
-    source.source = source.source.with_name(controller)
+    component = next(c for c in scenario.components if c.name == "controller")
+    component.source = component.source.with_name(controller)
     frame = Master(scenario, algorithm, progress=False).run()
     feedback = frame["controller.solve_time"].to_numpy()[1:]
     return np.column_stack([feedback, feedback + frame["controller.preparation_time"].to_numpy()[1:]])

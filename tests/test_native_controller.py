@@ -86,7 +86,7 @@ def test_a_first_step_with_other_inputs_than_prepared_starts_from_the_guess(
     steps = []
     for controller in (python, native):
         controller.prepare(home, home[:6], rest)
-        steps.append([controller.step(moved, home[:6] + 1e-4, rest) for _ in range(1)][0])
+        steps.append(controller.step(moved, home[:6] + 1e-4, rest))
     assert steps[1].iterations == steps[0].iterations
     np.testing.assert_allclose(steps[1].force, steps[0].force, rtol=0, atol=FORCE_TOLERANCE)
 

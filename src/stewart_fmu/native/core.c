@@ -501,7 +501,7 @@ int core_get_state(Core *core, const char *call_name, void **state) {
     if (node == NULL) return CORE_ERROR;
 #if MODEL_OWNS_MEMORY
     if (extra_room(core, call_name, node, model_saved_size(core))) return CORE_ERROR;
-    model_save(core, node->extra);
+    model_save(core, node->extra, node->extra_size);
 #endif
     memcpy(node->saved.magic, STATE_MAGIC, sizeof node->saved.magic);
     memcpy(node->saved.guid, MODEL_GUID, sizeof node->saved.guid);

@@ -35,7 +35,7 @@ int model_parameters_changed(Core *core, const char *call);
 void model_release(Core *core);
 /* ... writes it after the core's snapshot in an FMU state (its size in bytes, then the bytes), ... */
 size_t model_saved_size(Core *core);
-void model_save(Core *core, unsigned char *bytes);
+void model_save(Core *core, unsigned char *bytes, size_t size);
 /* ... and takes it back with the snapshot already set (the parameters it was saved with): CORE_OK,
    or an error when the bytes are not its state (the core then puts its snapshot back). */
 int model_restore(Core *core, const char *call, const unsigned char *bytes, size_t size);

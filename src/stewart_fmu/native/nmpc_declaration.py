@@ -20,7 +20,7 @@ from stewart_fmu.names import POSE_NAMES
 
 
 def _c_numbers(values: object) -> str:
-    return ", ".join(repr(float(v)) for v in np.ravel(values)) or "0.0"
+    return ", ".join(repr(float(v)) for v in np.ravel(values))
 
 
 def _declared_numbers(entries: tuple[Number, ...], names: list[str]) -> str:

@@ -232,7 +232,6 @@ int model_start(Core *core, const char *call_name) {
     if (check_parameters(core, call_name)) return CORE_ERROR;
     c = make_controller(core, call_name, v);
     if (c == NULL || keep(core, call_name, c, v)) return CORE_ERROR;
-    core_model(core)->steps = 0;
     /* The first step solved ahead from the inputs set in initialization mode; a host that sets none
        leaves the start values (no reachable reference), and the first step then starts cold. */
     if (measurement(core, c, state, message, sizeof message) ||
@@ -283,7 +282,6 @@ int model_step(Core *core, const char *call_name, double current, double step) {
     start = seconds(); /* the forces are set: what is left of this step is the next one's preparation */
     nmpc_prepare_next(c);
     v[VR_preparation_time] = seconds() - start;
-    core_model(core)->steps += 1;
     return CORE_OK;
 }
 
@@ -333,8 +331,8 @@ void model_release(Core *core) {
 
 size_t model_saved_size(Core *core) { return has_controller(core) ? nmpc_state_size(owned(core)->controller) : 0; }
 
-void model_save(Core *core, unsigned char *bytes) {
-    if (has_controller(core)) nmpc_get_state(owned(core)->controller, bytes, nmpc_state_size(owned(core)->controller));
+void model_save(Core *core, unsigned char *bytes, size_t size) {
+    if (has_controller(core)) nmpc_get_state(owned(core)->controller, bytes, size);
 }
 
 /* The snapshot is set: a controller of its accepted parameters (made again, checked, when they are not

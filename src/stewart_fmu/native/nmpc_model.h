@@ -4,7 +4,7 @@
 #define NMPC_MODEL_H
 
 struct ModelState {
-    int steps; /* steps made since the exit from initialization */
+    char unused; /* (C wants a member: all of the NMPC's state is its controller's) */
 };
 
 #endif
