@@ -65,6 +65,14 @@ typedef struct {
     Memory memory;
 } Prepared;
 
+/* A plan solved ahead for one step order, which a first step with other inputs starts from: its states (x0
+   first) and every interval linearised exactly at them, with the disturbance they were linearised under
+   (the first step's own linearisation when its x0 and disturbance are these: the same numbers, cached). */
+typedef struct {
+    double *data; /* one block: */
+    double *plan, *states, *ends, *model_a, *model_b, *lengths, *leg_jacobians, *disturbance;
+} Guess;
+
 struct NmpcController {
     RtiSolver *solver;
     NmpcNumbers numbers;
@@ -79,7 +87,9 @@ struct NmpcController {
     double *plan, *states, *model_a, *model_b;
     Intervals next, iterate; /* the prepared (then the step's) intervals (in the block); a first step's iterates */
     Prepared prepared;
-    double *prepared_block, *guess_plan[2], *guess_states[2];
+    double *prepared_block;
+    Guess guess[2];
+    size_t guess_size; /* doubles in a guess's block */
     /* scratch */
     double *answer_forces, *answer_predicted, *mixed, *image, *previous_iterate, *hold, *own_hold, *target;
     double *pose_preview, *rate_preview, *acceleration_preview, *shifted_plan, *shifted_states;
@@ -185,10 +195,19 @@ NmpcController *nmpc_new(const RtiProblem *problem, const NmpcNumbers *numbers, 
     c->next.values = cursor, cursor += n * 18 * 18;
     c->next.gains = cursor, cursor += n * 6 * 18;
     c->next.inverses = cursor, cursor += n * 36;
+    c->guess_size = (size_t)n * (6 + 12 + 144 + 72 + 6 + 36) + (size_t)(n + 1) * 12 + 6;
     for (k = 0; k < 2; ++k) {
-        c->guess_plan[k] = malloc(sizeof(double) * (size_t)n * 6);
-        c->guess_states[k] = malloc(sizeof(double) * (size_t)(n + 1) * 12);
-        if (!c->guess_plan[k] || !c->guess_states[k]) goto no_memory;
+        Guess *g = &c->guess[k];
+        g->data = cursor = calloc(c->guess_size, sizeof(double));
+        if (!g->data) goto no_memory;
+        g->plan = cursor, cursor += n * 6;
+        g->states = cursor, cursor += (n + 1) * 12;
+        g->ends = cursor, cursor += n * 12;
+        g->model_a = cursor, cursor += n * 144;
+        g->model_b = cursor, cursor += n * 72;
+        g->lengths = cursor, cursor += n * 6;
+        g->leg_jacobians = cursor, cursor += n * 36;
+        g->disturbance = cursor;
     }
     c->answer_forces = malloc(sizeof(double) * (size_t)n * 6);
     c->answer_predicted = malloc(sizeof(double) * (size_t)n * 12);
@@ -224,10 +243,8 @@ void nmpc_free(NmpcController *c) {
     free(c->tables);
     free(c->block);
     free(c->prepared_block);
-    free(c->guess_plan[0]);
-    free(c->guess_plan[1]);
-    free(c->guess_states[0]);
-    free(c->guess_states[1]);
+    free(c->guess[0].data);
+    free(c->guess[1].data);
     free(c->answer_forces);
     free(c->answer_predicted);
     free(c->mixed);
@@ -333,9 +350,24 @@ static void step_intervals(NmpcController *c, const double *x0, const double *ho
         return;
     }
     if (guess >= 0) {
+        const Guess *g = &c->guess[guess];
+        int n = c->n;
+        if (!memcmp(x0, g->states, sizeof(double) * 12) &&
+            !memcmp(c->m.disturbance, g->disturbance, sizeof(double) * 6)) {
+            c->m.has_models = 1; /* (as linearise_every leaves it, from the prepared linearisation) */
+            memcpy(c->next.plan, g->plan, sizeof(double) * (size_t)n * 6);
+            memcpy(c->next.states, g->states, sizeof(double) * (size_t)(n + 1) * 12);
+            memcpy(c->next.ends, g->ends, sizeof(double) * (size_t)n * 12);
+            memcpy(c->next.lengths, g->lengths, sizeof(double) * (size_t)n * 6);
+            memcpy(c->next.leg_jacobians, g->leg_jacobians, sizeof(double) * (size_t)n * 36);
+            memcpy(c->model_a, g->model_a, sizeof(double) * (size_t)n * 144);
+            memcpy(c->model_b, g->model_b, sizeof(double) * (size_t)n * 72);
+            c->next.has_riccati = 0;
+            return;
+        }
         memcpy(c->shifted_states, x0, sizeof(double) * 12);
-        memcpy(c->shifted_states + 12, c->guess_states[guess] + 12, sizeof(double) * (size_t)c->n * 12);
-        linearise_every(c, &c->next, c->guess_plan[guess], c->shifted_states, 1);
+        memcpy(c->shifted_states + 12, g->states + 12, sizeof(double) * (size_t)n * 12);
+        linearise_every(c, &c->next, g->plan, c->shifted_states, 1);
         return;
     }
     points(c, x0, hold);
@@ -764,6 +796,19 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
     return 0;
 }
 
+/* The plan just solved as the guess for step order `lag`, linearised exactly at it (what a first step
+   from it would do first; here, in initialization, rather than in the first sample). */
+static void keep_guess(NmpcController *c, int lag) {
+    Guess *g = &c->guess[lag];
+    int n = c->n, j;
+    memcpy(g->plan, c->plan, sizeof(double) * (size_t)n * 6);
+    memcpy(g->states, c->states, sizeof(double) * (size_t)(n + 1) * 12);
+    memcpy(g->disturbance, c->m.disturbance, sizeof(double) * 6);
+    for (j = 0; j < n; ++j) c->which[j] = j;
+    rti_legs(c->solver, g->states + 12, g->lengths, g->leg_jacobians);
+    rti_linearise(c->solver, n, c->which, g->states, g->plan, g->disturbance, 1, g->ends, g->model_a, g->model_b);
+}
+
 int nmpc_prepare(NmpcController *c, const double *state, const double *reference, char *message, size_t size) {
     double force[6], ahead[12];
     int status, iterations, k, failed;
@@ -782,8 +827,7 @@ int nmpc_prepare(NmpcController *c, const double *state, const double *reference
     memcpy(p->force, force, sizeof force);
     p->status = status;
     p->iterations = iterations;
-    memcpy(c->guess_plan[1], c->plan, sizeof(double) * (size_t)c->n * 6);
-    memcpy(c->guess_states[1], c->states, sizeof(double) * (size_t)(c->n + 1) * 12);
+    keep_guess(c, 1);
     p->has_guess[1] = 1;
     /* Gauss-Seidel order's first reference is the next sample's: the one given, a sample on */
     for (k = 0; k < 6; ++k) {
@@ -792,10 +836,7 @@ int nmpc_prepare(NmpcController *c, const double *state, const double *reference
     }
     start_from(c, reference);
     p->has_guess[0] = !nmpc_step(c, state, ahead, force, &status, &iterations, ignored, sizeof ignored);
-    if (p->has_guess[0]) {
-        memcpy(c->guess_plan[0], c->plan, sizeof(double) * (size_t)c->n * 6);
-        memcpy(c->guess_states[0], c->states, sizeof(double) * (size_t)(c->n + 1) * 12);
-    }
+    if (p->has_guess[0]) keep_guess(c, 0);
     start_from(c, reference);
     memcpy(p->inputs, state, sizeof(double) * 12);
     memcpy(p->inputs + 12, reference, sizeof(double) * 12);
@@ -813,7 +854,7 @@ typedef struct {
 
 size_t nmpc_state_size(const NmpcController *c) {
     return sizeof(StateHeader) + sizeof(Memory) + sizeof(Prepared) + sizeof(double) * c->block_size * 2 +
-           sizeof(double) * (size_t)2 * (c->n * 6 + (c->n + 1) * 12);
+           sizeof(double) * c->guess_size * 2;
 }
 
 /* Append `count` bytes at *cursor. */
@@ -840,10 +881,7 @@ int nmpc_get_state(const NmpcController *c, unsigned char *bytes, size_t size) {
     put(&cursor, &c->prepared, sizeof c->prepared);
     put(&cursor, c->block, sizeof(double) * c->block_size);
     put(&cursor, c->prepared_block, sizeof(double) * c->block_size);
-    for (k = 0; k < 2; ++k) {
-        put(&cursor, c->guess_plan[k], sizeof(double) * (size_t)c->n * 6);
-        put(&cursor, c->guess_states[k], sizeof(double) * (size_t)(c->n + 1) * 12);
-    }
+    for (k = 0; k < 2; ++k) put(&cursor, c->guess[k].data, sizeof(double) * c->guess_size);
     return 0;
 }
 
@@ -868,10 +906,7 @@ int nmpc_set_state(NmpcController *c, const unsigned char *bytes, size_t size, c
     take(&cursor, &c->prepared, sizeof c->prepared);
     take(&cursor, c->block, sizeof(double) * c->block_size);
     take(&cursor, c->prepared_block, sizeof(double) * c->block_size);
-    for (k = 0; k < 2; ++k) {
-        take(&cursor, c->guess_plan[k], sizeof(double) * (size_t)c->n * 6);
-        take(&cursor, c->guess_states[k], sizeof(double) * (size_t)(c->n + 1) * 12);
-    }
+    for (k = 0; k < 2; ++k) take(&cursor, c->guess[k].data, sizeof(double) * c->guess_size);
     c->m = memory;
     c->next.has_riccati = memory.next_riccati;
     return 0;
