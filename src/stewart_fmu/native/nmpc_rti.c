@@ -661,7 +661,8 @@ static void condense(RtiSolver *s, const RtiStep *step) {
     }
 }
 
-/* H and g of U^T H U + 2 g^T U (CondensedQp.objective). */
+/* H and g of U^T H U + 2 g^T U (CondensedQp.objective); H's lower triangle alone (b <= a), the part
+   DAQP reads (qp_objective mirrors it). */
 static void objective(RtiSolver *s, const RtiStep *step) {
     int n = s->n, nu = s->nu, tracked = n - 1, t, j, i, a, b, k, has_previous = step->previous_force != NULL;
     double *h = s->hessian, *g = s->gradient, *weights = s->scratch;
@@ -690,7 +691,7 @@ static void objective(RtiSolver *s, const RtiStep *step) {
                     double left = row[a] * w;
                     if (left == 0.0) continue;
                     g[a] += left * residual;
-                    for (b = 0; b < width; ++b) h[a * nu + b] += left * row[b];
+                    for (b = 0; b <= a; ++b) h[a * nu + b] += left * row[b];
                 }
             }
         }
@@ -705,7 +706,7 @@ static void objective(RtiSolver *s, const RtiStep *step) {
                 pg[i * nu + a] = sum;
             }
         for (a = 0; a < nu; ++a)
-            for (b = 0; b < nu; ++b) {
+            for (b = 0; b <= a; ++b) {
                 double sum = 0.0;
                 for (k = 0; k < N_X; ++k) sum += last[k * nu + a] * pg[k * nu + b];
                 h[a * nu + b] += sum;
@@ -767,9 +768,11 @@ static void bound_rows(RtiSolver *s, int index, const RtiStep *step) {
     if (on_nodes(bound)) {
         for (j = 0; j < n; ++j) {
             const double *gj = s->sensitivity + (size_t)N_X * nu * j;
+            int width = N_U * (j + 1); /* (node j + 1 depends on the forces of intervals 0..j alone) */
             for (i = 0; i < m; ++i) {
                 double *row = rows->rows + (size_t)(j * m + i) * nu;
-                for (c = 0; c < nu; ++c) {
+                for (c = width; c < nu; ++c) row[c] = 0.0;
+                for (c = 0; c < width; ++c) {
                     double sum = 0.0;
                     if (bound->legs)
                         for (k = 0; k < N_U; ++k) sum += step->leg_jacobians[N_U * N_U * j + i * N_U + k] * gj[k * nu + c];
@@ -886,7 +889,7 @@ static void qp_objective(RtiSolver *s, int n_var) {
     int nu = s->nu, a, b, k, column = nu, i;
     memset(s->qp_h, 0, sizeof(double) * (size_t)n_var * n_var);
     for (a = 0; a < nu; ++a)
-        for (b = 0; b < nu; ++b) s->qp_h[b * n_var + a] = s->hessian[a * nu + b];
+        for (b = 0; b <= a; ++b) s->qp_h[b * n_var + a] = s->qp_h[a * n_var + b] = s->hessian[a * nu + b];
     for (k = 0; k < n_var; ++k) s->qp_f[k] = k < nu ? s->gradient[k] : 0.0;
     for (k = 0; k < nu; ++k) {
         s->qp_lower[k] = s->force_low[k % N_U];
