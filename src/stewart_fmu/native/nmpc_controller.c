@@ -54,12 +54,13 @@ typedef struct {
     int has_terminal;
     double initial_reference[12];
     int has_initial_reference;
+    int full_qp; /* a soft bound was active in the last QP: the next starts at the full QP */
 } Memory;
 
 /* A first step solved ahead (Nmpc.prepare): its inputs, result, the memory it left, and by the
    reference's lag (1: Jacobi order, 0: Gauss-Seidel) the plan and states another first step starts from. */
 typedef struct {
-    int ready, status, iterations, has_guess[2];
+    int ready, status, iterations, has_guess[2], guess_full_qp[2];
     double inputs[24], force[6];
     char message[RTI_MESSAGE];
     Memory memory;
@@ -393,7 +394,10 @@ static int qp_solve(NmpcController *c, const Intervals *v, const double *x0, cha
     step.bias = c->m.bias;
     step.target = c->target;
     step.hold = c->own_hold;
-    return rti_solve(c->solver, &step, c->answer_forces, c->answer_predicted, &stage, message, size);
+    step.full_qp_first = c->m.full_qp;
+    if (rti_solve(c->solver, &step, c->answer_forces, c->answer_predicted, &stage, message, size)) return 1;
+    c->m.full_qp = rti_soft_active(c->solver);
+    return 0;
 }
 
 /* SQP iterations until the plan is a fixed point (RealTimeIteration.solve_converged). 0 with the answer
@@ -759,7 +763,10 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
     first = !c->m.has_previous_force;
     if (first) {
         begin(c, reference);
-        if (had && c->prepared.has_guess[c->m.reference_lag]) guess = c->m.reference_lag;
+        if (had && c->prepared.has_guess[c->m.reference_lag]) {
+            guess = c->m.reference_lag;
+            c->m.full_qp = c->prepared.guess_full_qp[guess];
+        }
     }
     learn(c, measured);
     propagate(c, x0);
@@ -807,6 +814,7 @@ static void keep_guess(NmpcController *c, int lag) {
     for (j = 0; j < n; ++j) c->which[j] = j;
     rti_legs(c->solver, g->states + 12, g->lengths, g->leg_jacobians);
     rti_linearise(c->solver, n, c->which, g->states, g->plan, g->disturbance, 1, g->ends, g->model_a, g->model_b);
+    c->prepared.guess_full_qp[lag] = c->m.full_qp;
 }
 
 int nmpc_prepare(NmpcController *c, const double *state, const double *reference, char *message, size_t size) {

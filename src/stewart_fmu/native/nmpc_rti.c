@@ -53,6 +53,7 @@ struct RtiSolver {
     int qp_n, qp_m;
     double *qp_h, *qp_f, *qp_a, *qp_lower, *qp_upper, *qp_x, *qp_lam;
     int *qp_sense;
+    int soft_active; /* a soft bound is active in the last answer (the full QP's) */
 };
 
 /* -- small helpers ------------------------------------------------------------------------------ */
@@ -922,8 +923,9 @@ static int set_hard_rows(RtiSolver *s, int n_var) {
 
 int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predicted, int *stage, char *message,
               size_t size) {
-    int n = s->n, nu = s->nu, j, r, k, b, row, column;
+    int n = s->n, nu = s->nu, j, r, k, b, row, column, hard;
     *stage = 1;
+    s->soft_active = 0;
     if (message && size) message[0] = '\0';
     for (j = 0; j < n; ++j)
         for (r = 0; r < N_X; ++r) {
@@ -932,27 +934,31 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
             for (k = 0; k < N_U; ++k) sum += step->model_b[N_X * N_U * j + r * N_U + k] * step->plan[N_U * j + k];
             s->affine[N_X * j + r] = step->ends[N_X * j + r] - sum;
         }
-    minimise_unbounded(s, step, forces, predicted);
-    if (in_range(s, forces) && all_kept(s, 0, forces, predicted, step) && all_kept(s, 1, forces, predicted, step))
-        return 0;
+    if (!step->full_qp_first) {
+        minimise_unbounded(s, step, forces, predicted);
+        if (in_range(s, forces) && all_kept(s, 0, forces, predicted, step) && all_kept(s, 1, forces, predicted, step))
+            return 0;
+    }
 
     condense(s, step);
     objective(s, step);
     for (b = 0; b < s->n_bounds; ++b)
         if (!s->bounds[b].force_range) bound_rows(s, b, step);
     /* the tracking QP: the forces and their hard bounds */
-    *stage = 2;
-    qp_objective(s, nu);
-    row = set_hard_rows(s, nu);
-    if (!run_qp(s, nu, row, message, size)) {
-        qp_forces(s, forces);
-        predict(s, forces, predicted);
-        if (all_kept(s, 1, forces, predicted, step)) return 0;
+    if (!step->full_qp_first) {
+        *stage = 2;
+        qp_objective(s, nu);
+        row = set_hard_rows(s, nu);
+        if (!run_qp(s, nu, row, message, size)) {
+            qp_forces(s, forces);
+            predict(s, forces, predicted);
+            if (all_kept(s, 1, forces, predicted, step)) return 0;
+        }
     }
     /* the full QP: the soft bounds' rows with their slacks as well */
     *stage = 3;
     qp_objective(s, s->qp_n);
-    row = set_hard_rows(s, s->qp_n);
+    row = hard = set_hard_rows(s, s->qp_n);
     column = nu;
     for (b = 0; b < s->n_bounds; ++b) {
         const RtiBound *bound = &s->bounds[b];
@@ -968,8 +974,18 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
             }
         column += m;
     }
-    if (run_qp(s, s->qp_n, row, message, size)) return 1;
+    if (run_qp(s, s->qp_n, row, message, size)) {
+        if (step->full_qp_first) { /* (the stages before may still answer) */
+            RtiStep staged = *step;
+            staged.full_qp_first = 0;
+            return rti_solve(s, &staged, forces, predicted, stage, message, size);
+        }
+        return 1;
+    }
     qp_forces(s, forces);
     predict(s, forces, predicted);
+    for (r = hard; r < row; ++r) s->soft_active |= s->qp_lam[s->qp_n + r] != 0.0;
     return 0;
 }
+
+int rti_soft_active(const RtiSolver *s) { return s->soft_active; }

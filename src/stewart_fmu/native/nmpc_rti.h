@@ -103,6 +103,7 @@ typedef struct {
     const double *bias;           /* 6 */
     const double *target;         /* N x 12: the reference at nodes 1..N, its pose less the bias */
     const double *hold;           /* N x 6: u_s */
+    int full_qp_first; /* 1: straight to the full QP (its answer is the stages' before, when one would do) */
 } RtiStep;
 
 /* The staged QP (control/staged_qp.py): 0 with the forces (6N) and the predicted states at nodes 1..N
@@ -110,5 +111,8 @@ typedef struct {
    tracking QP, 3: the full QP). */
 int rti_solve(RtiSolver *solver, const RtiStep *step, double *forces, double *predicted, int *stage, char *message,
               size_t size);
+/* Whether a soft bound is active in the last answer of rti_solve (the full QP's, where the tracking QP's
+   broke it): the next step's QP will likely need the full QP too, and then starts there (full_qp_first). */
+int rti_soft_active(const RtiSolver *solver);
 
 #endif

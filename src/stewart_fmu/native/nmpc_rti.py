@@ -158,7 +158,7 @@ _STEP_FIELDS = (
 
 
 class _Step(ctypes.Structure):
-    _fields_ = [(name, DOUBLES) for name in _STEP_FIELDS]
+    _fields_ = [*((name, DOUBLES) for name in _STEP_FIELDS), ("full_qp_first", ctypes.c_int)]  # (0: staged)
 
 
 def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
