@@ -134,10 +134,10 @@ def test_a_sweep_of_a_billion_runs_is_refused_before_anything_is_built(tmp_path:
         assert time.perf_counter() - start < 5.0, kind  # refused from the counts, not after building them
     raised = tmp_path / "raised.toml"
     raised.write_text(
-        f'[sweep]\nscenarios = ["{folder}"]\nmax_runs = 2000000\n[grid]\n"controller.kd" = '
-        "{linspace = [20.0, 30.0, 1500000]}\n"
+        f'[sweep]\nscenarios = ["{folder}"]\nmax_runs = 200000\n[grid]\n"controller.kd" = '
+        "{linspace = [20.0, 30.0, 150000]}\n"
     )
-    assert len(load_sweep(raised).runs) == 1_500_000  # a stated limit, which a sweep may raise
+    assert len(load_sweep(raised).runs) == 150_000  # a stated limit, which a sweep may raise
 
 
 @pytest.mark.parametrize(

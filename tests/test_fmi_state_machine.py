@@ -292,19 +292,21 @@ def test_instances_made_and_freed_keep_no_python_objects(fmus: dict[str, Path], 
     # 1.2 to 2.8 kB (the reprs of its MRO, the resources folder's sys.path string): 1150 bytes of
     # Python objects a cycle for the Disturbance. Counted with tracemalloc, which is exact; the
     # process's resident memory also moves with the allocator's pools, so it gets a loose bound.
-    cycles = _cycles(fmus, tmp_path, name)
-    cycles(300)  # the first instances load the libraries and fill the caches and pools
+    # (300 cycles measured, not more: tracemalloc makes each take 0.1 to 0.2 s, and the leaks it is
+    # for, 1 to 42 kB a cycle, are 4 to 160 times the bound.)
+    cycles, count = _cycles(fmus, tmp_path, name), 300
+    cycles(100)  # the first instances load the libraries and fill the caches and pools
     start, entries = _resident(), len(sys.path)
     tracemalloc.start()
     try:
         before = tracemalloc.get_traced_memory()[0]
-        cycles(1000)
+        cycles(count)
         gc.collect()
         kept = tracemalloc.get_traced_memory()[0] - before
     finally:
         tracemalloc.stop()
-    assert kept < 1000 * 256, f"{kept / 1000:.0f} bytes of Python objects per cycle"
-    assert _resident() - start < 1000 * 4096  # tracemalloc's own records included
+    assert kept < count * 256, f"{kept / count:.0f} bytes of Python objects per cycle"
+    assert _resident() - start < count * 4096  # tracemalloc's own records included
     assert len(sys.path) == entries  # the resources folder is on it once
 
 
