@@ -17,6 +17,7 @@ from fmpy.fmi3 import FMU3Slave
 
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.cosim.host import FMICallException, FmuHost
+from stewart_fmu.cosim.ssp import Scenario
 from stewart_fmu.fmu.build import build_fmu
 from stewart_fmu.fmu.recipes import RECIPES
 from stewart_fmu.model.compiled import c_compiler
@@ -183,6 +184,21 @@ def run_loop(folder: Path, native: bool, seconds: float, algorithm: str | None =
         return Master(scenario, algorithm, progress=False).run(seconds)
     except StoppedRunError as stopped:
         return stopped.frame
+
+
+def run_omsimulator_or_skip(scenario: Scenario, seconds: float) -> pd.DataFrame:
+    """``run_omsimulator``, skipping where the installed OMSimulator cannot load an FMI 3.0 FMU (2.x: FMI 2.0 alone)."""
+    from stewart_fmu.cosim.master import FailedRunError
+    from stewart_fmu.cosim.omsimulator_engine import omsimulator_executable, run_omsimulator
+
+    if omsimulator_executable() is None:
+        pytest.skip("OMSimulator is not installed here")
+    try:
+        return run_omsimulator(scenario, seconds)
+    except FailedRunError as error:
+        if "upported FMI version" in str(error):  # (2.1 prints "Unsupported" as "upported")
+            pytest.skip(f"this OMSimulator runs FMI 2.0 FMUs alone (scenario {scenario.name})")
+        raise
 
 
 def without_member(fmu: Path, member: str, folder: Path) -> Path:

@@ -20,6 +20,7 @@ from conftest import (
     reference_scenario,
     robustness_scenario,
     run_loop,
+    run_omsimulator_or_skip,
 )
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
@@ -442,11 +443,7 @@ def _run_engine(engine: str, scenario: Scenario, seconds: float) -> pd.DataFrame
         from stewart_fmu.cosim.ecos_engine import run_ecos
 
         return run_ecos(scenario, seconds, progress=False)
-    from stewart_fmu.cosim.omsimulator_engine import omsimulator_executable, run_omsimulator
-
-    if omsimulator_executable() is None:
-        pytest.skip("OMSimulator is not installed here")
-    return run_omsimulator(scenario, seconds)
+    return run_omsimulator_or_skip(scenario, seconds)
 
 
 @pytest.mark.parametrize(

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_omsimulator_or_skip
 from test_cosim import H, _scenario
 
 from stewart_fmu.cosim.master import Master
@@ -38,7 +39,7 @@ def test_omsimulator_agrees_with_the_master_in_jacobi_order(
     # plant, the same core, stands in for it on our side.
     scenario = load_scenario(_scenario(tmp_path, fmu_dir, name))
     swap_fmus(scenario, {"platform": fmu_dir / f"{platform}.fmu"})
-    theirs = run_omsimulator(scenario, seconds)
+    theirs = run_omsimulator_or_skip(scenario, seconds)
     ours_scenario = load_scenario(scenario.folder)
     swap_fmus(ours_scenario, {"platform": fmu_dir / f"{platform.removesuffix('3')}.fmu"})
     ours = Master(ours_scenario, "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
