@@ -134,7 +134,9 @@ def _link(compiler: str, sources: Path, variant: Variant, files: list[str], libr
     """
     headers = Path(fmpy.__file__).parent / "c-code"
     windows = compiler == WINDOWS_COMPILER
-    command = [compiler, "-O2", "-shared", *([] if windows else ["-fPIC"]), *HIDDEN, f"-I{headers}", f"-I{sources}"]
+    # -O3: gcc vectorises the loops of DAQP's factorisations and the NMPC's condensing there (a fifth
+    # fewer instructions a bounded NMPC step than -O2, the same bits; docs/benchmarks.md)
+    command = [compiler, "-O3", "-shared", *([] if windows else ["-fPIC"]), *HIDDEN, f"-I{headers}", f"-I{sources}"]
     command += [str(sources / name) for name in files if name != f"{variant.generated}.c"]
     if variant.has_functions:
         command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c", variant.twin.shared_object))]
