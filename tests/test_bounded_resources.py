@@ -18,6 +18,7 @@ from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.cosim.ssp_archive import export_ssp
 from stewart_fmu.cosim.unpacking import ArchiveError, unpack
 from stewart_fmu.studies.catalogue import scenario_xml
+from stewart_fmu.sweep import spec
 from stewart_fmu.sweep.spec import SweepError, load_sweep
 
 
@@ -115,7 +116,23 @@ def test_any_archive_unpacks_inside_its_folder_or_leaves_nothing(
         assert all(p == path or destination in p.parents for p in written)
 
 
-def test_a_sweep_of_a_billion_runs_is_refused_before_anything_is_built(tmp_path: Path, fmu_dir: Path) -> None:
+def test_a_sweep_of_a_billion_runs_is_refused_before_anything_is_built(
+    tmp_path: Path, fmu_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Refused from the counts: neither a grid's values nor the runs are made (before, a wall-time
+    # bound stood for this).
+    real_linspace = spec.np.linspace
+
+    def bounded_linspace(start: float, stop: float, count: int) -> object:
+        if count > spec.MAX_RUNS:
+            raise AssertionError(f"a grid of {count} values was made")
+        return real_linspace(start, stop, count)
+
+    def no_runs(sweep: object) -> list:
+        raise AssertionError("the runs were made")
+
+    monkeypatch.setattr(spec, "sweep_runs", no_runs)
+    monkeypatch.setattr(spec.np, "linspace", bounded_linspace)
     folder = tmp_path / "circle_pid"
     folder.mkdir()
     (folder / SSD_FILE).write_text(scenario_xml("circle", "pid", fmu_folder=str(fmu_dir)))
@@ -128,10 +145,9 @@ def test_a_sweep_of_a_billion_runs_is_refused_before_anything_is_built(tmp_path:
     for kind, body in bodies.items():
         sweep = tmp_path / f"{kind}.toml"
         sweep.write_text(f"[sweep]\nscenarios = [{str(folder)!r}]\n".replace("'", '"') + body)
-        start = time.perf_counter()
         with pytest.raises(SweepError, match="allowed: 1 to 100000|allowed at most 100000"):
             load_sweep(sweep)
-        assert time.perf_counter() - start < 5.0, kind  # refused from the counts, not after building them
+    monkeypatch.undo()
     raised = tmp_path / "raised.toml"
     raised.write_text(
         f'[sweep]\nscenarios = ["{folder}"]\nmax_runs = 200000\n[grid]\n"controller.kd" = '
