@@ -386,9 +386,7 @@ def test_a_plain_c_host_runs_an_all_native_loop_with_the_masters_numbers_and_val
     command, arguments = loop_host(tmp_path, fmu_dir, version, windows=False, controller=controller)
     number = str(list(TRAJECTORIES).index("circle_osc") + 1)
     run = subprocess.run([*command, *arguments, number, "2000"], env={}, capture_output=True, text=True)
-    scenario = load_scenario(reference_scenario(tmp_path, "circle_osc", controller.lower(), fmu_dir))
-    assert use_native_twins(scenario) == []
-    master = Master(scenario, progress=False).run(20.0)  # the FMI 2.0 twins in our master
+    master = run_loop(reference_scenario(tmp_path, "circle_osc", controller.lower(), fmu_dir), True, 20.0)
     assert_the_loop_host_printed_the_masters_run(run, master, 1e-12)
     if shutil.which("valgrind") is not None:
         checked_steps = "100" if controller == "NMPC" else "300"  # (the NMPC's first second: its first step prepared)
@@ -414,9 +412,8 @@ def test_the_win64_twins_run_the_loop_host_under_wine_with_the_linux_numbers(
     number = str(list(TRAJECTORIES).index("circle_osc") + 1)
     wine = {"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")}
     run = subprocess.run([*command, *arguments, number, "2000"], env=wine, capture_output=True, text=True, timeout=600)
-    scenario = load_scenario(reference_scenario(tmp_path, "circle_osc", controller.lower(), fmu_dir))
-    assert use_native_twins(scenario) == []
-    master = Master(scenario, progress=False).run(20.0)  # the Linux FMI 2.0 twins in our master
+    folder = reference_scenario(tmp_path, "circle_osc", controller.lower(), fmu_dir)
+    master = run_loop(folder, True, 20.0)  # the Linux FMI 2.0 twins in our master
     assert_the_loop_host_printed_the_masters_run(run, master, 1e-9)  # (msvcrt's libm, not glibc's)
 
 
