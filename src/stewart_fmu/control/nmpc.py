@@ -285,6 +285,17 @@ class Nmpc:
             or too fast, or the step is not the sample time.
 
         """
+        return self._step(state, pose_ref, rate_ref, step_size)
+
+    def _step(
+        self,
+        state: object,
+        pose_ref: object,
+        rate_ref: object,
+        step_size: float | None = None,
+        warm: Guess | None = None,
+    ) -> NmpcStep:
+        """:meth:`step`; a first step given ``warm`` starts from that plan and is solved to convergence."""
         start = time.perf_counter()
         measured = check_finite((*POSE_NAMES, *RATE_NAMES), state)
         reference = check_finite(_REFERENCE_NAMES, np.concatenate([np.ravel(pose_ref), np.ravel(rate_ref)]))
@@ -307,7 +318,10 @@ class Nmpc:
         first, guess = memory.previous_force is None, None
         if first:
             self._begin(reference)
-            guess = None if prepared is None else prepared.guesses.get(int(memory.reference_lag))
+            if warm is not None:
+                guess = warm
+            elif prepared is not None:
+                guess = prepared.guesses.get(int(memory.reference_lag))
         self._learn(measured)
         x0 = self._propagate()
         pose_preview, rate_preview, acceleration_preview = self._preview(reference)
@@ -322,7 +336,7 @@ class Nmpc:
         # the QP, which reports them; numpy's warnings would only repeat that on the host's stderr.
         with np.errstate(invalid="ignore", over="ignore"):
             if first:  # from a plan solved ahead within the sample's budget, else cold to convergence
-                budget = (s.first_step_qps if guess is not None else 0) or MAX_ITERATIONS
+                budget = (s.first_step_qps if guess is not None and warm is None else 0) or MAX_ITERATIONS
                 answer = self.solver.solve_converged(memory, x0, intervals, target, own_hold, budget)
             else:
                 answer = self.solver.solve(memory, x0, intervals, target, own_hold)
@@ -551,8 +565,8 @@ class Nmpc:
         guesses = {1: (memory.plan, memory.states)}
         # Gauss-Seidel order's first reference is the next sample's: the one given, a sample on.
         ahead = np.concatenate([reference[:6] + self.settings.sample_time * reference[6:], reference[6:]])
-        try:
-            self.step(state, ahead[:6], ahead[6:])
+        try:  # from the plan just solved: a nearby problem, a few QPs rather than a cold start's tens
+            self._step(state, ahead[:6], ahead[6:], warm=guesses[1])
             guesses[0] = (self.memory.plan, self.memory.states)
         except ParameterError:  # (a reference a sample on that is unreachable: no guess for that order)
             pass

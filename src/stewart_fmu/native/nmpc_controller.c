@@ -735,8 +735,10 @@ void nmpc_prepare_next(NmpcController *c) {
     }
 }
 
-int nmpc_step(NmpcController *c, const double *measured, const double *reference, double *force, int *status,
-              int *iterations, char *message, size_t size) {
+/* nmpc_step, a first step started from guess `warm` (>= 0) and solved to convergence; -1: as the
+   step is given (Nmpc._step). */
+static int step_from(NmpcController *c, const double *measured, const double *reference, double *force,
+                     int *status, int *iterations, char *message, size_t size, int warm) {
     double x0[12];
     int k, j, first, solved, had, guess = -1;
     if (message && size) message[0] = '\0';
@@ -763,10 +765,11 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
     first = !c->m.has_previous_force;
     if (first) {
         begin(c, reference);
-        if (had && c->prepared.has_guess[c->m.reference_lag]) {
+        if (warm >= 0)
+            guess = warm;
+        else if (had && c->prepared.has_guess[c->m.reference_lag])
             guess = c->m.reference_lag;
-            c->m.full_qp = c->prepared.guess_full_qp[guess];
-        }
+        if (guess >= 0) c->m.full_qp = c->prepared.guess_full_qp[guess];
     }
     learn(c, measured);
     propagate(c, x0);
@@ -785,7 +788,7 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
         }
     *iterations = 1;
     if (first) { /* from a plan solved ahead within the sample's budget, else cold to convergence */
-        int budget = guess >= 0 && c->numbers.first_step_qps ? c->numbers.first_step_qps : MAX_ITERATIONS;
+        int budget = guess >= 0 && warm < 0 && c->numbers.first_step_qps ? c->numbers.first_step_qps : MAX_ITERATIONS;
         solved = !solve_converged(c, x0, budget, iterations, message, size);
     } else {
         solved = !qp_solve(c, &c->next, x0, message, size);
@@ -801,6 +804,11 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
     memcpy(c->m.previous_force, force, sizeof c->m.previous_force);
     c->m.has_previous_force = 1;
     return 0;
+}
+
+int nmpc_step(NmpcController *c, const double *measured, const double *reference, double *force, int *status,
+              int *iterations, char *message, size_t size) {
+    return step_from(c, measured, reference, force, status, iterations, message, size, -1);
 }
 
 /* The plan just solved as the guess for step order `lag`, linearised exactly at it (what a first step
@@ -843,7 +851,8 @@ int nmpc_prepare(NmpcController *c, const double *state, const double *reference
         ahead[6 + k] = reference[6 + k];
     }
     start_from(c, reference);
-    p->has_guess[0] = !nmpc_step(c, state, ahead, force, &status, &iterations, ignored, sizeof ignored);
+    /* from the plan just solved: a nearby problem, a few QPs rather than a cold start's tens */
+    p->has_guess[0] = !step_from(c, state, ahead, force, &status, &iterations, ignored, sizeof ignored, 1);
     if (p->has_guess[0]) keep_guess(c, 0);
     start_from(c, reference);
     memcpy(p->inputs, state, sizeof(double) * 12);
