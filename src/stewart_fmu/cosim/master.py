@@ -36,6 +36,7 @@ from tqdm import tqdm
 from stewart_fmu.cosim.components import describe_component, recorded_connectors
 from stewart_fmu.cosim.fmi3_slave import fmi2_type
 from stewart_fmu.cosim.host import FmuHost
+from stewart_fmu.cosim.real_values import RealValues
 from stewart_fmu.cosim.run_options import Engine, RunOptions, Sink
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 from stewart_fmu.interrupts import HeldSignals
@@ -147,6 +148,13 @@ class _Link:
     """The FMI 2.0 type: ``Real``, ``Integer`` or ``Boolean`` (FMI 3.0's Float64, Int32, Boolean)."""
     source_slots: list[int]
     target_references: list[int]
+    target_reals: RealValues | None = None
+    """A Real link's target variables, once the target is instantiated (:meth:`bind`)."""
+
+    def bind(self, target: _Running) -> None:
+        """Make the buffers a Real link sets its target's variables through."""
+        if self.kind == "Real":
+            self.target_reals = RealValues(target.host.slave, self.target_references)
 
 
 CONNECTABLE = ("Real", "Integer", "Boolean")
@@ -166,8 +174,12 @@ class _Running:
         # Sorted once: read() runs every step, for every component.
         self._real_slots = np.array([slot for slot, v in kinds if _is_real(v)], dtype=int)
         self.real_recorded = [v.valueReference for _, v in kinds if _is_real(v)]
-        self._other_recorded = [(slot, v.type == "Boolean", v.valueReference) for slot, v in kinds if not _is_real(v)]
+        booleans = [(slot, v.valueReference) for slot, v in kinds if v.type == "Boolean"]
+        integers = [(slot, v.valueReference) for slot, v in kinds if not _is_real(v) and v.type != "Boolean"]
+        self._boolean_slots, self._boolean_recorded = [s for s, _ in booleans], [r for _, r in booleans]
+        self._integer_slots, self._integer_recorded = [s for s, _ in integers], [r for _, r in integers]
         self.host: FmuHost | None = None
+        self._reals: RealValues | None = None
 
     def start(self) -> None:
         try:
@@ -178,16 +190,17 @@ class _Running:
             detail = str(error).splitlines()[0] if str(error) else type(error).__name__
             where = f"scenario {self.scenario.name}: component {self.spec.name!r}"
             raise ScenarioError(f"{where}: cannot load {self.spec.source} ({detail})") from None
+        self._reals = RealValues(self.host.slave, self.real_recorded)
 
     def read(self) -> np.ndarray:
-        """The recorded variables' values now, in the order of :attr:`recorded`."""
+        """The recorded variables' values now, in the order of :attr:`recorded` (one call per type)."""
         slave = self.host.slave
         values = np.empty(len(self.recorded))
-        if self.real_recorded:
-            values[self._real_slots] = slave.getReal(self.real_recorded)
-        for slot, boolean, reference in self._other_recorded:
-            get = slave.getBoolean if boolean else slave.getInteger
-            values[slot] = float(get([reference])[0])
+        values[self._real_slots] = self._reals.get()
+        if self._integer_recorded:
+            values[self._integer_slots] = slave.getInteger(self._integer_recorded)
+        if self._boolean_recorded:
+            values[self._boolean_slots] = slave.getBoolean(self._boolean_recorded)
         return values
 
     def messages_since(self, start: int) -> list[str]:
@@ -307,6 +320,9 @@ class Master:
             with HeldSignals() as signals:
                 for component in running:
                     component.start()
+                for target, target_links in links.items():
+                    for link in target_links:
+                        link.bind(running[target])
                 for component in running:
                     self._call(component, "initialization", s.start_time, lambda c=component: self._initialize(c, stop))
                 # The initial values, exchanged in order in initialization mode (FMI 2.0 lets a master
@@ -383,8 +399,8 @@ class Master:
         slave = running[target].host.slave
         for link in links.get(target, []):
             values = outputs[link.source][link.source_slots]  # (recorded as floats: whole for the others)
-            if link.kind == "Real":
-                slave.setReal(link.target_references, list(values))
+            if link.target_reals is not None:
+                link.target_reals.set(values)
             elif link.kind == "Integer":
                 slave.setInteger(link.target_references, [int(v) for v in values])
             else:
