@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -19,10 +20,44 @@ from stewart_fmu.names import FORCE_NAMES
 _AXES_CM = (("x", "x (cm)", 0.0), ("y", "y (cm)", 0.0), ("z", "z - 50 (cm)", 0.5))
 
 
-def save_figure(fig: plt.Figure, path: Path, title: str, dpi: float = 120) -> Path:
-    """Give ``fig`` its title, lay it out, write it to ``path`` (PNG) and close it."""
+@dataclass(frozen=True)
+class Margins:
+    """Margins round a figure's axes (inches) and the gap between stacked axes (a fraction of their height).
+
+    Every run draws the same four figures, whose text (labels, tick numbers) has the same room
+    each time: fixed margins lay them out without ``tight_layout``, which measures every text by
+    drawing the figure once more (as long again as the drawing that writes the file).
+    """
+
+    left: float = 1.05
+    right: float = 0.25
+    top: float = 0.6
+    bottom: float = 0.55
+    gap: float = 0.12
+
+    def apply(self, fig: plt.Figure) -> None:
+        """Place ``fig``'s axes within these margins."""
+        width, height = fig.get_size_inches()
+        fig.subplots_adjust(
+            left=self.left / width,
+            right=1 - self.right / width,
+            top=1 - self.top / height,
+            bottom=self.bottom / height,
+            hspace=self.gap,
+        )
+
+
+RUN_MARGINS = Margins()
+"""The run figures' margins: room for a y label and tick labels such as 6x10^-1 (a log axis), the title on top."""
+
+
+def save_figure(fig: plt.Figure, path: Path, title: str, dpi: float = 120, margins: Margins | None = None) -> Path:
+    """Give ``fig`` its title, lay it out (within ``margins``, else to fit its text), write ``path`` (PNG), close it."""
     fig.suptitle(title)
-    fig.tight_layout()
+    if margins is None:
+        fig.tight_layout()
+    else:
+        margins.apply(fig)
     with atomic_path(path) as temporary:
         fig.savefig(temporary, dpi=dpi)
     plt.close(fig)
@@ -47,7 +82,7 @@ def plot_tracking(runs: dict[str, pd.DataFrame], path: Path, title: str, until: 
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=9)
     axes[-1].set_xlabel("time (s)")
-    return save_figure(fig, path, title)
+    return save_figure(fig, path, title, margins=RUN_MARGINS)
 
 
 def plot_path_3d(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
@@ -62,7 +97,7 @@ def plot_path_3d(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
     ax.set_ylabel("y (cm)")
     ax.set_zlabel("z - 50 (cm)")
     ax.legend()
-    return save_figure(fig, path, title)
+    return save_figure(fig, path, title, margins=Margins(left=0.2, right=0.4, top=0.5, bottom=0.2))
 
 
 def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
@@ -78,7 +113,7 @@ def plot_errors(runs: dict[str, pd.DataFrame], path: Path, title: str) -> Path:
     for ax in (ax_pos, ax_ang):
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=9)
-    return save_figure(fig, path, title)
+    return save_figure(fig, path, title, margins=RUN_MARGINS)
 
 
 def plot_forces(frame: pd.DataFrame, path: Path, title: str, bounds: tuple[float, float] | None = None) -> Path:
@@ -111,4 +146,4 @@ def plot_forces(frame: pd.DataFrame, path: Path, title: str, bounds: tuple[float
         ax_time.legend(fontsize=8, loc="upper right")
         ax_time.grid(alpha=0.3, which="both")
     axes[-1, 0].set_xlabel("time (s)")
-    return save_figure(fig, path, title)
+    return save_figure(fig, path, title, margins=RUN_MARGINS)
