@@ -138,7 +138,8 @@ def prepare_update(
     except np.linalg.LinAlgError:  # (no noise anywhere: a singular innovation covariance)
         gain = prior[:, rows] @ np.linalg.pinv(innovation, hermitian=True)
     after = prior - gain @ innovation @ gain.T
-    return gain, 0.5 * (after + after.T)
+    # C order, as a restored FMU state holds it: the update's product then rounds the same either way
+    return np.ascontiguousarray(gain), 0.5 * (after + after.T)
 
 
 def update(prior: np.ndarray, gain: np.ndarray, measured: np.ndarray) -> np.ndarray:
