@@ -112,8 +112,7 @@ def part_times(controller: Nmpc, repeats: int = 200) -> dict[str, float]:
     """Mean time (s) of each compiled part of a step, called again on its last data."""
     parts = {
         "preparation: end states of the reused intervals": controller.solver.shooting.interval_map,
-        "preparation: intervals linearised in turn": controller.solver.shooting.stage_others,
-        "feedback: first interval linearised": controller.solver.shooting.stage_first,
+        "preparation: the first interval and others in turn linearised": controller.solver.shooting.stage_fresh,
         "feedback: u_s, inverse dynamics along the preview": controller._hold_map,
         "preparation: Riccati equation, stages 1..N-1": controller.solver.qp.lq_matrices,
         "feedback: Riccati equation, stage 0": controller.solver.qp.lq_first,

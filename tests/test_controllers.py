@@ -155,7 +155,7 @@ def _count_linearised_intervals(controller: Nmpc) -> list[int]:
     """Record how many intervals each call of the controller's stage maps linearises."""
     counts: list[int] = []
     shooting = controller.solver.shooting
-    for stage in (shooting.stage_all, shooting.stage_first, shooting.stage_others):
+    for stage in (shooting.stage_all, shooting.stage_fresh):
         stage.__class__ = type(
             "Counted",
             (BufferedFunction,),
@@ -174,9 +174,9 @@ def test_preparing_the_next_step_ahead_gives_the_same_forces(nmpc_functions: Nmp
     counted = Nmpc(functions=nmpc_functions)
     counts = _count_linearised_intervals(counted)
     nmpc_closed_loop(counted, "eight_osc", 3, prepare_next=True)
-    others = counted.settings.relinearise - 1
-    # a cold step, then by turns a preparation and a step that linearises the first interval alone
-    assert counts == [counted.settings.horizon, others, 1, others, 1, others]
+    # a cold step, then the preparations alone: the first interval and relinearise - 1 others each;
+    # the steps' feedback linearises nothing
+    assert counts == [counted.settings.horizon, *[counted.settings.relinearise] * 3]
 
 
 def test_new_weights_after_the_preparation_take_effect_at_the_next_step(nmpc_functions: NmpcFunctions) -> None:

@@ -18,19 +18,20 @@ from stewart_fmu.control.nmpc_problem import FORCE_SIZE, Bound, CostTerm, NmpcPr
 
 
 def condense(
-    a_all: np.ndarray, b_all: np.ndarray, plan: np.ndarray, states: np.ndarray, ends: np.ndarray
+    a_all: np.ndarray, b_all: np.ndarray, plan: np.ndarray, states: np.ndarray, ends: np.ndarray, x0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """The states at nodes 1..N as ``X = free + G U`` in the stacked forces ``U`` (6N).
 
-    From ``dx_{j+1} = A_j dx_j + B_j du_j + d_j``, ``dx_0 = 0``, with the defects ``d_j`` (the
-    end states less the next linearisation points). Returns ``G`` (N, 12, 6N) and ``free`` (N, 12).
+    From ``dx_{j+1} = A_j dx_j + B_j du_j + d_j``, ``dx_0 = x0 - states_0`` (the measured state
+    off the first linearisation point, the predicted one), with the defects ``d_j`` (the end
+    states less the next linearisation points). Returns ``G`` (N, 12, 6N) and ``free`` (N, 12).
     """
     n = plan.shape[0]
     nu = FORCE_SIZE * n
     defects = ends - states[1:]
     sensitivity = np.zeros((n, 12, nu))
     offset = np.zeros((n, 12))
-    previous_g, previous_c = np.zeros((12, nu)), np.zeros(12)
+    previous_g, previous_c = np.zeros((12, nu)), x0 - states[0]
     for j in range(n):
         previous_g = a_all[j] @ previous_g
         previous_g[:, 6 * j : 6 * j + 6] += b_all[j]

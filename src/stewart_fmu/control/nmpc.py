@@ -44,12 +44,12 @@ first predicted node, one sample after the measured state (what a Gauss-Seidel m
 when the trajectory steps before the controller).
 
 Phases: :meth:`Nmpc.step` is the feedback phase, from the measurement to the forces (the
-filter's update, the first interval linearised from the estimated state, ``u_s``, the Riccati
-equation's first stage and the recursion's vectors, the bound checks). :meth:`Nmpc.prepare_next`,
-called once the forces are out, is the preparation phase: the next step's work that needs no
-measurement (the shifted plan, the other intervals' end states and sensitivities, the leg
-lengths at the predicted nodes, the Riccati equation over the other stages, the filter's gain,
-each delay hypothesis's prediction). A step that finds it not done does it
+filter's update, ``u_s``, the Riccati equation's first stage and the recursion's vectors, the
+bound checks). :meth:`Nmpc.prepare_next`, called once the forces are out, is the preparation
+phase: the next step's work that needs no measurement (the shifted plan, the intervals' end
+states, fresh sensitivities for the first, at the state predicted for the next measurement,
+and for others in turn, the leg lengths at the predicted nodes, the Riccati equation over the
+other stages, the filter's gain, each delay hypothesis's prediction). A step that finds it not done does it
 first, with the same numbers.
 
 First step: with no plan to start from, a first step (after a reset, too) starts cold and
@@ -186,6 +186,7 @@ class Nmpc:
         self._make_solver = solver
         self._legs_one = BufferedFunction(self.functions.legs)
         self._stage_one = BufferedFunction(self.functions.stage)
+        self._interval_one = BufferedFunction(self.functions.interval)
         self._leg_measurement = LegMeasurement(self.functions.legs)
         self._delay_search = LoopDelaySearch(self.functions.interval.map(HYPOTHESES))
         self.memory = NmpcMemory()
@@ -437,7 +438,9 @@ class Nmpc:
     def _propagate(self) -> np.ndarray:
         """The state when the next force takes effect: the estimated one after the forces still in the loop.
 
-        The first of them also makes the next measurement, whose prediction is kept.
+        The first of them also makes the next measurement, whose prediction is kept; its
+        derivatives are the preparation's (:meth:`_prepare_next`), so the feedback integrates
+        end states alone.
         """
         memory, h = self.memory, self.settings.sample_time
         estimate = memory.estimate
@@ -445,10 +448,11 @@ class Nmpc:
         delay = int(memory.loop_delay)
         for k, force in enumerate(memory.forces_out[len(memory.forces_out) - delay :]):
             disturbance = estimate[kalman.DISTURBANCE] + k * h * estimate[kalman.RATE]
-            state, transition, sensitivity = self._one_interval(state, force, disturbance)
+            if k == 0:
+                memory.predicted_from = np.concatenate([state, force, disturbance])
+            state = self._interval_end(state, force, disturbance)
             if k == 0:
                 memory.predicted_state = state
-                memory.predicted_transition, memory.predicted_sensitivity = transition, sensitivity
                 memory.predicted_inverse = None
         return state
 
@@ -465,6 +469,7 @@ class Nmpc:
             memory.predicted_state, memory.predicted_transition, memory.predicted_sensitivity = self._one_interval(
                 x0, force, memory.disturbance
             )
+        memory.predicted_from = None
         memory.predicted_inverse = None
 
     def _one_interval(
@@ -479,16 +484,27 @@ class Nmpc:
         stage()
         return stage.outputs[0][:, 0].copy(), stage.outputs[1].copy(), stage.outputs[2].copy()
 
+    def _interval_end(self, state: np.ndarray, force: np.ndarray, disturbance: np.ndarray) -> np.ndarray:
+        """The model's state after one sample from ``state`` with ``force`` plus ``disturbance`` (no derivatives)."""
+        interval = self._interval_one
+        interval.inputs[0][:, 0] = state
+        interval.inputs[1][:, 0] = force + disturbance
+        interval.inputs[2][:, 0] = self.p
+        interval.inputs[3][:] = self.settings.sample_time
+        interval()
+        return interval.outputs[0][:, 0].copy()
+
     def prepare_next(self) -> float:
         """The preparation phase: the next step's work that needs no measurement.
 
-        The plan is shifted by one sample; every interval but the first gets its end state
-        (RK4) and ``relinearise - 1`` of them, in turn, fresh transition matrices; the leg
-        lengths and their Jacobians at the predicted nodes are evaluated, and the Riccati
-        equation solved over every stage but the first. The Kalman filter's gain for the next
-        measurement and each loop-delay hypothesis's prediction of it are made. The next
-        :meth:`step` then only linearises the first interval, from its measured state, and
-        solves. Calling it again, or before any step, does nothing.
+        The plan is shifted by one sample; every interval gets its end state (RK4), and the
+        first (at the state predicted for the next measurement) and ``relinearise - 1``
+        others, in turn, fresh transition matrices; the leg lengths and their Jacobians at the
+        predicted nodes are evaluated, and the Riccati equation solved over every stage but the
+        first. The Kalman filter's gain for the next measurement (with, in a delayed loop, the
+        derivatives of its prediction) and each loop-delay hypothesis's prediction of it are
+        made. The next :meth:`step` then linearises nothing: it filters, previews and solves.
+        Calling it again, or before any step, does nothing.
 
         Returns
         -------
@@ -504,6 +520,12 @@ class Nmpc:
         """:meth:`prepare_next`'s work (each part is skipped when it is done already)."""
         memory, s = self.memory, self.settings
         self.solver.prepare_next(memory)
+        if memory.predicted_from is not None:  # a delayed loop's prediction: its derivatives
+            start = memory.predicted_from
+            _, memory.predicted_transition, memory.predicted_sensitivity = self._one_interval(
+                start[:12], start[12:18], start[18:]
+            )
+            memory.predicted_from = None
         if memory.predicted_sensitivity is not None and memory.predicted_inverse is None:
             measured = self._delay_search.measured_sensitivity(memory.predicted_sensitivity)
             memory.predicted_inverse = np.linalg.pinv(measured)

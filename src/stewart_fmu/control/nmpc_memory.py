@@ -52,6 +52,9 @@ class NmpcMemory:
     """... and in the forces (12x6, also to read a prediction error as a leg force) ..."""
     predicted_inverse: np.ndarray | None = None
     """... and the latter's pseudo-inverse (6x12), made in the preparation."""
+    predicted_from: np.ndarray | None = None
+    """A delayed loop's prediction's start: state, force and disturbance (24), kept until the
+    preparation makes its derivatives (the feedback integrates the end state alone)."""
     bias: np.ndarray = field(default_factory=lambda: np.zeros(6))
     """The bias added to every predicted pose (m, rad)."""
     disturbance: np.ndarray = field(default_factory=lambda: np.zeros(6))

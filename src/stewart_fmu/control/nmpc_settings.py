@@ -55,7 +55,7 @@ class NmpcSettings:
     relinearise: int = declare(
         2,
         "",
-        "Intervals linearised afresh per step: the first (from the measurement) and, in turn, "
+        "Intervals linearised afresh per step: the first (at the predicted measurement) and, in turn, "
         "relinearise - 1 others; the rest keep their sensitivities from an earlier step "
         "(horizon or more: every interval, the classic real-time iteration)",
         2,

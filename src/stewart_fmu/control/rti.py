@@ -2,10 +2,11 @@
 
 It joins the shooting intervals (:mod:`shooting`) and the staged QP (:mod:`staged_qp`) into
 the solver that :class:`~stewart_fmu.control.nmpc.Nmpc` runs, in two phases: the preparation
-(:meth:`RealTimeIteration.prepare_next`: the shifted plan, the other intervals' end states and
-sensitivities, the leg lengths at the predicted nodes, the Riccati equation over the other
-stages) and the feedback (:meth:`RealTimeIteration.intervals`, the first interval linearised
-from the measurement, and :meth:`RealTimeIteration.solve`).
+(:meth:`RealTimeIteration.prepare_next`: the shifted plan, every interval's end state, the
+sensitivities of the first, at the state predicted for the next measurement, and of others in
+turn, the leg lengths at the predicted nodes, the Riccati equation over the other stages) and
+the feedback (:meth:`RealTimeIteration.intervals`, the prepared ones, and
+:meth:`RealTimeIteration.solve`, whose QP starts the first interval from the measurement).
 """
 
 from __future__ import annotations
@@ -100,8 +101,8 @@ class RealTimeIteration:
         for model in (memory.model_a, memory.model_b):
             model[:-1] = model[1:]  # interval j + 1 of this step is interval j of the next
         plan = np.vstack([memory.plan[1:], memory.plan[-1:]])  # the new last interval: a copy of the old
-        states = np.vstack([memory.states[1:], memory.states[-1:]])  # row 0: replaced by the measurement
-        memory.next = intervals = self.shooting.linearise_others(memory, plan, states)
+        states = np.vstack([memory.states[1:], memory.states[-1:]])  # row 0: the next measurement, predicted
+        memory.next = intervals = self.shooting.linearise_next(memory, plan, states)
         if memory.terminal_weight is not None:
             intervals.values, intervals.gains, intervals.inverses = self.qp.riccati_matrices(
                 memory.terminal_weight, memory.model_a[1:], memory.model_b[1:]
@@ -110,24 +111,23 @@ class RealTimeIteration:
     def disturbance_changed(self, memory: NmpcMemory, change: np.ndarray) -> None:
         """Move the prepared end states with a new disturbance estimate, to first order (``B`` times the change).
 
-        They were integrated with the estimate of the step before; the first interval is
-        linearised afresh, with the new one.
+        They were integrated with the estimate of the step before.
         """
         prepared = memory.next
         if prepared is not None and memory.model_b is not None:
-            prepared.ends[1:] += memory.model_b[1:] @ change
+            prepared.ends += memory.model_b @ change
 
     def intervals(
         self, memory: NmpcMemory, x0: np.ndarray, hold: np.ndarray, guess: Guess | None = None
     ) -> ShootingIntervals:
-        """The step's intervals: as prepared, with the first linearised now from ``x0``, else all now.
+        """The step's intervals: as prepared (the QP starts the first from ``x0``), else all now.
 
         A first step given a plan solved ahead (``guess``: plan and states) linearises every
         interval exactly at it, as the converging iteration's later iterates are.
         """
         intervals, memory.next = memory.next, None
         if intervals is not None:
-            return self.shooting.linearise_first(memory, intervals, x0)
+            return intervals
         if guess is not None:
             plan, states = guess
             return self.shooting.linearise_every(memory, plan, np.vstack([x0[None, :], states[1:]]), exact=True)

@@ -1,10 +1,13 @@
 """The NMPC's shooting intervals: where each step linearises, and which intervals it relinearises.
 
 Every interval's end state is the exact RK4 step from its linearisation point (the defects),
-but only two intervals get fresh transition matrices per step: the first (from the measured
-state) and, in turn, ``relinearise - 1`` others (the cursor); the rest keep theirs from an
-earlier step, shifted along with the plan (interval ``j + 1`` of the last step covers the time
-of interval ``j`` of this one). Like the frozen Jacobian within an interval, that changes the
+but only two intervals get fresh transition matrices per step: the first and, in turn,
+``relinearise - 1`` others (the cursor); the rest keep theirs from an earlier step, shifted
+along with the plan (interval ``j + 1`` of the last step covers the time of interval ``j`` of
+this one). All of that is the preparation: the first interval is linearised at the state the
+last step predicted for the next measurement, and the QP starts it from the measured state,
+off that point (the real-time iteration's initial value embedding: the step's feedback
+linearises nothing). Like the frozen Jacobian within an interval, that changes the
 Gauss-Newton step and, a little, the point it would converge to; a converging solve (a first
 step) relinearises every interval with RK4's exact sensitivities.
 """
@@ -39,8 +42,7 @@ class Shooting:
         # Linearised intervals: all of them (cold), the first (feedback), the others in turn (preparation).
         self.stage_all = BufferedFunction(functions.stage.map(n))
         self.stage_exact = BufferedFunction(functions.exact_stage.map(n))  # (a converging solve's)
-        self.stage_first = BufferedFunction(functions.stage)
-        self.stage_others = BufferedFunction(functions.stage.map(self.fresh - 1))
+        self.stage_fresh = BufferedFunction(functions.stage.map(self.fresh))
         self.interval_map = BufferedFunction(functions.interval.map(n - self.fresh)) if self.fresh < n else None
         self.legs_map = BufferedFunction(functions.legs.map(n))
         self.rollout = BufferedFunction(functions.interval.mapaccum(n))
@@ -119,19 +121,17 @@ class Shooting:
         self.linearise(memory, intervals, np.arange(n), self.stage_exact if exact else self.stage_all)
         return intervals
 
-    def linearise_first(self, memory: NmpcMemory, intervals: ShootingIntervals, x0: np.ndarray) -> ShootingIntervals:
-        """The prepared intervals with the first one linearised now from the measured ``x0``."""
-        intervals.states[0] = x0
-        self.linearise(memory, intervals, np.array([0]), self.stage_first)
-        return intervals
+    def linearise_next(self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """The next step's intervals at ``plan`` and ``states``: the first and ``relinearise - 1`` others linearised.
 
-    def linearise_others(self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
-        """Intervals 1..N-1 at ``plan`` and ``states``: exact end states, ``relinearise - 1`` linearised in turn."""
+        Every end state is exact; row 0 of ``states`` is the next measurement, predicted.
+        """
         n = self.problem.settings.horizon
         intervals = self.at_points(plan, states)
         others = (int(memory.cursor) + np.arange(self.fresh - 1)) % (n - 1) + 1
-        memory.cursor = np.array(int(others[-1]))
-        self.linearise(memory, intervals, others, self.stage_others)
+        if others.size:
+            memory.cursor = np.array(int(others[-1]))
+        self.linearise(memory, intervals, np.concatenate([[0], others]), self.stage_fresh)
         kept_mask = np.ones(n, dtype=bool)
         kept_mask[0] = False
         kept_mask[others] = False

@@ -256,7 +256,7 @@ class StagedQp:
         if in_range(unbounded) and kept(self._hard, unbounded, predicted) and kept(self._soft, unbounded, predicted):
             return QpAnswer(unbounded, predicted)
 
-        sensitivity, free = condense(a_all, b_all, plan, states, x_next)
+        sensitivity, free = condense(a_all, b_all, plan, states, x_next, x0)
         hessian, gradient = condensed.objective(sensitivity, free, target, hold, memory.terminal_weight, previous)
         hard = [
             condensed.node_rows(b, sensitivity, free, points) if b.on_nodes else interval_rows[b] for b in self._hard

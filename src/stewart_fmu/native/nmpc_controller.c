@@ -42,6 +42,8 @@ typedef struct {
     int has_previous_force, has_previous_rate, has_previous_acceleration, has_measured;
     double predicted_state[12], predicted_transition[144], predicted_sensitivity[72], predicted_inverse[72];
     int has_prediction, has_inverse;
+    double predicted_from[24]; /* a delayed loop's prediction: its state, force, disturbance ... */
+    int has_predicted_from;    /* ... until the preparation makes its derivatives */
     double bias[6], disturbance[6], estimate[KZ], covariance[KZ * KZ], gain[KZ * 12];
     int has_estimate, has_covariance, has_gain;
     double forces_out[FORCES_KEPT * 6];
@@ -317,16 +319,18 @@ static void solver_prepare_next(NmpcController *c) {
     memcpy(c->shifted_states, c->states + 12, sizeof(double) * (size_t)n * 12);
     memcpy(c->shifted_states + 12 * n, c->states + 12 * n, sizeof(double) * 12);
     at_points(c, &c->next, c->shifted_plan, c->shifted_states);
-    for (k = 0; k < count; ++k) c->which[k] = (c->m.cursor + k) % (n - 1) + 1;
-    if (count > 0) c->m.cursor = c->which[count - 1];
-    rti_linearise(c->solver, count, c->which, c->next.states, c->next.plan, c->m.disturbance, 0, c->next.ends,
+    /* the first interval at the state predicted for the next measurement, and `count` others in turn */
+    c->which[0] = 0;
+    for (k = 0; k < count; ++k) c->which[1 + k] = (c->m.cursor + k) % (n - 1) + 1;
+    if (count > 0) c->m.cursor = c->which[count];
+    rti_linearise(c->solver, count + 1, c->which, c->next.states, c->next.plan, c->m.disturbance, 0, c->next.ends,
                   c->model_a, c->model_b);
-    kept = c->which + count; /* the others' end states, without sensitivities */
+    kept = c->which + count + 1; /* the others' end states, without sensitivities */
     {
         int m = 0;
         for (j = 1; j < n; ++j) {
             int fresh_one = 0;
-            for (k = 0; k < count; ++k) fresh_one |= c->which[k] == j;
+            for (k = 1; k <= count; ++k) fresh_one |= c->which[k] == j;
             if (!fresh_one) kept[m++] = j;
         }
         if (m) rti_ends(c->solver, m, kept, c->next.states, c->next.plan, c->m.disturbance, c->next.ends);
@@ -339,15 +343,11 @@ static void solver_prepare_next(NmpcController *c) {
     }
 }
 
-/* The step's intervals: as prepared with the first linearised now from x0; a first step's at the plan
-   solved ahead for its order (guess >= 0), exactly; else all now (cold). */
+/* The step's intervals: as prepared (the QP starts the first from x0, off its linearisation point); a
+   first step's at the plan solved ahead for its order (guess >= 0), exactly; else all now (cold). */
 static void step_intervals(NmpcController *c, const double *x0, const double *hold, int guess) {
     if (c->m.has_next) {
-        int first = 0;
         c->m.has_next = 0;
-        memcpy(c->next.states, x0, sizeof(double) * 12);
-        rti_linearise(c->solver, 1, &first, c->next.states, c->next.plan, c->m.disturbance, 0, c->next.ends,
-                      c->model_a, c->model_b);
         return;
     }
     if (guess >= 0) {
@@ -580,7 +580,7 @@ static void learn(NmpcController *c, const double *measured) {
         change[k] = ahead[k] - c->m.disturbance[k];
     }
     if (c->m.has_next && c->m.has_models) /* the prepared end states, moved to first order */
-        for (j = 1; j < c->n; ++j)
+        for (j = 0; j < c->n; ++j)
             for (k = 0; k < 12; ++k) {
                 double sum = 0.0;
                 int i;
@@ -590,20 +590,25 @@ static void learn(NmpcController *c, const double *measured) {
     memcpy(c->m.disturbance, ahead, sizeof ahead);
 }
 
-/* The state when the next force takes effect (Nmpc._propagate), into x0. */
+/* The state when the next force takes effect (Nmpc._propagate), into x0: end states alone; the first
+   interval's derivatives (the next measurement's prediction's) are the preparation's. */
 static void propagate(NmpcController *c, double *x0) {
-    double state[12], next[12], a[144], b[72], disturbance[6];
-    int delay = c->m.loop_delay, k, i;
+    double state[12], next[12], disturbance[6];
+    int delay = c->m.loop_delay, k, i, first = 0;
     memcpy(state, c->m.estimate, sizeof state);
     for (k = 0; k < delay; ++k) {
         const double *force = c->m.forces_out + 6 * (FORCES_KEPT - delay + k);
         for (i = 0; i < 6; ++i) disturbance[i] = c->m.estimate[12 + i] + k * c->h * c->m.estimate[18 + i];
-        one_interval(c, state, force, disturbance, next, a, b);
+        if (k == 0) {
+            memcpy(c->m.predicted_from, state, sizeof state);
+            memcpy(c->m.predicted_from + 12, force, sizeof(double) * 6);
+            memcpy(c->m.predicted_from + 18, disturbance, sizeof disturbance);
+        }
+        rti_ends(c->solver, 1, &first, state, force, disturbance, next);
         memcpy(state, next, sizeof state);
         if (k == 0) {
             memcpy(c->m.predicted_state, state, sizeof state);
-            memcpy(c->m.predicted_transition, a, sizeof a);
-            memcpy(c->m.predicted_sensitivity, b, sizeof b);
+            c->m.has_predicted_from = 1;
             c->m.has_prediction = 1;
             c->m.has_inverse = 0;
         }
@@ -689,6 +694,7 @@ static void expect(NmpcController *c, const double *x0, const double *force, int
         one_interval(c, x0, force, c->m.disturbance, c->m.predicted_state, c->m.predicted_transition,
                      c->m.predicted_sensitivity);
     }
+    c->m.has_predicted_from = 0;
     c->m.has_prediction = 1;
     c->m.has_inverse = 0;
 }
@@ -696,6 +702,12 @@ static void expect(NmpcController *c, const double *x0, const double *force, int
 void nmpc_prepare_next(NmpcController *c) {
     const NmpcNumbers *s = &c->numbers;
     solver_prepare_next(c);
+    if (c->m.has_predicted_from) {
+        double end[12];
+        const double *from = c->m.predicted_from;
+        one_interval(c, from, from + 12, from + 18, end, c->m.predicted_transition, c->m.predicted_sensitivity);
+        c->m.has_predicted_from = 0;
+    }
     if (c->m.has_prediction && !c->m.has_inverse) {
         double measured[72];
         int k;

@@ -634,11 +634,12 @@ static int in_range(const RtiSolver *s, const double *forces) {
     return 1;
 }
 
-/* X = free + G U at nodes 1..N (condense): G is N x 12 x 6N. */
+/* X = free + G U at nodes 1..N (condense): G is N x 12 x 6N; dx_0 = x0 - states_0. */
 static void condense(RtiSolver *s, const RtiStep *step) {
     int n = s->n, nu = s->nu, j, r, c, k;
     double *g = s->sensitivity, offset[N_X], next_offset[N_X];
-    memset(offset, 0, sizeof offset);
+    /* (the measured state is off the first interval's linearisation point, the predicted one) */
+    for (r = 0; r < N_X; ++r) offset[r] = step->x0[r] - step->states[r];
     for (j = 0; j < n; ++j) {
         const double *a = step->model_a + N_X * N_X * j, *b = step->model_b + N_X * N_U * j;
         double *now = g + (size_t)N_X * nu * j;

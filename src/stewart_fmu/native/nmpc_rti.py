@@ -392,19 +392,14 @@ class NativeShooting:
         self.native.linearise(intervals, memory, np.arange(n), exact, memory.disturbance)
         return intervals
 
-    def linearise_first(self, memory: NmpcMemory, intervals: ShootingIntervals, x0: np.ndarray) -> ShootingIntervals:
-        """As :meth:`Shooting.linearise_first`."""
-        intervals.states[0] = x0
-        self.native.linearise(intervals, memory, np.array([0]), False, memory.disturbance)
-        return intervals
-
-    def linearise_others(self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
-        """As :meth:`Shooting.linearise_others`."""
+    def linearise_next(self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
+        """As :meth:`Shooting.linearise_next`."""
         n = self.problem.horizon
         intervals = self.at_points(plan, states)
         others = (int(memory.cursor) + np.arange(self.fresh - 1)) % (n - 1) + 1
-        memory.cursor = np.array(int(others[-1]))
-        self.native.linearise(intervals, memory, others, False, memory.disturbance)
+        if others.size:
+            memory.cursor = np.array(int(others[-1]))
+        self.native.linearise(intervals, memory, np.concatenate([[0], others]), False, memory.disturbance)
         kept = np.setdiff1d(np.arange(1, n), others)
         if kept.size:
             self.native.ends(intervals, kept, memory.disturbance)
