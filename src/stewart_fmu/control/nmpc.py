@@ -476,23 +476,23 @@ class Nmpc:
         self, state: np.ndarray, force: np.ndarray, disturbance: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The model over one sample from ``state`` with ``force`` plus ``disturbance``: end state, ``A``, ``B``."""
-        stage = self._stage_one
-        stage.inputs[0][:, 0] = state
-        stage.inputs[1][:, 0] = force + disturbance
-        stage.inputs[2][:, 0] = self.p
-        stage.inputs[3][:] = self.settings.sample_time
-        stage()
-        return stage.outputs[0][:, 0].copy(), stage.outputs[1].copy(), stage.outputs[2].copy()
+        end, a, b = self._over_one_sample(self._stage_one, state, force, disturbance)
+        return end[:, 0].copy(), a.copy(), b.copy()
 
     def _interval_end(self, state: np.ndarray, force: np.ndarray, disturbance: np.ndarray) -> np.ndarray:
         """The model's state after one sample from ``state`` with ``force`` plus ``disturbance`` (no derivatives)."""
-        interval = self._interval_one
-        interval.inputs[0][:, 0] = state
-        interval.inputs[1][:, 0] = force + disturbance
-        interval.inputs[2][:, 0] = self.p
-        interval.inputs[3][:] = self.settings.sample_time
-        interval()
-        return interval.outputs[0][:, 0].copy()
+        return self._over_one_sample(self._interval_one, state, force, disturbance)[0][:, 0].copy()
+
+    def _over_one_sample(
+        self, function: BufferedFunction, state: np.ndarray, force: np.ndarray, disturbance: np.ndarray
+    ) -> list[np.ndarray]:
+        """Call a one-interval function ``(x, u, p, h)`` of the prediction model; its output buffers."""
+        function.inputs[0][:, 0] = state
+        function.inputs[1][:, 0] = force + disturbance
+        function.inputs[2][:, 0] = self.p
+        function.inputs[3][:] = self.settings.sample_time
+        function()
+        return function.outputs
 
     def prepare_next(self) -> float:
         """The preparation phase: the next step's work that needs no measurement.
