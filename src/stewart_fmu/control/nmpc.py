@@ -49,8 +49,8 @@ bound checks). :meth:`Nmpc.prepare_next`, called once the forces are out, is the
 phase: the next step's work that needs no measurement (the shifted plan, the intervals' end
 states, fresh sensitivities for the first, at the state predicted for the next measurement,
 and for others in turn, the leg lengths at the predicted nodes, the Riccati equation over the
-other stages, the filter's gain, each delay hypothesis's prediction). A step that finds it not done does it
-first, with the same numbers.
+other stages, the filter's gain, each delay hypothesis's prediction). A step that finds it
+not done does it first, with the same numbers.
 
 First step: with no plan to start from, a first step (after a reset, too) starts cold and
 iterates the SQP step, every interval linearised exactly, until the plan converges

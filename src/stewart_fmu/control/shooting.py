@@ -39,7 +39,7 @@ class Shooting:
         self.problem = problem
         n = problem.settings.horizon
         self.fresh = min(problem.settings.relinearise, n)
-        # Linearised intervals: all of them (cold), the first (feedback), the others in turn (preparation).
+        # Linearised intervals: all of them (cold); the first and others in turn (preparation).
         self.stage_all = BufferedFunction(functions.stage.map(n))
         self.stage_exact = BufferedFunction(functions.exact_stage.map(n))  # (a converging solve's)
         self.stage_fresh = BufferedFunction(functions.stage.map(self.fresh))
