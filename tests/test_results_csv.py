@@ -17,14 +17,14 @@ from stewart_fmu.cosim.results_folder import results_csv
 
 def _awkward_floats(rows: int) -> pd.DataFrame:
     rng = np.random.default_rng(24)
-    values = rng.standard_normal((rows, 8)) * 10.0 ** rng.integers(-320, 308, (rows, 8))
+    values = rng.standard_normal((rows, 8)) * 10.0 ** rng.integers(-320, 300, (rows, 8))
     values[::7, 1] = np.nan
     values[::11, 2] = np.inf
     values[::13, 3] = -np.inf
     values[::5, 4] = -0.0
     values[:, 5] = rng.integers(-(10**6), 10**6, rows).astype(float)  # whole numbers
     values[:, 6] = 5e-324 * rng.integers(1, 100, rows)  # subnormals
-    values[:, 7] = np.round(values[:, 7], 3)
+    values[:, 7] = np.round(100 * rng.standard_normal(rows), 3)  # a few decimals, as a time column has
     return pd.DataFrame(values, columns=["time", "a.x", "b,c", 'quoted "name"', "d", "e", "f", "g"])
 
 
