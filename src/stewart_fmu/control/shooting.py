@@ -23,6 +23,16 @@ from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import NmpcProblem
 
 
+def next_fresh(memory: NmpcMemory, fresh: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """The intervals the preparation linearises, and the rest, which get their end states alone.
+
+    The first, and ``fresh - 1`` others in turn: the memory's cursor moves on past them.
+    """
+    others = (int(memory.cursor) + np.arange(fresh - 1)) % (horizon - 1) + 1
+    memory.cursor = np.array(int(others[-1]))
+    return np.concatenate([[0], others]), np.setdiff1d(np.arange(1, horizon), others)
+
+
 class Shooting:
     """The interval functions of one horizon, bound to numpy buffers (rebuilt when the settings change).
 
@@ -126,17 +136,10 @@ class Shooting:
 
         Every end state is exact; row 0 of ``states`` is the next measurement, predicted.
         """
-        n = self.problem.settings.horizon
         intervals = self.at_points(plan, states)
-        others = (int(memory.cursor) + np.arange(self.fresh - 1)) % (n - 1) + 1
-        if others.size:
-            memory.cursor = np.array(int(others[-1]))
-        self.linearise(memory, intervals, np.concatenate([[0], others]), self.stage_fresh)
-        kept_mask = np.ones(n, dtype=bool)
-        kept_mask[0] = False
-        kept_mask[others] = False
-        if kept_mask.any():  # the other intervals' end states, without their sensitivities
-            kept = np.flatnonzero(kept_mask)
+        fresh, kept = next_fresh(memory, self.fresh, self.problem.settings.horizon)
+        self.linearise(memory, intervals, fresh, self.stage_fresh)
+        if kept.size:  # the other intervals' end states, without their sensitivities
             ends = self.run_interval(self.interval_map, states[kept], plan[kept], memory.disturbance)[0]
             intervals.ends[kept] = ends.T
         return intervals

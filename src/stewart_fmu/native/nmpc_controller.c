@@ -282,13 +282,18 @@ static void at_points(NmpcController *c, Intervals *v, const double *plan, const
     v->has_riccati = 0;
 }
 
-static void linearise_every(NmpcController *c, Intervals *v, const double *plan, const double *states, int exact) {
+/* Every interval at states and plan, driven by disturbance: end states and models (exact: RK4's own). */
+static void linearise_intervals(NmpcController *c, const double *states, const double *plan,
+                                const double *disturbance, int exact, double *ends, double *model_a, double *model_b) {
     int j;
+    for (j = 0; j < c->n; ++j) c->which[j] = j;
+    rti_linearise(c->solver, c->n, c->which, states, plan, disturbance, exact, ends, model_a, model_b);
+}
+
+static void linearise_every(NmpcController *c, Intervals *v, const double *plan, const double *states, int exact) {
     c->m.has_models = 1;
     at_points(c, v, plan, states);
-    for (j = 0; j < c->n; ++j) c->which[j] = j;
-    rti_linearise(c->solver, c->n, c->which, v->states, v->plan, c->m.disturbance, exact, v->ends, c->model_a,
-                  c->model_b);
+    linearise_intervals(c, v->states, v->plan, c->m.disturbance, exact, v->ends, c->model_a, c->model_b);
 }
 
 /* The points to linearise at from x0 when none were prepared (Shooting.points), into the shifted buffers. */
@@ -827,13 +832,12 @@ int nmpc_step(NmpcController *c, const double *measured, const double *reference
    from it would do first; here, in initialization, rather than in the first sample). */
 static void keep_guess(NmpcController *c, int lag) {
     Guess *g = &c->guess[lag];
-    int n = c->n, j;
+    int n = c->n;
     memcpy(g->plan, c->plan, sizeof(double) * (size_t)n * 6);
     memcpy(g->states, c->states, sizeof(double) * (size_t)(n + 1) * 12);
     memcpy(g->disturbance, c->m.disturbance, sizeof(double) * 6);
-    for (j = 0; j < n; ++j) c->which[j] = j;
     rti_legs(c->solver, g->states + 12, g->lengths, g->leg_jacobians);
-    rti_linearise(c->solver, n, c->which, g->states, g->plan, g->disturbance, 1, g->ends, g->model_a, g->model_b);
+    linearise_intervals(c, g->states, g->plan, g->disturbance, 1, g->ends, g->model_a, g->model_b);
     c->prepared.guess_full_qp[lag] = c->m.full_qp;
 }
 

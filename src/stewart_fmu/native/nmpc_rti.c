@@ -753,7 +753,8 @@ static void objective(RtiSolver *s, const RtiStep *step) {
             if (weights[r] != 0.0)
                 for (a = 0; a < nu; ++a) g[a] += e[r * nu + a] * weights[r];
     }
-    for (k = 0; k < nu * nu; ++k) h[k] += s->force_hessian[has_previous][k];
+    for (a = 0; a < nu; ++a)
+        for (b = 0; b <= a; ++b) h[a * nu + b] += s->force_hessian[has_previous][a * nu + b];
 }
 
 /* A bound's rows lower <= E U + offset <= upper over the horizon (node_rows, interval_rows). */

@@ -22,6 +22,7 @@ from stewart_fmu.control.nmpc_functions import LIBRARY_NAME, NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import COST_TERMS, FORCES, NmpcProblem, StageMap
 from stewart_fmu.control.rti import RealTimeIteration
+from stewart_fmu.control.shooting import next_fresh
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached, compile_object, generate_c
 from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
@@ -394,13 +395,9 @@ class NativeShooting:
 
     def linearise_next(self, memory: NmpcMemory, plan: np.ndarray, states: np.ndarray) -> ShootingIntervals:
         """As :meth:`Shooting.linearise_next`."""
-        n = self.problem.horizon
         intervals = self.at_points(plan, states)
-        others = (int(memory.cursor) + np.arange(self.fresh - 1)) % (n - 1) + 1
-        if others.size:
-            memory.cursor = np.array(int(others[-1]))
-        self.native.linearise(intervals, memory, np.concatenate([[0], others]), False, memory.disturbance)
-        kept = np.setdiff1d(np.arange(1, n), others)
+        fresh, kept = next_fresh(memory, self.fresh, self.problem.horizon)
+        self.native.linearise(intervals, memory, fresh, False, memory.disturbance)
         if kept.size:
             self.native.ends(intervals, kept, memory.disturbance)
         return intervals
