@@ -11,12 +11,13 @@ import pytest
 
 from stewart_fmu.cli import main
 from stewart_fmu.cosim.master import Master
-from stewart_fmu.cosim.run import run_scenario_folder
+from stewart_fmu.cosim.run import RESULTS_FILE, run_scenario_folder
 from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.cosim.ssp import SSD_FILE, load_scenario
 from stewart_fmu.names import CONTROLLER, FORCE_NAMES
 from stewart_fmu.studies.catalogue import LoopSpec, scenario_xml, system_xml
 from stewart_fmu.studies.robustness import CASES, FOLDER, ROBUST_CONTROLLERS, robustness_names, robustness_xml
+from stewart_fmu.sweep.runner import KEPT
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -92,6 +93,12 @@ def test_robustness_command_runs_the_push_case_and_writes_the_table(tmp_path: Pa
     assert (out / "robustness.png").stat().st_size > 10_000
     assert (out / "robustness_push.png").stat().st_size > 10_000
     assert "robustness.md" in capsys.readouterr().out
+    # Every run's results are kept, its own figures only on request (--run-figures).
+    kept = sorted((out / KEPT).iterdir())
+    assert len(kept) == len(ROBUST_CONTROLLERS)
+    for run in kept:
+        assert len(pd.read_csv(run / RESULTS_FILE)) == 801 and (run / "metrics.json").is_file()
+        assert not list(run.glob("*.png"))
 
 
 def test_robustness_command_refuses_an_unknown_case_in_one_line(tmp_path: Path, capsys) -> None:

@@ -20,7 +20,7 @@ from stewart_fmu.studies.catalogue import scenario_xml
 from stewart_fmu.sweep.check import check_sweep
 from stewart_fmu.sweep.runner import ROWS, run_sweep
 from stewart_fmu.sweep.spec import SweepError, load_sweep
-from stewart_fmu.sweep.task import STATUS_COMPLETED
+from stewart_fmu.sweep.task import STATUS_COMPLETED, run_one
 
 # Wall times differ from run to run; everything else is deterministic.
 _WALL = {
@@ -104,6 +104,23 @@ def test_local_cluster_sweep_equals_single_runs_and_keeps_failed_runs_as_rows(
                 continue
             assert row[key] == value or (pd.isna(row[key]) and value is None), (run.run_id, key, row[key], value)
     capsys.readouterr()
+
+
+def test_a_kept_run_has_its_figures_only_when_asked_for(small: Path, tmp_path: Path) -> None:
+    run = check_sweep(load_sweep(small)).runs[0]
+    rows = {}
+    for figures in (False, True):
+        keep = tmp_path / f"figures_{figures}"
+        rows[figures] = run_one(run, 0.5, str(tmp_path), str(keep), figures=figures)
+        kept = keep / run.run_id
+        assert len(pd.read_csv(kept / "results.csv")) == 51
+        assert json.loads((kept / "metrics.json").read_text())["rms_position_error_m"] > 0
+        assert sorted(path.name for path in kept.glob("*.png")) == (
+            ["errors.png", "forces.png", "path_3d.png", "tracking.png"] if figures else []
+        )
+    assert {k: v for k, v in rows[False].items() if k not in _WALL} == {
+        k: v for k, v in rows[True].items() if k not in _WALL
+    }
 
 
 def test_resume_runs_only_what_is_missing(small: Path, tmp_path: Path) -> None:

@@ -330,7 +330,9 @@ def _robustness(args: argparse.Namespace) -> None:
     sweep = sweep.natively(args.native)
     if args.native:
         _native_notes(sweep.scenarios)
-    table = run_robustness(sweep, args.out, args.workers, args.resume, not args.no_progress)
+    table = run_robustness(
+        sweep, args.out, args.workers, args.resume, not args.no_progress, run_figures=args.run_figures
+    )
     failed = int((table["run"] != STATUS_COMPLETED).sum())
     elapsed = time.perf_counter() - start
     print(f"{len(table)} runs ({failed} failed) in {elapsed:.0f} s; the table is {args.out / 'robustness.md'}")
@@ -505,6 +507,11 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     _add_native_option(robust)
     robust.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
     robust.add_argument("--resume", action="store_true", help="run only the runs not yet in --out")
+    robust.add_argument(
+        "--run-figures",
+        action="store_true",
+        help="also write each run's figures into runs/<run id>/ (about a second a run)",
+    )
     robust.add_argument("--no-progress", action="store_true", help="no progress bar")
     robust.set_defaults(run=_robustness)
 

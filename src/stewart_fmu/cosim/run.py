@@ -34,8 +34,12 @@ def write_run(
     failure: dict[str, object] | None = None,
     warnings: list[str] | None = None,
     bounds: tuple[float, float] | None = None,
+    figures: bool = True,
 ) -> dict:
-    """Write ``metrics.json`` (with the failure and the warnings, if any) and the PNG plots of one run into ``out``."""
+    """Write one run's ``metrics.json`` (with the failure and the warnings, if any) and its PNG plots into ``out``.
+
+    ``figures = False`` writes the metrics alone (a study that keeps many runs).
+    """
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, object] = compute_metrics(frame) if len(frame) else {}
     if failure is not None:
@@ -43,6 +47,8 @@ def write_run(
     if warnings:
         metrics["warnings"] = warnings
     write_json(out / METRICS_FILE, metrics)
+    if not figures:
+        return strict_json(metrics)
     if len(frame) >= 2 and has_tracking(frame):  # a scenario of the plant alone has none of these
         runs = {label: frame}
         plot_tracking(runs, out / "tracking.png", f"{title}: tracking per axis")

@@ -1,7 +1,8 @@
 """``stewart-fmu robustness``: every robustness scenario run as one sweep, then its table and figures.
 
 The runs go through the sweep runner (:mod:`stewart_fmu.sweep.runner`: Dask workers, a
-progress bar, failed runs kept as rows, ``--resume``), their results kept. Then:
+progress bar, failed runs kept as rows, ``--resume``), their results kept (``results.csv`` and
+``metrics.json``; ``--run-figures`` adds each run's figures). Then:
 
 - ``robustness.csv`` and ``robustness.md``: one row per trajectory, case and controller,
   with the RMS and the largest position error after 1 s, the largest force, the steady error
@@ -185,9 +186,16 @@ def run_robustness(
     resume: bool = False,
     progress: bool = True,
     say=print,
+    run_figures: bool = False,
 ) -> pd.DataFrame:
-    """Run the sweep (results kept), then write the table and the figures into ``out``; the table."""
-    rows = run_sweep(sweep, out, workers, None, resume, keep_results=True, progress=progress, say=say)
+    """Run the sweep (results kept), then write the table and the figures into ``out``; the table.
+
+    Each run's own figures are kept too if ``run_figures`` (about a second a run: half of a
+    native study's time).
+    """
+    rows = run_sweep(
+        sweep, out, workers, None, resume, keep_results=True, progress=progress, say=say, run_figures=run_figures
+    )
     table = robustness_table(rows)
     write_text_atomically(out / "robustness.csv", table.to_csv(index=False))
     write_text_atomically(out / "robustness.md", markdown_table(table))

@@ -98,8 +98,12 @@ def run_sweep(
     progress: bool = True,
     say: Callable[[str], None] = print,
     scheduler_timeout: float = SCHEDULER_TIMEOUT_S,
+    run_figures: bool = True,
 ) -> pd.DataFrame:
     """Run every run of ``sweep`` not yet in ``out`` and gather the rows (see the module's docstring).
+
+    ``keep_results`` keeps each run's results in ``out/runs/<run id>/``, with its figures unless
+    not ``run_figures``.
 
     On ``resume`` a row file that cannot be read back (cut short, not a run's row) is said,
     moved aside (``<run id>.json.corrupt``) and its run done again.
@@ -130,7 +134,8 @@ def run_sweep(
         if todo:
             start = time.perf_counter()
             try:
-                _run_tasks(sweep, todo, out, (workers, scheduler, scheduler_timeout), keep_results, progress, say)
+                keeping = (keep_results, run_figures)
+                _run_tasks(sweep, todo, out, (workers, scheduler, scheduler_timeout), keeping, progress, say)
             except KeyboardInterrupt:
                 kept = len(list((out / ROWS).glob("*.json")))
                 raise InterruptedSweepError(
@@ -172,7 +177,7 @@ def _run_tasks(
     todo: list[Run],
     out: Path,
     cluster_options: tuple[int | None, str | None, float],
-    keep_results: bool,
+    keeping: tuple[bool, bool],
     progress: bool,
     say: Callable[[str], None],
 ) -> None:
@@ -183,6 +188,7 @@ def _run_tasks(
         link = _dashboard(client)
         if link:
             say(f"Dask dashboard: {link}")
+        keep_results, figures = keeping
         keep = str(out / KEPT) if keep_results else None
         futures = {
             client.submit(
@@ -191,6 +197,7 @@ def _run_tasks(
                 sweep.stop_time,
                 str(out / ATTEMPTS),
                 keep,
+                figures,
                 key=f"run-{run.run_id}",
                 pure=False,
                 retries=1,

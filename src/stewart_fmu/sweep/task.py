@@ -31,7 +31,9 @@ def run_row(run: Run) -> dict[str, Any]:
     return {"run_id": run.run_id, "scenario": Path(run.scenario).name, **dict(run.values)}
 
 
-def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None = None) -> dict[str, Any]:
+def run_one(
+    run: Run, stop_time: float | None, attempts: str, keep: str | None = None, figures: bool = True
+) -> dict[str, Any]:
     """Run ``run`` and return its row: the scenario, the values, every metric, status, error, wall time, worker.
 
     Parameters
@@ -44,6 +46,8 @@ def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None =
         Folder for the attempt markers.
     keep : str, optional
         Folder to keep the run's results in (``keep/<run id>/``); none kept when omitted.
+    figures : bool
+        Whether the kept results have the run's figures too (about a second a run).
 
     """
     worker = f"{socket.gethostname()}:{os.getpid()}"
@@ -68,7 +72,15 @@ def run_one(run: Run, stop_time: float | None, attempts: str, keep: str | None =
             out = Path(keep, run.run_id)
             with ResultsFolder(out, RESULTS_FILE) as results:
                 results.finish(frame)
-                write_run(frame, out, scenario.name, controller_label(scenario), failure, bounds=force_bounds(scenario))
+                write_run(
+                    frame,
+                    out,
+                    scenario.name,
+                    controller_label(scenario),
+                    failure,
+                    bounds=force_bounds(scenario),
+                    figures=figures,
+                )
     except StewartError as error:  # refused before any row (a binding, an FMU that will not load)
         row.update(status=STATUS_FAILED, error=str(error))
     if frame is not None and len(frame) >= 2:
