@@ -5,7 +5,9 @@ FMUs, 20 s each: the wall time of the master's ``Master.run`` and of ``stewart-f
 its plots and report), PythonFMU first, then ``--native``, in this process and run; the ratios
 are what to read (the machine's speed varies from run to run). Then the NMPC's steps in the
 master, in both step orders, as the FMU reports them (``solve_time``, ``preparation_time``):
-the PythonFMU NMPC against the native one, the rest of the loop native in both.
+the PythonFMU NMPC against the native one, the rest of the loop native in both; the largest step
+is also given as the largest of each step's least time over the rounds, which a pause of the
+machine in one run does not move.
 
 Usage: ``python benchmarks/bench_native.py [--rounds 2]`` (``make bench`` runs it; needs ``make fmus``).
 """
@@ -97,7 +99,10 @@ def main(argv: list[str] | None = None) -> None:
     for algorithm in ("gauss-seidel", "jacobi"):
         medians = {}
         for controller in ("NMPC.fmu", "NMPCNative.fmu"):
-            times = nmpc_steps(REPO / "scenarios" / "circle_osc_nmpc", controller, algorithm) * 1e3
+            runs = np.stack(
+                [nmpc_steps(REPO / "scenarios" / "circle_osc_nmpc", controller, algorithm) for _ in range(args.rounds)]
+            )
+            times = runs[0] * 1e3
             feedback, whole = times[1:, 0], times[1:, 1]
             medians[controller] = np.median(whole)
             print(
@@ -105,6 +110,13 @@ def main(argv: list[str] | None = None) -> None:
                 f"{np.percentile(feedback, 99):6.3f} max {feedback.max():6.3f}   whole median {np.median(whole):6.3f} "
                 f"p99 {np.percentile(whole, 99):6.3f} max {whole.max():6.3f}   first step {times[0, 0]:6.2f} "
                 f"(whole {times[0, 1]:6.2f})"
+            )
+            # Each step's least time over the runs: a pause of the machine (another process on the core)
+            # hits one run, not every run at that step; what is left is the step's own cost.
+            least = 1e3 * runs[:, :, 1].min(axis=0)
+            print(
+                f"  {'':12s} {controller:15s} largest whole step, the least of {args.rounds} runs at each: "
+                f"{least.max():6.3f} (step {least.argmax()})"
             )
         ratio = medians["NMPC.fmu"] / medians["NMPCNative.fmu"]
         print(f"  {algorithm:12s} whole step median, PythonFMU / native: {ratio:.1f} x")
