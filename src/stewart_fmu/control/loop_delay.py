@@ -18,7 +18,8 @@ current one's for ``DWELL_STEPS`` steps in a row: under sensor noise, which ever
 sees alike, the scores stay close and nothing switches.
 
 A delay found is kept for the rest of the run once it has been the clear best (its score below
-``SWITCH_RATIO`` of every other's) on ``CONFIRMED_STEPS`` steps: a loop's delay is the host's step
+``SWITCH_RATIO`` of every other's) on ``CONFIRMED_STEPS`` steps (from then on the hypotheses are
+neither predicted nor scored, an eighth of an ordinary step saved): a loop's delay is the host's step
 order and the sensors', which do not change within a run, while a model error can pass for one.
 A heavier platform answers later, as if the forces came later, and in the study's combined case
 (30 % more mass, encoder noise) the next larger delay fit better for more than a second late in
@@ -53,6 +54,11 @@ DWELL_STEPS = 5
 CONFIRMED_STEPS = 50
 """Steps on which the delay found must be the clear best before it is kept for the run."""
 HYPOTHESES = MAX_LOOP_DELAY + 1
+
+
+def search_settled(memory: NmpcMemory) -> bool:
+    """Whether the delay found is kept for the rest of the run: its hypotheses need no more predictions."""
+    return memory.delay_confirmed is not None and int(memory.delay_confirmed) >= CONFIRMED_STEPS
 
 
 class LoopDelaySearch:
@@ -119,7 +125,7 @@ class LoopDelaySearch:
         scores, found = memory.hypothesis_scores, int(memory.delay_found)
         confirmed = int(memory.delay_confirmed)
         if confirmed >= CONFIRMED_STEPS:
-            return False  # kept for the run (the scores are still kept, for the state and the reports)
+            return False  # kept for the run (the NMPC stops predicting for the hypotheses then)
         best = int(np.argmin(scores))
         if best == found and scores[found] < SWITCH_RATIO * np.partition(scores, 1)[1]:
             memory.delay_confirmed = np.array(confirmed + 1)

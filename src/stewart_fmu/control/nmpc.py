@@ -76,7 +76,7 @@ import numpy as np
 from stewart_fmu.control import kalman
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.leg_measurement import LegMeasurement
-from stewart_fmu.control.loop_delay import HYPOTHESES, LoopDelaySearch
+from stewart_fmu.control.loop_delay import HYPOTHESES, LoopDelaySearch, search_settled
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, FORCE_CHANGES, Bound, CostTerm, NmpcProblem
@@ -502,9 +502,10 @@ class Nmpc:
         others, in turn, fresh transition matrices; the leg lengths and their Jacobians at the
         predicted nodes are evaluated, and the Riccati equation solved over every stage but the
         first. The Kalman filter's gain for the next measurement (with, in a delayed loop, the
-        derivatives of its prediction) and each loop-delay hypothesis's prediction of it are
-        made. The next :meth:`step` then linearises nothing: it filters, previews and solves.
-        Calling it again, or before any step, does nothing.
+        derivatives of its prediction) and, until the loop delay is kept for the run, each
+        loop-delay hypothesis's prediction of it are made. The next :meth:`step` then
+        linearises nothing: it filters, previews and solves. Calling it again, or before any
+        step, does nothing.
 
         Returns
         -------
@@ -526,7 +527,8 @@ class Nmpc:
                 start[:12], start[12:18], start[18:]
             )
             memory.predicted_from = None
-        if memory.predicted_sensitivity is not None and memory.predicted_inverse is None:
+        searching = not search_settled(memory)  # (the inverse is the search's alone)
+        if searching and memory.predicted_sensitivity is not None and memory.predicted_inverse is None:
             measured = self._delay_search.measured_sensitivity(memory.predicted_sensitivity)
             memory.predicted_inverse = np.linalg.pinv(measured)
         ready = memory.covariance is not None and memory.predicted_transition is not None
@@ -536,7 +538,7 @@ class Nmpc:
             memory.gain, memory.covariance = kalman.prepare_update(
                 memory.covariance, transition, self._process_noise, noise, kalman.measured_rows(s)
             )
-        if memory.hypothesis_predictions is None:
+        if searching and memory.hypothesis_predictions is None:
             self._delay_search.predict(memory, self.p, s.sample_time)
 
     def _leg_jacobian(self, state: np.ndarray) -> np.ndarray:

@@ -706,6 +706,7 @@ static void expect(NmpcController *c, const double *x0, const double *force, int
 
 void nmpc_prepare_next(NmpcController *c) {
     const NmpcNumbers *s = &c->numbers;
+    const int searching = !delay_settled(&c->m.search); /* (the inverse below is the search's alone) */
     solver_prepare_next(c);
     if (c->m.has_predicted_from) {
         double end[12];
@@ -713,7 +714,7 @@ void nmpc_prepare_next(NmpcController *c) {
         one_interval(c, from, from + 12, from + 18, end, c->m.predicted_transition, c->m.predicted_sensitivity);
         c->m.has_predicted_from = 0;
     }
-    if (c->m.has_prediction && !c->m.has_inverse) {
+    if (searching && c->m.has_prediction && !c->m.has_inverse) {
         double measured[72];
         int k;
         memcpy(measured, c->m.predicted_sensitivity, sizeof measured);
@@ -745,7 +746,7 @@ void nmpc_prepare_next(NmpcController *c) {
         memcpy(c->m.covariance, after, sizeof after);
         c->m.has_gain = 1;
     }
-    if (!c->m.has_hypotheses && c->m.has_measured && c->m.has_search) {
+    if (searching && !c->m.has_hypotheses && c->m.has_measured && c->m.has_search) {
         delay_predict(&c->m.search, c->solver, c->m.measured, c->m.forces_out, FORCES_KEPT, s->rates_from_lengths,
                       c->m.hypothesis_predictions);
         c->m.has_hypotheses = 1;

@@ -57,6 +57,8 @@ int delay_learn(DelaySearch *s, const double *predictions, const double *inverse
     return 1;
 }
 
+int delay_settled(const DelaySearch *s) { return s->confirmed >= CONFIRMED_STEPS; }
+
 void delay_predict(DelaySearch *s, RtiSolver *solver, const double *measured, const double *forces_out, int kept,
                    int differenced, double *predictions) {
     int h, k;

@@ -23,6 +23,9 @@ typedef struct {
 int delay_learn(DelaySearch *search, const double *predictions, const double *inverse, const double *measured,
                 const double *force_limit, double sample_time);
 
+/* Whether the delay found is kept for the run: no more predictions for the hypotheses. */
+int delay_settled(const DelaySearch *search);
+
 /* Each hypothesis's prediction (HYPOTHESES x 12) of the next measurement from this one (12) and the
    forces given out (kept x 6, oldest first, kept >= HYPOTHESES) (LoopDelaySearch.predict). */
 void delay_predict(DelaySearch *search, RtiSolver *solver, const double *measured, const double *forces_out,
