@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from conftest import STEP, nmpc_closed_loop
 
+from stewart_fmu.control.loop_delay import CONFIRMED_STEPS
 from stewart_fmu.control.nmpc import Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
@@ -227,3 +228,19 @@ def test_snapshot_keeps_the_estimator_and_the_forces_in_the_loop(nmpc_functions:
     assert np.array_equal(
         twin.step(state, HOME_POSE, np.zeros(6)).force, controller.step(state, HOME_POSE, np.zeros(6)).force
     )
+
+
+def test_the_hypotheses_are_not_predicted_once_the_delay_is_kept(nmpc_functions: NmpcFunctions, plant_step):
+    # Jacobi order: the search finds its sample of delay, keeps it after CONFIRMED_STEPS clear
+    # steps, and from then on predicts and scores no hypothesis (nothing would read them).
+    controller = Nmpc(functions=nmpc_functions)
+    run = nmpc_closed_loop(controller, "circle", CONFIRMED_STEPS + 40, True, True, _plant(plant_step), jacobi=True)
+    memory = controller.memory
+    assert int(memory.delay_confirmed) >= CONFIRMED_STEPS and run["delays"][-1] == 1
+    assert memory.hypothesis_predictions is None and memory.predicted_inverse is None  # (prepared for the next step)
+    scores = memory.hypothesis_scores.copy()
+    state = np.r_[HOME_POSE, np.zeros(6)]
+    controller.step(state, HOME_POSE, np.zeros(6))
+    controller.prepare_next()
+    assert np.array_equal(memory.hypothesis_scores, scores) and memory.hypothesis_predictions is None
+    assert np.max(np.abs(run["errors"][-20:])) < 1e-4  # and it still tracks

@@ -18,12 +18,12 @@ current one's for ``DWELL_STEPS`` steps in a row: under sensor noise, which ever
 sees alike, the scores stay close and nothing switches.
 
 A delay found is kept for the rest of the run once it has been the clear best (its score below
-``SWITCH_RATIO`` of every other's) on ``CONFIRMED_STEPS`` steps (from then on the hypotheses are
-neither predicted nor scored, an eighth of an ordinary step saved): a loop's delay is the host's step
-order and the sensors', which do not change within a run, while a model error can pass for one.
-A heavier platform answers later, as if the forces came later, and in the study's combined case
-(30 % more mass, encoder noise) the next larger delay fit better for more than a second late in
-the run; followed, it lost the platform. A reset starts the search again.
+``SWITCH_RATIO`` of every other's) on ``CONFIRMED_STEPS`` steps: a loop's delay is the host's
+step order and the sensors', which do not change within a run, while a model error can pass for
+one. A heavier platform answers later, as if the forces came later, and in the study's combined
+case (30 % more mass, encoder noise) the next larger delay fit better for more than a second
+late in the run; followed, it lost the platform. From then on the NMPC neither predicts nor
+scores the hypotheses. A reset starts the search again.
 
 While the forces do not change (holding still) every hypothesis predicts the same and the
 delay found stays; the platform's first motion tells them apart within a few samples.

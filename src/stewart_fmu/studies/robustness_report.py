@@ -190,7 +190,7 @@ def run_robustness(
 ) -> pd.DataFrame:
     """Run the sweep (results kept), then write the table and the figures into ``out``; the table.
 
-    Each run's own figures are kept too if ``run_figures`` (about a second a run: half of a
+    Each run's own figures are kept too if ``run_figures`` (drawing them is a large share of a
     native study's time).
     """
     rows = run_sweep(

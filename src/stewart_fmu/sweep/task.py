@@ -47,7 +47,7 @@ def run_one(
     keep : str, optional
         Folder to keep the run's results in (``keep/<run id>/``); none kept when omitted.
     figures : bool
-        Whether the kept results have the run's figures too (about a second a run).
+        Whether the kept results have the run's figures too.
 
     """
     worker = f"{socket.gethostname()}:{os.getpid()}"
