@@ -49,7 +49,8 @@ def test_the_loaded_model_computes_what_the_symbolic_one_does(model: StewartPlat
             given = {key: arguments[key] for key in symbolic.name_in()}
             expected, got = symbolic.call(given), compiled.call(given)
             for output in symbolic.name_out():
-                scale = max(1.0, float(np.abs(np.asarray(expected[output])).max()))
-                assert np.allclose(got[output], expected[output], rtol=0, atol=1e-12 * scale), (name, output)
+                want, have = expected[output].full(), got[output].full()  # (numpy on casadi values is deprecated)
+                scale = max(1.0, float(np.abs(want).max()))
+                assert np.allclose(have, want, rtol=0, atol=1e-12 * scale), (name, output)
                 checked += 1
     assert checked >= 5 * len(StewartModel.FUNCTION_NAMES)
