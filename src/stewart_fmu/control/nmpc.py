@@ -589,7 +589,7 @@ class Nmpc:
         guesses = {1: (memory.plan, memory.states)}
         # Gauss-Seidel order's first reference is the next sample's: the one given, a sample on.
         ahead = np.concatenate([reference[:6] + self.settings.sample_time * reference[6:], reference[6:]])
-        try:  # from the plan just solved: a nearby problem, a few QPs rather than a cold start's tens
+        try:  # from the plan just solved: a nearby problem, fewer QPs than from cold
             self._step(state, ahead[:6], ahead[6:], warm=guesses[1])
             guesses[0] = (self.memory.plan, self.memory.states)
         except ParameterError:  # (a reference a sample on that is unreachable: no guess for that order)

@@ -399,7 +399,7 @@ class Master:
         slave = running[target].host.slave
         for link in links.get(target, []):
             values = outputs[link.source][link.source_slots]  # (recorded as floats: whole for the others)
-            if link.target_reals is not None:
+            if link.kind == "Real":  # (through the buffers bound when the run started)
                 link.target_reals.set(values)
             elif link.kind == "Integer":
                 slave.setInteger(link.target_references, [int(v) for v in values])

@@ -34,8 +34,7 @@ def results_csv(frame: pd.DataFrame, header: bool = True) -> str:
 
     For a table of floats alone (a run's results) each number is written as Python's ``repr``
     (NaN as an empty field), which is what pandas writes, joined here without pandas' per-cell
-    formatting machinery: half the time (a 20 s run's 2001 x 85 table, 0.2 s instead of 0.4 s).
-    Other tables go to pandas.
+    formatting machinery (docs/benchmarks.md). Other tables go to pandas.
     """
     if not all(dtype == np.float64 for dtype in frame.dtypes):
         return frame.to_csv(index=False, header=header, float_format=FLOAT_FORMAT)

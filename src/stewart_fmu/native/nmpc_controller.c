@@ -868,7 +868,7 @@ int nmpc_prepare(NmpcController *c, const double *state, const double *reference
         ahead[6 + k] = reference[6 + k];
     }
     start_from(c, reference);
-    /* from the plan just solved: a nearby problem, a few QPs rather than a cold start's tens */
+    /* from the plan just solved: a nearby problem, fewer QPs than from cold */
     p->has_guess[0] = !step_from(c, state, ahead, force, &status, &iterations, ignored, sizeof ignored, 1);
     if (p->has_guess[0]) keep_guess(c, 0);
     start_from(c, reference);
