@@ -1,7 +1,8 @@
 """The NMPC's QPs as generated C with DAQP's sources against CasADi's DAQP plugin (`make bench`).
 
-The QPs are those the Python NMPC solves on the circle with its bounds active (the force change
-bound: the tracking QP; a soft workspace bound: the full QP). Each is solved by the plugin and
+The QPs are those the Python NMPC solves on the circle with its bounds active (the forces'
+range from the start: the range QP; the force change bound: the tracking QP; a soft workspace
+bound: the full QP). Each is solved by the plugin and
 by the generated solver in turn, both through numpy buffers as in a step: the medians, their
 ratio and the largest difference of the answers.
 """
@@ -22,8 +23,12 @@ from stewart_fmu.fmu.build import COMPILE_CACHE
 from stewart_fmu.native.daqp import DAQP_VERSION, DaqpUnavailableError
 from stewart_fmu.native.nmpc_qp import SolvedQp, compile_qps, record_qps
 
-CASES = {"nmpc_qp_tracking": (NmpcSettings(dF_max=1.0), 60), "nmpc_qp": (NmpcSettings(x_max=0.03), 200)}
-"""Per QP, the settings and steps of a circle run that needs it."""
+CASES = {
+    "nmpc_qp_range": ("qp_range", NmpcSettings(), 60),
+    "nmpc_qp_tracking": ("qp_tracking", NmpcSettings(dF_max=1.0), 60),
+    "nmpc_qp": ("qp", NmpcSettings(x_max=0.03), 200),
+}
+"""Per QP, its attribute of the staged QP and the settings and steps of a circle run that needs it."""
 
 
 def median_wall_time(call: object, rounds: int) -> float:
@@ -44,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
     functions = compiled_nmpc_functions()
     plant_step = compiled_plant_step()
     print(f"the NMPC's QPs on the circle: CasADi's DAQP plugin against its generated C with DAQP {DAQP_VERSION}")
-    for name, (settings, steps) in CASES.items():
+    for name, (attribute, settings, steps) in CASES.items():
         controller = Nmpc(settings, functions=functions)
         solved: list[SolvedQp] = []
         record_qps(controller, solved)
@@ -56,7 +61,7 @@ def main(argv: list[str] | None = None) -> None:
         if qps is None:
             raise SystemExit(f"error: cannot compile the QPs: {why}")
         generated = BufferedFunction(ca.external(name, str(qps)), densify=False)
-        plugin = getattr(controller.solver.qp, "qp_tracking" if name == "nmpc_qp_tracking" else "qp")
+        plugin = getattr(controller.solver.qp, attribute)
         mine = [qp for qp in solved if qp.name == name]
         plugin_times, generated_times, worst = [], [], 0.0
         for qp in mine:

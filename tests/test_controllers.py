@@ -13,6 +13,7 @@ from stewart_fmu.control.nmpc import STATUS_FALLBACK, STATUS_SOLVED, Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.pid import Pid, PidSettings
+from stewart_fmu.control.staged_qp import _set_rows
 from stewart_fmu.controllers import PID_SCENARIO_KD
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import PlatformParameters
@@ -122,12 +123,51 @@ def test_nmpc_qp_failure_applies_the_shifted_plan_and_reports_it(nmpc_functions:
     def broken() -> int:
         raise RuntimeError("Ill-posed problem detected")
 
-    for qp in (controller.solver.qp.qp_tracking, controller.solver.qp.qp):
+    for qp in (controller.solver.qp.qp_range, controller.solver.qp.qp_tracking, controller.solver.qp.qp):
         qp.__class__ = type("Broken", (type(qp),), {"__call__": lambda self: broken()})
     second = controller.step(state, HOME + [0.01, 0, 0, 0, 0, 0], np.zeros(6))
     assert first.status == STATUS_SOLVED and second.status == STATUS_FALLBACK
     assert "shifted previous plan" in second.message
     assert np.allclose(second.force, np.clip(plan[1], first.force - 0.5, first.force + 0.5))
+
+
+def _tracking_qps_both_ways(controller: Nmpc, steps: int) -> list[tuple[bool, np.ndarray, np.ndarray]]:
+    """Every tracking QP of ``steps`` circle steps: whether the forces' range alone answered it, its
+    forces, and the forces of the same QP solved with the rows (the force change bound) as well."""
+    staged = controller.solver.qp
+    solve, tracking_qp = staged.run_qp, staged._tracking_qp
+    rows_solved, checked = [0], []
+
+    def run_qp(qp: BufferedFunction) -> tuple:
+        rows_solved[0] += qp is staged.qp_tracking
+        return solve(qp)
+
+    def with_rows_too(hard: list, hessian: np.ndarray, gradient: np.ndarray, keeps_rows: object) -> np.ndarray:
+        before = rows_solved[0]
+        forces = tracking_qp(hard, hessian, gradient, keeps_rows)
+        alone = rows_solved[0] == before
+        tracking = staged.qp_tracking
+        tracking.input("h")[:] = hessian
+        tracking.input("g")[:, 0] = gradient
+        _set_rows(tracking, hard, 0, forces.size)
+        checked.append((alone, forces, staged.run_qp(tracking)[0]))
+        return forces
+
+    staged.run_qp, staged._tracking_qp = run_qp, with_rows_too
+    nmpc_closed_loop(controller, "circle", steps)
+    return checked
+
+
+def test_the_qp_with_the_force_range_alone_answers_as_the_one_with_the_rows(nmpc_functions: NmpcFunctions) -> None:
+    # The tracking QP is solved with the forces' range alone first; an answer that keeps the
+    # rows left out must be the QP's with them. By default the range alone answers every
+    # tracking QP of a circle's first steps (the first one converged: many QPs); with
+    # dF_max = 2 some break the change bound and are solved again with the rows.
+    for settings, rows_needed in ((NmpcSettings(), False), (NmpcSettings(dF_max=2.0), True)):
+        checked = _tracking_qps_both_ways(Nmpc(settings, functions=nmpc_functions), 15)
+        assert len(checked) >= 5 and all(alone for alone, _, _ in checked) != rows_needed
+        for _, forces, with_rows in checked:
+            assert np.max(np.abs(forces - with_rows)) <= 1e-9
 
 
 def test_nmpc_keeps_the_force_change_bound_while_catching_up(nmpc_functions: NmpcFunctions) -> None:

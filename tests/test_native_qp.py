@@ -87,7 +87,7 @@ def test_the_generated_qps_solve_the_nmpcs_qps_as_the_plugin_does(
         staged = staged or controller.solver.qp
     library, message = compile_qps(staged, daqp_cache)
     assert library is not None, message
-    solvers = {name: ca.external(name, str(library)) for name in ("nmpc_qp_tracking", "nmpc_qp")}
+    solvers = {name: ca.external(name, str(library)) for name in ("nmpc_qp_range", "nmpc_qp_tracking", "nmpc_qp")}
     counts = {name: 0 for name in solvers}
     worst = 0.0
     for qp in recorded:
@@ -95,5 +95,5 @@ def test_the_generated_qps_solve_the_nmpcs_qps_as_the_plugin_does(
         assert np.all(np.isfinite(got)), qp.name
         worst = max(worst, float(np.abs(got - qp.x).max()))
         counts[qp.name] += 1
-    assert min(counts.values()) >= 5, counts  # both QPs were needed, more than once
+    assert min(counts.values()) >= 5, counts  # each QP was needed, more than once
     assert worst <= 1e-12, f"{worst:.3g} N apart"  # the same release: measured 0

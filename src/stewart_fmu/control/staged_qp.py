@@ -8,7 +8,7 @@ is the full QP's answer too (a kept soft bound has zero slack). The stages, chea
    step needs;
 2. the states eliminated (condensing, :mod:`condensing`), then DAQP (a dual active-set solver
    for dense QPs, in CasADi) on the dense QP in the ``6 N`` forces with the hard bounds (the
-   forces' range as variable bounds, the others as rows);
+   forces' range as variable bounds, the others as rows), first with the range alone;
 3. the same with the soft bounds (eq. 16: pose and leg stroke) and their slacks as well.
 
 Costs and bounds are the problem's declaration (:mod:`nmpc_problem`).
@@ -16,6 +16,7 @@ Costs and bounds are the problem's declaration (:mod:`nmpc_problem`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -145,8 +146,12 @@ class StagedQp:
         # the full QP, which adds the soft bounds' rows and their slacks. Solved first, the
         # small one is the answer whenever it keeps every soft bound.
         self.qp_tracking = _dense_qp("nmpc_qp_tracking", nu, hard_rows)
-        self.qp_tracking.input("lbx")[:, 0] = self._force_low
-        self.qp_tracking.input("ubx")[:, 0] = self._force_high
+        # The tracking QP is tried first with the forces' range alone, whose set-up multiplies no
+        # rows; an answer that keeps the rows left out is the tracking QP's.
+        self.qp_range = _dense_qp("nmpc_qp_range", nu, 0)
+        for qp in (self.qp_tracking, self.qp_range):
+            qp.input("lbx")[:, 0] = self._force_low
+            qp.input("ubx")[:, 0] = self._force_high
         slack = problem.slack_weight.size
         self.qp = _dense_qp("nmpc_qp", nu + slack, hard_rows + sum(2 * n * b.size for b in self._soft))
         # Fixed parts of the full QP: each soft bound's slack columns, +s on its lower rows and
@@ -261,11 +266,7 @@ class StagedQp:
         hard = [
             condensed.node_rows(b, sensitivity, free, points) if b.on_nodes else interval_rows[b] for b in self._hard
         ]
-        tracking = self.qp_tracking
-        tracking.input("h")[:] = hessian
-        tracking.input("g")[:, 0] = gradient
-        _set_rows(tracking, hard, 0, 6 * self.problem.horizon)
-        forces, _ = self.run_qp(tracking)
+        forces = self._tracking_qp(hard, hessian, gradient, lambda f: kept(self._hard, f, free + sensitivity @ f))
         if forces is not None:
             predicted = free + sensitivity @ forces
             if kept(self._soft, forces, predicted):
@@ -278,6 +279,22 @@ class StagedQp:
         if forces is None:
             return QpAnswer(None, None, why)
         return QpAnswer(forces, free + sensitivity @ forces)
+
+    def _tracking_qp(
+        self, hard: list[BoundRows], hessian: np.ndarray, gradient: np.ndarray, keeps_rows: Callable[[np.ndarray], bool]
+    ) -> np.ndarray | None:
+        """The forces and their hard bounds: first with the forces' range alone, then with the rows if it breaks one."""
+        in_range = self.qp_range
+        in_range.input("h")[:] = hessian
+        in_range.input("g")[:, 0] = gradient
+        forces, _ = self.run_qp(in_range)
+        if forces is not None and keeps_rows(forces):
+            return forces
+        tracking = self.qp_tracking
+        tracking.input("h")[:] = hessian
+        tracking.input("g")[:, 0] = gradient
+        _set_rows(tracking, hard, 0, 6 * self.problem.horizon)
+        return self.run_qp(tracking)[0]
 
     def _full_qp(
         self, hard: list[BoundRows], soft: list[BoundRows], hessian: np.ndarray, gradient: np.ndarray

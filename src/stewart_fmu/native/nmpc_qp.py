@@ -1,4 +1,4 @@
-"""The NMPC's two QPs (:class:`~stewart_fmu.control.staged_qp.StagedQp`) as compiled C, for a native NMPC.
+"""The NMPC's QPs (:class:`~stewart_fmu.control.staged_qp.StagedQp`) as compiled C, for a native NMPC.
 
 CasADi generates the C of its DAQP solver for each QP, the same sparsity and options as the
 Python NMPC's; it is compiled with DAQP's own sources (:mod:`stewart_fmu.native.daqp`), the
@@ -50,8 +50,8 @@ def record_qps(controller: Nmpc, into: list[SolvedQp]) -> None:
 
 
 def qp_functions(staged: StagedQp) -> list[ca.Function]:
-    """The tracking QP (forces and hard bounds) and the full QP (soft bounds and slacks) of ``staged``."""
-    return [staged.qp_tracking.function, staged.qp.function]
+    """The tracking QP (the forces' range alone, then with the hard bounds) and the full QP (soft bounds and slacks)."""
+    return [staged.qp_range.function, staged.qp_tracking.function, staged.qp.function]
 
 
 def compile_qps(staged: StagedQp, cache_dir: Path = CACHE_DIR) -> tuple[Path | None, str]:

@@ -949,7 +949,18 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
     /* the tracking QP: the forces and their hard bounds */
     if (!step->full_qp_first) {
         *stage = 2;
+        /* First with the forces' range alone: DAQP's set-up then multiplies no rows. An answer that
+           keeps the rows left out is the tracking QP's (a left-out row can only raise the cost);
+           DAQP leaves the QP's data as it was, so the rows go on top of the same objective. */
         qp_objective(s, nu);
+        if (!run_qp(s, nu, 0, message, size)) {
+            qp_forces(s, forces);
+            predict(s, forces, predicted);
+            if (all_kept(s, 0, forces, predicted, step)) {
+                if (all_kept(s, 1, forces, predicted, step)) return 0;
+                goto full;
+            }
+        }
         row = set_hard_rows(s, nu);
         if (!run_qp(s, nu, row, message, size)) {
             qp_forces(s, forces);
@@ -958,6 +969,7 @@ int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predict
         }
     }
     /* the full QP: the soft bounds' rows with their slacks as well */
+full:
     *stage = 3;
     qp_objective(s, s->qp_n);
     row = hard = set_hard_rows(s, s->qp_n);
