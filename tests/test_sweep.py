@@ -18,7 +18,7 @@ from stewart_fmu.cli import main
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.studies.catalogue import scenario_xml
 from stewart_fmu.sweep.check import check_sweep
-from stewart_fmu.sweep.runner import ROWS, run_sweep
+from stewart_fmu.sweep.runner import ATTEMPTS, ROWS, run_sweep
 from stewart_fmu.sweep.spec import SweepError, load_sweep
 from stewart_fmu.sweep.task import STATUS_COMPLETED, run_one
 
@@ -104,6 +104,22 @@ def test_local_cluster_sweep_equals_single_runs_and_keeps_failed_runs_as_rows(
                 continue
             assert row[key] == value or (pd.isna(row[key]) and value is None), (run.run_id, key, row[key], value)
     capsys.readouterr()
+
+
+def test_the_costliest_runs_are_handed_out_first_the_others_in_the_sweeps_order(small: Path, tmp_path: Path) -> None:
+    # One worker runs the runs in the order they were handed out; each run's attempt marker is
+    # stamped with the time it started. Cost: the platform mass (the sweep lists kd first).
+    sweep = check_sweep(load_sweep(small))
+    sweep.cost = lambda run: dict(run.values)["platform.m_platform"]
+    out = tmp_path / "out"
+    frame = run_sweep(sweep, out, workers=1, progress=False, say=lambda _: None)
+    started = sorted(
+        (int(marker.name.rsplit(".", 1)[1]), marker.name.split(".")[0]) for marker in (out / ATTEMPTS).iterdir()
+    )
+    by_id = {run.run_id: dict(run.values) for run in sweep.runs}
+    order = [(by_id[run_id]["platform.m_platform"], by_id[run_id]["controller.kd"]) for _, run_id in started]
+    assert order == [(1.8, 25.0), (1.8, 1.0), (1.5, 25.0), (1.5, 1.0)]
+    assert list(frame["run_id"]) == [run.run_id for run in sweep.runs]  # the rows keep the sweep's order
 
 
 def test_a_kept_run_has_its_figures_only_when_asked_for(small: Path, tmp_path: Path) -> None:

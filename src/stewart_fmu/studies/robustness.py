@@ -18,12 +18,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from stewart_fmu.controllers import CONTROLLERS, ControllerKind
 from stewart_fmu.names import CONTROLLER, DISTURBANCE, PLATFORM, SENSORS
 from stewart_fmu.studies.catalogue import LoopSpec, system_xml, write_ssds
 from stewart_fmu.trajectories import TRAJECTORIES
+
+if TYPE_CHECKING:
+    from stewart_fmu.sweep.spec import Run
 
 FOLDER = "robustness"
 """The robustness scenarios' folder within the scenarios folder."""
@@ -152,6 +155,12 @@ def robustness_names() -> list[str]:
         for case in CASES
         for controller in ROBUST_CONTROLLERS
     ]
+
+
+def robust_run_cost(run: Run) -> float:
+    """A run's expected wall time against an NMPC run's: a PID run's is about a fifth (docs/benchmarks.md)."""
+    controller = ROBUST_CONTROLLERS[split_name(Path(run.scenario).name)[2]].controller
+    return 0.2 if controller == "pid" else 1.0
 
 
 def split_name(name: str) -> tuple[str, str, str]:

@@ -35,6 +35,7 @@ from stewart_fmu.studies.robustness import (  # noqa: E402
     FOLDER,
     PUSH_START_S,
     ROBUST_CONTROLLERS,
+    robust_run_cost,
     robustness_names,
     split_name,
 )
@@ -81,7 +82,7 @@ def robustness_sweep(
             load_scenario(scenario).steps_until(stop_time)
         except ScenarioError as error:
             raise SweepError(f"--stop-time {stop_time}: {error}") from None
-    sweep = Sweep(folder, chosen, {}, {}, stop_time=stop_time)
+    sweep = Sweep(folder, chosen, {}, {}, stop_time=stop_time, cost=robust_run_cost)
     sweep.runs = sweep_runs(sweep)
     return sweep
 

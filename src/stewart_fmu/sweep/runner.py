@@ -190,6 +190,8 @@ def _run_tasks(
             say(f"Dask dashboard: {link}")
         keep_results, figures = keeping
         keep = str(out / KEPT) if keep_results else None
+        if sweep.cost is not None:  # (sorted is stable: runs of one cost keep the sweep's order)
+            todo = sorted(todo, key=sweep.cost, reverse=True)
         futures = {
             client.submit(
                 run_one,

@@ -28,6 +28,7 @@ import itertools
 import json
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,6 +89,9 @@ class Sweep:
     """``component.variable`` -> value text set in every run (``--set``), typed by :func:`check_sweep`."""
     native: bool = False
     """Whether every run runs the native twins (``--native``)."""
+    cost: Callable[[Run], float] | None = None
+    """A run's expected wall time relative to the others' (any unit), where they differ: the
+    costliest are handed out first, so that no worker is left with a long run at the end."""
 
     @property
     def parameters(self) -> list[str]:
