@@ -22,7 +22,7 @@ _AXES_CM = (("x", "x (cm)", 0.0), ("y", "y (cm)", 0.0), ("z", "z - 50 (cm)", 0.5
 
 @dataclass(frozen=True)
 class Margins:
-    """Margins round a figure's axes (inches) and the gap between stacked axes (a fraction of their height).
+    """Margins round a figure's axes (inches), the gaps between stacked and side-by-side axes (fractions of theirs).
 
     Every run draws the same four figures, whose text (labels, tick numbers) has the same room
     each time: fixed margins lay them out without ``tight_layout``, which measures every text by
@@ -34,6 +34,7 @@ class Margins:
     top: float = 0.6
     bottom: float = 0.55
     gap: float = 0.12
+    column_gap: float = 0.2
 
     def apply(self, fig: plt.Figure) -> None:
         """Place ``fig``'s axes within these margins."""
@@ -44,6 +45,7 @@ class Margins:
             top=1 - self.top / height,
             bottom=self.bottom / height,
             hspace=self.gap,
+            wspace=self.column_gap,
         )
 
 

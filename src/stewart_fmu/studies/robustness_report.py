@@ -27,7 +27,7 @@ import pandas as pd  # noqa: E402
 
 from stewart_fmu.cosim.metrics import RECOVERY_BAND_M, tracking_errors  # noqa: E402
 from stewart_fmu.cosim.run import RESULTS_FILE
-from stewart_fmu.cosim.run_figures import save_figure  # noqa: E402
+from stewart_fmu.cosim.run_figures import Margins, save_figure  # noqa: E402
 from stewart_fmu.cosim.ssp import ScenarioError, load_scenario
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.studies.robustness import (  # noqa: E402
@@ -107,6 +107,11 @@ def robustness_table(rows: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(table)
 
 
+ROBUSTNESS_MARGINS = Margins(left=1.45, right=0.2, top=1.05, bottom=1.6, gap=0.75, column_gap=0.26)
+"""The study figure's: its case names slanted under each panel, the title and the legend above
+(fixed: ``tight_layout`` would draw the figure twice)."""
+
+
 def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
     """The RMS error after 1 s per case and controller, one panel per trajectory (log scale; hatched: failed)."""
     rms = _COLUMNS[0][1]
@@ -116,7 +121,8 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
     colours = {c: plt.get_cmap("tab10")(i) for i, c in enumerate(controllers)}
     columns = min(2, len(trajectories))
     rows = -(-len(trajectories) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(7 * columns, 4.4 * rows), squeeze=False)
+    # (at least 11 in wide: the title is one line)
+    fig, axes = plt.subplots(rows, columns, figsize=(max(7 * columns, 11), 4.4 * rows), squeeze=False)
     width = 0.8 / len(controllers)
     for ax, trajectory in zip(axes.flat, trajectories, strict=False):
         part = table[table["trajectory"] == trajectory]
@@ -148,9 +154,10 @@ def plot_robustness(table: pd.DataFrame, path: Path) -> Path:
     for ax in list(axes.flat)[len(trajectories) :]:
         ax.set_visible(False)
     handles = [plt.Rectangle((0, 0), 1, 1, color=colours[c]) for c in controllers]
-    fig.legend(handles, controllers, loc="upper center", bbox_to_anchor=(0.5, 0.965), ncol=len(controllers))
+    height = fig.get_size_inches()[1]
+    fig.legend(handles, controllers, loc="upper center", bbox_to_anchor=(0.5, 1 - 0.42 / height), ncol=len(controllers))
     title = "Off the nominal case: RMS position error after 1 s (hatched: the run failed; dashed: 0.1 mm)"
-    return save_figure(fig, path, title)
+    return save_figure(fig, path, title, margins=ROBUSTNESS_MARGINS)
 
 
 def plot_push(rows: pd.DataFrame, out: Path, path: Path) -> Path | None:
