@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from stewart_fmu.background_import import BackgroundImport
 from stewart_fmu.controllers import controller_for_fmu, delay_warnings
 from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.engines import engine
@@ -16,7 +17,6 @@ from stewart_fmu.cosim.metrics import compute_metrics, has_tracking
 from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.overrides import apply_settings
 from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
-from stewart_fmu.cosim.run_figures import plot_errors, plot_forces, plot_path_3d, plot_tracking
 from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.cosim.ssp import Scenario, load_scenario, swap_fmus
 from stewart_fmu.cosim.ssp_archive import load_scenario_archive
@@ -24,6 +24,8 @@ from stewart_fmu.names import CONTROLLER
 
 RESULTS_FILE = "results.csv"
 METRICS_FILE = "metrics.json"
+FIGURE_MODULES = ("stewart_fmu.cosim.run_figures", "stewart_fmu.studies.report")
+"""What a run's figures and report import (matplotlib, plotly): imported while the run runs."""
 
 
 def write_run(
@@ -49,6 +51,8 @@ def write_run(
     write_json(out / METRICS_FILE, metrics)
     if not figures:
         return strict_json(metrics)
+    from stewart_fmu.cosim.run_figures import plot_errors, plot_forces, plot_path_3d, plot_tracking
+
     if len(frame) >= 2 and has_tracking(frame):  # a scenario of the plant alone has none of these
         runs = {label: frame}
         plot_tracking(runs, out / "tracking.png", f"{title}: tracking per axis")
@@ -87,7 +91,8 @@ def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = No
     order = runner.step_order(scenario, options.algorithm)
     with ResultsFolder(out, RESULTS_FILE) as results:
         try:
-            frame = runner.run(scenario, order, options, results.stream)
+            with BackgroundImport(*FIGURE_MODULES):
+                frame = runner.run(scenario, order, options, results.stream)
         except StoppedRunError as stopped:
             results.finish(stopped.frame)
             write_run(
