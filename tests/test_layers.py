@@ -10,7 +10,7 @@ import pytest
 
 SOURCE = Path(__file__).resolve().parents[1] / "src"
 LAYERS = (
-    ("errors", "names", "files", "interrupts"),
+    ("errors", "names", "files", "interrupts", "background_import"),
     ("model",),
     ("stewart_fmu", "trajectories", "feedforward", "signals", "control"),
     ("controllers",),

@@ -24,7 +24,7 @@ from stewart_fmu.names import CONTROLLER
 
 RESULTS_FILE = "results.csv"
 METRICS_FILE = "metrics.json"
-FIGURE_MODULES = ("stewart_fmu.cosim.run_figures", "stewart_fmu.studies.report")
+FIGURE_MODULES = ("stewart_fmu.cosim.run_figures", "plotly.graph_objects")
 """What a run's figures and report import (matplotlib, plotly): imported while the run runs."""
 
 
