@@ -923,8 +923,8 @@ static int set_hard_rows(RtiSolver *s, int n_var) {
     return row;
 }
 
-int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predicted, int *stage, char *message,
-              size_t size) {
+static int solve_staged(RtiSolver *s, const RtiStep *step, double *forces, double *predicted, int *stage,
+                        char *message, size_t size) {
     int n = s->n, nu = s->nu, j, r, k, b, row, column, hard;
     *stage = 1;
     s->soft_active = 0;
@@ -992,7 +992,7 @@ full:
         if (step->full_qp_first) { /* (the stages before may still answer) */
             RtiStep staged = *step;
             staged.full_qp_first = 0;
-            return rti_solve(s, &staged, forces, predicted, stage, message, size);
+            return solve_staged(s, &staged, forces, predicted, stage, message, size);
         }
         return 1;
     }
@@ -1000,6 +1000,14 @@ full:
     predict(s, forces, predicted);
     for (r = hard; r < row; ++r) s->soft_active |= s->qp_lam[s->qp_n + r] != 0.0;
     return 0;
+}
+
+/* A stage that failed before a later one answered leaves no message: the caller warns of one. */
+int rti_solve(RtiSolver *s, const RtiStep *step, double *forces, double *predicted, int *stage, char *message,
+              size_t size) {
+    int failed = solve_staged(s, step, forces, predicted, stage, message, size);
+    if (!failed && message && size) message[0] = '\0';
+    return failed;
 }
 
 int rti_soft_active(const RtiSolver *s) { return s->soft_active; }

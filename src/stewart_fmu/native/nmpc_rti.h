@@ -106,9 +106,9 @@ typedef struct {
     int full_qp_first; /* 1: straight to the full QP (its answer is the stages' before, when one would do) */
 } RtiStep;
 
-/* The staged QP (control/staged_qp.py): 0 with the forces (6N) and the predicted states at nodes 1..N
-   (N x 12); else nonzero, why in `message`. `stage` says which stage answered (1: unbounded, 2: the
-   tracking QP, 3: the full QP). */
+/* The staged QP (control/staged_qp.py): 0 with the forces (6N), the predicted states at nodes 1..N
+   (N x 12) and an empty `message`; else nonzero, why in `message`. `stage` says which stage answered
+   (1: unbounded, 2: the tracking QP, 3: the full QP). */
 int rti_solve(RtiSolver *solver, const RtiStep *step, double *forces, double *predicted, int *stage, char *message,
               size_t size);
 /* Whether a soft bound is active in the last answer of rti_solve (the full QP's, where the tracking QP's
