@@ -76,6 +76,23 @@ def test_the_first_step_prepared_ahead_is_the_pythons_in_both_orders(
     assert poses <= POSE_TOLERANCE
 
 
+@pytest.mark.parametrize("trajectory", ["circle", "eight"])
+def test_a_cold_first_step_converges_in_as_many_qps_as_the_pythons(
+    native_nmpc_library: Path, nmpc_functions: NmpcFunctions, trajectory: str
+) -> None:
+    """The converging iteration mixes its steps alike in both (the same depth and damping)."""
+    from stewart_fmu.trajectories import get_trajectory
+
+    pose, rate, _ = (values[0] for values in get_trajectory(trajectory).evaluate(0.0))
+    state = np.r_[pose, np.zeros(6)]
+    python = Nmpc(NmpcSettings(), functions=nmpc_functions)
+    native = NativeNmpc(native_nmpc_library, python.problem)
+    steps = [controller.step(state, pose, rate) for controller in (python, native)]
+    assert steps[0].iterations > 5 and not steps[0].message  # converged, from rest: many QPs
+    assert steps[1].iterations == steps[0].iterations and not steps[1].message
+    np.testing.assert_allclose(steps[1].force, steps[0].force, rtol=0, atol=FORCE_TOLERANCE)
+
+
 def test_a_first_step_with_other_inputs_than_prepared_starts_from_the_guess(
     native_nmpc_library: Path, nmpc_functions: NmpcFunctions
 ) -> None:

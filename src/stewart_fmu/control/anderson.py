@@ -4,7 +4,8 @@ The NMPC's Gauss-Newton iteration does not converge on its own on a first step f
 friction's steep ``tanh`` at zero joint rate makes the Gauss-Newton map overshoot, and plain
 iterates circle the solution. A damped step (half the way) converges, slowly; Anderson's
 combination of the last few steps converges in about as many iterations as the plain one would
-need were it contracting (docs/design.md).
+need were it contracting. The NMPC mixes the last 8 undamped steps: fewer QPs than 5 steps
+damped by half, to the same fixed point (docs/design.md).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ class AndersonMixing:
 
     """
 
-    def __init__(self, depth: int = 5, damping: float = 0.5) -> None:
+    def __init__(self, depth: int = 8, damping: float = 1.0) -> None:
         if depth < 0 or not 0.0 < damping <= 1.0:
             raise ValueError(f"depth = {depth} must be >= 0 and damping = {damping} in (0, 1]")
         self.depth = depth
