@@ -105,6 +105,22 @@ def test_robustness_command_refuses_an_unknown_case_in_one_line(tmp_path: Path, 
     assert main(["robustness", "--case", "earthquake", "--out", str(tmp_path / "out")]) != 0
     error = capsys.readouterr().err.strip()
     assert "earthquake" in error and "payload" in error and len(error.splitlines()) == 1
+    assert main(["robustness", "--controller", "lqr", "--out", str(tmp_path / "out")]) != 0
+    error = capsys.readouterr().err.strip()
+    assert "lqr" in error and "paper" in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_study_runs_only_the_controllers_asked_for(tmp_path: Path, fmu_dir: Path) -> None:
+    from stewart_fmu.studies.robustness_report import robustness_sweep
+
+    scenarios = tmp_path / "scenarios"
+    for controller in ROBUST_CONTROLLERS:
+        _robustness(scenarios / FOLDER, fmu_dir, f"circle_push_{controller}")
+    sweep = robustness_sweep(scenarios, None, ["circle"], ["push"], ["pid", "nmpc"])
+    assert sorted(Path(run.scenario).name for run in sweep.runs) == ["circle_push_nmpc", "circle_push_pid"]
+    everything = robustness_sweep(scenarios, None, ["circle"], ["push"])
+    assert len(everything.runs) == len(ROBUST_CONTROLLERS)
 
 
 ROBUSTNESS_TARGETS = {
@@ -153,7 +169,8 @@ def test_the_combined_case_keeps_the_delay_it_confirmed_through_a_long_run(tmp_p
 def test_the_robustness_figure_says_which_runs_ended_before_their_rms_after_1_s(tmp_path: Path) -> None:
     # Runs shorter than 1 s have no RMS after 1 s (None in the table): they are named at the
     # axis' foot, as failed runs are, where they used to crash the plot.
-    from stewart_fmu.studies.robustness_report import _COLUMNS, plot_robustness
+    from stewart_fmu.studies.robustness_figures import plot_robustness
+    from stewart_fmu.studies.robustness_report import _COLUMNS
 
     rms = _COLUMNS[0][1]
     table = pd.DataFrame(
@@ -163,5 +180,5 @@ def test_the_robustness_figure_says_which_runs_ended_before_their_rms_after_1_s(
             {"trajectory": "circle", "case": "sine", "controller": "PID", "run": "failed at 0.30 s", rms: None},
         ]
     )
-    path = plot_robustness(table, tmp_path / "robustness.png")
+    path = plot_robustness(table, tmp_path / "robustness.png", _COLUMNS[0][1])
     assert path.is_file() and path.stat().st_size > 10_000

@@ -324,7 +324,7 @@ def _robustness(args: argparse.Namespace) -> None:
     if args.workers is not None and args.workers < 1:
         raise SweepError(f"--workers {args.workers}; allowed: 1 or more")
     start = time.perf_counter()
-    sweep = robustness_sweep(args.scenarios, args.stop_time, args.trajectory, args.case)
+    sweep = robustness_sweep(args.scenarios, args.stop_time, args.trajectory, args.case, args.controller)
     if args.set:
         sweep = check_sweep(sweep.with_settings(_settings(args)))
     sweep = sweep.natively(args.native)
@@ -503,6 +503,7 @@ def _add_study_commands(commands: argparse._SubParsersAction) -> None:
     robust.add_argument("--stop-time", type=float, help="end of every run (s; default the scenarios' 20 s)")
     robust.add_argument("--trajectory", action="append", help="only this trajectory (repeatable)")
     robust.add_argument("--case", action="append", help="only this case (repeatable)")
+    robust.add_argument("--controller", action="append", help="only this controller: nmpc, pid, paper (repeatable)")
     _add_set_option(robust)
     _add_native_option(robust)
     robust.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
