@@ -7,37 +7,39 @@
 
 #define MAX_N LINALG_MAX
 
+/* The products add each entry's terms in the order of the inner dimension, as a dot product
+   would, but a row of c at a time (c_i += a_il b_l): the innermost loop runs along rows of b and
+   c, which the compiler vectorises without reordering any sum (the same numbers). */
+
+/* c_i += s b_l: a row of c and a row of b (p entries each). */
+static void add_row(int p, double s, const double *b_l, double *c_i) {
+    int j;
+    for (j = 0; j < p; ++j) c_i[j] += s * b_l[j];
+}
+
 /* c (n x p) = a (n x k) b (k x p), row-major; c may not alias a or b. */
 void linalg_multiply(int n, int k, int p, const double *a, const double *b, double *c) {
-    int i, j, l;
+    int i, l;
+    memset(c, 0, sizeof(double) * (size_t)n * (size_t)p);
     for (i = 0; i < n; ++i)
-        for (j = 0; j < p; ++j) {
-            double sum = 0.0;
-            for (l = 0; l < k; ++l) sum += a[i * k + l] * b[l * p + j];
-            c[i * p + j] = sum;
-        }
+        for (l = 0; l < k; ++l) add_row(p, a[i * k + l], b + l * p, c + i * p);
 }
 
 /* c (n x p) = a^T b with a (k x n), b (k x p). */
 void linalg_multiply_transposed(int n, int k, int p, const double *a, const double *b, double *c) {
-    int i, j, l;
+    int i, l;
+    memset(c, 0, sizeof(double) * (size_t)n * (size_t)p);
     for (i = 0; i < n; ++i)
-        for (j = 0; j < p; ++j) {
-            double sum = 0.0;
-            for (l = 0; l < k; ++l) sum += a[l * n + i] * b[l * p + j];
-            c[i * p + j] = sum;
-        }
+        for (l = 0; l < k; ++l) add_row(p, a[l * n + i], b + l * p, c + i * p);
 }
 
-/* c (n x p) = a b^T with a (n x k), b (p x k). */
+/* c (n x p) = a b^T with a (n x k), b (p x k); k, p <= LINALG_MAX. */
 void linalg_multiply_by_transposed(int n, int k, int p, const double *a, const double *b, double *c) {
-    int i, j, l;
-    for (i = 0; i < n; ++i)
-        for (j = 0; j < p; ++j) {
-            double sum = 0.0;
-            for (l = 0; l < k; ++l) sum += a[i * k + l] * b[j * k + l];
-            c[i * p + j] = sum;
-        }
+    double b_t[MAX_N * MAX_N];
+    int j, l;
+    for (j = 0; j < p; ++j)
+        for (l = 0; l < k; ++l) b_t[l * p + j] = b[j * k + l];
+    linalg_multiply(n, k, p, a, b_t, c);
 }
 
 /* x (n x p) = a^-1 b by LU with partial pivoting (a: n x n, kept); 1 when a is singular. */
