@@ -12,6 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
+DEPTH = 8
+"""Earlier steps the NMPC's first step combines (the C twin's ``anderson_new`` takes the same)."""
+DAMPING = 1.0
+"""The share of the residual its steps take: undamped (fewer QPs than half; docs/design.md)."""
+
 RESTART_GROWTH = 2.0
 """How much a residual may grow over the smallest one kept before the history is dropped."""
 
@@ -28,7 +33,7 @@ class AndersonMixing:
 
     """
 
-    def __init__(self, depth: int = 8, damping: float = 1.0) -> None:
+    def __init__(self, depth: int = DEPTH, damping: float = DAMPING) -> None:
         if depth < 0 or not 0.0 < damping <= 1.0:
             raise ValueError(f"depth = {depth} must be >= 0 and damping = {damping} in (0, 1]")
         self.depth = depth

@@ -12,6 +12,7 @@ import ctypes
 
 import numpy as np
 
+from stewart_fmu.control.anderson import DAMPING, DEPTH
 from stewart_fmu.control.loop_delay import HYPOTHESES
 from stewart_fmu.control.nmpc_memory import NmpcMemory
 from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
@@ -121,7 +122,7 @@ class NativeAnderson:
 
     """
 
-    def __init__(self, native: NativeRti, size: int, depth: int = 5, damping: float = 0.5) -> None:
+    def __init__(self, native: NativeRti, size: int, depth: int = DEPTH, damping: float = DAMPING) -> None:
         lib = native.library
         lib.anderson_new.restype = ctypes.c_void_p
         lib.anderson_new.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_double]
