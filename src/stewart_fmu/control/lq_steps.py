@@ -69,18 +69,6 @@ def _split(weights: ca.SX, terms: Sequence[CostTerm]) -> list[ca.SX]:
     return parts
 
 
-def _symmetric_product(left: ca.SX, right: ca.SX) -> ca.SX:
-    """``left @ right`` where that is symmetric: its lower triangle's entries, mirrored (half the products)."""
-    size = left.shape[0]
-    product = ca.SX(size, size)
-    for i in range(size):
-        for j in range(i + 1):
-            entry = left[i, :] @ right[:, j]
-            if entry.nnz():  # (a structural zero stays one)
-                product[i, j] = product[j, i] = entry
-    return product
-
-
 def backward_matrix_stage(terms: Sequence[CostTerm]) -> ca.Function:
     """``(W, A, B, w) -> (W_prev, K, H_inv)``: one stage of the Riccati equation backward.
 
@@ -105,17 +93,16 @@ def backward_matrix_stage(terms: Sequence[CostTerm]) -> ca.Function:
         cost_zz += on_z.T @ weighted_z
         cost_zu += on_z.T @ weighted_u
         cost_uu += on_u.T @ weighted_u
-    # W is symmetric, and so are the products that sandwich it: each is formed as its lower
-    # triangle (a fifth fewer operations a stage), and W_prev is symmetric to the bit.
     value_inputs = value @ inputs
-    h_uu = cost_uu + _symmetric_product(inputs.T, value_inputs)
+    h_uu = cost_uu + inputs.T @ value_inputs
     h_zu = cost_zu + dynamics.T @ value_inputs
-    h_zz = cost_zz + _symmetric_product(dynamics.T, value @ dynamics)
+    h_zz = cost_zz + dynamics.T @ value @ dynamics
     # An unrolled Cholesky solve per column.
     right = ca.horzcat(h_zu.T, ca.SX.eye(FORCES))
     solved = ca.horzcat(*[solve_spd(h_uu, right[:, j]) for j in range(AUGMENTED + FORCES)])
     gain, inverse = -solved[:, :AUGMENTED], solved[:, AUGMENTED:]
-    previous_value = h_zz + _symmetric_product(h_zu, gain)  # h_zu K = -h_zu H^-1 h_zu^T
+    previous_value = h_zz + h_zu @ gain
+    previous_value = 0.5 * (previous_value + previous_value.T)  # symmetric to rounding
     return ca.Function(
         "nmpc_lq_matrix",
         [value, a, b, weights],
