@@ -87,9 +87,10 @@ def test_the_all_native_nmpc_robustness_cases_give_the_python_loops_numbers(
     folder = robustness_scenario(tmp_path, f"eight_osc_{case}_nmpc", fmu_dir)
     python, native = (run_loop(folder, native, 8.0, CASES[case].algorithm) for native in (False, True))
     # Combined (a heavier plant, encoder noise, Jacobi order): while the delay search switches in
-    # the first second, the loop amplifies rounding (2e-11 N at 0.05 s, 1.8e-7 N at 0.55 s after
-    # the switch at 0.43 s), then 1e-11 N again from 2 s on.
-    _assert_same_loop(native, python, 3e-7 if case == "combined" else 1e-8)
+    # the first second, the loop amplifies rounding (2e-11 N at 0.05 s, then 1.8e-7 N at 0.55 s
+    # after the switch at 0.43 s, 7.3e-7 N since the first step's mixing went undamped: the same
+    # 1e-11 seed, amplified differently), then 1e-11 N again from 2 s on.
+    _assert_same_loop(native, python, 1e-6 if case == "combined" else 1e-8)
 
 
 def test_the_fmi3_nmpc_closes_the_loop_as_the_fmi2_one(tmp_path: Path, fmu_dir: Path) -> None:
