@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 DEPTH = 8
-"""Earlier steps the NMPC's first step combines (the C twin's ``anderson_new`` takes the same)."""
+"""Earlier steps the NMPC's first step combines (the C twin reads it, and DAMPING, from its generated declaration)."""
 DAMPING = 1.0
 """The share of the residual its steps take: undamped (fewer QPs than half; docs/design.md)."""
 

@@ -158,7 +158,7 @@ NmpcController *nmpc_new(const RtiProblem *problem, const NmpcNumbers *numbers, 
     c->h = problem->sample_time;
     c->numbers = *numbers;
     c->tables = cursor = malloc(sizeof(double) * (3 * KZ * KZ + 12 * 12 * 2 + 36));
-    c->mixing = anderson_new(18 * n, 8, 1.0); /* control/anderson.py: DEPTH, DAMPING */
+    c->mixing = anderson_new(18 * n, numbers->anderson_depth, numbers->anderson_damping);
     if (!c->tables || !c->mixing) goto no_memory;
 #define COPY(field, count)                                                   \
     do {                                                                     \

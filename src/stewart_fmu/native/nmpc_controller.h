@@ -16,6 +16,8 @@
 typedef struct {
     int horizon, relinearise, offset_free, bias_correction, input_delay, terminal_cost, legs_only, first_step_qps;
     int rates_from_lengths; /* legs_only with leg_rates_from_lengths: the filter reads the pose alone */
+    int anderson_depth;     /* the converging first step's mixing: earlier steps combined ... */
+    double anderson_damping; /* ... and the damping (control/anderson.py's DEPTH, DAMPING) */
     double sample_time;     /* s */
     double leg_min, leg_max; /* the reference's legs must be within (m) */
     double noise_leg, noise_leg_rate;

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stewart_fmu.control import kalman
+from stewart_fmu.control import anderson, kalman
 from stewart_fmu.control.nmpc_problem import FORCE_CHANGES, NmpcProblem
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.platform import HOME_POSE, MAX_ABS_PITCH_RAD
@@ -38,8 +38,10 @@ class _Numbers(ctypes.Structure):
                 "legs_only",
                 "first_step_qps",
                 "rates_from_lengths",
+                "anderson_depth",
             )
         ],
+        ("anderson_damping", ctypes.c_double),
         ("sample_time", ctypes.c_double),
         ("leg_min", ctypes.c_double),
         ("leg_max", ctypes.c_double),
@@ -124,6 +126,8 @@ class NativeNmpc:
             int(s.legs_only),
             s.first_step_qps,
             int(rows != kalman.STATE),
+            anderson.DEPTH,
+            anderson.DAMPING,
             s.sample_time,
             params.L_min,
             params.L_max,

@@ -13,6 +13,7 @@ import dataclasses
 
 import numpy as np
 
+from stewart_fmu.control import anderson
 from stewart_fmu.control.nmpc_problem import BOUNDS, COST_TERMS, FORCE_CHANGES, FORCES, Number, StageMap
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.model.platform import HOME_POSE
@@ -87,6 +88,8 @@ def nmpc_declaration(names: list[str]) -> str:
         f"#define CHANGE_BOUND {change} /* the hard bound on the force change (-1: none) */",
         f"#define N_DECLARED_NUMBERS {count} /* in all the terms and bounds */",
         f"#define HOME_HEIGHT {float(HOME_POSE[2])!r} /* m: the home pose's z */",
+        f"#define ANDERSON_DEPTH {int(anderson.DEPTH)} /* the first step's mixing (control/anderson.py) */",
+        f"#define ANDERSON_DAMPING {float(anderson.DAMPING)!r}",
         "static const DeclaredTerm DECLARED_TERMS[N_TERMS] = {",
         *terms,
         "};",

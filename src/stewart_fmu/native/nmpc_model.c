@@ -158,6 +158,7 @@ static void resolve(const double *v, Resolved *r) {
     n->legs_only = v[VR_legs_only] != 0.0;
     n->first_step_qps = (int)v[VR_first_step_qps];
     n->rates_from_lengths = n->legs_only && v[VR_leg_rates_from_lengths] != 0.0;
+    n->anderson_depth = ANDERSON_DEPTH, n->anderson_damping = ANDERSON_DAMPING;
     n->sample_time = v[VR_sample_time];
     n->leg_min = v[VR_L_min], n->leg_max = v[VR_L_max];
     n->noise_leg = v[VR_noise_leg], n->noise_leg_rate = v[VR_noise_leg_rate];

@@ -77,11 +77,12 @@ def robustness_sweep(
         if not (folder / name / "SystemStructure.ssd").is_file():
             raise SweepError(f"{folder / name}: not found; write the scenarios with `stewart-fmu write-scenarios`")
         chosen.append(str((folder / name).resolve()))
-    for scenario in chosen if stop_time is not None else ():  # no whole number of steps: said once, before any run
-        try:
-            load_scenario(scenario).steps_until(stop_time)
-        except ScenarioError as error:
-            raise SweepError(f"--stop-time {stop_time}: {error}") from None
+    if stop_time is not None:  # no whole number of steps: said once, before any run
+        for scenario in chosen:
+            try:
+                load_scenario(scenario).steps_until(stop_time)
+            except ScenarioError as error:
+                raise SweepError(f"--stop-time {stop_time}: {error}") from None
     sweep = Sweep(folder, chosen, {}, {}, stop_time=stop_time, cost=robust_run_cost)
     sweep.runs = sweep_runs(sweep)
     return sweep
