@@ -11,6 +11,7 @@ everywhere instead of being converted by one engine and ignored by another.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,8 @@ from stewart_fmu.cosim.fmi3_slave import fmi2_type
 from stewart_fmu.cosim.ssp import ComponentSpec, Scenario, ScenarioError
 from stewart_fmu.cosim.unpacking import ArchiveError, check_archive
 
+KEPT_DESCRIPTIONS = 64
+"""Most FMU descriptions a process keeps (the least recently read go first)."""
 _FMI_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 """SSP's parameter types, named as FMI 2.0 names the variable types."""
 _NUMERIC = ("Real", "Integer", "Enumeration", "Boolean", "Float64", "Int32")
@@ -31,6 +34,11 @@ and Int32 (the native FMI 3.0 plant's, in an engine that runs FMI 3.0)."""
 def read_description(fmu: Path) -> ModelDescription:
     """An FMU's model description, read by fmpy once the archive is within the unpacking bounds.
 
+    A run reads each FMU's description several times (the checks, the host, the bounds of the
+    plots), and a sweep once more each run: the description of a file read before is kept, by
+    its path as given, its device and inode, size and modification time, so that a rebuilt FMU
+    is read again. The kept description is shared: read it, never change it.
+
     Raises
     ------
     ArchiveError
@@ -38,6 +46,20 @@ def read_description(fmu: Path) -> ModelDescription:
         (no GUID, an FMI version it does not read, a schema error); the reason in one line.
 
     """
+    try:
+        status = Path(fmu).stat()
+    except OSError:
+        return _read_description(Path(fmu))  # (it says why it cannot be read)
+    return _kept_description(str(fmu), (status.st_dev, status.st_ino, status.st_size, status.st_mtime_ns))
+
+
+@functools.lru_cache(maxsize=KEPT_DESCRIPTIONS)
+def _kept_description(path: str, identity: tuple[int, int, int, int]) -> ModelDescription:
+    """:func:`_read_description` of the file ``path`` as it is (``identity``: device, inode, bytes, ns modified)."""
+    return _read_description(Path(path))
+
+
+def _read_description(fmu: Path) -> ModelDescription:
     check_archive(fmu)  # before fmpy reads any of it
     try:
         return read_model_description(str(fmu))
