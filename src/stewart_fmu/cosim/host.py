@@ -48,6 +48,11 @@ _CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
 addLoggerProxy(byref(_CALLBACKS))
 
 
+NOT_RUN = ("sources", "documentation")
+"""An FMU's folders that no instance reads (C sources to build it, its documentation): left
+packed (a native NMPC's sources are 2.7 MB of its 6 MB)."""
+
+
 class InstantiationError(ScenarioError):
     """An FMU that refused to instantiate (a wrong GUID, a missing binary, no Python for a PythonFMU FMU)."""
 
@@ -61,7 +66,7 @@ class FmuHost:
         self.description = read_description(Path(fmu))
         if unzip_dir is None:
             unzip_dir = tempfile.mkdtemp(prefix="stewart_fmu_")
-            unpack(Path(fmu), Path(unzip_dir))
+            unpack(Path(fmu), Path(unzip_dir), skip=NOT_RUN)
         self.unzip_dir = unzip_dir
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.messages: list[tuple[int, str]] = []

@@ -59,12 +59,13 @@ def check_archive(path: Path) -> list[zipfile.ZipInfo]:
     return members
 
 
-def unpack(path: Path, destination: Path) -> None:
+def unpack(path: Path, destination: Path, skip: tuple[str, ...] = ()) -> None:
     """Unpack the archive ``path`` into the folder ``destination`` (made), within the bounds.
 
     Member names are made safe as :meth:`zipfile.ZipFile.extract` makes them (no absolute
-    paths, no ``..``). On any failure (a bound, a bad CRC, a full disk) what was unpacked is
-    removed and :class:`ArchiveError` names the archive.
+    paths, no ``..``). Members under a top-level folder named in ``skip`` are left packed. On
+    any failure (a bound, a bad CRC, a full disk) what was unpacked is removed and
+    :class:`ArchiveError` names the archive.
     """
     members = check_archive(path)
     declared = sum(member.file_size for member in members)
@@ -73,7 +74,10 @@ def unpack(path: Path, destination: Path) -> None:
     try:
         with zipfile.ZipFile(path) as archive:
             for member in members:
-                target = destination / _safe_name(member.filename)
+                name = _safe_name(member.filename)
+                if name.parts[0] in skip:
+                    continue
+                target = destination / name
                 if member.is_dir():
                     target.mkdir(parents=True, exist_ok=True)
                     continue
