@@ -146,13 +146,15 @@ class _Link:
     source: int
     kind: str
     """The FMI 2.0 type: ``Real``, ``Integer`` or ``Boolean`` (FMI 3.0's Float64, Int32, Boolean)."""
-    source_slots: list[int]
+    source_slots: list[int] | np.ndarray
     target_references: list[int]
     target_reals: RealValues | None = None
     """A Real link's target variables, once the target is instantiated (:meth:`bind`)."""
 
     def bind(self, target: _Running) -> None:
-        """Make the buffers a Real link sets its target's variables through."""
+        """Make the buffers a Real link sets its target's variables through, and its slots an index array."""
+        # (numpy turns a list index into an array at every use: 3 us a link and step, of 0.4)
+        self.source_slots = np.asarray(self.source_slots, dtype=np.intp)
         if self.kind == "Real":
             self.target_reals = RealValues(target.host.slave, self.target_references)
 

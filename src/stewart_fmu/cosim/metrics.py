@@ -25,10 +25,13 @@ def _pose(frame: pd.DataFrame, component: str, suffix: str = "") -> np.ndarray:
     return frame[[f"{component}.{name}{suffix}" for name in POSE_NAMES]].to_numpy()
 
 
+TRACKING_COLUMNS = [f"{PLATFORM}.{n}" for n in POSE_NAMES] + [f"{TRAJECTORY}.{n}_ref" for n in POSE_NAMES]
+"""The results' columns the tracking errors are made of: the plant's pose and the trajectory's reference."""
+
+
 def has_tracking(frame: pd.DataFrame) -> bool:
     """Whether the results hold the plant's pose and the trajectory's reference (what tracking metrics need)."""
-    names = [f"{PLATFORM}.{n}" for n in POSE_NAMES] + [f"{TRAJECTORY}.{n}_ref" for n in POSE_NAMES]
-    return all(name in frame for name in names)
+    return all(name in frame for name in TRACKING_COLUMNS)
 
 
 def tracking_errors(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:

@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from stewart_fmu.cosim.metrics import RECOVERY_BAND_M, tracking_errors  # noqa: E402
+from stewart_fmu.cosim.metrics import RECOVERY_BAND_M, TRACKING_COLUMNS, tracking_errors  # noqa: E402
 from stewart_fmu.cosim.run import RESULTS_FILE  # noqa: E402
 from stewart_fmu.cosim.run_figures import Margins, save_figure  # noqa: E402
 from stewart_fmu.studies.robustness import PUSH_START_S, ROBUST_CONTROLLERS, split_name  # noqa: E402
@@ -88,7 +88,7 @@ def plot_push(rows: pd.DataFrame, out: Path, path: Path) -> Path | None:
         results = out / KEPT / row["run_id"] / RESULTS_FILE
         if not results.is_file():
             continue
-        frame = pd.read_csv(results)
+        frame = pd.read_csv(results, usecols=["time", *TRACKING_COLUMNS])  # (half the time of every column)
         position, _ = tracking_errors(frame)
         window = (frame["time"] >= PUSH_START_S - 0.5) & (frame["time"] <= PUSH_START_S + 2.0)
         trajectory, _, controller = split_name(row["scenario"])
