@@ -21,12 +21,8 @@ STEADY_WINDOW_S = 2.0
 """The steady error is the mean position error over the run's last this many seconds."""
 
 
-def _pose(frame: pd.DataFrame, component: str, suffix: str = "") -> np.ndarray:
-    return frame[[f"{component}.{name}{suffix}" for name in POSE_NAMES]].to_numpy()
-
-
 TRACKING_COLUMNS = [f"{PLATFORM}.{n}" for n in POSE_NAMES] + [f"{TRAJECTORY}.{n}_ref" for n in POSE_NAMES]
-"""The results' columns the tracking errors are made of: the plant's pose and the trajectory's reference."""
+"""The results' columns the tracking errors are made of: the plant's pose, then the trajectory's reference."""
 
 
 def has_tracking(frame: pd.DataFrame) -> bool:
@@ -36,7 +32,8 @@ def has_tracking(frame: pd.DataFrame) -> bool:
 
 def tracking_errors(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     """Position error (m, Euclidean) and orientation error (rad, norm of the angle errors) per row."""
-    error = _pose(frame, PLATFORM) - _pose(frame, TRAJECTORY, "_ref")
+    poses = frame[TRACKING_COLUMNS].to_numpy()
+    error = poses[:, : len(POSE_NAMES)] - poses[:, len(POSE_NAMES) :]
     return np.linalg.norm(error[:, :3], axis=1), np.linalg.norm(error[:, 3:], axis=1)
 
 
