@@ -205,22 +205,30 @@ def test_sigint_and_sigterm_stop_between_steps_and_keep_the_results(
     temp.mkdir()
     environment = {**os.environ, "TMPDIR": str(temp)}  # where fmpy extracts the FMUs
     # A long run (10 h of 0.01 s steps): the rows grow and stream to disk, none allocated up front.
+    # The signal goes to the command's process group, as a terminal sends Ctrl-C: its figure
+    # workers get it too (they leave SIGINT to the command and die of SIGTERM).
     child = subprocess.Popen(
         [sys.executable, "-m", "stewart_fmu.cli", "run", str(folder), "--out", str(out), "--stop-time", "36000"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env=environment,
+        start_new_session=True,
     )
     deadline = time.monotonic() + 120
     while not (out / "results.csv.partial").exists() and time.monotonic() < deadline:
         time.sleep(0.1)
     assert (out / "results.csv.partial").exists(), "no rows streamed"
-    child.send_signal(signal_number)
+    os.killpg(child.pid, signal_number)
     _, error = child.communicate(timeout=120)
     assert child.returncode == status, error
-    lines = [line for line in error.splitlines() if line.strip() and "\r" not in line]
+    lines = [line for line in error.splitlines() if line.strip() and "step/s]" not in line]  # (not the progress)
+    assert len(lines) == 1, lines  # nothing from the workers
     assert lines[-1].startswith("error: scenario interrupted by " + signal.Signals(signal_number).name), lines
+    with pytest.raises(ProcessLookupError):
+        os.killpg(child.pid, 0)  # no worker outlives the command
+    for figure in ("tracking.png", "path_3d.png", "errors.png", "forces.png"):
+        assert (out / figure).stat().st_size > 10_000  # of the rows made
     frame = pd.read_csv(out / "results.csv")
     failure = _strict_json(out / "metrics.json")["failure"]
     assert failure["signal"] == signal.Signals(signal_number).name

@@ -252,10 +252,12 @@ def _run_options(args: argparse.Namespace, engine: str = "master") -> RunOptions
 
 
 def _run(args: argparse.Namespace) -> None:
-    from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, run_scenario_folder
+    from stewart_fmu.cosim.run import METRICS_FILE, RESULTS_FILE, figure_workers, run_scenario_folder, write_report
 
     out = args.out or Path("results") / args.scenario.resolve().name
-    frame, metrics = run_scenario_folder(args.scenario, out, _run_options(args, args.engine))
+    with figure_workers() as workers:  # (leaving it waits for the figures)
+        frame, metrics = run_scenario_folder(args.scenario, out, _run_options(args, args.engine), workers)
+        report = write_report(out, frame, metrics, workers)
     summary = (
         f"RMS position error after 1 s {_milli(metrics.get('rms_position_error_after_1s_m'))} mm, "
         f"max |F| {metrics.get('max_abs_force_N', float('nan')):.3g} N"
@@ -264,10 +266,7 @@ def _run(args: argparse.Namespace) -> None:
         summary += f", NMPC feedback median {_milli(metrics['solve_time_median_s'])} ms"
     if "step_time_median_s" in metrics:
         summary += f" (with the preparation {_milli(metrics['step_time_median_s'])} ms)"
-    from stewart_fmu.studies.report import REPORT_FILE, run_report
-
-    run_report(out, frame, metrics)
-    print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE}, {out / REPORT_FILE} and plots: {summary}")
+    print(f"wrote {out / RESULTS_FILE}, {out / METRICS_FILE}, {report} and plots: {summary}")
 
 
 def _compare(args: argparse.Namespace) -> None:

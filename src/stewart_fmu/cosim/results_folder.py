@@ -24,6 +24,8 @@ from stewart_fmu.cosim.ssp import ScenarioError
 from stewart_fmu.files import write_text_atomically
 
 LOCK_FILE = ".stewart-fmu.lock"
+REPORT_FILE = "report.html"
+"""The interactive report a run, a comparison or a sweep writes into its folder."""
 FLOAT_FORMAT = None
 """Numbers as Python's ``repr`` writes them: the shortest text that reads back as the same float
 (pandas 3 reads it back exactly), so no time or value is rounded, at any magnitude."""

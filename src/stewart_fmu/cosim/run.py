@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 
 import pandas as pd
@@ -12,11 +13,12 @@ from stewart_fmu.background_import import BackgroundImport
 from stewart_fmu.controllers import controller_for_fmu, delay_warnings
 from stewart_fmu.cosim.components import describe_component
 from stewart_fmu.cosim.engines import engine
+from stewart_fmu.cosim.figure_workers import Call, FigureWorkers, make_calls
 from stewart_fmu.cosim.master import StoppedRunError
 from stewart_fmu.cosim.metrics import compute_metrics, has_tracking
 from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.overrides import apply_settings
-from stewart_fmu.cosim.results_folder import ResultsFolder, strict_json, write_json
+from stewart_fmu.cosim.results_folder import REPORT_FILE, ResultsFolder, strict_json, write_json
 from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.cosim.ssp import Scenario, load_scenario, swap_fmus
 from stewart_fmu.cosim.ssp_archive import load_scenario_archive
@@ -24,8 +26,25 @@ from stewart_fmu.names import CONTROLLER
 
 RESULTS_FILE = "results.csv"
 METRICS_FILE = "metrics.json"
-FIGURE_MODULES = ("stewart_fmu.cosim.run_figures", "plotly.graph_objects")
-"""What a run's figures and report import (matplotlib, plotly): imported while the run runs."""
+FIGURES = "stewart_fmu.cosim.run_figures"
+REPORT = "stewart_fmu.studies.report"
+FIGURE_MODULES = (FIGURES, REPORT)
+"""What a run's figures and report import (matplotlib, plotly): on a thread while the run runs, when it
+has no :class:`~stewart_fmu.cosim.figure_workers.FigureWorkers` to draw them."""
+TRACKING_WORKER, FORCES_WORKER = 0, 1
+"""The run's figure workers: the first draws the tracking, path and error figures, the second the
+forces and writes the report (about as long)."""
+WORKER_WARM_UPS = ((f"{FIGURES}:warm_up",), (f"{FIGURES}:warm_up", f"{REPORT}:warm_up"))
+"""What each of them readies while the run runs."""
+HANDED_OVER_ROWS = 50_000
+"""The most rows whose figures go to the workers (500 s of 0.01 s steps, about 35 MB of results):
+a hand-over copies the table through a pipe, three times for a run; a longer run's figures are
+made in the command's own process."""
+
+
+def figure_workers() -> FigureWorkers:
+    """A run's two figure workers (:func:`run_scenario_folder` starts them before the run)."""
+    return FigureWorkers(*WORKER_WARM_UPS)
 
 
 def write_run(
@@ -37,10 +56,13 @@ def write_run(
     warnings: list[str] | None = None,
     bounds: tuple[float, float] | None = None,
     figures: bool = True,
+    workers: FigureWorkers | None = None,
 ) -> dict:
     """Write one run's ``metrics.json`` (with the failure and the warnings, if any) and its PNG plots into ``out``.
 
-    ``figures = False`` writes the metrics alone (a study that keeps many runs).
+    ``figures = False`` writes the metrics alone (a study that keeps many runs). With
+    ``workers`` (:func:`figure_workers`) the plots are drawn there and may still be drawing
+    when this returns: leaving the workers' block waits for them.
     """
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, object] = compute_metrics(frame) if len(frame) else {}
@@ -51,16 +73,33 @@ def write_run(
     write_json(out / METRICS_FILE, metrics)
     if not figures:
         return strict_json(metrics)
-    from stewart_fmu.cosim.run_figures import plot_errors, plot_forces, plot_path_3d, plot_tracking
-
+    tracking: list[Call] = []
+    forces: list[Call] = []
     if len(frame) >= 2 and has_tracking(frame):  # a scenario of the plant alone has none of these
         runs = {label: frame}
-        plot_tracking(runs, out / "tracking.png", f"{title}: tracking per axis")
-        plot_path_3d(runs, out / "path_3d.png", f"{title}: path")
-        plot_errors(runs, out / "errors.png", f"{title}: tracking errors")
+        tracking = [
+            (f"{FIGURES}:plot_tracking", (runs, out / "tracking.png", f"{title}: tracking per axis")),
+            (f"{FIGURES}:plot_path_3d", (runs, out / "path_3d.png", f"{title}: path")),
+            (f"{FIGURES}:plot_errors", (runs, out / "errors.png", f"{title}: tracking errors")),
+        ]
     if len(frame) >= 2 and "max_abs_force_N" in metrics:
-        plot_forces(frame, out / "forces.png", f"{title}: leg forces", bounds)
+        forces = [(f"{FIGURES}:plot_forces", (frame, out / "forces.png", f"{title}: leg forces", bounds))]
+    if workers is None or len(frame) > HANDED_OVER_ROWS:
+        make_calls(tracking + forces)
+    else:
+        workers.hand_over(TRACKING_WORKER, tracking)
+        workers.hand_over(FORCES_WORKER, forces)
     return strict_json(metrics)
+
+
+def write_report(out: Path, frame: pd.DataFrame, metrics: dict, workers: FigureWorkers | None = None) -> Path:
+    """Write the run's ``report.html`` into ``out`` (in ``workers``, as :func:`write_run`, when given); its path."""
+    report: Call = (f"{REPORT}:run_report", (out, frame, metrics))
+    if workers is None or len(frame) > HANDED_OVER_ROWS:
+        make_calls([report])
+    else:
+        workers.hand_over(FORCES_WORKER, [report])
+    return out / REPORT_FILE
 
 
 def load_any_scenario(path: Path) -> Scenario:
@@ -70,13 +109,17 @@ def load_any_scenario(path: Path) -> Scenario:
     return load_scenario(path)
 
 
-def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = None) -> tuple[pd.DataFrame, dict]:
+def run_scenario_folder(
+    folder: Path, out: Path, options: RunOptions | None = None, workers: FigureWorkers | None = None
+) -> tuple[pd.DataFrame, dict]:
     """Run the scenario in ``folder`` (or an ``.ssp`` archive) as ``options`` say and write its results into ``out``.
 
     The engine is one of :data:`~stewart_fmu.cosim.engines.ENGINES`, with its own step orders
     and whether it takes swapped FMUs. A run that fails or is interrupted still writes the rows
     it made, ``metrics.json`` with the failure and the plots, then raises
-    (:class:`~stewart_fmu.cosim.master.StoppedRunError`).
+    (:class:`~stewart_fmu.cosim.master.StoppedRunError`). ``workers`` (:func:`figure_workers`,
+    entered by the caller) are started here, once the scenario is checked, and draw the plots
+    (:func:`write_run`).
     """
     options = options or RunOptions()
     runner = engine(options.engine)
@@ -89,9 +132,11 @@ def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = No
     apply_settings(scenario, options.settings)
     label = controller_label(scenario)
     order = runner.step_order(scenario, options.algorithm)
+    if workers is not None:
+        workers.start()
     with ResultsFolder(out, RESULTS_FILE) as results:
         try:
-            with BackgroundImport(*FIGURE_MODULES):
+            with nullcontext() if workers is not None and workers.running else BackgroundImport(*FIGURE_MODULES):
                 frame = runner.run(scenario, order, options, results.stream)
         except StoppedRunError as stopped:
             results.finish(stopped.frame)
@@ -103,11 +148,13 @@ def run_scenario_folder(folder: Path, out: Path, options: RunOptions | None = No
                 stopped.failure(),
                 run_warnings(scenario, stopped.frame, options),
                 force_bounds(scenario),
+                workers=workers,
             )
             raise
         results.finish(frame)
         warnings = run_warnings(scenario, frame, options)
-        metrics = write_run(frame, out, scenario.name, label, warnings=warnings, bounds=force_bounds(scenario))
+        bounds = force_bounds(scenario)
+        metrics = write_run(frame, out, scenario.name, label, warnings=warnings, bounds=bounds, workers=workers)
     return frame, metrics
 
 

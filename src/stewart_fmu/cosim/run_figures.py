@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,6 +66,22 @@ def save_figure(fig: plt.Figure, path: Path, title: str, dpi: float = 120, margi
         fig.savefig(temporary, dpi=dpi)
     plt.close(fig)
     return path
+
+
+@functools.cache
+def warm_up() -> None:
+    """Draw a small throwaway figure (a log axis, text, a legend) into memory, once per process.
+
+    A process's first figure loads the fonts and builds the math-text parser that a log axis's
+    tick labels need, a fifth of a second more than the figures after it; done here where a run
+    leaves the time (a thread or a process beside it), the first real figure does not wait.
+    """
+    fig, ax = plt.subplots(figsize=(2, 1.5))
+    ax.semilogy([0.0, 1.0], [1e-3, 1.0], label="warm-up")
+    ax.set_title("warm-up")
+    ax.legend()
+    fig.savefig(io.BytesIO(), format="png", dpi=40)
+    plt.close(fig)
 
 
 def plot_tracking(runs: dict[str, pd.DataFrame], path: Path, title: str, until: float | None = None) -> Path:

@@ -7,6 +7,7 @@ its script is written into the file once, so the report opens anywhere, offline.
 
 from __future__ import annotations
 
+import functools
 import html
 from pathlib import Path
 
@@ -15,10 +16,10 @@ import pandas as pd
 import plotly.graph_objects as go
 
 from stewart_fmu.cosim.metrics import has_tracking, step_times, tracking_errors
+from stewart_fmu.cosim.results_folder import REPORT_FILE
 from stewart_fmu.files import write_text_atomically
 from stewart_fmu.names import FORCE_NAMES
 
-REPORT_FILE = "report.html"
 _STYLE = """
 body { font-family: sans-serif; margin: 1.5em auto; max-width: 1200px; color: #222; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1.5em; }
@@ -37,6 +38,20 @@ def _figure(figure: go.Figure, first: bool) -> str:
         config={"displaylogo": False, "responsive": True},
         div_id=None,
     )
+
+
+@functools.cache
+def warm_up() -> None:
+    """Lay out a throwaway plot as the report's are laid out, once per process.
+
+    The first plot loads plotly's template and the validators of the properties it sets, a
+    fifth of a second; done here where a run leaves the time (a thread beside it), the
+    report's first plot does not wait.
+    """
+    figure = go.Figure()
+    figure.add_scatter(x=[0.0, 1.0], y=[1.0, 2.0], name="warm-up", line={"dash": "dot"})
+    figure.update_layout(title="warm-up", xaxis_title="time (s)", yaxis_title="warm-up", yaxis_type="log")
+    _figure(figure, first=False)
 
 
 def _table(frame: pd.DataFrame) -> str:
