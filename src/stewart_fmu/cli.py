@@ -8,6 +8,7 @@ writing what it had computed).
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import shlex
 import signal
@@ -389,7 +390,9 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
+@functools.cache
 def _version() -> str:
+    """The installed package's version (read once: each of the 17 parsers' --version asks for it)."""
     try:
         from importlib.metadata import version
 
