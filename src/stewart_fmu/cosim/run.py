@@ -32,8 +32,8 @@ FIGURE_MODULES = (FIGURES, REPORT)
 """What a run's figures and report import (matplotlib, plotly): on a thread while the run runs, when it
 has no :class:`~stewart_fmu.cosim.figure_workers.FigureWorkers` to draw them."""
 TRACKING_WORKER, FORCES_WORKER = 0, 1
-"""The run's figure workers: the first draws the tracking, path and error figures, the second the
-forces and writes the report (about as long)."""
+"""The run's figure workers: the first draws the tracking and error figures, the second the forces
+and the path and writes the report (about as long: 0.34 s and 0.36 s for a 20 s run)."""
 WORKER_WARM_UPS = ((f"{FIGURES}:warm_up",), (f"{FIGURES}:warm_up", f"{REPORT}:warm_up"))
 """What each of them readies while the run runs."""
 HANDED_OVER_ROWS = 50_000
@@ -79,11 +79,11 @@ def write_run(
         runs = {label: frame}
         tracking = [
             (f"{FIGURES}:plot_tracking", (runs, out / "tracking.png", f"{title}: tracking per axis")),
-            (f"{FIGURES}:plot_path_3d", (runs, out / "path_3d.png", f"{title}: path")),
             (f"{FIGURES}:plot_errors", (runs, out / "errors.png", f"{title}: tracking errors")),
         ]
+        forces = [(f"{FIGURES}:plot_path_3d", (runs, out / "path_3d.png", f"{title}: path"))]
     if len(frame) >= 2 and "max_abs_force_N" in metrics:
-        forces = [(f"{FIGURES}:plot_forces", (frame, out / "forces.png", f"{title}: leg forces", bounds))]
+        forces.append((f"{FIGURES}:plot_forces", (frame, out / "forces.png", f"{title}: leg forces", bounds)))
     if workers is None or len(frame) > HANDED_OVER_ROWS:
         make_calls(tracking + forces)
     else:
