@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -192,3 +194,24 @@ def test_a_run_command_leaves_its_figures_and_report_to_the_workers_unless_it_is
     for name in ("tracking.png", "path_3d.png", "errors.png", "forces.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "plotly" in (out / "report.html").read_text()
+
+
+@needs_fork
+def test_no_worker_outlives_a_command_that_is_killed(tmp_path: Path) -> None:
+    result = _in_a_fresh_process(
+        tmp_path,
+        """
+        import multiprocessing, signal, sys
+        workers = FigureWorkers((), ())
+        workers.start()
+        print(*[child.pid for child in multiprocessing.active_children()], flush=True)
+        os.kill(os.getpid(), signal.SIGKILL)  # (no block left, no atexit: the kernel closes its pipes)
+        """,
+    )
+    assert result.returncode == -signal.SIGKILL
+    pids = [int(pid) for pid in result.stdout.split()]
+    assert len(pids) == 2
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{pid}").exists() for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(Path(f"/proc/{pid}").exists() for pid in pids)  # each saw its pipe end and ended

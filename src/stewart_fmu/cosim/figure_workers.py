@@ -19,12 +19,10 @@ from __future__ import annotations
 
 import importlib
 import multiprocessing
-import os
 import signal
 import threading
 from collections.abc import Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from multiprocessing.connection import Connection
 from types import TracebackType
 from typing import Any
 
@@ -32,6 +30,9 @@ Call = tuple[str, tuple[Any, ...]]
 """Work for a worker: a module-level function as ``"module:function"`` and its arguments.
 
 Named rather than passed, so that the command hands over a figure without importing matplotlib."""
+
+CLOSING_S = 30.0
+"""How long the command waits for a worker to end after its last work before it stops it (s)."""
 
 
 def call(name: str, *arguments: Any) -> Any:
@@ -46,92 +47,151 @@ def make_calls(calls: Sequence[Call]) -> None:
         call(name, *arguments)
 
 
-def _get_ready(warm_ups: Sequence[str]) -> None:
-    """A worker's start: leave Ctrl-C and SIGTERM to the command (which stops it), then its warm-ups."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _serve(connection: Connection, inherited: Sequence[Connection], warm_ups: Sequence[str]) -> None:
+    """A worker: its warm-ups, then each hand-over's calls, answering None or the error, until told to end.
+
+    It first closes the command's ends of every pipe it inherited, so that it sees the end of
+    its own when the command is gone (killed) and ends too.
+    """
+    for end in inherited:
+        end.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (Ctrl-C is the command's: it stops the run, then waits here)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     for name in warm_ups:
         try:
             call(name)
         except Exception:  # noqa: BLE001, S112 - the work's own call fails again, where it is told
             continue
+    while True:
+        try:
+            calls = connection.recv()
+        except (EOFError, OSError):  # the command is gone
+            return
+        if calls is None:
+            return
+        answer: Exception | None = None
+        try:
+            make_calls(calls)
+        except Exception as error:  # noqa: BLE001 - told to the command, which raises it
+            answer = error
+        try:
+            connection.send(answer)
+        except Exception:  # noqa: BLE001 - an error that does not pickle: told by its type and text
+            connection.send(RuntimeError(f"{type(answer).__name__}: {answer}"))
 
 
 class FigureWorkers:
     """Processes that make figures for the command (a context manager); leaving it waits for them.
 
     They start with :meth:`start`; until then, and where they cannot, the work handed over is
-    made at once in the command's own process.
+    made at once in the command's own process. Leaving the block waits for all the work
+    handed over and raises the first error in it; when the block is left by an exception, the
+    work is still waited for (a failed run's figures of the rows it made), and its errors give
+    way to that exception.
 
     Parameters
     ----------
     warm_ups : Sequence[str]
         Per worker, the functions (``"module:function"``, no arguments) it calls at its start.
 
-    Leaving the block waits for all the work handed over and raises the first error in it;
-    when the block is left by an exception, the work is still waited for (a failed run's
-    figures of the rows it made), and its errors give way to that exception.
-
     """
 
     def __init__(self, *warm_ups: Sequence[str]) -> None:
         self.warm_ups = warm_ups
-        self._pools: list[ProcessPoolExecutor] = []
-        self._pending: list[tuple[Future[None], Sequence[Call]]] = []
+        self._workers: list[tuple[multiprocessing.process.BaseProcess, Connection] | None] = []
+        self._pending: list[tuple[int, Sequence[Call]]] = []
 
     @property
     def running(self) -> bool:
         """Whether work handed over is made in the workers (else in the command, at once)."""
-        return bool(self._pools)
+        return any(worker is not None for worker in self._workers)
 
     def __enter__(self) -> FigureWorkers:
         return self
 
     def start(self) -> None:
-        """Fork the workers, where the platform forks and no other thread runs yet (once)."""
-        if self._pools or not self.warm_ups:
+        """Fork the workers, where the platform forks and no other thread runs (once).
+
+        Each is a bare fork with a pipe: nothing here starts a thread, so the second fork, like
+        the first, copies a process of one thread.
+        """
+        if self._workers or not self.warm_ups:
             return
-        if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1:
-            context = multiprocessing.get_context("fork")
-            try:
-                for warm_ups in self.warm_ups:
-                    pool = ProcessPoolExecutor(1, context, initializer=_get_ready, initargs=(warm_ups,))
-                    self._pools.append(pool)
-                    pool.submit(os.getpid)  # (forks now, before the run starts a thread)
-            except OSError:  # no process to be had (a limit on processes): all is made here
-                self._close()
+        if "fork" not in multiprocessing.get_all_start_methods() or threading.active_count() > 1:
+            return
+        context = multiprocessing.get_context("fork")
+        ends: list[Connection] = []
+        try:
+            for warm_ups in self.warm_ups:
+                ours, theirs = context.Pipe()
+                ends.append(ours)
+                process = context.Process(target=_serve, args=(theirs, tuple(ends), warm_ups), daemon=True)
+                process.start()
+                theirs.close()
+                self._workers.append((process, ours))
+        except OSError:  # no process to be had (a limit on processes): all is made here
+            self._close()
 
     def hand_over(self, worker: int, calls: Sequence[Call]) -> None:
         """Have worker number ``worker`` make ``calls`` (their arguments pickled once), or make them here."""
         if not calls:
             return
-        if self._pools:
+        held = self._workers[worker] if worker < len(self._workers) else None
+        if held is not None:
             try:
-                self._pending.append((self._pools[worker].submit(make_calls, calls), calls))
+                held[1].send(list(calls))
+                self._pending.append((worker, calls))
                 return
-            except (BrokenProcessPool, RuntimeError):  # that worker died before
-                pass
+            except OSError:  # that worker died before
+                self._lose(worker)
         make_calls(calls)
 
     def wait(self) -> None:
         """Wait for the work handed over; make here that of a worker that died; raise the first error."""
         pending, self._pending = self._pending, []
         error: Exception | None = None
-        for future, calls in pending:
+        for worker, calls in pending:
+            held = self._workers[worker]
             try:
-                try:
-                    future.result()
-                except BrokenProcessPool:  # killed (out of memory, a signal): its work is made here
+                if held is None:
                     make_calls(calls)
+                    continue
+                try:
+                    answer = held[1].recv()
+                except (EOFError, OSError):  # killed (out of memory, a signal): its work is made here
+                    self._lose(worker)
+                    make_calls(calls)
+                    continue
+                if answer is not None:
+                    raise answer
             except Exception as failed:  # noqa: BLE001 - raised below, after the rest is waited for
                 error = error or failed
         if error is not None:
             raise error
 
+    def _lose(self, worker: int) -> None:
+        """Forget a dead worker (its process reaped)."""
+        held, self._workers[worker] = self._workers[worker], None
+        if held is not None:
+            held[1].close()
+            held[0].join()
+
     def _close(self) -> None:
-        pools, self._pools = self._pools, []
-        for pool in pools:
-            pool.shutdown(wait=True, cancel_futures=True)
+        """Tell each worker to end and reap it; stop one that does not."""
+        workers, self._workers = self._workers, []
+        for held in workers:
+            if held is None:
+                continue
+            process, connection = held
+            try:
+                connection.send(None)
+            except OSError:
+                pass
+            connection.close()
+            process.join(CLOSING_S)
+            if process.is_alive():
+                process.kill()
+                process.join()
 
     def __exit__(
         self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None
