@@ -31,6 +31,8 @@ Call = tuple[str, tuple[Any, ...]]
 
 Named rather than passed, so that the command hands over a figure without importing matplotlib."""
 
+HELD_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
+"""What the command blocks while it forks a worker."""
 CLOSING_S = 30.0
 """How long the command waits for a worker to end after its last work before it stops it (s)."""
 
@@ -57,6 +59,7 @@ def _serve(connection: Connection, inherited: Sequence[Connection], warm_ups: Se
         end.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (Ctrl-C is the command's: it stops the run, then waits here)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_SIGNALS)  # (blocked by the command over the fork)
     for name in warm_ups:
         try:
             call(name)
@@ -121,6 +124,9 @@ class FigureWorkers:
             return
         context = multiprocessing.get_context("fork")
         ends: list[Connection] = []
+        # Blocked over the forks: a signal then waits in the command, and no worker gets one
+        # before it has its own handlers (a fork inherits the mask, not what is pending).
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
         try:
             for warm_ups in self.warm_ups:
                 ours, theirs = context.Pipe()
@@ -131,6 +137,8 @@ class FigureWorkers:
                 self._workers.append((process, ours))
         except OSError:  # no process to be had (a limit on processes): all is made here
             self._close()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
     def hand_over(self, worker: int, calls: Sequence[Call]) -> None:
         """Have worker number ``worker`` make ``calls`` (their arguments pickled once), or make them here."""
