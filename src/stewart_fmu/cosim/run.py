@@ -84,22 +84,23 @@ def write_run(
         forces = [(f"{FIGURES}:plot_path_3d", (runs, out / "path_3d.png", f"{title}: path"))]
     if len(frame) >= 2 and "max_abs_force_N" in metrics:
         forces.append((f"{FIGURES}:plot_forces", (frame, out / "forces.png", f"{title}: leg forces", bounds)))
-    if workers is None or len(frame) > HANDED_OVER_ROWS:
-        make_calls(tracking + forces)
-    else:
-        workers.hand_over(TRACKING_WORKER, tracking)
-        workers.hand_over(FORCES_WORKER, forces)
+    _make(workers, frame, TRACKING_WORKER, tracking)
+    _make(workers, frame, FORCES_WORKER, forces)
     return strict_json(metrics)
 
 
 def write_report(out: Path, frame: pd.DataFrame, metrics: dict, workers: FigureWorkers | None = None) -> Path:
     """Write the run's ``report.html`` into ``out`` (in ``workers``, as :func:`write_run`, when given); its path."""
-    report: Call = (f"{REPORT}:run_report", (out, frame, metrics))
-    if workers is None or len(frame) > HANDED_OVER_ROWS:
-        make_calls([report])
-    else:
-        workers.hand_over(FORCES_WORKER, [report])
+    _make(workers, frame, FORCES_WORKER, [(f"{REPORT}:run_report", (out, frame, metrics))])
     return out / REPORT_FILE
+
+
+def _make(workers: FigureWorkers | None, frame: pd.DataFrame, worker: int, calls: list[Call]) -> None:
+    """Hand ``calls`` (about ``frame``) over to ``worker``; make them here where there are no workers or it is long."""
+    if workers is None or len(frame) > HANDED_OVER_ROWS:
+        make_calls(calls)
+    else:
+        workers.hand_over(worker, calls)
 
 
 def load_any_scenario(path: Path) -> Scenario:
