@@ -1,7 +1,7 @@
 """A run's figures and report made in two processes beside the command, on both of the machine's cores.
 
-A 20 s run's four PNG figures and its report took about a second of one core after the run,
-longer than a native loop's run itself. :class:`FigureWorkers` are processes forked before the
+A run's four PNG figures and its report used to follow the run on one core, for about as long
+as a native loop's run itself (docs/benchmarks.md). :class:`FigureWorkers` are processes forked before the
 run starts (a fork copies only the thread that calls it, so they are made while the command
 has no other thread). While the run runs they import matplotlib and plotly and draw a small
 figure each (a process's first figure loads fonts and templates); after it they draw what

@@ -33,7 +33,7 @@ FIGURE_MODULES = (FIGURES, REPORT)
 has no :class:`~stewart_fmu.cosim.figure_workers.FigureWorkers` to draw them."""
 TRACKING_WORKER, FORCES_WORKER = 0, 1
 """The run's figure workers: the first draws the tracking and error figures, the second the forces
-and the path and writes the report (about as long: 0.34 s and 0.36 s for a 20 s run)."""
+and the path and writes the report (about as long; docs/benchmarks.md)."""
 WORKER_WARM_UPS = ((f"{FIGURES}:warm_up",), (f"{FIGURES}:warm_up", f"{REPORT}:warm_up"))
 """What each of them readies while the run runs."""
 HANDED_OVER_ROWS = 50_000

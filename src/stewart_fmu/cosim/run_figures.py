@@ -73,8 +73,8 @@ def warm_up() -> None:
     """Draw a small throwaway figure (a log axis, text, a legend) into memory, once per process.
 
     A process's first figure loads the fonts and builds the math-text parser that a log axis's
-    tick labels need, a fifth of a second more than the figures after it; done here where a run
-    leaves the time (a thread or a process beside it), the first real figure does not wait.
+    tick labels need, which the figures after it find made; done in a figure worker while the
+    run runs, the first real figure does not wait for them.
     """
     fig, ax = plt.subplots(figsize=(2, 1.5))
     ax.semilogy([0.0, 1.0], [1e-3, 1.0], label="warm-up")

@@ -44,9 +44,8 @@ def _figure(figure: go.Figure, first: bool) -> str:
 def warm_up() -> None:
     """Lay out a throwaway plot as the report's are laid out, once per process.
 
-    The first plot loads plotly's template and the validators of the properties it sets, a
-    fifth of a second; done here where a run leaves the time (a thread beside it), the
-    report's first plot does not wait.
+    The first plot loads plotly's template and the validators of the properties it sets; done
+    in a figure worker while the run runs, the report's first plot does not wait for them.
     """
     figure = go.Figure()
     figure.add_scatter(x=[0.0, 1.0], y=[1.0, 2.0], name="warm-up", line={"dash": "dot"})
