@@ -1,9 +1,9 @@
 """A run's figures and report made in two processes beside the command, on both of the machine's cores.
 
-A run's four PNG figures and its report used to follow the run on one core, for about as long
-as a native loop's run itself (docs/benchmarks.md). :class:`FigureWorkers` are processes forked before the
-run starts (a fork copies only the thread that calls it, so they are made while the command
-has no other thread). While the run runs they import matplotlib and plotly and draw a small
+A run's four PNG figures and its report used to follow the run on one core, for about as
+long as a native loop's run itself (docs/benchmarks.md). :class:`FigureWorkers` are processes
+forked before the run starts (a fork copies only the thread that calls it, so they are made
+while the command has no other thread). While the run runs they import matplotlib and plotly and draw a small
 figure each (a process's first figure loads fonts and templates); after it they draw what
 they are handed, side by side, while the command waits. The command itself then never
 imports matplotlib or plotly, and its run shares no interpreter lock with that work. They are
