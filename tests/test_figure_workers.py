@@ -11,11 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from stewart_fmu.cosim.figure_workers import FigureWorkers
+from stewart_fmu.cosim.figure_workers import FORKS, FigureWorkers
 from stewart_fmu.cosim.ssp import SSD_FILE
 from stewart_fmu.studies.catalogue import scenario_xml
 
-FORKS = sys.platform == "linux"
 WORK = textwrap.dedent(
     """
     import os
@@ -46,7 +45,7 @@ WORK = textwrap.dedent(
 )
 
 
-IMPORT = "from stewart_fmu.cosim.figure_workers import FigureWorkers"
+IMPORT = "from stewart_fmu.cosim.figure_workers import FORKS, FigureWorkers"
 
 
 def _in_a_fresh_process(tmp_path: Path, body: str) -> subprocess.CompletedProcess:

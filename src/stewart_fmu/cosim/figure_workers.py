@@ -10,7 +10,7 @@ imports matplotlib or plotly, and its run shares no interpreter lock with that w
 started once the scenario is read and checked (a command refused for its input forks
 nothing), before the run's output folder is locked (a worker holds none of its files).
 
-Where there is no fork (Windows, macOS' default), or the command already runs threads, or a
+Where there is no safe fork (Windows, macOS), or the command already runs threads, or a
 process cannot be made or dies, the figures are made in the command's own process, as they
 were: the same files, later.
 """
@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib
 import multiprocessing
 import signal
+import sys
 import threading
 from collections.abc import Sequence
 from multiprocessing.connection import Connection
@@ -31,6 +32,9 @@ Call = tuple[str, tuple[Any, ...]]
 
 Named rather than passed, so that the command hands over a figure without importing matplotlib."""
 
+FORKS = sys.platform == "linux"
+"""Where a fork is safe to make: on macOS a forked child can crash in the system's libraries
+(which is why Python spawns there by default); Windows has none."""
 HELD_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
 """What the command blocks while it forks a worker."""
 CLOSING_S = 30.0
@@ -120,7 +124,7 @@ class FigureWorkers:
         """
         if self._workers or not self.warm_ups:
             return
-        if "fork" not in multiprocessing.get_all_start_methods() or threading.active_count() > 1:
+        if not FORKS or threading.active_count() > 1:
             return
         context = multiprocessing.get_context("fork")
         ends: list[Connection] = []
