@@ -45,7 +45,7 @@ WORK = textwrap.dedent(
 )
 
 
-IMPORT = "from stewart_fmu.cosim.figure_workers import FORKS, FigureWorkers"
+IMPORT = "from stewart_fmu.cosim.figure_workers import FigureWorkers"
 
 
 def _in_a_fresh_process(tmp_path: Path, body: str) -> subprocess.CompletedProcess:
@@ -200,7 +200,7 @@ def test_no_worker_outlives_a_command_that_is_killed(tmp_path: Path) -> None:
     result = _in_a_fresh_process(
         tmp_path,
         """
-        import multiprocessing, signal, sys
+        import multiprocessing, signal
         workers = FigureWorkers((), ())
         workers.start()
         print(*[child.pid for child in multiprocessing.active_children()], flush=True)
