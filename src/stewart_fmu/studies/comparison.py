@@ -9,7 +9,8 @@ from pathlib import Path
 import pandas as pd
 
 from stewart_fmu.controllers import CONTROLLERS
-from stewart_fmu.cosim.run import run_scenario_folder
+from stewart_fmu.cosim.figure_workers import FigureWorkers
+from stewart_fmu.cosim.run import figure_workers, run_scenario_folder
 from stewart_fmu.cosim.run_figures import plot_errors, plot_tracking
 from stewart_fmu.cosim.run_options import RunOptions
 from stewart_fmu.files import write_text_atomically
@@ -63,11 +64,31 @@ def compare(
     options = options or RunOptions()
     metrics: dict[str, dict] = {}
     every_run: dict[str, dict[str, pd.DataFrame]] = {}
+    with figure_workers() as workers:  # (started by the first run; each run's plots drawn there during the next)
+        _run_all(scenarios, out, options, movies, say, workers, metrics, every_run)
+    table = comparison_table(metrics)
+    write_text_atomically(out / "comparison.csv", table.to_csv(index=False))
+    write_text_atomically(out / "comparison.md", markdown_table(table))
+    comparison_report(out, every_run, table)
+    return table
+
+
+def _run_all(
+    scenarios: Path,
+    out: Path,
+    options: RunOptions,
+    movies: bool,
+    say: Callable[[str], None],
+    workers: FigureWorkers,
+    metrics: dict[str, dict],
+    every_run: dict[str, dict[str, pd.DataFrame]],
+) -> None:
+    """Run the eight scenarios into ``metrics`` and ``every_run``, with each trajectory's figures and movie."""
     for trajectory in TRAJECTORIES:
         runs = every_run[trajectory] = {}
         for controller in CONTROLLERS.values():
             name = f"{trajectory}_{controller.name}"
-            frame, metrics[name] = run_scenario_folder(scenarios / name, out / name, options)
+            frame, metrics[name] = run_scenario_folder(scenarios / name, out / name, options, workers)
             runs[controller.label] = frame
         title = TRAJECTORIES[trajectory].title
         plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
@@ -79,8 +100,3 @@ def compare(
             elapsed = time.perf_counter() - start
             rate = frames / max(elapsed, 1e-9)
             say(f"wrote {path}: {frames} frames in {elapsed:.0f} s ({rate:.0f} frames/s; --no-movies skips them)")
-    table = comparison_table(metrics)
-    write_text_atomically(out / "comparison.csv", table.to_csv(index=False))
-    write_text_atomically(out / "comparison.md", markdown_table(table))
-    comparison_report(out, every_run, table)
-    return table
