@@ -65,7 +65,9 @@ def compare(
     metrics: dict[str, dict] = {}
     every_run: dict[str, dict[str, pd.DataFrame]] = {}
     with figure_workers() as workers:  # (started by the first run; each run's plots drawn there during the next)
-        _run_all(scenarios, out, options, movies, say, workers, metrics, every_run)
+        for trajectory in TRAJECTORIES:
+            runs = every_run[trajectory] = _trajectory_runs(trajectory, scenarios, out, options, workers, metrics)
+            _trajectory_figures(trajectory, runs, out, options.progress, movies, say)
     table = comparison_table(metrics)
     write_text_atomically(out / "comparison.csv", table.to_csv(index=False))
     write_text_atomically(out / "comparison.md", markdown_table(table))
@@ -73,30 +75,28 @@ def compare(
     return table
 
 
-def _run_all(
-    scenarios: Path,
-    out: Path,
-    options: RunOptions,
-    movies: bool,
-    say: Callable[[str], None],
-    workers: FigureWorkers,
-    metrics: dict[str, dict],
-    every_run: dict[str, dict[str, pd.DataFrame]],
+def _trajectory_runs(
+    trajectory: str, scenarios: Path, out: Path, options: RunOptions, workers: FigureWorkers, metrics: dict[str, dict]
+) -> dict[str, pd.DataFrame]:
+    """Run the trajectory's scenario with each controller, its metrics into ``metrics``; the results by controller."""
+    runs = {}
+    for controller in CONTROLLERS.values():
+        name = f"{trajectory}_{controller.name}"
+        runs[controller.label], metrics[name] = run_scenario_folder(scenarios / name, out / name, options, workers)
+    return runs
+
+
+def _trajectory_figures(
+    trajectory: str, runs: dict[str, pd.DataFrame], out: Path, progress: bool, movies: bool, say: Callable[[str], None]
 ) -> None:
-    """Run the eight scenarios into ``metrics`` and ``every_run``, with each trajectory's figures and movie."""
-    for trajectory in TRAJECTORIES:
-        runs = every_run[trajectory] = {}
-        for controller in CONTROLLERS.values():
-            name = f"{trajectory}_{controller.name}"
-            frame, metrics[name] = run_scenario_folder(scenarios / name, out / name, options, workers)
-            runs[controller.label] = frame
-        title = TRAJECTORIES[trajectory].title
-        plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
-        plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)
-        plot_errors(runs, out / f"compare_{trajectory}_errors.png", f"Trajectory {title}: tracking errors")
-        if movies:  # (what each costs is said: they can be most of a comparison's time)
-            start = time.perf_counter()
-            path, frames = animate_runs(runs, out / f"compare_{trajectory}.mp4", options.progress, fps=15.0, trail=True)
-            elapsed = time.perf_counter() - start
-            rate = frames / max(elapsed, 1e-9)
-            say(f"wrote {path}: {frames} frames in {elapsed:.0f} s ({rate:.0f} frames/s; --no-movies skips them)")
+    """The trajectory's controllers compared: tracking (whole and first 0.5 s), errors and, with ``movies``, a movie."""
+    title = TRAJECTORIES[trajectory].title
+    plot_tracking(runs, out / f"compare_{trajectory}.png", f"Trajectory {title}: NMPC against PID")
+    plot_tracking(runs, out / f"compare_{trajectory}_first_0.5s.png", f"Trajectory {title}: first 0.5 s", until=0.5)
+    plot_errors(runs, out / f"compare_{trajectory}_errors.png", f"Trajectory {title}: tracking errors")
+    if movies:  # (what each costs is said: they can be most of a comparison's time)
+        start = time.perf_counter()
+        path, frames = animate_runs(runs, out / f"compare_{trajectory}.mp4", progress, fps=15.0, trail=True)
+        elapsed = time.perf_counter() - start
+        rate = frames / max(elapsed, 1e-9)
+        say(f"wrote {path}: {frames} frames in {elapsed:.0f} s ({rate:.0f} frames/s; --no-movies skips them)")
