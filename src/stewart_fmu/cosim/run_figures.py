@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import io
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,9 +67,8 @@ def save_figure(fig: plt.Figure, path: Path, title: str, dpi: float = 120, margi
     return path
 
 
-@functools.cache
 def warm_up() -> None:
-    """Draw a small throwaway figure (a log axis, text, a legend) into memory, once per process.
+    """Draw a small throwaway figure (a log axis, text, a legend) into memory (a figure worker's start).
 
     A process's first figure loads the fonts and builds the math-text parser that a log axis's
     tick labels need, which the figures after it find made; done in a figure worker while the

@@ -7,7 +7,6 @@ its script is written into the file once, so the report opens anywhere, offline.
 
 from __future__ import annotations
 
-import functools
 import html
 from pathlib import Path
 
@@ -40,9 +39,8 @@ def _figure(figure: go.Figure, first: bool) -> str:
     )
 
 
-@functools.cache
 def warm_up() -> None:
-    """Lay out a throwaway plot as the report's are laid out, once per process.
+    """Lay out a throwaway plot as the report's are laid out (a figure worker's start).
 
     The first plot loads plotly's template and the validators of the properties it sets; done
     in a figure worker while the run runs, the report's first plot does not wait for them.
