@@ -8,18 +8,16 @@ import textwrap
 from pathlib import Path
 
 import pandas as pd
+from conftest import reference_scenario
 
-from stewart_fmu.cosim.ssp import SSD_FILE
-from stewart_fmu.studies.catalogue import scenario_names, scenario_xml
+from stewart_fmu.studies.catalogue import scenario_names
 from stewart_fmu.trajectories import TRAJECTORIES
 
 
 def test_compare_writes_every_run_its_plots_and_the_comparison(tmp_path: Path, fmu_dir: Path) -> None:
     scenarios, out = tmp_path / "scenarios", tmp_path / "out"
     for name in scenario_names():
-        trajectory, controller = name.rsplit("_", 1)
-        (scenarios / name).mkdir(parents=True)
-        (scenarios / name / SSD_FILE).write_text(scenario_xml(trajectory, controller, fmu_folder=str(fmu_dir)))
+        reference_scenario(scenarios, *name.rsplit("_", 1), fmu_dir)
     # In a fresh process, which has no thread before its first run: its figure workers start.
     options = ["--scenarios", str(scenarios), "--out", str(out), "--stop-time", "0.3", "--no-movies", "--no-progress"]
     code = f"from stewart_fmu.cli import main\nraise SystemExit(main({['compare', *options]!r}))"

@@ -10,10 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import reference_scenario
 
 from stewart_fmu.cosim.figure_workers import FORKS, FigureWorkers
-from stewart_fmu.cosim.ssp import SSD_FILE
-from stewart_fmu.studies.catalogue import scenario_xml
 
 WORK = textwrap.dedent(
     """
@@ -172,9 +171,7 @@ def test_an_exception_in_the_block_wins_over_the_works_errors_and_the_work_is_st
 def test_a_run_command_leaves_its_figures_and_report_to_the_workers_unless_it_is_long(
     tmp_path: Path, fmu_dir: Path, cap: int | None, drawn_here: list[str]
 ) -> None:
-    folder, out = tmp_path / "circle_pid", tmp_path / "out"
-    folder.mkdir()
-    (folder / SSD_FILE).write_text(scenario_xml("circle", "pid", fmu_folder=str(fmu_dir)))
+    folder, out = reference_scenario(tmp_path, "circle", "pid", fmu_dir), tmp_path / "out"
     code = textwrap.dedent(
         f"""
         import sys
