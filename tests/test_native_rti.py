@@ -10,6 +10,8 @@ so the pieces are also compared one by one on the same arrays.
 from __future__ import annotations
 
 import copy
+import platform
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -151,3 +153,30 @@ def test_a_declaration_the_c_cannot_take_is_refused_with_a_reason(
     library = compile_rti(rti_cache)
     with pytest.raises(ValueError, match="cost terms"):
         NativeRti(library, controller.problem)
+
+
+def _processor_has_avx() -> bool:
+    cpuinfo = Path("/proc/cpuinfo")
+    lines = cpuinfo.read_text().splitlines() if cpuinfo.is_file() else []
+    return any(line.startswith("flags") and "avx" in line.split(":", 1)[-1].split() for line in lines)
+
+
+def test_the_avx_copy_of_the_generated_functions_gives_the_portable_bits(
+    nmpc_functions: NmpcFunctions, rti_cache: Path
+) -> None:
+    """A loop through every generated function (a first step's exact sensitivities, the soft bound's
+    full QP), on the copy the C picks here (AVX, on x86-64 Linux with AVX) and on the portable one."""
+    runs, copies = [], []
+    for avx in (True, False):
+        controller = Nmpc(
+            NmpcSettings(x_max=0.03),
+            functions=nmpc_functions,
+            solver=lambda f, p, avx=avx: NativeRealTimeIteration(f, p, rti_cache, avx=avx),
+        )
+        runs.append(nmpc_closed_loop(controller, "circle", 200, prepare=True, prepare_next=True))
+        copies.append(controller.solver.uses_avx)
+        assert np.bincount(controller.solver.qp.stages, minlength=4)[3] >= 10  # the full QP answered
+    on_avx = _processor_has_avx() and sys.platform == "linux" and platform.machine() == "x86_64"
+    assert copies == [on_avx, False]
+    for name in ("forces", "poses", "status"):
+        assert np.array_equal(runs[0][name], runs[1][name]), f"{name} differ between the two copies"

@@ -19,6 +19,7 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +32,8 @@ from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, comp
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import NOMINAL_STEP_S
 from stewart_fmu.model.platform import MAX_ABS_PITCH_RAD
+from stewart_fmu.native.avx_copy import HEADER as AVX_HEADER
+from stewart_fmu.native.avx_copy import avx_copy_name, write_avx_copy
 from stewart_fmu.native.daqp import daqp_sources
 from stewart_fmu.native.descriptions import build_description, model_description_2, model_description_3
 from stewart_fmu.native.numpy_tables import ziggurat_tables_header
@@ -66,11 +69,19 @@ class Variant:
         return self.twin.functions is not None
 
     @property
+    def generated_files(self) -> tuple[str, ...]:
+        """The C files the build writes (CasADi's, and its AVX copy where the twin has one)."""
+        if not self.has_functions:
+            return ()
+        generated = f"{self.generated}.c"
+        return (generated, avx_copy_name(Path(generated))) if self.twin.avx_copy else (generated,)
+
+    @property
     def sources(self) -> tuple[str, ...]:
         """The C files a tool compiles (the headers beside them)."""
         platform = ("platform.c",) if self.twin.platform else ()
         noise = ("noise.c",) if self.twin.noise else ()
-        generated = (f"{self.generated}.c",) if self.has_functions else ()
+        generated = self.generated_files
         more = tuple(f"{stem}.c" for stem in self.twin.sources)
         return (self.layer, "core.c", *platform, *noise, f"{self.twin.model}_model.c", *more, *generated)
 
@@ -80,7 +91,8 @@ class Variant:
         platform = ("platform.h",) if self.twin.platform else ()
         noise = ("noise.h",) if self.twin.noise else ()
         more = tuple(f"{stem}.h" for stem in self.twin.sources)
-        return ("core.h", "model.h", *platform, *noise, f"{self.twin.model}_model.h", *more)
+        avx = (AVX_HEADER,) if self.twin.avx_copy else ()
+        return ("core.h", "model.h", *platform, *noise, f"{self.twin.model}_model.h", *more, *avx)
 
     @property
     def fmi3(self) -> bool:
@@ -107,11 +119,12 @@ MODEL_IDENTIFIER_3 = "StewartPlatformNative3"
 """... and its FMI 3.0 variant."""
 
 
-def _compiled_model(compiler: str, source: Path, shared: bool) -> Path:
+def _compiled_model(compiler: str, source: Path, shared: bool, headers: Sequence[Path] = ()) -> Path:
     """The generated functions compiled to an object file, cached by the source's hash (gcc takes half a minute).
 
     ``shared``: the object the PythonFMU twin's library is made of (its symbols are then hidden
-    by the link's version script instead).
+    by the link's version script instead). ``headers``: the files ``source`` includes (part of
+    the cache key).
     """
     if shared and compiler != WINDOWS_COMPILER:
         try:
@@ -122,7 +135,7 @@ def _compiled_model(compiler: str, source: Path, shared: bool) -> Path:
     stem = f"{source.stem}_hidden_{Path(compiler).name}"
     flags = ["-O2", *position_independent, *HIDDEN, "-c"]
     try:
-        return compile_cached(compiler, flags, source, CACHE_DIR, stem, ".o")[0]
+        return compile_cached(compiler, flags, source, CACHE_DIR, stem, ".o", headers=headers)[0]
     except CompileError as error:
         raise RuntimeError(f"the model: {error}") from None
 
@@ -137,9 +150,13 @@ def _link(compiler: str, sources: Path, variant: Variant, files: list[str], libr
     # -O3: gcc vectorises the loops of DAQP's factorisations and the NMPC's condensing there (a fifth
     # fewer instructions a bounded NMPC step than -O2, the same bits; docs/benchmarks.md)
     command = [compiler, "-O3", "-shared", *([] if windows else ["-fPIC"]), *HIDDEN, f"-I{headers}", f"-I{sources}"]
-    command += [str(sources / name) for name in files if name != f"{variant.generated}.c"]
+    command += [str(sources / name) for name in files if name not in variant.generated_files]
     if variant.has_functions:
         command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c", variant.twin.shared_object))]
+    if variant.twin.avx_copy:  # (its own object, at -O2 as every unshared model's)
+        generated = sources / f"{variant.generated}.c"
+        copy = sources / avx_copy_name(generated)
+        command += [str(_compiled_model(compiler, copy, False, [generated, sources / AVX_HEADER]))]
     if not windows:
         script = library.parent / "exports.map"
         script.parent.mkdir(parents=True, exist_ok=True)
@@ -289,12 +306,14 @@ def build_native(python_fmu: Path, destination: Path, model_identifier: str = MO
                 generator.add(function)
             generator.generate(f"{sources}/")
             digest.update((sources / f"{variant.generated}.c").read_bytes())
+            if twin.avx_copy:
+                digest.update(write_avx_copy(sources / f"{variant.generated}.c", f"{twin.model}_").read_bytes())
         if twin.noise:
             tables = ziggurat_tables_header()
             digest.update(tables.encode())
             (sources / "ziggurat_tables.h").write_text(tables)
         for name in (*variant.sources, *variant.headers):
-            if name != f"{variant.generated}.c":
+            if name not in variant.generated_files:
                 text = (HERE / name).read_text()
                 digest.update(text.encode())
                 (sources / name).write_text(text)

@@ -11,6 +11,7 @@
 
 #include "api.h" /* DAQP's (its include folder, or beside this file in an FMU's sources) */
 
+#include "generated_avx.h"
 #include "nmpc_functions.h"
 
 #define N_X RTI_STATE
@@ -19,6 +20,27 @@
 
 typedef int (*Generated)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 typedef int (*GeneratedWork)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+
+/* The generated functions the solver calls: one copy or the other (generated_avx.h), the same bits. */
+typedef struct {
+    Generated stage, exact_stage, interval, legs, lq_matrix, lq_vector, lq_forward, hold;
+} GeneratedSet;
+
+static const GeneratedSet PORTABLE = {nmpc_stage,     nmpc_exact_stage,  nmpc_interval,   nmpc_legs,
+                                      nmpc_lq_matrix, nmpc_lq_vector,    nmpc_lq_forward, nmpc_hold};
+#if GENERATED_AVX_COPY
+int nmpc_avx_stage(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+int nmpc_avx_exact_stage(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+int nmpc_avx_interval(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+int nmpc_avx_legs(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+int nmpc_avx_lq_matrix(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+int nmpc_avx_lq_vector(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+int nmpc_avx_lq_forward(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+int nmpc_avx_hold(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+static const GeneratedSet WITH_AVX = {nmpc_avx_stage,     nmpc_avx_exact_stage, nmpc_avx_interval,
+                                      nmpc_avx_legs,      nmpc_avx_lq_matrix,   nmpc_avx_lq_vector,
+                                      nmpc_avx_lq_forward, nmpc_avx_hold};
+#endif
 
 /* A bound's rows over the horizon, E U + offset within [lower, upper] (rows x nu, row-major). */
 typedef struct {
@@ -34,7 +56,8 @@ struct RtiSolver {
     RtiBound *bounds;
     double *tables; /* every copied matrix and vector of the declaration */
     double force_low[N_U], force_high[N_U];
-    /* the generated functions' work */
+    /* the generated functions (the copy for this processor) and their work */
+    const GeneratedSet *generated;
     const casadi_real **arg;
     casadi_real **res;
     casadi_int *iw;
@@ -241,6 +264,7 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     s = calloc(1, sizeof *s);
     if (!s) return NULL;
     s->n = n;
+    rti_use_avx(s, 1);
     s->nu = nu = N_U * n;
     s->h = problem->sample_time;
     s->n_params = problem->n_params;
@@ -335,6 +359,19 @@ no_memory:
     return NULL;
 }
 
+int rti_use_avx(RtiSolver *s, int avx) {
+#if GENERATED_AVX_COPY
+    if (avx && PROCESSOR_HAS_AVX()) {
+        s->generated = &WITH_AVX;
+        return 1;
+    }
+#else
+    (void)avx;
+#endif
+    s->generated = &PORTABLE;
+    return 0;
+}
+
 void rti_free(RtiSolver *s) {
     int k;
     if (!s) return;
@@ -394,7 +431,7 @@ void rti_linearise(RtiSolver *s, int count, const int *which, const double *stat
         const double *in[4] = {states + N_X * j, u, s->params, &s->h};
         double *out[3] = {ends + N_X * j, a, b};
         driven(plan + N_U * j, disturbance, u);
-        call(s, exact ? nmpc_exact_stage : nmpc_stage, in, 4, out, 3);
+        call(s, exact ? s->generated->exact_stage : s->generated->stage, in, 4, out, 3);
         from_columns(model_a + N_X * N_X * j, a, N_X, N_X);
         from_columns(model_b + N_X * N_U * j, b, N_X, N_U);
     }
@@ -409,7 +446,7 @@ void rti_ends(RtiSolver *s, int count, const int *which, const double *states, c
         const double *in[4] = {states + N_X * j, u, s->params, &s->h};
         double *out[1] = {ends + N_X * j};
         driven(plan + N_U * j, disturbance, u);
-        call(s, nmpc_interval, in, 4, out, 1);
+        call(s, s->generated->interval, in, 4, out, 1);
     }
 }
 
@@ -419,7 +456,7 @@ void rti_legs(RtiSolver *s, const double *node_states, double *lengths, double *
     for (j = 0; j < s->n; ++j) {
         const double *in[2] = {node_states + N_X * j, s->params};
         double *out[2] = {lengths + N_U * j, jacobian};
-        call(s, nmpc_legs, in, 2, out, 2);
+        call(s, s->generated->legs, in, 2, out, 2);
         from_columns(jacobians + N_U * N_U * j, jacobian, N_U, N_U);
     }
 }
@@ -427,21 +464,21 @@ void rti_legs(RtiSolver *s, const double *node_states, double *lengths, double *
 void rti_interval(RtiSolver *s, const double *x, const double *u, double *x_next) {
     const double *in[4] = {x, u, s->params, &s->h};
     double *out[1] = {x_next};
-    call(s, nmpc_interval, in, 4, out, 1);
+    call(s, s->generated->interval, in, 4, out, 1);
 }
 
 void rti_leg(RtiSolver *s, const double *x, double *lengths, double *jacobian) {
     double columns[N_U * N_U];
     const double *in[2] = {x, s->params};
     double *out[2] = {lengths, columns};
-    call(s, nmpc_legs, in, 2, out, 2);
+    call(s, s->generated->legs, in, 2, out, 2);
     from_columns(jacobian, columns, N_U, N_U);
 }
 
 void rti_hold(RtiSolver *s, const double *pose, const double *rate, const double *acceleration, double *force) {
     const double *in[4] = {pose, rate, acceleration, s->params};
     double *out[1] = {force};
-    call(s, nmpc_hold, in, 4, out, 1);
+    call(s, s->generated->hold, in, 4, out, 1);
 }
 
 void rti_force_range(const RtiSolver *s, double *low, double *high) {
@@ -456,7 +493,7 @@ void rti_rollout(RtiSolver *s, const double *x0, const double *plan, const doubl
         const double *in[4] = {j ? states + N_X * (j - 1) : x0, u, s->params, &s->h};
         double *out[1] = {states + N_X * j};
         driven(plan + N_U * j, disturbance, u);
-        call(s, nmpc_interval, in, 4, out, 1);
+        call(s, s->generated->interval, in, 4, out, 1);
     }
 }
 
@@ -476,7 +513,7 @@ static void matrix_stage(RtiSolver *s, const double *value, const double *a_rows
     double *out[3] = {previous, gain, inverse};
     to_columns(a, a_rows, N_X, N_X);
     to_columns(b, b_rows, N_X, N_U);
-    call(s, nmpc_lq_matrix, in, 4, out, 3);
+    call(s, s->generated->lq_matrix, in, 4, out, 3);
 }
 
 void rti_riccati_matrices(RtiSolver *s, const double *terminal, const double *a_rest, const double *b_rest,
@@ -542,7 +579,7 @@ static void minimise_unbounded(RtiSolver *s, const RtiStep *step, double *forces
             memcpy(reference, step->target + N_X * (j - 1), sizeof reference);
         else
             memset(reference, 0, sizeof reference); /* (no state cost at the measured node) */
-        call(s, nmpc_lq_vector, in, 10, out, 2);
+        call(s, s->generated->lq_vector, in, 10, out, 2);
         memcpy(linear, previous_linear, sizeof linear);
     }
     /* forward */
@@ -557,7 +594,7 @@ static void minimise_unbounded(RtiSolver *s, const RtiStep *step, double *forces
             memcpy(gain, first_gain, sizeof gain);
         to_columns(a, step->model_a + N_X * N_X * j, N_X, N_X);
         to_columns(b, step->model_b + N_X * N_U * j, N_X, N_U);
-        call(s, nmpc_lq_forward, in, 6, out, 2);
+        call(s, s->generated->lq_forward, in, 6, out, 2);
         memcpy(z, z_next, sizeof z);
         memcpy(predicted + N_X * j, z, sizeof(double) * N_X);
     }

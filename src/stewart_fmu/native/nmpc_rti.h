@@ -59,6 +59,9 @@ typedef struct RtiSolver RtiSolver;
 /* A solver for the problem, or NULL (no memory, or a declaration it cannot take: message says why). */
 RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size);
 void rti_free(RtiSolver *solver);
+/* Call the generated functions' AVX copy (avx = 1, where it is built and the processor has AVX: what
+   rti_new chooses) or the portable one (avx = 0); whether the AVX copy is now called. The same bits. */
+int rti_use_avx(RtiSolver *solver, int avx);
 
 /* End states and transition matrices of the `count` intervals `which` at `states` ((N + 1) x 12) and
    `plan` (N x 6), driven by the forces plus `disturbance` (6, N); `exact`: RK4's own sensitivities. */

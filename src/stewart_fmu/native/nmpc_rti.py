@@ -25,6 +25,8 @@ from stewart_fmu.control.rti import RealTimeIteration
 from stewart_fmu.control.shooting import next_fresh
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached, compile_object, generate_c
+from stewart_fmu.native.avx_copy import HEADER as AVX_HEADER
+from stewart_fmu.native.avx_copy import write_avx_copy
 from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
 from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
 
@@ -49,25 +51,27 @@ def _check_dense(functions: NmpcFunctions) -> None:
             raise ValueError(f"{function.name()} has a sparse output; the C reads dense ones")
 
 
-def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, list[Path]]:
-    """Write the C of the real-time iteration into ``folder``: the generated functions and the glue's C files.
+def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, Path, list[Path]]:
+    """Write the real-time iteration's C into ``folder``: generated functions, their AVX copy, the glue's C files.
 
     The generated C is that of every NMPC function (:meth:`NmpcFunctions.all`), the same file
     the NMPC FMU's library compiles, so the two share one object.
     """
     _check_dense(functions)
     generated = generate_c(functions.all(), folder, LIBRARY_NAME, header=True)
-    for name in RTI_SOURCES:
+    for name in (*RTI_SOURCES, AVX_HEADER):
         (folder / name).write_text((HERE / name).read_text())
-    return generated, [folder / name for name in RTI_SOURCES if name.endswith(".c")]
+    copy = write_avx_copy(generated, "nmpc_")  # (every function is named nmpc_<field>)
+    return generated, copy, [folder / name for name in RTI_SOURCES if name.endswith(".c")]
 
 
 def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = None) -> Path:
     """The real-time iteration as a shared library in ``cache_dir`` (compiled once per content).
 
     ``functions``: symbolic ones to generate C from (built when omitted; loaded ones cannot be).
-    The generated functions are the object the NMPC FMU's library is made of (-O1); the glue and
-    DAQP are compiled at -O3 (DAQP runs half as fast at -O1: docs/benchmarks.md).
+    The generated functions are the object the NMPC FMU's library is made of (-O1), their AVX
+    copy is compiled at -O2 as the FMU's is; the glue and DAQP at -O3 (DAQP runs half as fast at
+    -O1: docs/benchmarks.md).
 
     Raises
     ------
@@ -82,8 +86,12 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
         raise CompileError("no C compiler (gcc) found")
     daqp = daqp_sources(cache_dir)
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_rti_") as temp:
-        generated, (glue, *more) = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
+        generated, copy, (glue, *more) = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
         model = compile_object(compiler, generated, cache_dir)
+        headers = [generated, generated.with_name(AVX_HEADER)]
+        model_avx, _ = compile_cached(
+            compiler, ["-O2", "-fPIC", "-c"], copy, cache_dir, copy.stem, ".o", headers=headers
+        )
         # (the glue includes the generated header from its own folder: no temporary path in the
         # flags, which are part of the cache key)
         flags = ["-O3", "-shared", "-fPIC", *(f"-I{folder}" for folder in daqp.include_folders)]
@@ -94,9 +102,10 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
             cache_dir,
             f"nmpc_rti_daqp{DAQP_VERSION.replace('.', '_')}",
             ".so",
-            also=[*more, *daqp.sources, model],
+            also=[*more, *daqp.sources, model, model_avx],
             headers=[
                 *(c.with_suffix(".h") for c in (glue, *more, generated)),
+                generated.with_name(AVX_HEADER),
                 *sorted(daqp.include_folders[1].glob("*.h")),
             ],
         )
@@ -167,6 +176,7 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     library.rti_new.restype = pointer
     library.rti_new.argtypes = [ctypes.POINTER(CProblem), ctypes.c_char_p, ctypes.c_size_t]
     library.rti_free.argtypes = [pointer]
+    library.rti_use_avx.argtypes = [pointer, ctypes.c_int]
     library.rti_linearise.argtypes = [pointer, ctypes.c_int, integers, *[DOUBLES] * 3, ctypes.c_int, *[DOUBLES] * 3]
     library.rti_ends.argtypes = [pointer, ctypes.c_int, integers, *[DOUBLES] * 4]
     library.rti_legs.argtypes = [pointer, *[DOUBLES] * 3]
@@ -277,6 +287,14 @@ class NativeRti:
     def solver(self) -> int:
         """The C solver's address (for the other C functions of the library that take it)."""
         return self._solver
+
+    def use_avx(self, avx: bool) -> bool:
+        """Call the generated functions' AVX copy (where there is one, as the solver starts) or the portable ones.
+
+        Returns whether the AVX copy is called now: False where it was not built or the
+        processor has no AVX. Both give the same bits.
+        """
+        return bool(self.library.rti_use_avx(self._solver, int(avx)))
 
     @staticmethod
     def _indices(which: np.ndarray) -> ctypes.Array:
@@ -458,15 +476,23 @@ class NativeRealTimeIteration(RealTimeIteration):
         Weights, bounds, horizon and the model's parameters.
     cache_dir : Path
         Where the compiled library is kept.
+    avx : bool
+        Whether the C calls the generated functions' AVX copy where there is one (the default, as
+        the FMU does) or the portable ones: the same bits either way.
 
     """
 
-    def __init__(self, functions: NmpcFunctions, problem: NmpcProblem, cache_dir: Path = CACHE_DIR) -> None:
+    def __init__(
+        self, functions: NmpcFunctions, problem: NmpcProblem, cache_dir: Path = CACHE_DIR, avx: bool = True
+    ) -> None:
         self._library = compile_rti(cache_dir)
+        self._avx = avx
         self._make(problem)
 
     def _make(self, problem: NmpcProblem) -> None:
         native = NativeRti(self._library, problem)
+        self.uses_avx = native.use_avx(self._avx)
+        """Whether the C calls the AVX copy of the generated functions."""
         self.shooting = NativeShooting(native, problem)
         self.qp = NativeStagedQp(native, problem)
 
