@@ -164,8 +164,9 @@ def _processor_has_avx() -> bool:
 def test_the_avx_copy_of_the_generated_functions_gives_the_portable_bits(
     nmpc_functions: NmpcFunctions, rti_cache: Path
 ) -> None:
-    """A loop through every generated function (a first step's exact sensitivities, the soft bound's
-    full QP), on the copy the C picks here (AVX, on x86-64 Linux with AVX) and on the portable one."""
+    """The generated functions on the copy the C picks here (AVX, on x86-64 Linux with AVX) and on the
+    portable one: a loop through the shooting's and the Riccati recursion's (a first step's exact
+    sensitivities, the soft bound's full QP), then the hold forces along the loop's poses."""
     runs, copies = [], []
     for avx in (True, False):
         controller = Nmpc(
@@ -180,3 +181,12 @@ def test_the_avx_copy_of_the_generated_functions_gives_the_portable_bits(
     assert copies == [on_avx, False]
     for name in ("forces", "poses", "status"):
         assert np.array_equal(runs[0][name], runs[1][name]), f"{name} differ between the two copies"
+    native = controller.solver.shooting.native
+    poses = runs[0]["poses"]
+    rates, accelerations = np.gradient(poses, 0.01, axis=0), np.gradient(np.gradient(poses, 0.01, axis=0), 0.01, axis=0)
+    holds = []
+    for avx in (True, False):
+        assert native.use_avx(avx) == (avx and on_avx)
+        holds.append(np.array([native.hold(*point) for point in zip(poses, rates, accelerations, strict=True)]))
+    assert np.all(np.isfinite(holds[0])) and np.abs(holds[0]).max() > 1.0  # (forces that hold the platform up)
+    assert np.array_equal(holds[0], holds[1]), "hold forces differ between the two copies"

@@ -180,6 +180,7 @@ def _bind(library: ctypes.CDLL) -> ctypes.CDLL:
     library.rti_linearise.argtypes = [pointer, ctypes.c_int, integers, *[DOUBLES] * 3, ctypes.c_int, *[DOUBLES] * 3]
     library.rti_ends.argtypes = [pointer, ctypes.c_int, integers, *[DOUBLES] * 4]
     library.rti_legs.argtypes = [pointer, *[DOUBLES] * 3]
+    library.rti_hold.argtypes = [pointer, *[DOUBLES] * 4]
     library.rti_rollout.argtypes = [pointer, *[DOUBLES] * 4]
     library.rti_riccati_matrices.argtypes = [pointer, *[DOUBLES] * 6]
     library.rti_solve.argtypes = [
@@ -335,6 +336,13 @@ class NativeRti:
         states = c_array(node_states)
         self.library.rti_legs(self._solver, pointer(states), pointer(lengths), pointer(jacobians))
         return lengths, jacobians
+
+    def hold(self, pose: np.ndarray, rate: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
+        """The leg forces (6, N) that give ``acceleration`` at ``pose`` and ``rate`` (6 each: m and rad, and rates)."""
+        force = np.empty(6)
+        arrays = [c_array(values) for values in (pose, rate, acceleration)]
+        self.library.rti_hold(self._solver, *(pointer(a) for a in arrays), pointer(force))
+        return force
 
     def rollout(self, x0: np.ndarray, plan: np.ndarray, disturbance: np.ndarray) -> np.ndarray:
         """The states (N, 12) of the intervals from ``x0`` under ``plan`` (N, 6)."""
