@@ -13,8 +13,12 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from stewart_fmu.model.compiled import compile_cached
+
 HEADER = "generated_avx.h"
 """The hand-written header that says where the copy exists and how the processor is asked."""
+FLAGS = ("-O2", "-fvisibility=hidden", "-DCASADI_SYMBOL_EXPORT=", "-c")
+"""How the copy is compiled (-O2: a tenth faster than -O1 for AVX code; its names stay in its library)."""
 _EXPORTED = re.compile(r"^CASADI_SYMBOL_EXPORT [^(]*?\b(\w+)\(", re.MULTILINE)
 
 
@@ -56,3 +60,16 @@ def write_avx_copy(generated: Path, prefix: str) -> Path:
     path = generated.with_name(avx_copy_name(generated))
     path.write_text("\n".join(lines))
     return path
+
+
+def compiled_avx_copy(compiler: str, copy: Path, cache_dir: Path, position_independent: bool = True) -> Path:
+    """The AVX copy ``copy`` (beside its generated C and :data:`HEADER`) compiled to a cached object.
+
+    The NMPC FMU's library and the real-time iteration's (:mod:`stewart_fmu.native.nmpc_rti`)
+    share the object: its key is the copy, the C it includes and the flags. Raises
+    :class:`~stewart_fmu.model.compiled.CompileError`.
+    """
+    generated = copy.with_name(copy.name.removesuffix("_avx.c") + ".c")
+    flags = [FLAGS[0], *(["-fPIC"] if position_independent else []), *FLAGS[1:]]
+    stem = f"{copy.stem}_{Path(compiler).name}"
+    return compile_cached(compiler, flags, copy, cache_dir, stem, ".o", headers=[generated, copy.with_name(HEADER)])[0]

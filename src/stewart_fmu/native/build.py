@@ -19,7 +19,6 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +32,7 @@ from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.model.plant import NOMINAL_STEP_S
 from stewart_fmu.model.platform import MAX_ABS_PITCH_RAD
 from stewart_fmu.native.avx_copy import HEADER as AVX_HEADER
-from stewart_fmu.native.avx_copy import avx_copy_name, write_avx_copy
+from stewart_fmu.native.avx_copy import avx_copy_name, compiled_avx_copy, write_avx_copy
 from stewart_fmu.native.daqp import daqp_sources
 from stewart_fmu.native.descriptions import build_description, model_description_2, model_description_3
 from stewart_fmu.native.numpy_tables import ziggurat_tables_header
@@ -119,12 +118,11 @@ MODEL_IDENTIFIER_3 = "StewartPlatformNative3"
 """... and its FMI 3.0 variant."""
 
 
-def _compiled_model(compiler: str, source: Path, shared: bool, headers: Sequence[Path] = ()) -> Path:
+def _compiled_model(compiler: str, source: Path, shared: bool) -> Path:
     """The generated functions compiled to an object file, cached by the source's hash (gcc takes half a minute).
 
     ``shared``: the object the PythonFMU twin's library is made of (its symbols are then hidden
-    by the link's version script instead). ``headers``: the files ``source`` includes (part of
-    the cache key).
+    by the link's version script instead).
     """
     if shared and compiler != WINDOWS_COMPILER:
         try:
@@ -135,7 +133,7 @@ def _compiled_model(compiler: str, source: Path, shared: bool, headers: Sequence
     stem = f"{source.stem}_hidden_{Path(compiler).name}"
     flags = ["-O2", *position_independent, *HIDDEN, "-c"]
     try:
-        return compile_cached(compiler, flags, source, CACHE_DIR, stem, ".o", headers=headers)[0]
+        return compile_cached(compiler, flags, source, CACHE_DIR, stem, ".o")[0]
     except CompileError as error:
         raise RuntimeError(f"the model: {error}") from None
 
@@ -153,10 +151,12 @@ def _link(compiler: str, sources: Path, variant: Variant, files: list[str], libr
     command += [str(sources / name) for name in files if name not in variant.generated_files]
     if variant.has_functions:
         command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c", variant.twin.shared_object))]
-    if variant.twin.avx_copy:  # (its own object, at -O2 as every unshared model's)
-        generated = sources / f"{variant.generated}.c"
-        copy = sources / avx_copy_name(generated)
-        command += [str(_compiled_model(compiler, copy, False, [generated, sources / AVX_HEADER]))]
+    if variant.twin.avx_copy:
+        copy = sources / avx_copy_name(sources / f"{variant.generated}.c")
+        try:
+            command += [str(compiled_avx_copy(compiler, copy, CACHE_DIR, position_independent=not windows))]
+        except CompileError as error:
+            raise RuntimeError(f"the model's AVX copy: {error}") from None
     if not windows:
         script = library.parent / "exports.map"
         script.parent.mkdir(parents=True, exist_ok=True)

@@ -26,7 +26,7 @@ from stewart_fmu.control.shooting import next_fresh
 from stewart_fmu.control.staged_qp import QpAnswer
 from stewart_fmu.model.compiled import CACHE_DIR, CompileError, c_compiler, compile_cached, compile_object, generate_c
 from stewart_fmu.native.avx_copy import HEADER as AVX_HEADER
-from stewart_fmu.native.avx_copy import write_avx_copy
+from stewart_fmu.native.avx_copy import compiled_avx_copy, write_avx_copy
 from stewart_fmu.native.c_arrays import DOUBLES, c_array, pointer
 from stewart_fmu.native.daqp import DAQP_VERSION, daqp_sources
 
@@ -69,9 +69,9 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
     """The real-time iteration as a shared library in ``cache_dir`` (compiled once per content).
 
     ``functions``: symbolic ones to generate C from (built when omitted; loaded ones cannot be).
-    The generated functions are the object the NMPC FMU's library is made of (-O1), their AVX
-    copy is compiled at -O2 as the FMU's is; the glue and DAQP at -O3 (DAQP runs half as fast at
-    -O1: docs/benchmarks.md).
+    The generated functions and their AVX copy are the objects the NMPC FMU's library is made of
+    (-O1 and -O2); the glue and DAQP are compiled at -O3 (DAQP runs half as fast at -O1:
+    docs/benchmarks.md).
 
     Raises
     ------
@@ -88,10 +88,7 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_rti_") as temp:
         generated, copy, (glue, *more) = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
         model = compile_object(compiler, generated, cache_dir)
-        headers = [generated, generated.with_name(AVX_HEADER)]
-        model_avx, _ = compile_cached(
-            compiler, ["-O2", "-fPIC", "-c"], copy, cache_dir, copy.stem, ".o", headers=headers
-        )
+        model_avx = compiled_avx_copy(compiler, copy, cache_dir)  # (the NMPC FMU's object too)
         # (the glue includes the generated header from its own folder: no temporary path in the
         # flags, which are part of the cache key)
         flags = ["-O3", "-shared", "-fPIC", *(f"-I{folder}" for folder in daqp.include_folders)]
