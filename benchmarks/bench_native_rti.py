@@ -7,6 +7,8 @@ ctypes). Everything else of the step (the estimator, the delay search, the previ
 Python in both, so the ratio is what the C saves of the whole step; the C's own share is timed
 apart on the step's QP. They run in turn, on the circle (tracking: the Riccati step) and with a
 soft workspace bound (the full QP), and print the medians, 99th percentiles and their ratios.
+Then the C's generated model functions per call, on their portable copy and on their AVX one
+(where the C has it) in turn.
 """
 
 from __future__ import annotations
@@ -103,35 +105,44 @@ def _pieces(python: Nmpc, c: Nmpc, library: object, rounds: int) -> dict[str, tu
     return pieces
 
 
-def _model_costs(c: Nmpc, rounds: int) -> dict[str, float]:
-    """The C's cost per call of the generated model functions (s), from calls over the whole horizon.
+def _model_costs(c: Nmpc, rounds: int) -> dict[str, dict[bool, float]]:
+    """The C's cost per call of the generated model functions (s), on each copy it has, from calls over the horizon.
 
     What a native step cannot go below: the feedback linearises one interval, the preparation
-    ``relinearise - 1`` more, the other intervals' end states and the Riccati stages.
+    ``relinearise - 1`` more, the other intervals' end states, the Riccati stages and the hold
+    forces. Keyed by function, then by the copy (True: the AVX one, where the C has it; False:
+    the portable one, timed in turn with it).
     """
     native, memory = c.solver.qp.native, copy.deepcopy(c.memory)
     n = c.settings.horizon
     intervals = c.solver.shooting.at_points(memory.plan, memory.states)
     every = np.arange(n)
     a_rest, b_rest = memory.model_a[1:], memory.model_b[1:]
-    return {
-        "nmpc_stage (frozen sensitivities)": median_wall_time(
-            lambda: native.linearise(intervals, memory, every, False, memory.disturbance), rounds
-        )
-        / n,
-        "nmpc_exact_stage (a first step's)": median_wall_time(
-            lambda: native.linearise(intervals, memory, every, True, memory.disturbance), rounds
-        )
-        / n,
-        "nmpc_interval (an end state)": median_wall_time(
-            lambda: native.ends(intervals, every, memory.disturbance), rounds
-        )
-        / n,
-        "nmpc_lq_matrix (a Riccati stage)": median_wall_time(
-            lambda: native.riccati_matrices(memory.terminal_weight, a_rest, b_rest), rounds
-        )
-        / (n - 1),
+    pose, rate = memory.states[1, :6], memory.states[1, 6:]
+    calls = {
+        "nmpc_stage (frozen sensitivities)": (
+            lambda: native.linearise(intervals, memory, every, False, memory.disturbance),
+            n,
+        ),
+        "nmpc_exact_stage (a first step's)": (
+            lambda: native.linearise(intervals, memory, every, True, memory.disturbance),
+            n,
+        ),
+        "nmpc_interval (an end state)": (lambda: native.ends(intervals, every, memory.disturbance), n),
+        "nmpc_lq_matrix (a Riccati stage)": (
+            lambda: native.riccati_matrices(memory.terminal_weight, a_rest, b_rest),
+            n - 1,
+        ),
+        "nmpc_hold (the preview's forces)": (lambda: native.hold(pose, rate, np.zeros(6)), 1),
     }
+    copies = [True, False] if native.use_avx(True) else [False]
+    costs: dict[str, dict[bool, float]] = {name: {} for name in calls}
+    for name, (call, count) in calls.items():
+        for avx in copies:
+            native.use_avx(avx)
+            costs[name][avx] = median_wall_time(call, rounds) / count
+    native.use_avx(True)
+    return costs
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -172,9 +183,12 @@ def main(argv: list[str] | None = None) -> None:
             for piece, (in_python, in_c) in _pieces(controllers["python"], controllers["c"], rti, 200).items():
                 ratio = in_python / in_c
                 print(f"    {piece:>32}: python {in_python * 1e3:.4f}  c {in_c * 1e3:.4f}  ratio {ratio:.1f} x")
-            print("  the generated model functions in the C (us per call):")
+            print("  the generated model functions in the C (us per call; the AVX copy where the C has one):")
             for function, cost in _model_costs(controllers["c"], 100).items():
-                print(f"    {function:>34}: {cost * 1e6:.1f}")
+                line = f"    {function:>34}: portable {cost[False] * 1e6:.1f}"
+                if True in cost:
+                    line += f"  AVX {cost[True] * 1e6:.1f}  portable / AVX {cost[False] / cost[True]:.2f} x"
+                print(line)
         python, c = (np.concatenate(times[n]) for n in solvers)
         ratio = np.median(python) / np.median(c)
         qp_ratio = np.median(solves["python"]) / np.median(solves["c"])
