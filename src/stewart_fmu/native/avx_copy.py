@@ -62,14 +62,14 @@ def write_avx_copy(generated: Path, prefix: str) -> Path:
     return path
 
 
-def compiled_avx_copy(compiler: str, copy: Path, cache_dir: Path, position_independent: bool = True) -> Path:
-    """The AVX copy ``copy`` (beside its generated C and :data:`HEADER`) compiled to a cached object.
+def compiled_avx_copy(compiler: str, generated: Path, cache_dir: Path, position_independent: bool = True) -> Path:
+    """The AVX copy of ``generated`` (written beside it with :data:`HEADER`) compiled to a cached object.
 
     The NMPC FMU's library and the real-time iteration's (:mod:`stewart_fmu.native.nmpc_rti`)
     share the object: its key is the copy, the C it includes and the flags. Raises
     :class:`~stewart_fmu.model.compiled.CompileError`.
     """
-    generated = copy.with_name(copy.name.removesuffix("_avx.c") + ".c")
+    copy = generated.with_name(avx_copy_name(generated))
     flags = [FLAGS[0], *(["-fPIC"] if position_independent else []), *FLAGS[1:]]
     stem = f"{copy.stem}_{Path(compiler).name}"
     return compile_cached(compiler, flags, copy, cache_dir, stem, ".o", headers=[generated, copy.with_name(HEADER)])[0]

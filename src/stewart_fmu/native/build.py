@@ -152,9 +152,9 @@ def _link(compiler: str, sources: Path, variant: Variant, files: list[str], libr
     if variant.has_functions:
         command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c", variant.twin.shared_object))]
     if variant.twin.avx_copy:
-        copy = sources / avx_copy_name(sources / f"{variant.generated}.c")
+        generated = sources / f"{variant.generated}.c"
         try:
-            command += [str(compiled_avx_copy(compiler, copy, CACHE_DIR, position_independent=not windows))]
+            command += [str(compiled_avx_copy(compiler, generated, CACHE_DIR, position_independent=not windows))]
         except CompileError as error:
             raise RuntimeError(f"the model's AVX copy: {error}") from None
     if not windows:

@@ -51,8 +51,8 @@ def _check_dense(functions: NmpcFunctions) -> None:
             raise ValueError(f"{function.name()} has a sparse output; the C reads dense ones")
 
 
-def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, Path, list[Path]]:
-    """Write the real-time iteration's C into ``folder``: generated functions, their AVX copy, the glue's C files.
+def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, list[Path]]:
+    """Write the real-time iteration's C into ``folder``: generated functions (and their AVX copy), the glue's C files.
 
     The generated C is that of every NMPC function (:meth:`NmpcFunctions.all`), the same file
     the NMPC FMU's library compiles, so the two share one object.
@@ -61,8 +61,8 @@ def generate_rti_sources(functions: NmpcFunctions, folder: Path) -> tuple[Path, 
     generated = generate_c(functions.all(), folder, LIBRARY_NAME, header=True)
     for name in (*RTI_SOURCES, AVX_HEADER):
         (folder / name).write_text((HERE / name).read_text())
-    copy = write_avx_copy(generated, "nmpc_")  # (every function is named nmpc_<field>)
-    return generated, copy, [folder / name for name in RTI_SOURCES if name.endswith(".c")]
+    write_avx_copy(generated, "nmpc_")  # (every function is named nmpc_<field>)
+    return generated, [folder / name for name in RTI_SOURCES if name.endswith(".c")]
 
 
 def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = None) -> Path:
@@ -86,9 +86,9 @@ def compile_rti(cache_dir: Path = CACHE_DIR, functions: NmpcFunctions | None = N
         raise CompileError("no C compiler (gcc) found")
     daqp = daqp_sources(cache_dir)
     with tempfile.TemporaryDirectory(prefix="stewart_fmu_rti_") as temp:
-        generated, copy, (glue, *more) = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
+        generated, (glue, *more) = generate_rti_sources(functions or NmpcFunctions.build(), Path(temp))
         model = compile_object(compiler, generated, cache_dir)
-        model_avx = compiled_avx_copy(compiler, copy, cache_dir)  # (the NMPC FMU's object too)
+        model_avx = compiled_avx_copy(compiler, generated, cache_dir)  # (the NMPC FMU's object too)
         # (the glue includes the generated header from its own folder: no temporary path in the
         # flags, which are part of the cache key)
         flags = ["-O3", "-shared", "-fPIC", *(f"-I{folder}" for folder in daqp.include_folders)]
