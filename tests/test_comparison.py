@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pandas as pd
@@ -21,7 +20,7 @@ def test_compare_writes_every_run_its_plots_and_the_comparison(tmp_path: Path, f
     # In a fresh process, which has no thread before its first run: its figure workers start.
     options = ["--scenarios", str(scenarios), "--out", str(out), "--stop-time", "0.3", "--no-movies", "--no-progress"]
     code = f"from stewart_fmu.cli import main\nraise SystemExit(main({['compare', *options]!r}))"
-    result = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=600)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     for name in scenario_names():
         for figure in ("tracking.png", "path_3d.png", "errors.png", "forces.png"):
