@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import subprocess
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -282,5 +283,14 @@ def built_from_sources(fmu: Path, tmp_path: Path) -> Path:
     shutil.rmtree(folder / "binaries")
     (tmp_path / "build").mkdir()
     # Debug: gcc -O0 compiles the generated model in seconds (-O2 takes about a minute), the same arithmetic.
-    build_platform_binary(folder.resolve(), tmp_path / "build", configuration="Debug")
+    # libm as the README tells a user: fmpy's CMake project links no library of its own.
+    options = {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}
+    build_platform_binary(folder.resolve(), tmp_path / "build", configuration="Debug", cmake_options=options)
     return folder
+
+
+def needed_libraries(binary: Path) -> set[str]:
+    """The shared libraries a binary loads (``ldd``), less the kernel's and the loader's."""
+    output = subprocess.run(["ldd", str(binary)], text=True, capture_output=True, check=True).stdout
+    libraries = {line.split()[0] for line in output.splitlines() if line.strip()}
+    return libraries - {"linux-vdso.so.1", "/lib64/ld-linux-x86-64.so.2"}

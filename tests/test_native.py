@@ -7,12 +7,13 @@ import shutil
 import subprocess
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import fmpy
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import Fmi3Host, built_from_sources, expect_fmi2_error, reference_scenario
+from conftest import Fmi3Host, built_from_sources, expect_fmi2_error, needed_libraries, reference_scenario
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -61,14 +62,7 @@ def test_native_fmu_is_valid_and_has_the_python_plants_interface(native: Path, f
 
 def test_native_binary_needs_only_libc_and_libm(native: Path, tmp_path: Path) -> None:
     folder = Path(fmpy.extract(str(native), unzipdir=str(tmp_path / "native")))
-    output = subprocess.run(
-        ["ldd", str(folder / "binaries" / "linux64" / "StewartPlatformNative.so")],
-        text=True,
-        capture_output=True,
-        check=True,
-    ).stdout
-    libraries = {line.split()[0] for line in output.splitlines() if line.strip()}
-    assert libraries - {"linux-vdso.so.1", "/lib64/ld-linux-x86-64.so.2"} == {"libm.so.6", "libc.so.6"}
+    assert needed_libraries(folder / "binaries" / "linux64" / "StewartPlatformNative.so") == {"libm.so.6", "libc.so.6"}
 
 
 @pytest.mark.parametrize("name", ["circle_osc_nmpc", "circle_osc_sine_nmpc"])
@@ -252,6 +246,9 @@ def test_fmi3_variant_is_valid_and_has_the_python_plants_variables(native3: Path
         "sources/fmi3_layer.c",
         "binaries/x86_64-linux/StewartPlatformNative3.so",
     } <= names
+    with zipfile.ZipFile(native3) as archive:  # (fmpy checked it against FMI 3.0's schema as it read it)
+        build = ElementTree.fromstring(archive.read("sources/buildDescription.xml"))
+    assert [library.get("name") for library in build.iter("Library")] == ["m"]  # the math library the C calls
 
 
 def test_fmi3_variant_replays_the_python_plants_closed_loop(tmp_path: Path, fmu_dir: Path, native3: Path) -> None:

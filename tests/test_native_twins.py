@@ -17,6 +17,7 @@ from conftest import (
     Fmi3Host,
     built_from_sources,
     expect_fmi2_error,
+    needed_libraries,
     reference_scenario,
     robustness_scenario,
     run_loop,
@@ -94,9 +95,7 @@ def test_every_native_binary_needs_only_libc_and_libm_and_exports_only_fmi(
 ) -> None:
     folder = Path(fmpy.extract(str(fmu_dir / f"{name}.fmu"), unzipdir=str(tmp_path / name)))
     binary = folder / "binaries" / VARIANTS[name].platform / f"{name}.so"
-    output = subprocess.run(["ldd", str(binary)], text=True, capture_output=True, check=True).stdout
-    libraries = {line.split()[0] for line in output.splitlines() if line.strip()}
-    assert libraries - {"linux-vdso.so.1", "/lib64/ld-linux-x86-64.so.2"} == {"libm.so.6", "libc.so.6"}
+    assert needed_libraries(binary) == {"libm.so.6", "libc.so.6"}
     symbols = subprocess.run(["nm", "-D", "--defined-only", str(binary)], text=True, capture_output=True, check=True)
     exported = [line.split()[-1] for line in symbols.stdout.splitlines()]
     prefix = "fmi3" if VARIANTS[name].fmi3 else "fmi2"
@@ -301,7 +300,8 @@ def test_the_command_line_runs_a_scenario_natively_and_refuses_it_for_an_ssd_rea
 @pytest.mark.parametrize("name", ["PIDNative", "TrajectoryNative3"])
 def test_a_twin_builds_from_its_sources_alone(name: str, fmu_dir: Path, tmp_path: Path) -> None:
     folder = built_from_sources(fmu_dir / f"{name}.fmu", tmp_path)
-    assert (folder / "binaries" / VARIANTS[name].platform / f"{name}.so").is_file()
+    # what the C loop host needs of it: the math library linked, so no process has to bring it
+    assert needed_libraries(folder / "binaries" / VARIANTS[name].platform / f"{name}.so") == {"libm.so.6", "libc.so.6"}
 
 
 LOOP_HOST = Path(__file__).parent / "c_host" / "loop_host.c"

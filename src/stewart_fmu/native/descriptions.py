@@ -119,4 +119,9 @@ def build_description(model_identifier: str, sources: Sequence[str]) -> bytes:
     files = ElementTree.SubElement(configuration, "SourceFileSet", language="C99")
     for name in sources:
         ElementTree.SubElement(files, "SourceFile", name=name)
+    # The model calls libm (sin, atan2, tanh ...), which is a library of its own on Linux: a build
+    # that does not link it makes a binary that loads only into a process that already has libm.
+    ElementTree.SubElement(
+        configuration, "Library", name="m", external="true", description="the C math library (link with -lm)"
+    )
     return _xml(root)
