@@ -2,9 +2,11 @@
 
 The prediction model is the Section 3 model itself (its own parameter vector). Each shooting
 interval is one RK4 step of the ODE. Its sensitivities are built without differentiating
-through the symbolic solve with ``M``: the residual ``R = J^T F - N - G - Q_f - M a`` is
-differentiated with the acceleration ``a`` held, so ``d q''/d(x, u) = M^-1 dR/d(x, u)`` (about 8
-ODE evaluations, where differentiating the RK4 step itself costs 100). The continuous Jacobian
+through the symbolic solve with the mass matrix, in the twist ``nu = E q'`` where the ODE solves
+(``M_nu nu' = A F - b``, ``q'' = g(q, q', nu')``): the residual ``R = A F - b - M_nu nu'`` is
+differentiated with ``nu'`` held, so ``d nu'/d(x, u) = M_nu^-1 dR/d(x, u)`` and ``d q''/d(x, u)``
+follows by the chain rule through ``g`` (about 8 ODE evaluations, where differentiating the RK4
+step itself costs 100; the same residual in ``q`` costs twice as much). The continuous Jacobian
 at the interval's start is turned into the interval's transition matrices by the fourth-order
 Taylor series, which is exactly RK4's transition for the frozen linearisation. The defects are
 exact (the nonlinear RK4 step), so the plan stays feasible; but the inexact Jacobian moves the
@@ -23,7 +25,8 @@ import casadi as ca
 
 from stewart_fmu.control import lq_steps
 from stewart_fmu.control.nmpc_problem import COST_TERMS
-from stewart_fmu.model.dynamics import dynamics_expressions
+from stewart_fmu.model.dynamics import DynamicsExpressions, dynamics_expressions
+from stewart_fmu.model.kinematics import euler_angle_rates
 from stewart_fmu.model.model import StewartModel, solve_spd
 
 LIBRARY_NAME = "nmpc_functions"
@@ -82,12 +85,7 @@ class NmpcFunctions:
 
         held = ca.SX.sym("a", 6)
         terms = dynamics_expressions(q, qd, p)
-        # M a as the momentum's (M q') derivative along a: M itself is costly to build and its
-        # derivatives more (docs/design.md).
-        inertial = ca.jtimes(ca.gradient(terms.kinetic, qd), qd, held)
-        residual = terms.leg_jacobian.T @ u - terms.coriolis - terms.gravity - terms.friction - inertial
-        d_residual = ca.jacobian(residual, ca.vertcat(x, u))
-        d_acceleration = ca.horzcat(*[solve_spd(terms.mass_matrix, d_residual[:, j]) for j in range(18)])
+        d_acceleration = _held_acceleration_jacobian(terms, q, ca.vertcat(x, u), u, held)
         continuous = ca.vertcat(ca.horzcat(ca.SX.zeros(6, 6), ca.SX.eye(6), ca.SX.zeros(6, 6)), d_acceleration)
         a_c, b_c = continuous[:, :12], continuous[:, 12:]
         # The ODE's Jacobian (exact where the held acceleration is the ODE's); common
@@ -115,12 +113,13 @@ class NmpcFunctions:
         legs = ca.Function("nmpc_legs", [x, p], [terms.leg_lengths, terms.leg_jacobian], ["x", "p"], ["L", "J"])
 
         qdd = ca.SX.sym("qdd", 6)
-        inertial = ca.jtimes(ca.gradient(terms.kinetic, qd), qd, qdd)  # M q'', as above
-        needed = inertial + terms.coriolis + terms.gravity + terms.friction
+        # A F = M_nu nu' + b in the twist, nu' = E q'' + E' q': J^T F = E^T A F with E invertible,
+        # so the same forces as solving J^T F = M q'' + N + G + Q_f, in two fifths fewer operations.
+        wrench = terms.twist_mass @ (terms.wrench_map @ qdd + terms.twist_rate) + terms.twist_bias
         hold = ca.Function(
             "nmpc_hold",
             [q, qd, qdd, p],
-            [ca.cse(ca.solve(terms.leg_jacobian.T, needed))],
+            [ca.cse(ca.solve(terms.leg_force_map, wrench))],
             ["q", "qd", "qdd", "p"],
             ["F"],
         )
@@ -139,6 +138,25 @@ class NmpcFunctions:
     def load(cls, library: str) -> NmpcFunctions:
         """Load the functions from a compiled library (RuntimeError if it cannot)."""
         return cls(*(ca.external(f"nmpc_{field.name}", library) for field in dataclasses.fields(cls)))
+
+
+def _held_acceleration_jacobian(
+    terms: DynamicsExpressions, q: ca.SX, arguments: ca.SX, force: ca.SX, acceleration: ca.SX
+) -> ca.SX:
+    """``d q''/d arguments`` (6 rows) where the ODE's acceleration is ``acceleration`` (``q''``).
+
+    The twist acceleration ``nu' = E q'' + E' q'`` is held while the residual ``A F - b - M_nu nu'``
+    is differentiated (``M_nu`` itself is never differentiated), then substituted.
+    """
+    twist_acceleration = ca.SX.sym("nu_dot", 6)
+    residual = terms.leg_force_map @ force - terms.twist_bias - terms.twist_mass @ twist_acceleration
+    d_residual = ca.jacobian(residual, arguments)
+    d_twist = ca.horzcat(*[solve_spd(terms.twist_mass, d_residual[:, j]) for j in range(arguments.numel())])
+    change = twist_acceleration - terms.twist_rate  # q'' = [change_v; E_w^-1 change_w]
+    in_q = ca.vertcat(change[0:3], euler_angle_rates(q, change[3:6]))
+    jacobian = ca.jacobian(in_q, arguments) + ca.jacobian(in_q, twist_acceleration) @ d_twist
+    held = terms.wrench_map @ acceleration + terms.twist_rate
+    return ca.substitute(jacobian, twist_acceleration, held)
 
 
 def _frozen_transition(a_c: ca.MX, b_c: ca.MX, h: ca.MX) -> tuple[ca.MX, ca.MX]:
