@@ -26,13 +26,13 @@ in reverse order).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import casadi as ca
 import numpy as np
 
 from stewart_fmu.control.nmpc_problem import FORCE_SIZE, STATE_SIZE, CostTerm
-from stewart_fmu.model.model import solve_spd
+from stewart_fmu.model.model import backward_substitution, cholesky_lower, forward_substitution
 
 STATE = STATE_SIZE
 FORCES = FORCE_SIZE
@@ -96,20 +96,39 @@ def backward_matrix_stage(terms: Sequence[CostTerm]) -> ca.Function:
     value_inputs = value @ inputs
     h_uu = cost_uu + inputs.T @ value_inputs
     h_zu = cost_zu + dynamics.T @ value_inputs
-    h_zz = cost_zz + dynamics.T @ value @ dynamics
-    # An unrolled Cholesky solve per column.
-    right = ca.horzcat(h_zu.T, ca.SX.eye(FORCES))
-    solved = ca.horzcat(*[solve_spd(h_uu, right[:, j]) for j in range(AUGMENTED + FORCES)])
-    gain, inverse = -solved[:, :AUGMENTED], solved[:, AUGMENTED:]
-    previous_value = h_zz + h_zu @ gain
-    previous_value = 0.5 * (previous_value + previous_value.T)  # symmetric to rounding
+    value_dynamics = value @ dynamics
+    # With h_uu = L L^T (unrolled Cholesky) and Y = L^-1 h_zu^T: K = -L^-T Y, and the value
+    # function before the stage h_zz - Y^T Y and H^-1 = Z^T Z (Z = L^-1) are symmetric by
+    # construction: one triangle computed, a third fewer operations than both.
+    lower = cholesky_lower(h_uu)
+    reduced = [forward_substitution(lower, h_zu[i, :].T) for i in range(AUGMENTED)]  # Y's columns
+    gain = -ca.horzcat(*[ca.vertcat(*backward_substitution(lower, column)) for column in reduced])
+    unit = [forward_substitution(lower, ca.SX.eye(FORCES)[:, j]) for j in range(FORCES)]  # Z's columns
+    previous_value = _symmetric_from_upper(
+        AUGMENTED,
+        lambda i, j: (
+            cost_zz[i, j]
+            + ca.dot(dynamics[:, i], value_dynamics[:, j])
+            - sum(reduced[i][k] * reduced[j][k] for k in range(FORCES))
+        ),
+    )
+    inverse = _symmetric_from_upper(FORCES, lambda i, j: sum(unit[i][k] * unit[j][k] for k in range(FORCES)))
     return ca.Function(
         "nmpc_lq_matrix",
         [value, a, b, weights],
-        ca.cse([previous_value, gain, 0.5 * (inverse + inverse.T)]),
+        ca.cse([previous_value, gain, inverse]),
         ["W", "A", "B", "w"],
         ["W_prev", "K", "H_inv"],
     )
+
+
+def _symmetric_from_upper(size: int, entry: Callable[[int, int], ca.SX]) -> ca.SX:
+    """The dense symmetric ``size x size`` matrix whose entry ``(i, j)``, ``i <= j``, is ``entry(i, j)``."""
+    matrix = ca.SX.zeros(size, size)
+    for i in range(size):
+        for j in range(i, size):
+            matrix[i, j] = matrix[j, i] = entry(i, j)
+    return matrix
 
 
 def backward_vector_stage(terms: Sequence[CostTerm]) -> ca.Function:

@@ -16,11 +16,11 @@ from stewart_fmu.model.kinematics import ParameterView, base_joints, euler_angle
 from stewart_fmu.model.parameters import PlatformParameters
 
 
-def solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
-    """Solve ``matrix x = rhs`` for a symmetric positive definite 6x6 matrix, unrolled.
+def cholesky_lower(matrix: ca.SX) -> list[list[ca.SX]]:
+    """The lower Cholesky factor ``L`` (``matrix = L L^T``) of a symmetric positive definite matrix, unrolled.
 
-    A symbolic Cholesky factorisation: a few hundred operations, no symbolic inverse, and far
-    cheaper to evaluate and differentiate than a general symbolic QR.
+    ``L[i][j]`` for ``j <= i`` (``None`` above the diagonal): a few hundred operations for 6x6,
+    no symbolic inverse, and far cheaper to evaluate and differentiate than a general symbolic QR.
     """
     n = matrix.shape[0]
     lower = [[None] * n for _ in range(n)]
@@ -29,13 +29,30 @@ def solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
         lower[j][j] = ca.sqrt(diagonal)
         for i in range(j + 1, n):
             lower[i][j] = (matrix[i, j] - sum(lower[i][k] * lower[j][k] for k in range(j))) / lower[j][j]
-    forward = [None] * n
-    for i in range(n):
+    return lower
+
+
+def forward_substitution(lower: list[list[ca.SX]], rhs: ca.SX) -> list[ca.SX]:
+    """``L^-1 rhs`` for a factor of :func:`cholesky_lower`, entry by entry."""
+    forward = [None] * len(lower)
+    for i in range(len(lower)):
         forward[i] = (rhs[i] - sum(lower[i][k] * forward[k] for k in range(i))) / lower[i][i]
+    return forward
+
+
+def backward_substitution(lower: list[list[ca.SX]], rhs: list[ca.SX]) -> list[ca.SX]:
+    """``L^-T rhs`` for a factor of :func:`cholesky_lower`, entry by entry."""
+    n = len(lower)
     solution = [None] * n
     for i in reversed(range(n)):
-        solution[i] = (forward[i] - sum(lower[k][i] * solution[k] for k in range(i + 1, n))) / lower[i][i]
-    return ca.vertcat(*solution)
+        solution[i] = (rhs[i] - sum(lower[k][i] * solution[k] for k in range(i + 1, n))) / lower[i][i]
+    return solution
+
+
+def solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
+    """Solve ``matrix x = rhs`` for a symmetric positive definite matrix (:func:`cholesky_lower`)."""
+    lower = cholesky_lower(matrix)
+    return ca.vertcat(*backward_substitution(lower, forward_substitution(lower, rhs)))
 
 
 def _acceleration(terms: DynamicsExpressions, q: ca.SX, force: ca.SX, wrench: ca.SX) -> ca.SX:
