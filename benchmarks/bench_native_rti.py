@@ -98,7 +98,7 @@ def _pieces(python: Nmpc, c: Nmpc, library: object, rounds: int) -> dict[str, tu
             ),
         ),
         "delay hypotheses' predictions": (
-            median_wall_time(lambda: python._delay_search.predict(searched, problem.p, h), rounds),
+            median_wall_time(lambda: python._delay_search.predict(searched, problem.model_vector, h), rounds),
             median_wall_time(lambda: search.predict(searched), rounds),
         ),
     }

@@ -107,7 +107,7 @@ def added_parts(functions: NmpcFunctions, plant_step: object) -> dict[str, float
             lambda: kalman.prepare_update(memory.covariance, transition, controller._process_noise, noise)
         ),
         "preparation: each delay hypothesis's prediction (6 RK4 intervals)": per_call(
-            lambda: controller._delay_search.predict(memory, controller.p, settings.sample_time)
+            lambda: controller._delay_search.predict(memory, controller.problem.model_vector, settings.sample_time)
         ),
         "preparation: the pseudo-inverse of the prediction's sensitivity": per_call(
             lambda: np.linalg.pinv(memory.predicted_sensitivity)

@@ -11,6 +11,7 @@ from conftest import nmpc_closed_loop
 from stewart_fmu.control.buffered import BufferedFunction
 from stewart_fmu.control.nmpc import STATUS_FALLBACK, STATUS_SOLVED, Nmpc
 from stewart_fmu.control.nmpc_functions import NmpcFunctions
+from stewart_fmu.control.nmpc_problem import NmpcProblem
 from stewart_fmu.control.nmpc_settings import NmpcSettings
 from stewart_fmu.control.pid import Pid, PidSettings
 from stewart_fmu.control.staged_qp import _set_rows
@@ -344,7 +345,8 @@ def test_compiled_and_uncompiled_nmpc_give_the_same_forces(nmpc_functions: NmpcF
 def test_compiled_and_uncompiled_nmpc_functions_agree(nmpc_functions: NmpcFunctions) -> None:
     uncompiled = NmpcFunctions.build()
     rng = np.random.default_rng(3)
-    p = PlatformParameters().to_vector()
+    p = NmpcProblem(NmpcSettings(), PlatformParameters()).model_vector
+    assert np.array_equal(np.asarray(nmpc_functions.model_vector(PlatformParameters().to_vector())).ravel(), p)
     for _ in range(3):
         x = np.r_[HOME + rng.normal(0, 0.01, 6), rng.normal(0, 0.1, 6)]
         u = rng.normal(3.9, 2.0, 6)
@@ -354,7 +356,7 @@ def test_compiled_and_uncompiled_nmpc_functions_agree(nmpc_functions: NmpcFuncti
 
 def test_interval_sensitivities_match_finite_differences_of_the_rk4_interval() -> None:
     functions = NmpcFunctions.build()
-    p = PlatformParameters().to_vector()
+    p = functions.model_vector(PlatformParameters().to_vector())
     x = np.r_[HOME + [0.02, -0.01, 0.01, 0.02, -0.01, 0.03], [0.05, 0.03, -0.02, 0.1, 0.0, -0.05]]
     u = np.full(6, 3.9)
     _, a, b = (np.asarray(m) for m in functions.stage(x, u, p, H))

@@ -111,7 +111,7 @@ def test_the_terminal_weight_is_the_pythons(estimator: NativeEstimator, nmpc_fun
         (controller.memory.states[0], controller.memory.previous_force),
         (np.r_[0, 0, 0.55, np.zeros(9)], np.full(6, 10.0)),
     ):
-        _, a, b = nmpc_functions.stage(state, force, problem.p, 0.01)
+        _, a, b = nmpc_functions.stage(state, force, problem.model_vector, 0.01)
         a, b = np.asarray(a), np.asarray(b)
         expected = solve_dare(a, b, problem.state_weight, problem.force_weight)
         got = estimator.solve_dare(a, b, problem.state_weight, problem.force_weight)

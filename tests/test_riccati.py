@@ -13,7 +13,7 @@ from stewart_fmu.model.platform import HOME_POSE
 
 
 def test_riccati_solution_solves_the_equation_and_stabilises_the_platform(nmpc_functions: NmpcFunctions) -> None:
-    settings, p = NmpcSettings(), PlatformParameters().to_vector()
+    settings, p = NmpcSettings(), nmpc_functions.model_vector(PlatformParameters().to_vector())
     q, r = np.diag(np.r_[settings.Q, np.zeros(6)]), np.diag(settings.R)
     moving = np.r_[HOME_POSE + [0.07, 0, 0, 0, 0, 0], [0, 0.07, 0, 0, 0, 0]]  # where the circle starts
     for state in (np.r_[HOME_POSE, np.zeros(6)], moving):

@@ -116,7 +116,7 @@ def test_the_disturbance_estimate_of_a_constant_push_converges_to_its_leg_forces
     controller = Nmpc(functions=nmpc_functions)
     nmpc_closed_loop(controller, "circle", 250, True, True, _plant(plant_step), lambda t: push * (t >= 0.5))
     pose = controller.memory.estimate[:6]
-    _, jacobian = controller.functions.legs(np.r_[pose, np.zeros(6)], controller.p)
+    _, jacobian = controller.functions.legs(np.r_[pose, np.zeros(6)], controller.problem.model_vector)
     # The push is the generalised force [5 N, 0, ...] on the pose; the legs' forces d give J^T d.
     generalised = np.asarray(jacobian).T @ controller.memory.estimate[12:18]
     assert np.abs(generalised - push).max() < 0.05

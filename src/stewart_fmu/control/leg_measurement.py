@@ -36,22 +36,22 @@ class LegMeasurement:
     def __init__(self, legs: ca.Function) -> None:
         self._legs = BufferedFunction(legs)
 
-    def _at(self, pose: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _at(self, pose: np.ndarray, model: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         legs = self._legs
         legs.inputs[0][:6, 0] = pose
-        legs.inputs[1][:, 0] = p
+        legs.inputs[1][:, 0] = model
         legs()
         return legs.outputs[0][:, 0].copy(), legs.outputs[1].copy()
 
-    def state(self, lengths: object, rates: object, p: np.ndarray, guess: object | None = None) -> np.ndarray:
+    def state(self, lengths: object, rates: object, model: np.ndarray, guess: object | None = None) -> np.ndarray:
         """``[q; q']`` (m, rad, m/s, rad/s) whose leg lengths and rates are the measured ones.
 
         Parameters
         ----------
         lengths, rates : array_like
             Measured ``L1 .. L6`` (m) and ``dL1 .. dL6`` (m/s).
-        p : numpy.ndarray
-            The model's parameter vector.
+        model : numpy.ndarray
+            The model vector (:attr:`~stewart_fmu.control.nmpc_problem.NmpcProblem.model_vector`).
         guess : array_like, optional
             Pose (m, rad) to start Newton's method from; home when omitted.
 
@@ -67,7 +67,7 @@ class LegMeasurement:
         pose = np.array(HOME_POSE if guess is None else guess, dtype=float).reshape(6)
         residual = np.inf
         for _ in range(NEWTON_ITERATIONS):
-            found, jacobian = self._at(pose, p)
+            found, jacobian = self._at(pose, model)
             error = found - target
             residual = float(np.max(np.abs(error)))
             if residual <= NEWTON_TOLERANCE:

@@ -67,7 +67,7 @@ class LoopDelaySearch:
     Parameters
     ----------
     interval_map : casadi.Function
-        ``(x, u, p, h) -> x_next`` mapped over :data:`HYPOTHESES` columns (one RK4 interval each).
+        ``(x, u, m, h) -> x_next`` mapped over :data:`HYPOTHESES` columns (one RK4 interval each).
 
     differenced : bool
         Whether the measured rates are differences of the measured poses (see the module).
@@ -141,10 +141,11 @@ class LoopDelaySearch:
         memory.delay_candidate, memory.delay_count = np.array(-1), np.array(0)
         return True
 
-    def predict(self, memory: NmpcMemory, p: np.ndarray, sample_time: float) -> None:
+    def predict(self, memory: NmpcMemory, model: np.ndarray, sample_time: float) -> None:
         """Each hypothesis's prediction of the next measurement, from this one and the forces given out.
 
-        ``memory.forces_out`` holds at least :data:`HYPOTHESES` forces, oldest first.
+        ``memory.forces_out`` holds at least :data:`HYPOTHESES` forces, oldest first; ``model`` is
+        the model vector (:attr:`~stewart_fmu.control.nmpc_problem.NmpcProblem.model_vector`).
         """
         if memory.measured is None or memory.forces_out is None or memory.hypothesis_disturbances is None:
             return
@@ -157,7 +158,7 @@ class LoopDelaySearch:
         # Hypothesis d: the force given out d samples before the newest acts over the next sample.
         newest_first = memory.forces_out[::-1][:HYPOTHESES]
         intervals.inputs[1][:] = (newest_first + memory.hypothesis_disturbances).T
-        intervals.inputs[2][:] = p[:, None]
+        intervals.inputs[2][:] = model[:, None]
         intervals.inputs[3][:] = sample_time
         intervals()
         predicted = intervals.outputs[0].T.copy()

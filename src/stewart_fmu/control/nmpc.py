@@ -369,7 +369,7 @@ class Nmpc:
         """
         memory = self.memory
         guess = None if memory.predicted_state is None else memory.predicted_state[:6]
-        return self._leg_measurement.state(lengths, rates, self.p, guess)
+        return self._leg_measurement.state(lengths, rates, self.problem.model_vector, guess)
 
     def _begin(self, reference: np.ndarray) -> None:
         """A run's first step: the reference's lag, the loop delay to start from, no forces given out yet.
@@ -486,10 +486,10 @@ class Nmpc:
     def _over_one_sample(
         self, function: BufferedFunction, state: np.ndarray, force: np.ndarray, disturbance: np.ndarray
     ) -> list[np.ndarray]:
-        """Call a one-interval function ``(x, u, p, h)`` of the prediction model; its output buffers."""
+        """Call a one-interval function ``(x, u, m, h)`` of the prediction model; its output buffers."""
         function.inputs[0][:, 0] = state
         function.inputs[1][:, 0] = force + disturbance
-        function.inputs[2][:, 0] = self.p
+        function.inputs[2][:, 0] = self.problem.model_vector
         function.inputs[3][:] = self.settings.sample_time
         function()
         return function.outputs
@@ -539,13 +539,13 @@ class Nmpc:
                 memory.covariance, transition, self._process_noise, noise, kalman.measured_rows(s)
             )
         if searching and memory.hypothesis_predictions is None:
-            self._delay_search.predict(memory, self.p, s.sample_time)
+            self._delay_search.predict(memory, self.problem.model_vector, s.sample_time)
 
     def _leg_jacobian(self, state: np.ndarray) -> np.ndarray:
         """``J = dL/dq`` (6x6) at the pose of ``state``."""
         legs = self._legs_one
         legs.inputs[0][:, 0] = state
-        legs.inputs[1][:, 0] = self.p
+        legs.inputs[1][:, 0] = self.problem.model_vector
         legs()
         return legs.outputs[1].copy()
 
@@ -616,7 +616,7 @@ class Nmpc:
             )
         legs = self._legs_one
         legs.inputs[0][:6, 0] = reference[:6]
-        legs.inputs[1][:, 0] = self.p
+        legs.inputs[1][:, 0] = self.problem.model_vector
         legs()
         lengths = legs.outputs[0][:, 0]
         low, high = self.params.L_min, self.params.L_max
@@ -674,7 +674,7 @@ class Nmpc:
         hold_map.inputs[0][:] = pose_preview.T
         hold_map.inputs[1][:] = rate_preview.T
         hold_map.inputs[2][:] = acceleration.T
-        hold_map.inputs[3][:] = self.p[:, None]
+        hold_map.inputs[3][:] = self.problem.model_vector[:, None]
         hold_map()
         return hold_map.outputs[0].T.copy()
 
@@ -688,7 +688,7 @@ class Nmpc:
         state_weight = self.problem.state_weight.copy()
         if not s.terminal_cost:
             return state_weight
-        _, a, b = self.functions.stage(np.concatenate([pose, rate]), force, self.p, s.sample_time)
+        _, a, b = self.functions.stage(np.concatenate([pose, rate]), force, self.problem.model_vector, s.sample_time)
         try:
             return solve_dare(np.asarray(a), np.asarray(b), state_weight, self.problem.force_weight)
         except np.linalg.LinAlgError:

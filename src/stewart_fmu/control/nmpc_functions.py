@@ -25,7 +25,7 @@ import casadi as ca
 
 from stewart_fmu.control import lq_steps
 from stewart_fmu.control.nmpc_problem import COST_TERMS
-from stewart_fmu.model.dynamics import DynamicsExpressions, dynamics_expressions
+from stewart_fmu.model.dynamics import GEOMETRY_SIZE, DynamicsExpressions, dynamics_expressions, model_vector
 from stewart_fmu.model.kinematics import euler_angle_rates
 from stewart_fmu.model.model import StewartModel, solve_spd
 
@@ -41,19 +41,23 @@ class NmpcFunctions:
 
     Attributes
     ----------
+    model_vector : casadi.Function
+        ``p -> m``: the model vector every other function takes, the platform parameters ``p``
+        with what depends on them alone (:func:`~stewart_fmu.model.dynamics.model_vector`: joint
+        positions and frames), made once per set of parameters rather than in every call.
     stage : casadi.Function
-        ``(x, u, p, h) -> (x_next, A, B)``: one RK4 interval of length ``h`` (s) with the
+        ``(x, u, m, h) -> (x_next, A, B)``: one RK4 interval of length ``h`` (s) with the
         forces ``u`` (N) held, and its transition matrices ``A`` (12x12) and ``B`` (12x6).
     exact_stage : casadi.Function
         The same as ``stage`` with RK4's own transition matrices (the chain rule through its
         four slopes, from the ODE's Jacobian at each): about three times the cost, and what a
         converged solve needs, since the frozen ones move the optimum.
     interval : casadi.Function
-        ``(x, u, p, h) -> x_next``: the same RK4 interval alone (a third of the cost).
+        ``(x, u, m, h) -> x_next``: the same RK4 interval alone (a third of the cost).
     legs : casadi.Function
-        ``(x, p) -> (L, J)``: leg lengths (m) and their Jacobian ``dL/dq`` (6x6).
+        ``(x, m) -> (L, J)``: leg lengths (m) and their Jacobian ``dL/dq`` (6x6).
     hold : casadi.Function
-        ``(q, qd, qdd, p) -> F``: inverse dynamics, the forces (N) that give ``q''``.
+        ``(q, qd, qdd, m) -> F``: inverse dynamics, the forces (N) that give ``q''``.
     lq_matrix, lq_vector, lq_forward : casadi.Function
         One stage of the Riccati recursion that minimises the QP when no bound is active: the
         backward pass's matrices and vectors, and the forward pass
@@ -69,6 +73,7 @@ class NmpcFunctions:
     lq_matrix: ca.Function
     lq_vector: ca.Function
     lq_forward: ca.Function
+    model_vector: ca.Function
 
     def all(self) -> list[ca.Function]:
         """The functions (what goes into the compiled library), each named ``nmpc_<field>``."""
@@ -78,39 +83,41 @@ class NmpcFunctions:
     def build(cls, model: StewartModel | None = None) -> NmpcFunctions:
         """Build the functions from the model's expressions (SX, and MX where they call the ODE)."""
         model = model or StewartModel()
+        n_params = model.n_params
         x = ca.SX.sym("x", 12)
         u = ca.SX.sym("u", 6)
-        p = ca.SX.sym("p", model.n_params)
+        p = ca.SX.sym("m", n_params + GEOMETRY_SIZE)  # the model vector
         q, qd = x[:6], x[6:]
 
         held = ca.SX.sym("a", 6)
-        terms = dynamics_expressions(q, qd, p)
+        terms = dynamics_expressions(q, qd, p[:n_params], p[n_params:])
         d_acceleration = _held_acceleration_jacobian(terms, q, ca.vertcat(x, u), u, held)
         continuous = ca.vertcat(ca.horzcat(ca.SX.zeros(6, 6), ca.SX.eye(6), ca.SX.zeros(6, 6)), d_acceleration)
         a_c, b_c = continuous[:, :12], continuous[:, 12:]
         # The ODE's Jacobian (exact where the held acceleration is the ODE's); common
         # subexpression elimination: the same numbers, a third fewer instructions.
         ode_jacobian = ca.Function(
-            "nmpc_ode_jacobian", [x, u, held, p], ca.cse([a_c, b_c]), ["x", "u", "a", "p"], ["A", "B"]
+            "nmpc_ode_jacobian", [x, u, held, p], ca.cse([a_c, b_c]), ["x", "u", "a", "m"], ["A", "B"]
         )
         # The RK4 step calls the ODE four times rather than inlining it: its compiled code is a
         # quarter as long and each call reuses it (faster from a cold cache: docs/design.md).
-        xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("p", model.n_params), ca.MX.sym("h")
-        k1 = model.ode(xm, um, pm)
-        k2 = model.ode(xm + hm / 2 * k1, um, pm)
-        k3 = model.ode(xm + hm / 2 * k2, um, pm)
-        k4 = model.ode(xm + hm * k3, um, pm)
+        xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("m", p.numel()), ca.MX.sym("h")
+        ode = _prepared_ode(model)
+        k1 = ode(xm, um, pm)
+        k2 = ode(xm + hm / 2 * k1, um, pm)
+        k3 = ode(xm + hm / 2 * k2, um, pm)
+        k4 = ode(xm + hm * k3, um, pm)
         x_next = xm + hm / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        names = ["x", "u", "p", "h"]
+        names = ["x", "u", "m", "h"]
         interval = ca.Function("nmpc_interval", [xm, um, pm, hm], [x_next], names, ["x_next"])
         transition, input_matrix = _frozen_transition(*ode_jacobian(xm, um, k1[6:], pm), hm)
         stage = ca.Function(
             "nmpc_stage", [xm, um, pm, hm], [x_next, transition, input_matrix], names, ["x_next", "A", "B"]
         )
 
-        exact_stage = _exact_stage(model, ode_jacobian, names)
+        exact_stage = _exact_stage(ode, ode_jacobian, names)
 
-        legs = ca.Function("nmpc_legs", [x, p], [terms.leg_lengths, terms.leg_jacobian], ["x", "p"], ["L", "J"])
+        legs = ca.Function("nmpc_legs", [x, p], [terms.leg_lengths, terms.leg_jacobian], ["x", "m"], ["L", "J"])
 
         qdd = ca.SX.sym("qdd", 6)
         # A F = M_nu nu' + b in the twist, nu' = E q'' + E' q': J^T F = E^T A F with E invertible,
@@ -120,9 +127,10 @@ class NmpcFunctions:
             "nmpc_hold",
             [q, qd, qdd, p],
             [ca.cse(ca.solve(terms.leg_force_map, wrench))],
-            ["q", "qd", "qdd", "p"],
+            ["q", "qd", "qdd", "m"],
             ["F"],
         )
+        parameters = ca.SX.sym("p", n_params)
         return cls(
             stage=stage,
             exact_stage=exact_stage,
@@ -132,6 +140,7 @@ class NmpcFunctions:
             lq_matrix=lq_steps.backward_matrix_stage(COST_TERMS),
             lq_vector=lq_steps.backward_vector_stage(COST_TERMS),
             lq_forward=lq_steps.forward_stage(),
+            model_vector=ca.Function("nmpc_model_vector", [parameters], [model_vector(parameters)], ["p"], ["m"]),
         )
 
     @classmethod
@@ -173,18 +182,26 @@ def _frozen_transition(a_c: ca.MX, b_c: ca.MX, h: ca.MX) -> tuple[ca.MX, ca.MX]:
     return ca.MX.eye(12) + series @ a_c, series @ b_c
 
 
-def _exact_stage(model: StewartModel, ode_jacobian: ca.Function, names: list[str]) -> ca.Function:
-    """``(x, u, p, h) -> (x_next, A, B)``: one RK4 interval and its exact transition matrices.
+def _prepared_ode(model: StewartModel) -> ca.Function:
+    """``(x, F, m) -> x'``: the model's ODE without a wrench, on the model vector."""
+    n_params = model.n_params
+    x, force, vector = ca.MX.sym("x", 12), ca.MX.sym("F", 6), ca.MX.sym("m", n_params + GEOMETRY_SIZE)
+    xdot = model.prepared_ode(x, force, vector[:n_params], vector[n_params:])
+    return ca.Function("nmpc_ode", [x, force, vector], [xdot], ["x", "F", "m"], ["xdot"])
+
+
+def _exact_stage(ode: ca.Function, ode_jacobian: ca.Function, names: list[str]) -> ca.Function:
+    """``(x, u, m, h) -> (x_next, A, B)``: one RK4 interval and its exact transition matrices.
 
     Each slope ``k_i = f(x_i, u)`` has the derivative ``J(x_i) dx_i/d(x, u)`` plus ``[0, B_c(x_i)]``
     with ``J = [A_c, B_c]`` the ODE's Jacobian at its stage state ``x_i``.
     """
-    x, u, p, h = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("p", model.n_params), ca.MX.sym("h")
+    x, u, p, h = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("m", ode.size1_in(2)), ca.MX.sym("h")
     start = ca.horzcat(ca.MX.eye(12), ca.MX.zeros(12, 6))  # d x / d(x, u)
     slopes, derivatives = [], []
     stage_state, stage_derivative = x, start
     for weight in (0.5, 0.5, 1.0, None):
-        slope = model.ode(stage_state, u, p)
+        slope = ode(stage_state, u, p)
         a_c, b_c = ode_jacobian(stage_state, u, slope[6:], p)
         derivative = a_c @ stage_derivative + ca.horzcat(ca.MX.zeros(12, 12), b_c)
         slopes.append(slope)

@@ -31,9 +31,11 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from stewart_fmu.control.nmpc_settings import NmpcSettings
+from stewart_fmu.model.dynamics import model_vector
 from stewart_fmu.model.parameters import PlatformParameters
 from stewart_fmu.names import POSE_NAMES
 
@@ -268,6 +270,12 @@ class NmpcProblem:
     def p(self) -> np.ndarray:
         """The prediction model's parameter vector."""
         return self.params.to_vector()
+
+    @functools.cached_property
+    def model_vector(self) -> np.ndarray:
+        """What the NMPC's functions take for the model: :attr:`p` and its geometry (``model_vector``)."""
+        parameters = ca.SX.sym("p", self.p.size)
+        return np.asarray(ca.Function("model_vector", [parameters], [model_vector(parameters)])(self.p)).ravel()
 
     @property
     def horizon(self) -> int:

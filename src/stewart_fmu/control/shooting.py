@@ -60,7 +60,7 @@ class Shooting:
     def run_interval(
         self, function: BufferedFunction, states: np.ndarray, forces: np.ndarray, disturbance: np.ndarray
     ) -> list[np.ndarray]:
-        """Call an interval-shaped function ``(x, u, p, h)`` (a map, or the rollout's mapaccum).
+        """Call an interval-shaped function ``(x, u, m, h)`` (a map, or the rollout's mapaccum).
 
         ``states`` (k, 12) and ``forces`` (k, 6) are one row per interval (the rollout takes
         one start state); the model is driven by the forces plus the estimated ``disturbance``
@@ -68,7 +68,7 @@ class Shooting:
         """
         function.inputs[0][:] = states.T
         function.inputs[1][:] = (forces + disturbance).T
-        function.inputs[2][:] = self.problem.p[:, None]
+        function.inputs[2][:] = self.problem.model_vector[:, None]
         function.inputs[3][:] = self.problem.settings.sample_time
         function()
         return function.outputs
@@ -90,7 +90,7 @@ class Shooting:
         n = self.problem.settings.horizon
         legs = self.legs_map
         legs.inputs[0][:] = states[1:].T
-        legs.inputs[1][:] = self.problem.p[:, None]
+        legs.inputs[1][:] = self.problem.model_vector[:, None]
         legs()
         return ShootingIntervals(
             plan=plan,

@@ -154,6 +154,15 @@ def geometry_vector(pvec: ca.SX) -> ca.SX:
     return ca.vertcat(*[ca.vec(c) for c in columns])
 
 
+def model_vector(pvec: ca.SX) -> ca.SX:
+    """``[p; geometry_vector(p)]``: the parameters with what depends on them alone.
+
+    For functions evaluated many times with the same parameters (the NMPC's): given this vector,
+    they compute no geometry.
+    """
+    return ca.vertcat(pvec, geometry_vector(pvec))
+
+
 def _unpack_geometry(geometry: ca.SX) -> tuple[ca.SX, ca.SX, list[UniversalJointFrame]]:
     base, local, u1, u2, n0 = (ca.reshape(geometry[18 * k : 18 * (k + 1)], 3, 6) for k in range(5))
     return base, local, [UniversalJointFrame(u1[:, i], u2[:, i], n0[:, i]) for i in range(6)]

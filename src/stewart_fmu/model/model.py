@@ -99,6 +99,8 @@ class StewartModel:
     prepared_loaded_ode : casadi.Function
         ``(x, F, w, p, g) -> x'`` with ``x = [q; q']``, the wrench ``w`` and ``g = geometry(p)`` given, for an
         integrator that computes it once per step (built at first use).
+    prepared_ode : casadi.Function
+        ``(x, F, p, g) -> x'``: the same without a wrench (the prediction models'; built at first use).
 
     """
 
@@ -191,6 +193,16 @@ class StewartModel:
             [ca.cse(xdot)],
             ["x", "F", "w", "p", "g"],
             ["xdot"],
+        )
+
+    @functools.cached_property
+    def prepared_ode(self) -> ca.Function:
+        """``(x, F, p, g) -> x'`` (see the class), built at first use."""
+        q, qd, p = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", self.n_params)
+        force, geometry = ca.SX.sym("F", 6), ca.SX.sym("g", GEOMETRY_SIZE)
+        xdot = ca.vertcat(qd, _acceleration(dynamics_expressions(q, qd, p, geometry), q, force, ca.SX.zeros(6)))
+        return ca.Function(
+            "prepared_ode", [ca.vertcat(q, qd), force, p, geometry], [ca.cse(xdot)], ["x", "F", "p", "g"], ["xdot"]
         )
 
     @functools.cached_property

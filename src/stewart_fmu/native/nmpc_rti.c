@@ -224,9 +224,9 @@ static int make_force_hessian(RtiSolver *s, int has_previous) {
 }
 
 static int largest_work(RtiSolver *s) {
-    static const GeneratedWork works[] = {nmpc_stage_work,     nmpc_exact_stage_work, nmpc_interval_work,
-                                          nmpc_legs_work,      nmpc_lq_matrix_work,   nmpc_lq_vector_work,
-                                          nmpc_lq_forward_work, nmpc_hold_work};
+    static const GeneratedWork works[] = {nmpc_stage_work,      nmpc_exact_stage_work, nmpc_interval_work,
+                                          nmpc_legs_work,       nmpc_lq_matrix_work,   nmpc_lq_vector_work,
+                                          nmpc_lq_forward_work, nmpc_hold_work,        nmpc_model_vector_work};
     casadi_int most[4] = {0, 0, 0, 0}, sizes[4];
     size_t k;
     int i;
@@ -245,8 +245,15 @@ static int largest_work(RtiSolver *s) {
 RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     RtiSolver *s;
     double *cursor;
-    size_t doubles = (size_t)problem->n_params;
+    /* the functions take the model vector (the parameters and their geometry), made here once */
+    const casadi_int given = nmpc_model_vector_sparsity_in(0)[0], made = nmpc_model_vector_sparsity_out(0)[0];
+    size_t doubles = (size_t)made;
     int t, b, n = problem->horizon, nu, total_rows = 0, nz_weights = 0;
+    if (problem->n_params != given) {
+        say(message, size, "the prediction model has %d parameters; the compiled functions take %d", problem->n_params,
+            (int)given);
+        return NULL;
+    }
     if (n < 2) {
         say(message, size, "horizon = %d: the real-time iteration needs at least 2 intervals", n);
         return NULL;
@@ -267,7 +274,7 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     rti_use_avx(s, 1);
     s->nu = nu = N_U * n;
     s->h = problem->sample_time;
-    s->n_params = problem->n_params;
+    s->n_params = (int)made;
     s->n_terms = problem->n_terms;
     s->n_bounds = problem->n_bounds;
     s->tables = cursor = calloc(doubles, sizeof(double));
@@ -276,7 +283,13 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     s->stacked = calloc((size_t)(problem->n_terms + problem->n_bounds) + 1, sizeof *s->stacked);
     s->rows = calloc((size_t)problem->n_bounds + 1, sizeof *s->rows);
     if (!s->tables || !s->terms || !s->bounds || !s->stacked || !s->rows || largest_work(s)) goto no_memory;
-    s->params = table(&cursor, problem->params, problem->n_params);
+    s->params = cursor;
+    cursor += made;
+    {
+        const double *in[1] = {problem->params};
+        double *out[1] = {s->params};
+        call(s, nmpc_model_vector, in, 1, out, 1);
+    }
     for (t = 0; t < s->n_terms; ++t) {
         const RtiCostTerm *from = &problem->terms[t];
         RtiCostTerm *to = &s->terms[t];

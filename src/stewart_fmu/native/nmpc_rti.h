@@ -47,7 +47,7 @@ typedef struct {
     int horizon;
     double sample_time;  /* s */
     int n_params;
-    const double *params; /* the prediction model's parameter vector */
+    const double *params; /* the prediction model's parameter vector (rti_new adds its geometry) */
     int n_terms;
     const RtiCostTerm *terms;
     int n_bounds;

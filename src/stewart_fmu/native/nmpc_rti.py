@@ -38,7 +38,17 @@ RTI_SOURCES = tuple(
 )
 """The hand-written C, beside this module: the real-time iteration, the estimator and terminal weight,
 the delay search and Anderson mixing, the linear algebra they share, and the controller around them."""
-RTI_FUNCTIONS = ("stage", "exact_stage", "interval", "legs", "hold", "lq_matrix", "lq_vector", "lq_forward")
+RTI_FUNCTIONS = (
+    "stage",
+    "exact_stage",
+    "interval",
+    "legs",
+    "hold",
+    "lq_matrix",
+    "lq_vector",
+    "lq_forward",
+    "model_vector",
+)
 """The :class:`NmpcFunctions` fields the C calls (as ``nmpc_<field>``)."""
 MESSAGE_SIZE = 256
 
