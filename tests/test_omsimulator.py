@@ -45,7 +45,8 @@ def test_omsimulator_agrees_with_the_master_in_jacobi_order(
     ours = Master(ours_scenario, "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
     assert list(theirs.columns) == list(ours.columns) and len(theirs) == round(seconds / H)
     compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
-    assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-11  # measured 5e-13 .. 7e-13
+    # measured 5.7e-13 to 6.7e-12, the NMPC loop the most
+    assert np.abs(theirs[compared].to_numpy() - ours[compared].to_numpy()).max() < 1e-11
     assert np.ptp(ours["platform.x"]) > 0.01
 
 

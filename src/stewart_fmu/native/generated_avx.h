@@ -1,8 +1,8 @@
 /* A second copy of CasADi's generated functions, compiled for processors with AVX.
  *
  * The generated functions are long straight-line scalar code. Compiled for AVX (VEX encoding, no
- * fused multiply-add) they run about a third faster and give the same bits, so a model calls the
- * copy when the processor has AVX and the portable functions otherwise (docs/design.md). The
+ * fused multiply-add) they run a fifth faster and give the same bits, so a model calls the copy
+ * when the processor has AVX and the portable functions otherwise (docs/design.md). The
  * copy is `<generated>_avx.c`, which build.py writes beside the generated C: it includes that C
  * with every exported name and internal prefix renamed, under `#pragma GCC target("avx")`.
  *
