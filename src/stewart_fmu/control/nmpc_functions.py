@@ -86,22 +86,22 @@ class NmpcFunctions:
         n_params = model.n_params
         x = ca.SX.sym("x", 12)
         u = ca.SX.sym("u", 6)
-        p = ca.SX.sym("m", n_params + GEOMETRY_SIZE)  # the model vector
+        m = ca.SX.sym("m", n_params + GEOMETRY_SIZE)  # the model vector: parameters and geometry
         q, qd = x[:6], x[6:]
 
         held = ca.SX.sym("a", 6)
-        terms = dynamics_expressions(q, qd, p[:n_params], p[n_params:])
+        terms = dynamics_expressions(q, qd, m[:n_params], m[n_params:])
         d_acceleration = _held_acceleration_jacobian(terms, q, ca.vertcat(x, u), u, held)
         continuous = ca.vertcat(ca.horzcat(ca.SX.zeros(6, 6), ca.SX.eye(6), ca.SX.zeros(6, 6)), d_acceleration)
         a_c, b_c = continuous[:, :12], continuous[:, 12:]
         # The ODE's Jacobian (exact where the held acceleration is the ODE's); common
         # subexpression elimination: the same numbers, a third fewer instructions.
         ode_jacobian = ca.Function(
-            "nmpc_ode_jacobian", [x, u, held, p], ca.cse([a_c, b_c]), ["x", "u", "a", "m"], ["A", "B"]
+            "nmpc_ode_jacobian", [x, u, held, m], ca.cse([a_c, b_c]), ["x", "u", "a", "m"], ["A", "B"]
         )
         # The RK4 step calls the ODE four times rather than inlining it: its compiled code is a
         # quarter as long and each call reuses it (faster from a cold cache: docs/design.md).
-        xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("m", p.numel()), ca.MX.sym("h")
+        xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("m", m.numel()), ca.MX.sym("h")
         ode = _prepared_ode(model)
         k1 = ode(xm, um, pm)
         k2 = ode(xm + hm / 2 * k1, um, pm)
@@ -117,7 +117,7 @@ class NmpcFunctions:
 
         exact_stage = _exact_stage(ode, ode_jacobian, names)
 
-        legs = ca.Function("nmpc_legs", [x, p], [terms.leg_lengths, terms.leg_jacobian], ["x", "m"], ["L", "J"])
+        legs = ca.Function("nmpc_legs", [x, m], [terms.leg_lengths, terms.leg_jacobian], ["x", "m"], ["L", "J"])
 
         qdd = ca.SX.sym("qdd", 6)
         # A F = M_nu nu' + b in the twist, nu' = E q'' + E' q': J^T F = E^T A F with E invertible,
@@ -125,7 +125,7 @@ class NmpcFunctions:
         wrench = terms.twist_mass @ (terms.wrench_map @ qdd + terms.twist_rate) + terms.twist_bias
         hold = ca.Function(
             "nmpc_hold",
-            [q, qd, qdd, p],
+            [q, qd, qdd, m],
             [ca.cse(ca.solve(terms.leg_force_map, wrench))],
             ["q", "qd", "qdd", "m"],
             ["F"],
