@@ -99,7 +99,7 @@ def backward_matrix_stage(terms: Sequence[CostTerm]) -> ca.Function:
     value_dynamics = value @ dynamics
     # With h_uu = L L^T (unrolled Cholesky) and Y = L^-1 h_zu^T: K = -L^-T Y, and the value
     # function before the stage h_zz - Y^T Y and H^-1 = Z^T Z (Z = L^-1) are symmetric by
-    # construction: one triangle computed, a third fewer operations than both.
+    # construction: one triangle of each is computed, a fifth fewer operations in all.
     lower = cholesky_lower(h_uu)
     reduced = [forward_substitution(lower, h_zu[i, :].T) for i in range(AUGMENTED)]  # Y's columns
     gain = -ca.horzcat(*[ca.vertcat(*backward_substitution(lower, column)) for column in reduced])

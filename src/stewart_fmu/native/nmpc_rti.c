@@ -49,9 +49,9 @@ typedef struct {
 } Rows;
 
 struct RtiSolver {
-    int n, nu, n_params, n_terms, n_bounds, hard_rows, soft_rows, slacks;
+    int n, nu, n_terms, n_bounds, hard_rows, soft_rows, slacks;
     double h;
-    double *params;
+    double *params; /* the model vector (nmpc_model_vector of the problem's parameters) */
     RtiCostTerm *terms;
     RtiBound *bounds;
     double *tables; /* every copied matrix and vector of the declaration */
@@ -274,7 +274,6 @@ RtiSolver *rti_new(const RtiProblem *problem, char *message, size_t size) {
     rti_use_avx(s, 1);
     s->nu = nu = N_U * n;
     s->h = problem->sample_time;
-    s->n_params = (int)made;
     s->n_terms = problem->n_terms;
     s->n_bounds = problem->n_bounds;
     s->tables = cursor = calloc(doubles, sizeof(double));
