@@ -23,9 +23,9 @@ void kalman_transition(const double *a, const double *b, double h, double *f) {
     for (i = 0; i < 6; ++i) f[(12 + i) * Z + 18 + i] = h;
 }
 
-/* c = f m (Z x Z each) for a transition f of kalman_transition, whose zeros (a third of its
+/* c = f m (Z x Z each) for a transition f of kalman_transition, whose zeros (three fifths of its
    entries: [A B 0; 0 I hI; 0 0 I]) are left out of the sums; the other terms are added in the
-   order linalg_multiply adds them, so a finite m gives the same numbers in a third of the work. */
+   order linalg_multiply adds them, so a finite m gives the same numbers in two fifths of the work. */
 static void transition_times(const double *f, const double *m, double *c) {
     int i, l, j;
     memset(c, 0, sizeof(double) * Z * Z);
