@@ -26,8 +26,7 @@ import casadi as ca
 from stewart_fmu.control import lq_steps
 from stewart_fmu.control.nmpc_problem import COST_TERMS
 from stewart_fmu.model.dynamics import GEOMETRY_SIZE, DynamicsExpressions, dynamics_expressions, model_vector
-from stewart_fmu.model.kinematics import euler_angle_rates
-from stewart_fmu.model.model import StewartModel, solve_spd
+from stewart_fmu.model.model import StewartModel, acceleration, acceleration_from_twist, solve_spd
 
 LIBRARY_NAME = "nmpc_functions"
 """Name of the compiled library."""
@@ -101,8 +100,14 @@ class NmpcFunctions:
         )
         # The RK4 step calls the ODE four times rather than inlining it: its compiled code is a
         # quarter as long and each call reuses it (faster from a cold cache: docs/design.md).
+        ode = ca.Function(
+            "nmpc_ode",
+            [x, u, m],
+            [ca.cse(ca.vertcat(qd, acceleration(terms, q, u, ca.SX.zeros(6))))],
+            ["x", "F", "m"],
+            ["xdot"],
+        )
         xm, um, pm, hm = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("m", m.numel()), ca.MX.sym("h")
-        ode = _prepared_ode(model)
         k1 = ode(xm, um, pm)
         k2 = ode(xm + hm / 2 * k1, um, pm)
         k3 = ode(xm + hm / 2 * k2, um, pm)
@@ -161,8 +166,7 @@ def _held_acceleration_jacobian(
     residual = terms.leg_force_map @ force - terms.twist_bias - terms.twist_mass @ twist_acceleration
     d_residual = ca.jacobian(residual, arguments)
     d_twist = ca.horzcat(*[solve_spd(terms.twist_mass, d_residual[:, j]) for j in range(arguments.numel())])
-    change = twist_acceleration - terms.twist_rate  # q'' = [change_v; E_w^-1 change_w]
-    in_q = ca.vertcat(change[0:3], euler_angle_rates(q, change[3:6]))
+    in_q = acceleration_from_twist(terms, q, twist_acceleration)
     jacobian = ca.jacobian(in_q, arguments) + ca.jacobian(in_q, twist_acceleration) @ d_twist
     held = terms.wrench_map @ acceleration + terms.twist_rate
     return ca.substitute(jacobian, twist_acceleration, held)
@@ -180,14 +184,6 @@ def _frozen_transition(a_c: ca.MX, b_c: ca.MX, h: ca.MX) -> tuple[ca.MX, ca.MX]:
         power = power @ a_c
         factor *= order + 1
     return ca.MX.eye(12) + series @ a_c, series @ b_c
-
-
-def _prepared_ode(model: StewartModel) -> ca.Function:
-    """``(x, F, m) -> x'``: the model's ODE without a wrench, on the model vector."""
-    n_params = model.n_params
-    x, force, vector = ca.MX.sym("x", 12), ca.MX.sym("F", 6), ca.MX.sym("m", n_params + GEOMETRY_SIZE)
-    xdot = model.prepared_ode(x, force, vector[:n_params], vector[n_params:])
-    return ca.Function("nmpc_ode", [x, force, vector], [xdot], ["x", "F", "m"], ["xdot"])
 
 
 def _exact_stage(ode: ca.Function, ode_jacobian: ca.Function, names: list[str]) -> ca.Function:

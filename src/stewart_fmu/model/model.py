@@ -55,13 +55,18 @@ def solve_spd(matrix: ca.SX, rhs: ca.SX) -> ca.SX:
     return ca.vertcat(*backward_substitution(lower, forward_substitution(lower, rhs)))
 
 
-def _acceleration(terms: DynamicsExpressions, q: ca.SX, force: ca.SX, wrench: ca.SX) -> ca.SX:
+def acceleration(terms: DynamicsExpressions, q: ca.SX, force: ca.SX, wrench: ca.SX) -> ca.SX:
     """``q''``, solved in the twist ``nu = E q'`` (dynamics.py).
 
     ``M_nu nu' = A F + w - bias``, then ``q'' = E^-1 (nu' - E' q')``: no ``E^T`` products, and
     ``M_nu`` is better conditioned than ``M = E^T M_nu E``.
     """
     twist_acceleration = solve_spd(terms.twist_mass, terms.leg_force_map @ force + wrench - terms.twist_bias)
+    return acceleration_from_twist(terms, q, twist_acceleration)
+
+
+def acceleration_from_twist(terms: DynamicsExpressions, q: ca.SX, twist_acceleration: ca.SX) -> ca.SX:
+    """``q'' = E^-1 (nu' - E' q')`` from the twist's acceleration ``nu'`` (rad/s^2 and m/s^2)."""
     change = twist_acceleration - terms.twist_rate
     return ca.vertcat(change[0:3], euler_angle_rates(q, change[3:6]))
 
@@ -99,8 +104,6 @@ class StewartModel:
     prepared_loaded_ode : casadi.Function
         ``(x, F, w, p, g) -> x'`` with ``x = [q; q']``, the wrench ``w`` and ``g = geometry(p)`` given, for an
         integrator that computes it once per step (built at first use).
-    prepared_ode : casadi.Function
-        ``(x, F, p, g) -> x'``: the same without a wrench (the prediction models'; built at first use).
 
     """
 
@@ -134,7 +137,7 @@ class StewartModel:
         wrench = ca.SX.sym("w", 6)
         p = ca.SX.sym("p", self.n_params)
         terms = dynamics_expressions(q, qd, p)
-        acceleration = _acceleration(terms, q, force, wrench)
+        solved = acceleration(terms, q, force, wrench)
         needed = terms.mass_matrix @ qdd + terms.coriolis + terms.gravity + terms.friction
 
         base, top = base_joints(ParameterView(p)), platform_joints(q, ParameterView(p))
@@ -151,13 +154,13 @@ class StewartModel:
         self.friction_power = ca.Function("friction_power", [q, qd, p], [terms.friction_power], ["q", "qd", "p"], ["P"])
         self.wrench_map = ca.Function("wrench_map", [q, p], [terms.wrench_map], ["q", "p"], ["E"])
         self.forward_dynamics = ca.Function(
-            "forward_dynamics", [q, qd, force, wrench, p], [acceleration], ["q", "qd", "F", "w", "p"], ["qdd"]
+            "forward_dynamics", [q, qd, force, wrench, p], [solved], ["q", "qd", "F", "w", "p"], ["qdd"]
         )
         # J^T F + E^T w = M q'' + N + G + Q_f, solved for F numerically (J is a general 6x6 matrix).
         self.generalised_force = ca.Function(
             "generalised_force", [q, qd, qdd, p], [needed], ["q", "qd", "qdd", "p"], ["tau"]
         )
-        self._ode_expressions = (ca.vertcat(q, qd), force, wrench, p, ca.vertcat(qd, acceleration))
+        self._ode_expressions = (ca.vertcat(q, qd), force, wrench, p, ca.vertcat(qd, solved))
 
     def all(self) -> list[ca.Function]:
         """The model's functions (:attr:`FUNCTION_NAMES`), for a compiled library that :meth:`load` reads."""
@@ -186,23 +189,13 @@ class StewartModel:
         """``(x, F, w, p, g) -> x'`` (see the class), built at first use."""
         q, qd, p = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", self.n_params)
         force, wrench, geometry = ca.SX.sym("F", 6), ca.SX.sym("w", 6), ca.SX.sym("g", GEOMETRY_SIZE)
-        xdot = ca.vertcat(qd, _acceleration(dynamics_expressions(q, qd, p, geometry), q, force, wrench))
+        xdot = ca.vertcat(qd, acceleration(dynamics_expressions(q, qd, p, geometry), q, force, wrench))
         return ca.Function(
             "prepared_loaded_ode",
             [ca.vertcat(q, qd), force, wrench, p, geometry],
             [ca.cse(xdot)],
             ["x", "F", "w", "p", "g"],
             ["xdot"],
-        )
-
-    @functools.cached_property
-    def prepared_ode(self) -> ca.Function:
-        """``(x, F, p, g) -> x'`` (see the class), built at first use."""
-        q, qd, p = ca.SX.sym("q", 6), ca.SX.sym("qd", 6), ca.SX.sym("p", self.n_params)
-        force, geometry = ca.SX.sym("F", 6), ca.SX.sym("g", GEOMETRY_SIZE)
-        xdot = ca.vertcat(qd, _acceleration(dynamics_expressions(q, qd, p, geometry), q, force, ca.SX.zeros(6)))
-        return ca.Function(
-            "prepared_ode", [ca.vertcat(q, qd), force, p, geometry], [ca.cse(xdot)], ["x", "F", "p", "g"], ["xdot"]
         )
 
     @functools.cached_property
