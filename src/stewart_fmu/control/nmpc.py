@@ -205,11 +205,6 @@ class Nmpc:
         """The prediction model's parameters."""
         return self.problem.params
 
-    @property
-    def p(self) -> np.ndarray:
-        """The prediction model's parameter vector."""
-        return self.problem.p
-
     def _build(self, problem: NmpcProblem) -> None:
         """The solver and the inverse dynamics along the preview, for a (new) setting."""
         self.problem = problem
