@@ -23,36 +23,17 @@ void kalman_transition(const double *a, const double *b, double h, double *f) {
     for (i = 0; i < 6; ++i) f[(12 + i) * Z + 18 + i] = h;
 }
 
-/* c = f m (Z x Z each) for a transition f of kalman_transition, whose zeros (three fifths of its
-   entries: [A B 0; 0 I hI; 0 0 I]) are left out of the sums; the other terms are added in the
-   order linalg_multiply adds them, so a finite m gives the same numbers in two fifths of the work. */
-static void transition_times(const double *f, const double *m, double *c) {
-    int i, l, j;
-    memset(c, 0, sizeof(double) * Z * Z);
-    for (i = 0; i < Z; ++i)
-        for (l = 0; l < Z; ++l) {
-            const double s = f[i * Z + l];
-            if (s == 0.0) continue;
-            for (j = 0; j < Z; ++j) c[i * Z + j] += s * m[l * Z + j];
-        }
-}
-
-static void transpose(const double *m, double *t) {
-    int i, j;
-    for (i = 0; i < Z; ++i)
-        for (j = 0; j < Z; ++j) t[j * Z + i] = m[i * Z + j];
-}
-
 int kalman_prepare_update(const double *covariance, const double *f, const double *process, const double *noise,
                           int rows, double *gain, double *after) {
     double product[Z * Z], prior[Z * Z], innovation[12 * 12], prior_rows[12 * Z], solved[12 * Z];
     double weighted[Z * 12], swapped[Z * Z];
     int i, j, singular = 0;
-    /* F P F^T summed as (F P) F^T is, each entry's terms in the same order: F (F P)^T, transposed */
-    transition_times(f, covariance, product);
-    transpose(product, swapped);
-    transition_times(f, swapped, product);
-    transpose(product, prior);
+    /* F P F^T summed as (F P) F^T is, each entry's terms in the same order: F (F P)^T, transposed.
+       Three fifths of F are zeros ([A B 0; 0 I hI; 0 0 I]), left out: two fifths of the work. */
+    linalg_multiply_skipping_zeros(Z, Z, Z, f, covariance, product);
+    linalg_transpose(Z, Z, product, swapped);
+    linalg_multiply_skipping_zeros(Z, Z, Z, f, swapped, product);
+    linalg_transpose(Z, Z, product, prior);
     for (i = 0; i < Z * Z; ++i) prior[i] += process[i];
     for (i = 0; i < rows; ++i) {
         for (j = 0; j < rows; ++j) innovation[i * rows + j] = prior[i * Z + j] + noise[i * 12 + j];

@@ -33,12 +33,27 @@ void linalg_multiply_transposed(int n, int k, int p, const double *a, const doub
         for (l = 0; l < k; ++l) add_row(p, a[l * n + i], b + l * p, c + i * p);
 }
 
+/* c (n x p) = a b with a's zero entries' terms left out of the sums: for a finite b the same
+   numbers as linalg_multiply (a sum that starts at +0 is not changed by a zero term). */
+void linalg_multiply_skipping_zeros(int n, int k, int p, const double *a, const double *b, double *c) {
+    int i, l;
+    memset(c, 0, sizeof(double) * (size_t)n * (size_t)p);
+    for (i = 0; i < n; ++i)
+        for (l = 0; l < k; ++l)
+            if (a[i * k + l] != 0.0) add_row(p, a[i * k + l], b + l * p, c + i * p);
+}
+
+/* t (p x n) = a^T with a (n x p). */
+void linalg_transpose(int n, int p, const double *a, double *t) {
+    int i, j;
+    for (i = 0; i < n; ++i)
+        for (j = 0; j < p; ++j) t[j * n + i] = a[i * p + j];
+}
+
 /* c (n x p) = a b^T with a (n x k), b (p x k); k, p <= LINALG_MAX. */
 void linalg_multiply_by_transposed(int n, int k, int p, const double *a, const double *b, double *c) {
     double b_t[MAX_N * MAX_N];
-    int j, l;
-    for (j = 0; j < p; ++j)
-        for (l = 0; l < k; ++l) b_t[l * p + j] = b[j * k + l];
+    linalg_transpose(p, k, b, b_t);
     linalg_multiply(n, k, p, a, b_t, c);
 }
 

@@ -14,6 +14,10 @@
 void linalg_multiply(int n, int k, int p, const double *a, const double *b, double *c);
 /* c (n x p) = a^T b, a (k x n). */
 void linalg_multiply_transposed(int n, int k, int p, const double *a, const double *b, double *c);
+/* c (n x p) = a b with a's zero entries' terms left out: the same numbers for a finite b. */
+void linalg_multiply_skipping_zeros(int n, int k, int p, const double *a, const double *b, double *c);
+/* t (p x n) = a^T, a (n x p). */
+void linalg_transpose(int n, int p, const double *a, double *t);
 /* c (n x p) = a b^T, b (p x k); k, p <= LINALG_MAX. */
 void linalg_multiply_by_transposed(int n, int k, int p, const double *a, const double *b, double *c);
 /* x (n x p) = a^-1 b (numpy.linalg.solve); 1 when a is exactly singular (numpy raises), or n too large. */
