@@ -1,7 +1,7 @@
 """The C file that compiles CasADi's generated functions a second time, for processors with AVX.
 
 CasADi's generated C is long straight-line scalar arithmetic. gcc compiles it for AVX (VEX
-encoding; no fused multiply-add, which AVX alone does not have) into code that runs about a third
+encoding; no fused multiply-add, which AVX alone does not have) into code that runs about a fifth
 faster and gives the same bits. A model cannot assume its host's processor has AVX, so the FMU
 carries both: the generated C as it is, and ``<stem>_avx.c``, which includes it under ``#pragma GCC
 target("avx")`` with every name it exports and its internal prefix renamed. The C that calls the
