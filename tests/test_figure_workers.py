@@ -38,6 +38,10 @@ WORK = textwrap.dedent(
         os.environ["WARMED"] = "1"
 
 
+    def mark_again():
+        os.environ["WARMED"] += " again"
+
+
     def write_warmed(path):
         Path(path).write_text(os.environ.get("WARMED", "0"))
     """
@@ -77,6 +81,24 @@ def test_work_is_made_in_the_workers_after_their_warm_ups_and_waited_for(tmp_pat
     pids = {(tmp_path / "first").read_text(), (tmp_path / "second").read_text()}
     assert command not in pids and len(pids) == 2  # two processes, neither the command
     assert (tmp_path / "warmed").read_text() == "1" and warmed_here == "0"  # its own warm-up, not the command's
+
+
+@needs_fork
+def test_the_second_worker_starts_with_what_the_first_readied_and_adds_its_own(tmp_path: Path) -> None:
+    result = _in_a_fresh_process(
+        tmp_path,
+        """
+        with FigureWorkers(("work:mark",), ("work:mark_again",)) as workers:
+            workers.start()
+            workers.hand_over(0, [("work:write_warmed", ("first",))])
+            workers.hand_over(1, [("work:write_warmed", ("second",))])
+        print(os.environ.get("WARMED", "0"))
+        """,
+    )
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "first").read_text() == "1"  # the first's own
+    assert (tmp_path / "second").read_text() == "1 again"  # the first's, which it forked, then its own
+    assert result.stdout.strip() == "0"  # neither is the command's
 
 
 def test_before_start_and_with_threads_running_the_work_is_made_here(tmp_path: Path) -> None:
@@ -197,16 +219,18 @@ def test_no_worker_outlives_a_command_that_is_killed(tmp_path: Path) -> None:
     result = _in_a_fresh_process(
         tmp_path,
         """
-        import multiprocessing, signal
+        import signal
         workers = FigureWorkers((), ())
         workers.start()
-        print(*[child.pid for child in multiprocessing.active_children()], flush=True)
+        workers.hand_over(0, [("work:write_pid", ("first",))])
+        workers.hand_over(1, [("work:write_pid", ("second",))])
+        workers.wait()  # (both are up, the second forked by the first)
         os.kill(os.getpid(), signal.SIGKILL)  # (no block left, no atexit: the kernel closes its pipes)
         """,
     )
     assert result.returncode == -signal.SIGKILL
-    pids = [int(pid) for pid in result.stdout.split()]
-    assert len(pids) == 2
+    pids = [int((tmp_path / name).read_text()) for name in ("first", "second")]
+    assert len(set(pids)) == 2
     deadline = time.monotonic() + 30
     while any(Path(f"/proc/{pid}").exists() for pid in pids) and time.monotonic() < deadline:
         time.sleep(0.05)

@@ -2,11 +2,12 @@
 
 A run's four PNG figures and its report used to follow the run on one core, for about as
 long as a native loop's run itself (docs/benchmarks.md). :class:`FigureWorkers` are processes
-forked before the run starts (a fork copies only the thread that calls it, so they are made
-while the command has no other thread). While the run runs they import matplotlib and plotly and draw a small
-figure each (a process's first figure loads fonts and templates); after it they draw what
-they are handed, side by side, while the command waits. The command itself then never
-imports matplotlib or plotly, and its run shares no interpreter lock with that work. They are
+forked before the run starts (a fork copies only the thread that calls it, so the first is
+made while the command has no other thread). While the run runs, the first imports
+matplotlib and draws a small figure (a process's first figure loads fonts), then forks the
+second, which starts with all that and readies plotly; after the run they draw what they are
+handed, side by side, while the command waits. The command itself then never imports
+matplotlib or plotly, and its run shares no interpreter lock with that work. They are
 started once the scenario is read and checked (a command refused for its input forks
 nothing), before the run's output folder is locked (a worker holds none of its files).
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import importlib
 import multiprocessing
+import os
 import signal
 import sys
 import threading
@@ -53,22 +55,56 @@ def make_calls(calls: Sequence[Call]) -> None:
         call(name, *arguments)
 
 
-def _serve(connection: Connection, inherited: Sequence[Connection], warm_ups: Sequence[str]) -> None:
-    """A worker: its warm-ups, then each hand-over's calls, answering None or the error, until told to end.
+def _warm_up(names: Sequence[str]) -> None:
+    """Call each of ``names`` (a failure is left for the work's own call to meet again)."""
+    for name in names:
+        try:
+            call(name)
+        except Exception:  # noqa: BLE001, S112 - the work's own call fails again, where it is told
+            continue
 
-    It first closes the command's ends of every pipe it inherited, so that it sees the end of
-    its own when the command is gone (killed) and ends too.
+
+def _first_worker(
+    ends: Sequence[Connection], inherited: Sequence[Connection], warm_ups: Sequence[Sequence[str]]
+) -> None:
+    """The first worker: its warm-ups, then a fork of itself for each other worker, then its own work.
+
+    The others are forked once the first's warm-ups are made, so that they start with what it
+    imported (matplotlib, its fonts) rather than importing it again beside it and the run: on
+    two cores, three processes importing at once slowed the run by a third. Each then makes
+    its own warm-ups and serves its own pipe. The first reaps them when it ends.
     """
     for end in inherited:
         end.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (Ctrl-C is the command's: it stops the run, then waits here)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_SIGNALS)  # (blocked by the command over the fork)
-    for name in warm_ups:
+    _warm_up(warm_ups[0])
+    children = []
+    for index in range(1, len(ends)):
         try:
-            call(name)
-        except Exception:  # noqa: BLE001, S112 - the work's own call fails again, where it is told
-            continue
+            child = os.fork()
+        except OSError:  # no process to be had: that pipe's end closes below, and its work is made in the command
+            child = -1
+        if child == 0:
+            try:
+                for number, end in enumerate(ends):
+                    if number != index:
+                        end.close()
+                _warm_up(warm_ups[index])
+                _serve(ends[index])
+            finally:
+                os._exit(0)  # (never back into the first worker's code, nor its exit handlers)
+        if child > 0:
+            children.append(child)
+        ends[index].close()
+    _serve(ends[0])
+    for child in children:
+        os.waitpid(child, 0)
+
+
+def _serve(connection: Connection) -> None:
+    """Make each hand-over's calls, answering None or the error, until told to end or the command is gone."""
     while True:
         try:
             calls = connection.recv()
@@ -105,53 +141,55 @@ class FigureWorkers:
 
     def __init__(self, *warm_ups: Sequence[str]) -> None:
         self.warm_ups = warm_ups
-        self._workers: list[tuple[multiprocessing.process.BaseProcess, Connection] | None] = []
+        self._process: multiprocessing.process.BaseProcess | None = None
+        self._connections: list[Connection | None] = []
         self._pending: list[tuple[int, Sequence[Call]]] = []
 
     @property
     def running(self) -> bool:
         """Whether work handed over is made in the workers (else in the command, at once)."""
-        return any(worker is not None for worker in self._workers)
+        return any(connection is not None for connection in self._connections)
 
     def __enter__(self) -> FigureWorkers:
         return self
 
     def start(self) -> None:
-        """Fork the workers, where the platform forks and no other thread runs (once).
+        """Fork the first worker, where the platform forks and no other thread runs (once); it forks the others.
 
-        Each is a bare fork with a pipe: nothing here starts a thread, so the second fork, like
-        the first, copies a process of one thread.
+        The fork is bare, with a pipe per worker: nothing here starts a thread, so the first
+        worker, like the command, is a process of one thread when it forks the others.
         """
-        if self._workers or not self.warm_ups:
+        if self._connections or not self.warm_ups:
             return
         if not FORKS or threading.active_count() > 1:
             return
         context = multiprocessing.get_context("fork")
-        ends: list[Connection] = []
-        # Blocked over the forks: a signal then waits in the command, and no worker gets one
+        pipes = [context.Pipe() for _ in self.warm_ups]
+        ours, theirs = [end for end, _ in pipes], [end for _, end in pipes]
+        # Blocked over the fork: a signal then waits in the command, and no worker gets one
         # before it has its own handlers (a fork inherits the mask, not what is pending).
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, HELD_SIGNALS)
         try:
-            for warm_ups in self.warm_ups:
-                ours, theirs = context.Pipe()
-                ends.append(ours)
-                process = context.Process(target=_serve, args=(theirs, tuple(ends), warm_ups), daemon=True)
-                process.start()
-                theirs.close()
-                self._workers.append((process, ours))
+            process = context.Process(target=_first_worker, args=(theirs, ours, self.warm_ups), daemon=True)
+            process.start()
         except OSError:  # no process to be had (a limit on processes): all is made here
-            self._close()
+            for end in ours:
+                end.close()
+            return
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            for end in theirs:
+                end.close()
+        self._process, self._connections = process, list(ours)
 
     def hand_over(self, worker: int, calls: Sequence[Call]) -> None:
         """Have worker number ``worker`` make ``calls`` (their arguments pickled once), or make them here."""
         if not calls:
             return
-        held = self._workers[worker] if worker < len(self._workers) else None
-        if held is not None:
+        connection = self._connections[worker] if worker < len(self._connections) else None
+        if connection is not None:
             try:
-                held[1].send(list(calls))
+                connection.send(list(calls))
                 self._pending.append((worker, calls))
                 return
             except OSError:  # that worker died before
@@ -163,13 +201,13 @@ class FigureWorkers:
         pending, self._pending = self._pending, []
         error: Exception | None = None
         for worker, calls in pending:
-            held = self._workers[worker]
+            connection = self._connections[worker]
             try:
-                if held is None:
+                if connection is None:
                     make_calls(calls)
                     continue
                 try:
-                    answer = held[1].recv()
+                    answer = connection.recv()
                 except (EOFError, OSError):  # killed (out of memory, a signal): its work is made here
                     self._lose(worker)
                     make_calls(calls)
@@ -182,24 +220,24 @@ class FigureWorkers:
             raise error
 
     def _lose(self, worker: int) -> None:
-        """Forget a dead worker (its process reaped)."""
-        held, self._workers[worker] = self._workers[worker], None
-        if held is not None:
-            held[1].close()
-            held[0].join()
+        """Forget a dead worker (the first worker reaps the others; :meth:`_close` reaps the first)."""
+        connection, self._connections[worker] = self._connections[worker], None
+        if connection is not None:
+            connection.close()
 
     def _close(self) -> None:
-        """Tell each worker to end and reap it; stop one that does not."""
-        workers, self._workers = self._workers, []
-        for held in workers:
-            if held is None:
+        """Tell each worker to end and reap the first (which reaps the others); stop it if it does not end."""
+        connections, self._connections = self._connections, []
+        process, self._process = self._process, None
+        for connection in connections:
+            if connection is None:
                 continue
-            process, connection = held
             try:
                 connection.send(None)
             except OSError:
                 pass
             connection.close()
+        if process is not None:
             process.join(CLOSING_S)
             if process.is_alive():
                 process.kill()

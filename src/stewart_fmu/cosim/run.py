@@ -32,10 +32,10 @@ FIGURE_MODULES = (FIGURES, REPORT)
 """What a run's figures and report import (matplotlib, plotly): on a thread while the run runs, when it
 has no :class:`~stewart_fmu.cosim.figure_workers.FigureWorkers` to draw them."""
 TRACKING_WORKER, FORCES_WORKER = 0, 1
-"""The run's figure workers: the first draws the tracking and error figures, the second the forces
-and the path and writes the report (about as long; docs/benchmarks.md)."""
-WORKER_WARM_UPS = ((f"{FIGURES}:warm_up",), (f"{FIGURES}:warm_up", f"{REPORT}:warm_up"))
-"""What each of them readies while the run runs."""
+"""The run's figure workers: the first draws the tracking, error and path figures, the second the forces
+and writes the report (about as long; the second starts later, forked from the first: docs/benchmarks.md)."""
+WORKER_WARM_UPS = ((f"{FIGURES}:warm_up",), (f"{REPORT}:warm_up",))
+"""What each of them readies while the run runs (the second starts with what the first readied)."""
 HANDED_OVER_ROWS = 50_000
 """The most rows whose figures go to the workers (500 s of 0.01 s steps, about 35 MB of results):
 a hand-over copies the table through a pipe, three times for a run; a longer run's figures are
@@ -80,8 +80,8 @@ def write_run(
         tracking = [
             (f"{FIGURES}:plot_tracking", (runs, out / "tracking.png", f"{title}: tracking per axis")),
             (f"{FIGURES}:plot_errors", (runs, out / "errors.png", f"{title}: tracking errors")),
+            (f"{FIGURES}:plot_path_3d", (runs, out / "path_3d.png", f"{title}: path")),
         ]
-        forces = [(f"{FIGURES}:plot_path_3d", (runs, out / "path_3d.png", f"{title}: path"))]
     if len(frame) >= 2 and "max_abs_force_N" in metrics:
         forces.append((f"{FIGURES}:plot_forces", (frame, out / "forces.png", f"{title}: leg forces", bounds)))
     _make(workers, frame, TRACKING_WORKER, tracking)
