@@ -235,3 +235,26 @@ def test_no_worker_outlives_a_command_that_is_killed(tmp_path: Path) -> None:
     while any(Path(f"/proc/{pid}").exists() for pid in pids) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not any(Path(f"/proc/{pid}").exists() for pid in pids)  # each saw its pipe end and ended
+
+
+@needs_fork
+def test_a_first_worker_ended_by_sigterm_ends_and_reaps_the_second_before_the_command_goes_on(
+    tmp_path: Path,
+) -> None:
+    result = _in_a_fresh_process(
+        tmp_path,
+        """
+        import signal
+        from pathlib import Path
+        with FigureWorkers((), ()) as workers:
+            workers.start()
+            workers.hand_over(0, [("work:write_pid", ("first",))])
+            workers.hand_over(1, [("work:write_pid", ("second",))])
+            workers.wait()
+            os.kill(int(Path("first").read_text()), signal.SIGTERM)
+        # (left: the first joined, which reaped the second before it died)
+        print(*[Path(f"/proc/{Path(name).read_text()}").exists() for name in ("first", "second")])
+        """,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["False", "False"]  # neither outlives the block, not even as a zombie

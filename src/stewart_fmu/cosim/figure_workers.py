@@ -72,16 +72,18 @@ def _first_worker(
     The others are forked once the first's warm-ups are made, so that they start with what it
     imported (matplotlib, its fonts) rather than importing it again beside it and the run: on
     two cores, three processes importing at once slowed the run by a third. Each then makes
-    its own warm-ups and serves its own pipe. The first reaps them when it ends.
+    its own warm-ups and serves its own pipe. The first reaps them when it ends, also when it
+    dies of SIGTERM (the command reaps the first: none outlives the command).
     """
     for end in inherited:
         end.close()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # (Ctrl-C is the command's: it stops the run, then waits here)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_SIGNALS)  # (blocked by the command over the fork)
+    _take_signals()
     _warm_up(warm_ups[0])
-    children = []
+    children: list[int] = []
+    signal.signal(signal.SIGTERM, lambda number, frame: _end_with(children, number))
     for index in range(1, len(ends)):
+        # (blocked over the fork: the handler then knows of every child it must end)
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
         try:
             child = os.fork()
         except OSError:  # no process to be had: that pipe's end closes below, and its work is made in the command
@@ -91,16 +93,40 @@ def _first_worker(
                 for number, end in enumerate(ends):
                     if number != index:
                         end.close()
+                _take_signals()
                 _warm_up(warm_ups[index])
                 _serve(ends[index])
             finally:
                 os._exit(0)  # (never back into the first worker's code, nor its exit handlers)
         if child > 0:
             children.append(child)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
         ends[index].close()
     _serve(ends[0])
+    signal.pthread_sigmask(
+        signal.SIG_BLOCK, {signal.SIGTERM}
+    )  # (no handler's kill after a reap: that pid may be reused)
     for child in children:
         os.waitpid(child, 0)
+
+
+def _take_signals() -> None:
+    """A worker's signals: SIGINT is the command's (it stops the run, then waits here); SIGTERM ends it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, HELD_SIGNALS)  # (blocked over the fork that made it)
+
+
+def _end_with(children: Sequence[int], number: int) -> None:
+    """End the first worker's ``children``, reap them, and die of signal ``number``."""
+    for child in children:
+        try:
+            os.kill(child, signal.SIGTERM)
+            os.waitpid(child, 0)
+        except (ProcessLookupError, ChildProcessError):  # (reaped already)
+            continue
+    signal.signal(number, signal.SIG_DFL)
+    os.kill(os.getpid(), number)
 
 
 def _serve(connection: Connection) -> None:
