@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import zipfile
 from pathlib import Path
 
@@ -31,6 +32,7 @@ from stewart_fmu.names import (
     REFERENCE_POSE_NAMES,
     REFERENCE_RATE_NAMES,
 )
+from stewart_fmu.native import build
 from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
 from stewart_fmu.studies.robustness import CASES
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -304,3 +306,14 @@ def test_the_fmi3_nmpc_built_from_its_sources_alone_steers_as_the_shipped_binary
         next(c for c in scenario.components if c.name == "controller").source = source
         runs.append(Master(scenario, progress=False).run(1.0))
     assert np.abs(runs[1][FORCES].to_numpy() - runs[0][FORCES].to_numpy()).max() < 1e-12
+
+
+def test_a_build_that_leaves_out_the_avx_copy_its_c_calls_is_refused_before_it_compiles(
+    tmp_path: Path, fmu_dir: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    variant = build.VARIANTS["NMPCNative"]
+    without = dataclasses.replace(variant, twin=dataclasses.replace(variant.twin, avx_copy=False))
+    monkeypatch.setitem(build.VARIANTS, "NMPCNative", without)
+    with pytest.raises(RuntimeError, match="nmpc_rti.c calls the generated functions' AVX copy: NMPC needs avx_copy"):
+        build.build_native(fmu_dir / "NMPC.fmu", tmp_path, "NMPCNative")
+    assert not any(tmp_path.iterdir())

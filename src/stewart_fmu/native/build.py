@@ -291,6 +291,10 @@ def build_native(python_fmu: Path, destination: Path, model_identifier: str = MO
     """
     variant = VARIANTS[model_identifier]
     twin = variant.twin
+    for name in (name for name in variant.sources if name not in variant.generated_files):
+        if not twin.avx_copy and f'#include "{AVX_HEADER}"' in (HERE / name).read_text():
+            # (that C calls the copy's names wherever the header says the processor allows it)
+            raise RuntimeError(f"{name} calls the generated functions' AVX copy: {twin.twin} needs avx_copy=True")
     compiler = c_compiler()
     if compiler is None:
         raise RuntimeError("no C compiler (gcc) found")
