@@ -102,12 +102,13 @@ def _first_worker(
             children.append(child)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
         ends[index].close()
-    _serve(ends[0])
-    signal.pthread_sigmask(
-        signal.SIG_BLOCK, {signal.SIGTERM}
-    )  # (no handler's kill after a reap: that pid may be reused)
-    for child in children:
-        os.waitpid(child, 0)
+    try:
+        _serve(ends[0])
+    finally:  # (also when the command is gone mid-answer)
+        # No handler's kill after a reap: that pid may be another process's by then.
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+        for child in children:
+            os.waitpid(child, 0)
 
 
 def _take_signals() -> None:
