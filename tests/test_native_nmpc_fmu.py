@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import zipfile
 from pathlib import Path
 
@@ -308,12 +307,14 @@ def test_the_fmi3_nmpc_built_from_its_sources_alone_steers_as_the_shipped_binary
     assert np.abs(runs[1][FORCES].to_numpy() - runs[0][FORCES].to_numpy()).max() < 1e-12
 
 
-def test_a_build_that_leaves_out_the_avx_copy_its_c_calls_is_refused_before_it_compiles(
-    tmp_path: Path, fmu_dir: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    variant = build.VARIANTS["NMPCNative"]
-    without = dataclasses.replace(variant, twin=dataclasses.replace(variant.twin, avx_copy=False))
-    monkeypatch.setitem(build.VARIANTS, "NMPCNative", without)
-    with pytest.raises(RuntimeError, match="nmpc_rti.c calls the generated functions' AVX copy: NMPC needs avx_copy"):
-        build.build_native(fmu_dir / "NMPC.fmu", tmp_path, "NMPCNative")
-    assert not any(tmp_path.iterdir())
+def test_every_native_fmu_carries_the_avx_copy_that_its_c_calls(fmu_dir: Path) -> None:
+    carriers = []
+    for variant in build.VARIANTS.values():
+        with zipfile.ZipFile(fmu_dir / f"{variant.model_identifier}.fmu") as archive:
+            names = [name for name in archive.namelist() if name.startswith("sources/") and name.endswith(".c")]
+            texts = {name.removeprefix("sources/"): archive.read(name).decode() for name in names}
+        copy = f"{variant.generated}_avx.c"
+        callers = [name for name, text in texts.items() if name != copy and '#include "generated_avx.h"' in text]
+        assert (copy in texts) == bool(callers), (variant.model_identifier, callers)  # (else it fails to link)
+        carriers += [variant.model_identifier] if callers else []
+    assert sorted(carriers) == ["NMPCNative", "NMPCNative3"]  # the real-time iteration's C calls it

@@ -12,6 +12,7 @@ needs only libc and libm (and a ``win64`` one where mingw-w64 is found).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import math
 import shutil
@@ -68,21 +69,30 @@ class Variant:
         return self.twin.functions is not None
 
     @property
+    def avx_copy(self) -> bool:
+        """Whether it carries its generated C's AVX copy: where its own C calls it (includes :data:`AVX_HEADER`)."""
+        return self.has_functions and any(_includes_avx_header(name) for name in self.handwritten_sources)
+
+    @property
     def generated_files(self) -> tuple[str, ...]:
         """The C files the build writes (CasADi's, and its AVX copy where the twin has one)."""
         if not self.has_functions:
             return ()
         generated = f"{self.generated}.c"
-        return (generated, avx_copy_name(Path(generated))) if self.twin.avx_copy else (generated,)
+        return (generated, avx_copy_name(Path(generated))) if self.avx_copy else (generated,)
+
+    @property
+    def handwritten_sources(self) -> tuple[str, ...]:
+        """The C files beside this module that it compiles."""
+        platform = ("platform.c",) if self.twin.platform else ()
+        noise = ("noise.c",) if self.twin.noise else ()
+        more = tuple(f"{stem}.c" for stem in self.twin.sources)
+        return (self.layer, "core.c", *platform, *noise, f"{self.twin.model}_model.c", *more)
 
     @property
     def sources(self) -> tuple[str, ...]:
         """The C files a tool compiles (the headers beside them)."""
-        platform = ("platform.c",) if self.twin.platform else ()
-        noise = ("noise.c",) if self.twin.noise else ()
-        generated = self.generated_files
-        more = tuple(f"{stem}.c" for stem in self.twin.sources)
-        return (self.layer, "core.c", *platform, *noise, f"{self.twin.model}_model.c", *more, *generated)
+        return (*self.handwritten_sources, *self.generated_files)
 
     @property
     def headers(self) -> tuple[str, ...]:
@@ -90,13 +100,19 @@ class Variant:
         platform = ("platform.h",) if self.twin.platform else ()
         noise = ("noise.h",) if self.twin.noise else ()
         more = tuple(f"{stem}.h" for stem in self.twin.sources)
-        avx = (AVX_HEADER,) if self.twin.avx_copy else ()
+        avx = (AVX_HEADER,) if self.avx_copy else ()
         return ("core.h", "model.h", *platform, *noise, f"{self.twin.model}_model.h", *more, *avx)
 
     @property
     def fmi3(self) -> bool:
         """Whether this is the FMI 3.0 variant."""
         return self.layer.startswith("fmi3")
+
+
+@functools.cache
+def _includes_avx_header(name: str) -> bool:
+    """Whether the C file ``name`` beside this module includes :data:`AVX_HEADER`: it then calls the copy's names."""
+    return f'#include "{AVX_HEADER}"' in (HERE / name).read_text()
 
 
 def _variants() -> dict[str, Variant]:
@@ -151,7 +167,7 @@ def _link(compiler: str, sources: Path, variant: Variant, files: list[str], libr
     command += [str(sources / name) for name in files if name not in variant.generated_files]
     if variant.has_functions:
         command += [str(_compiled_model(compiler, sources / f"{variant.generated}.c", variant.twin.shared_object))]
-    if variant.twin.avx_copy:
+    if variant.avx_copy:
         generated = sources / f"{variant.generated}.c"
         try:
             command += [str(compiled_avx_copy(compiler, generated, CACHE_DIR, position_independent=not windows))]
@@ -291,10 +307,6 @@ def build_native(python_fmu: Path, destination: Path, model_identifier: str = MO
     """
     variant = VARIANTS[model_identifier]
     twin = variant.twin
-    for name in (name for name in variant.sources if name not in variant.generated_files):
-        if not twin.avx_copy and f'#include "{AVX_HEADER}"' in (HERE / name).read_text():
-            # (that C calls the copy's names wherever the header says the processor allows it)
-            raise RuntimeError(f"{name} calls the generated functions' AVX copy: {twin.twin} needs avx_copy=True")
     compiler = c_compiler()
     if compiler is None:
         raise RuntimeError("no C compiler (gcc) found")
@@ -310,7 +322,7 @@ def build_native(python_fmu: Path, destination: Path, model_identifier: str = MO
                 generator.add(function)
             generator.generate(f"{sources}/")
             digest.update((sources / f"{variant.generated}.c").read_bytes())
-            if twin.avx_copy:
+            if variant.avx_copy:
                 digest.update(write_avx_copy(sources / f"{variant.generated}.c", f"{twin.model}_").read_bytes())
         if twin.noise:
             tables = ziggurat_tables_header()

@@ -238,9 +238,6 @@ class NativeTwin:
     shared_object : bool
         Whether its generated C is compiled as its PythonFMU twin's library compiles it (one cached
         object for both: the NMPC's functions take gcc over a minute).
-    avx_copy : bool
-        Whether its generated C is also compiled for processors with AVX, a copy its C calls where
-        the processor has AVX (:mod:`stewart_fmu.native.avx_copy`).
 
     """
 
@@ -260,7 +257,6 @@ class NativeTwin:
     headers: Callable[[list[str]], dict[str, str]] | None = None
     owns_memory: bool = False
     shared_object: bool = False
-    avx_copy: bool = False
 
 
 TWINS: dict[str, NativeTwin] = {
@@ -333,7 +329,6 @@ TWINS: dict[str, NativeTwin] = {
             headers=lambda names: {"nmpc_declaration.h": nmpc_declaration(names)},
             owns_memory=True,
             shared_object=True,
-            avx_copy=True,
         ),
     )
 }
