@@ -274,8 +274,7 @@ class NmpcProblem:
     @functools.cached_property
     def model_vector(self) -> np.ndarray:
         """What the NMPC's functions take for the model: :attr:`p` and its geometry (``model_vector``)."""
-        parameters = ca.SX.sym("p", self.p.size)
-        return np.asarray(ca.Function("model_vector", [parameters], [model_vector(parameters)])(self.p)).ravel()
+        return np.asarray(model_vector(ca.DM(self.p))).ravel()  # (evaluated as it stands: no function built)
 
     @property
     def horizon(self) -> int:

@@ -154,8 +154,8 @@ def geometry_vector(pvec: ca.SX) -> ca.SX:
     return ca.vertcat(*[ca.vec(c) for c in columns])
 
 
-def model_vector(pvec: ca.SX) -> ca.SX:
-    """``[p; geometry_vector(p)]``: the parameters with what depends on them alone.
+def model_vector(pvec: ca.SX | ca.DM) -> ca.SX | ca.DM:
+    """``[p; geometry_vector(p)]``: the parameters with what depends on them alone (symbols or numbers).
 
     For functions evaluated many times with the same parameters (the NMPC's): given this vector,
     they compute no geometry.
