@@ -192,13 +192,13 @@ def _exact_stage(ode: ca.Function, ode_jacobian: ca.Function, names: list[str]) 
     Each slope ``k_i = f(x_i, u)`` has the derivative ``J(x_i) dx_i/d(x, u)`` plus ``[0, B_c(x_i)]``
     with ``J = [A_c, B_c]`` the ODE's Jacobian at its stage state ``x_i``.
     """
-    x, u, p, h = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("m", ode.size1_in(2)), ca.MX.sym("h")
+    x, u, m, h = ca.MX.sym("x", 12), ca.MX.sym("u", 6), ca.MX.sym("m", ode.size1_in(2)), ca.MX.sym("h")
     start = ca.horzcat(ca.MX.eye(12), ca.MX.zeros(12, 6))  # d x / d(x, u)
     slopes, derivatives = [], []
     stage_state, stage_derivative = x, start
     for weight in (0.5, 0.5, 1.0, None):
-        slope = ode(stage_state, u, p)
-        a_c, b_c = ode_jacobian(stage_state, u, slope[6:], p)
+        slope = ode(stage_state, u, m)
+        a_c, b_c = ode_jacobian(stage_state, u, slope[6:], m)
         derivative = a_c @ stage_derivative + ca.horzcat(ca.MX.zeros(12, 12), b_c)
         slopes.append(slope)
         derivatives.append(derivative)
@@ -208,5 +208,5 @@ def _exact_stage(ode: ca.Function, ode_jacobian: ca.Function, names: list[str]) 
     x_next = x + h / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
     total = start + h / 6 * (derivatives[0] + 2 * derivatives[1] + 2 * derivatives[2] + derivatives[3])
     return ca.Function(
-        "nmpc_exact_stage", [x, u, p, h], [x_next, total[:, :12], total[:, 12:]], names, ["x_next", "A", "B"]
+        "nmpc_exact_stage", [x, u, m, h], [x_next, total[:, :12], total[:, 12:]], names, ["x_next", "A", "B"]
     )
