@@ -294,3 +294,26 @@ def needed_libraries(binary: Path) -> set[str]:
     output = subprocess.run(["ldd", str(binary)], text=True, capture_output=True, check=True).stdout
     libraries = {line.split()[0] for line in output.splitlines() if line.strip()}
     return libraries - {"linux-vdso.so.1", "/lib64/ld-linux-x86-64.so.2"}
+
+
+def wine_program() -> str | None:
+    """wine's 64-bit loader, where wine is installed."""
+    return shutil.which("wine64") or next((p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
+
+
+def wine_environment(folder: Path) -> dict[str, str]:
+    """The environment of a wine prefix made in ``folder`` and booted, for a win64 program to run in.
+
+    Booting a new prefix is wine's own start-up, before any program of ours runs; under a full
+    test run's load it once failed to load wine's own kernel32.dll. It is tried once more, in a
+    fresh prefix, so that what a test judges is its one run of our program.
+    """
+    wine = wine_program()
+    for prefix in ("wine", "wine_again"):
+        environment = {"WINEDEBUG": "-all", "HOME": str(folder), "WINEPREFIX": str(folder / prefix)}
+        boot = subprocess.run(
+            [wine, "wineboot", "--init"], env=environment, capture_output=True, text=True, timeout=300
+        )
+        if boot.returncode == 0:
+            return environment
+    raise AssertionError(f"wine could not make a prefix: {boot.stderr[-1000:]}")

@@ -13,7 +13,15 @@ import fmpy
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import Fmi3Host, built_from_sources, expect_fmi2_error, needed_libraries, reference_scenario
+from conftest import (
+    Fmi3Host,
+    built_from_sources,
+    expect_fmi2_error,
+    needed_libraries,
+    reference_scenario,
+    wine_environment,
+    wine_program,
+)
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
@@ -397,12 +405,8 @@ def test_fmi3_directional_derivatives_equal_the_fmi2_variants(native: Path, nati
         three.close()
 
 
-def _wine() -> str | None:
-    return shutil.which("wine64") or next((p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
-
-
 @pytest.mark.skipif(
-    shutil.which("x86_64-w64-mingw32-gcc") is None or _wine() is None, reason="needs mingw-w64 and wine"
+    shutil.which("x86_64-w64-mingw32-gcc") is None or wine_program() is None, reason="needs mingw-w64 and wine"
 )
 def test_the_win64_binary_runs_the_c_host_under_wine_with_the_linux_numbers(native: Path, tmp_path: Path) -> None:
     folder = Path(fmpy.extract(str(native), unzipdir=str(tmp_path / "native")))
@@ -413,5 +417,5 @@ def test_the_win64_binary_runs_the_c_host_under_wine_with_the_linux_numbers(nati
     headers = Path(fmpy.__file__).parent / "c-code"
     subprocess.run(["x86_64-w64-mingw32-gcc", "-O1", f"-I{headers}", str(HOST_SOURCE), "-o", str(host)], check=True)
     guid = read_model_description(str(native)).guid
-    wine = {"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")}
-    _assert_host_ran_the_core_plants_steps([_wine(), str(host), str(dll), guid], wine)
+    wine = wine_environment(tmp_path)
+    _assert_host_ran_the_core_plants_steps([wine_program(), str(host), str(dll), guid], wine)

@@ -22,6 +22,8 @@ from conftest import (
     robustness_scenario,
     run_loop,
     run_omsimulator_or_skip,
+    wine_environment,
+    wine_program,
 )
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
@@ -342,10 +344,6 @@ def _wiring(fmu_dir: Path, suffix: str, controller: str) -> str:
     )
 
 
-def _wine() -> str | None:
-    return shutil.which("wine64") or next((p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
-
-
 def loop_host(
     tmp_path: Path, fmu_dir: Path, version: int, windows: bool, controller: str = "PID"
 ) -> tuple[list[str], list[str]]:
@@ -365,7 +363,7 @@ def loop_host(
         variant = VARIANTS[fmu.stem]
         binary = f"{variant.windows_platform}/{fmu.stem}.dll" if windows else f"{variant.platform}/{fmu.stem}.so"
         arguments += [str(folder / "binaries" / binary), read_model_description(str(fmu)).guid]
-    return ([_wine(), str(host)] if windows else [str(host)]), arguments
+    return ([wine_program(), str(host)] if windows else [str(host)]), arguments
 
 
 def assert_the_loop_host_printed_the_masters_run(
@@ -401,7 +399,7 @@ def test_a_plain_c_host_runs_an_all_native_loop_with_the_masters_numbers_and_val
 
 
 @pytest.mark.skipif(
-    shutil.which("x86_64-w64-mingw32-gcc") is None or _wine() is None, reason="needs mingw-w64 and wine"
+    shutil.which("x86_64-w64-mingw32-gcc") is None or wine_program() is None, reason="needs mingw-w64 and wine"
 )
 @pytest.mark.parametrize("controller", ["PID", "NMPC"])
 @pytest.mark.parametrize("version", [2, 3])
@@ -410,7 +408,7 @@ def test_the_win64_twins_run_the_loop_host_under_wine_with_the_linux_numbers(
 ) -> None:
     command, arguments = loop_host(tmp_path, fmu_dir, version, windows=True, controller=controller)
     number = str(list(TRAJECTORIES).index("circle_osc") + 1)
-    wine = {"WINEDEBUG": "-all", "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine")}
+    wine = wine_environment(tmp_path)
     run = subprocess.run([*command, *arguments, number, "2000"], env=wine, capture_output=True, text=True, timeout=600)
     folder = reference_scenario(tmp_path, "circle_osc", controller.lower(), fmu_dir)
     master = run_loop(folder, True, 20.0)  # the Linux FMI 2.0 twins in our master
