@@ -2,7 +2,7 @@
 
 Whatever comes in, each FMU either steps and gives finite outputs, or answers fmi2Error with a
 logged message; it never crashes its host (that would end this process), never answers
-fmi2Fatal, and the next instance still works. The FMI 3.0 native plant gets the same cases
+fmi2Fatal, and the next instance still works. The FMI 3.0 native twins get the same cases
 through fmpy's FMU3Slave.
 """
 
@@ -22,7 +22,10 @@ from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.model.platform import HOME_POSE
 from stewart_fmu.names import FORCE_NAMES, LEG_NAMES, POSE_NAMES, REFERENCE_POSE_NAMES
 
-FMUS = ("StewartPlatform", "StewartPlatformNative", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC", "NMPCNative")
+FMUS = (
+    *("StewartPlatform", "Trajectory", "Disturbance", "Sensors", "PID", "NMPC"),
+    *("StewartPlatformNative", "TrajectoryNative", "DisturbanceNative", "SensorsNative", "PIDNative", "NMPCNative"),
+)
 EXAMPLES = 60
 TRIED: dict[str, int] = {}
 
@@ -129,16 +132,17 @@ def test_random_bad_input_gives_finite_outputs_or_a_clean_fmi2_error(fmu: str, u
     assert TRIED[fmu] >= EXAMPLES
 
 
-def test_fmi3_native_plant_gives_finite_outputs_or_a_clean_fmi3_error(fmu_dir: Path) -> None:
+@pytest.mark.parametrize("fmu", [f"{name}3" for name in FMUS if name.endswith("Native")])
+def test_fmi3_native_fmu_gives_finite_outputs_or_a_clean_fmi3_error(fmu: str, fmu_dir: Path) -> None:
     # The same cases through fmpy's FMU3Slave (its Float64 parameters: the host sets Float64s).
-    path = fmu_dir / "StewartPlatformNative3.fmu"
+    path = fmu_dir / f"{fmu}.fmu"
     variables = {v.name: v for v in read_model_description(str(path)).modelVariables}
     outcomes = []
 
     @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow], database=None)
     @given(case=_case({n: v for n, v in variables.items() if v.type == "Float64"}))
     def run(case: tuple[dict, dict, float, bool]) -> None:
-        host = Fmi3Host(path, "fuzz3")
+        host = Fmi3Host(path, f"fuzz_{fmu}")
         try:
             outcomes.append(_steps_or_refuses(host, case, variables))
         finally:
@@ -146,7 +150,7 @@ def test_fmi3_native_plant_gives_finite_outputs_or_a_clean_fmi3_error(fmu_dir: P
 
     run()
     assert len(outcomes) >= EXAMPLES and {"refused", "stepped"} <= set(outcomes)  # both ways were taken
-    host = Fmi3Host(path, "after_fuzz3")  # and the next instance still works
+    host = Fmi3Host(path, f"after_fuzz_{fmu}")  # and the next instance still works
     try:
         assert _steps_or_refuses(host, ({}, {}, 0.01, False), variables) == "stepped"
     finally:
