@@ -35,14 +35,11 @@ pytestmark = pytest.mark.skipif(omsimulator_executable() is None, reason="OMSimu
 def test_omsimulator_agrees_with_the_master_in_jacobi_order(
     tmp_path: Path, fmu_dir: Path, name: str, platform: str, seconds: float
 ) -> None:
-    # The FMI 3.0 plant runs in OMSimulator only (the master is FMI 2.0): the FMI 2.0 native
-    # plant, the same core, stands in for it on our side.
+    # (the FMI 3.0 plant in both: the master runs FMI 3.0 FMUs beside FMI 2.0 ones)
     scenario = load_scenario(_scenario(tmp_path, fmu_dir, name))
     swap_fmus(scenario, {"platform": fmu_dir / f"{platform}.fmu"})
     theirs = run_omsimulator_or_skip(scenario, seconds)
-    ours_scenario = load_scenario(scenario.folder)
-    swap_fmus(ours_scenario, {"platform": fmu_dir / f"{platform.removesuffix('3')}.fmu"})
-    ours = Master(ours_scenario, "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
+    ours = Master(scenario, "jacobi", progress=False).run(seconds).iloc[1:].reset_index(drop=True)
     assert list(theirs.columns) == list(ours.columns) and len(theirs) == round(seconds / H)
     compared = [c for c in ours.columns if c not in WALL_TIME_COLUMNS]
     # measured 5.7e-13 to 6.7e-12, the NMPC loop the most
