@@ -1,7 +1,8 @@
 """The package as a user installs it: a wheel (not editable) in a fresh virtual environment.
 
 `pip install .` must give a working tool: `init` makes a working folder whose FMUs carry the
-status shim (whose header the wheel must ship) and whose scenarios run from there.
+status shim (whose header the wheel must ship) and native twins (whose C the wheel must ship),
+and whose scenarios run from there.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -38,32 +41,41 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return bin_dir
 
 
-def test_installed_wheel_builds_fmus_with_the_shim_and_runs_a_scenario(installed: Path, tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def initialised(installed: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """A working folder made by the installed tool's ``init`` (outside the repository), and what it told stderr."""
+    folder = tmp_path_factory.mktemp("user")
+    init = _run([str(installed / "stewart-fmu"), "init", "work"], folder)
+    return folder / "work", init.stderr
+
+
+def test_installed_wheel_builds_fmus_with_the_shim_and_runs_a_scenario(
+    installed: Path, initialised: tuple[Path, str]
+) -> None:
     tool = str(installed / "stewart-fmu")
+    work, told = initialised
     # Not the checkout's code: the installed package, from a folder outside the repository.
-    where = _run([str(installed / "python"), "-c", "import stewart_fmu; print(stewart_fmu.__file__)"], tmp_path)
+    where = _run([str(installed / "python"), "-c", "import stewart_fmu; print(stewart_fmu.__file__)"], work)
     assert "site-packages" in where.stdout and str(REPO) not in where.stdout
     # `init` gives a pip user the checkout's folders: FMUs built, scenarios, sweeps, sample inputs.
-    init = _run([tool, "init", "work"], tmp_path)
-    assert "warning" not in init.stderr, init.stderr  # no shim or compiled library missing
-    tmp_path = tmp_path / "work"
+    assert "warning" not in told, told  # no shim or compiled library missing
     for fmu in ("PID", "Trajectory", "StewartPlatform", "NMPC"):
-        with zipfile.ZipFile(tmp_path / "fmus" / f"{fmu}.fmu") as archive:
+        with zipfile.ZipFile(work / "fmus" / f"{fmu}.fmu") as archive:
             members = archive.namelist()
         assert f"binaries/linux64/{fmu}_pythonfmu.so" in members  # the status shim is in front of PythonFMU's
         assert not any(m.startswith("resources/stewart_fmu/cosim/") or m.endswith("cli.py") for m in members)
     for wanted in ("sweeps/quick.toml", "examples/plant_forces.csv", "scenarios/robustness/circle_push_nmpc"):
-        assert (tmp_path / wanted).exists(), wanted
-    run = _run([tool, "run", "scenarios/circle_pid", "--stop-time", "1", "--no-progress", "--out", "out"], tmp_path)
+        assert (work / wanted).exists(), wanted
+    run = _run([tool, "run", "scenarios/circle_pid", "--stop-time", "1", "--no-progress", "--out", "out"], work)
     assert "RMS position error" in run.stdout
-    rows = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    rows = (work / "out" / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 101  # header, then t = 0 .. 1 s
     # A bad parameter is still one readable line with exit 1 (the shim's fmi2Error, not fmi2Fatal).
-    ssd = tmp_path / "scenarios" / "circle_pid" / "SystemStructure.ssd"
+    ssd = work / "scenarios" / "circle_pid" / "SystemStructure.ssd"
     ssd.write_text(ssd.read_text().replace('<ssv:Real value="25.0"', '<ssv:Real value="-1"'))
     failed = subprocess.run(
         [tool, "run", "scenarios/circle_pid", "--stop-time", "0.1", "--no-progress", "--out", "bad"],
-        cwd=tmp_path,
+        cwd=work,
         capture_output=True,
         text=True,
         check=False,
@@ -71,3 +83,26 @@ def test_installed_wheel_builds_fmus_with_the_shim_and_runs_a_scenario(installed
     assert failed.returncode == 1
     message = failed.stderr.strip()
     assert message.startswith("error: ") and "kd" in message and len(message.splitlines()) == 1
+
+
+def test_installed_wheel_builds_the_native_twins_which_give_the_pythonfmu_numbers(
+    installed: Path, initialised: tuple[Path, str]
+) -> None:
+    tool = str(installed / "stewart-fmu")
+    work = initialised[0]
+    for fmu in ("StewartPlatform", "Trajectory", "NMPC", "PID", "Disturbance", "Sensors"):
+        for suffix, binary in (("Native", f"binaries/linux64/{fmu}Native.so"), ("Native3", "binaries/x86_64-linux/")):
+            with zipfile.ZipFile(work / "fmus" / f"{fmu}{suffix}.fmu") as archive:
+                assert any(m.startswith(binary) for m in archive.namelist()), (fmu, suffix)
+    # The NMPC loop from the installed package, every component PythonFMU, then every one native.
+    tables = {}
+    for flags in ([], ["--native"]):
+        out = f"nmpc_out{len(flags)}"
+        command = [tool, "run", "scenarios/circle_osc_nmpc", "--stop-time", "0.3", "--no-progress", "--out", out]
+        _run(command + flags, work)
+        tables[bool(flags)] = pd.read_csv(work / out / "results.csv")
+    python, native = tables[False], tables[True]
+    forces = [f"controller.F{i}" for i in range(1, 7)]
+    assert list(python.columns) == list(native.columns) and len(python) == len(native) == 31
+    assert np.abs(python[forces].to_numpy() - native[forces].to_numpy()).max() < 1e-8
+    assert np.abs(python[forces].to_numpy()).max() > 1.0  # (forces that move it)
