@@ -7,7 +7,10 @@ are what to read (the machine's speed varies from run to run). Then the NMPC's s
 master, in both step orders, as the FMU reports them (``solve_time``, ``preparation_time``):
 the PythonFMU NMPC against the native one, the rest of the loop native in both; the largest step
 is also given as the largest of each step's least time over the rounds, which a pause of the
-machine in one run does not move.
+machine in one run does not move. Last, the robustness study of the six first cases with the
+NMPC and the PID (48 runs, ``stewart-fmu robustness``, one per core at a time), once on the
+PythonFMU FMUs and once ``--native`` (``--no-study`` leaves it out: the PythonFMU one takes
+minutes).
 
 Usage: ``python benchmarks/bench_native.py [--rounds 2]`` (``make bench`` runs it; needs ``make fmus``).
 """
@@ -22,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from stewart_fmu.cosim.master import Master, StoppedRunError
 from stewart_fmu.cosim.native_twins import use_native_twins
@@ -66,6 +70,22 @@ def cli_wall(folder: Path, native: bool, rounds: int) -> float:
     return best
 
 
+STUDY_CASES = ("jacobi", "legs", "noise", "payload", "push", "sine")
+"""The robustness study's six first cases: with the NMPC and the PID on four trajectories, 48 runs."""
+
+
+def study_wall(native: bool) -> tuple[float, int]:
+    """``stewart-fmu robustness`` over :data:`STUDY_CASES`, NMPC and PID, in a fresh process: (s, runs made)."""
+    with tempfile.TemporaryDirectory() as out:
+        command = [sys.executable, "-m", "stewart_fmu.cli", "robustness", "--out", out, "--no-progress"]
+        command += [f"--case={case}" for case in STUDY_CASES] + ["--controller=nmpc", "--controller=pid"]
+        start = time.perf_counter()
+        subprocess.run([*command, *(["--native"] if native else [])], capture_output=True, check=False, cwd=REPO)
+        wall = time.perf_counter() - start
+        table = Path(out) / "robustness.csv"
+        return wall, len(pd.read_csv(table)) if table.is_file() else 0
+
+
 def nmpc_steps(folder: Path, controller: str, algorithm: str) -> np.ndarray:
     """The NMPC's step times (s) in one 20 s run, every other component native: (steps, 2) feedback, whole step."""
     scenario = load_scenario(folder)
@@ -81,6 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     """Print the wall times and their ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=2, help="runs of each, the best kept (default 2)")
+    parser.add_argument("--no-study", action="store_true", help="leave out the 48-run robustness study")
     args = parser.parse_args(argv)
     if not (REPO / "fmus" / "PIDNative.fmu").is_file():
         print("the native twins are not built: make fmus builds them where gcc is found")
@@ -120,6 +141,12 @@ def main(argv: list[str] | None = None) -> None:
             )
         ratio = medians["NMPC.fmu"] / medians["NMPCNative.fmu"]
         print(f"  {algorithm:12s} whole step median, PythonFMU / native: {ratio:.1f} x")
+    if not args.no_study:
+        (python, python_runs), (native, native_runs) = (study_wall(flag) for flag in (False, True))
+        print(
+            f"the robustness study, {len(STUDY_CASES)} cases, NMPC and PID: PythonFMU {python:.1f} s "
+            f"({python_runs} runs), --native {native:.1f} s ({native_runs} runs; {python / native:.1f} x)"
+        )
 
 
 if __name__ == "__main__":
