@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -104,3 +106,11 @@ def test_the_engines_and_sweeps_import_no_fmu_code() -> None:
         if _part(m) in RUNS_NO_ADAPTER
     }
     assert {m: t for m, t in found.items() if t} == {}
+
+
+def test_a_command_that_runs_fmus_starts_without_casadi() -> None:
+    # CasADi and the symbolic model are about 60 ms of every command's start (docs/benchmarks.md);
+    # a run of built FMUs needs neither in the command's own process.
+    code = "import sys, stewart_fmu.cli, stewart_fmu.cosim.run; print(sorted(m for m in sys.modules if 'casadi' in m))"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=SOURCE)
+    assert result.stdout.strip() == "[]", result.stdout

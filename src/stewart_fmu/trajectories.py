@@ -9,45 +9,42 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
-import casadi as ca
 import numpy as np
 
 from stewart_fmu.errors import ParameterError
 from stewart_fmu.model.parameters import HOME_HEIGHT_M
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 _AMPLITUDE_X = 0.07
 _AMPLITUDE_EIGHT = 0.07
 _AMPLITUDE_Z = 0.025
 _OMEGA_Z = 4.0
 
-# Each axis as (position, rate, acceleration), functions of time t (s), in m, m/s, m/s^2: of
-# numpy arrays, or of a CasADi symbol (the native Trajectory FMU's generated C).
-Axis = tuple[Callable[[np.ndarray], np.ndarray], ...]
-
-
-def _sin(t: np.ndarray | ca.SX) -> np.ndarray | ca.SX:
-    return ca.sin(t) if isinstance(t, ca.SX) else np.sin(t)
-
-
-def _cos(t: np.ndarray | ca.SX) -> np.ndarray | ca.SX:
-    return ca.cos(t) if isinstance(t, ca.SX) else np.cos(t)
+# Each axis as (position, rate, acceleration), functions of time t (s), in m, m/s, m/s^2, and of
+# the module whose sine and cosine they take: numpy for arrays, casadi for a symbol (the native
+# Trajectory FMU's generated C; a command that only runs FMUs then never imports CasADi).
+Axis = tuple[Callable[[Any, ModuleType], Any], ...]
 
 
 def _sine(amplitude: float, omega: float = 1.0) -> Axis:
     return (
-        lambda t: amplitude * _sin(omega * t),
-        lambda t: amplitude * omega * _cos(omega * t),
-        lambda t: -amplitude * omega**2 * _sin(omega * t),
+        lambda t, m: amplitude * m.sin(omega * t),
+        lambda t, m: amplitude * omega * m.cos(omega * t),
+        lambda t, m: -amplitude * omega**2 * m.sin(omega * t),
     )
 
 
 def _cosine(amplitude: float) -> Axis:
-    return (lambda t: amplitude * _cos(t), lambda t: -amplitude * _sin(t), lambda t: -amplitude * _cos(t))
+    return (lambda t, m: amplitude * m.cos(t), lambda t, m: -amplitude * m.sin(t), lambda t, m: -amplitude * m.cos(t))
 
 
 def _zero() -> Axis:
-    return (lambda t: 0.0 * t,) * 3
+    return (lambda t, m: 0.0 * t,) * 3
 
 
 # 0.07 sin t cos t = 0.035 sin 2t
@@ -76,16 +73,18 @@ class Trajectory:
         for order in range(3):
             values = np.zeros((times.size, 6))
             for column, axis in enumerate((self.x, self.y, self.z)):
-                values[:, column] = self.scale * axis[order](times)
+                values[:, column] = self.scale * axis[order](times, np)
             out.append(values)
         out[0][:, 2] += HOME_HEIGHT_M
         return out[0], out[1], out[2]
 
     def symbolic(self, t: ca.SX, scale: ca.SX) -> tuple[ca.SX, ca.SX]:
         """Reference pose and rate (6 each) at time ``t`` (s), the amplitudes times ``scale``, as :meth:`evaluate`."""
-        pose = ca.vertcat(*(scale * axis[0](t) for axis in (self.x, self.y, self.z)), 0.0, 0.0, 0.0)
+        import casadi as ca  # (here: only a native build makes symbols)
+
+        pose = ca.vertcat(*(scale * axis[0](t, ca) for axis in (self.x, self.y, self.z)), 0.0, 0.0, 0.0)
         pose[2] += HOME_HEIGHT_M
-        rate = ca.vertcat(*(scale * axis[1](t) for axis in (self.x, self.y, self.z)), 0.0, 0.0, 0.0)
+        rate = ca.vertcat(*(scale * axis[1](t, ca) for axis in (self.x, self.y, self.z)), 0.0, 0.0, 0.0)
         return pose, rate
 
 

@@ -30,7 +30,6 @@ from stewart_fmu.cosim.ssp import (
 )
 from stewart_fmu.cosim.unpacking import unpack
 from stewart_fmu.files import atomic_path, refuse_overwriting
-from stewart_fmu.model.compiled import CACHE_DIR
 from stewart_fmu.trajectories import TRAJECTORIES
 
 OMS_NAMESPACE = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
@@ -139,6 +138,8 @@ def load_scenario_archive(path: Path) -> Scenario:
             digest = hashlib.file_digest(file, "sha256").hexdigest()[:16]
     except OSError as error:
         raise ScenarioError(f"{path}: cannot read it ({error.strerror})") from None
+    from stewart_fmu.model.compiled import CACHE_DIR  # (imported here: it brings CasADi, which a run does not need)
+
     folder = CACHE_DIR / "ssp" / f"{path.stem}_{digest}"
     if not (folder / SSD_FILE).is_file():
         folder.parent.mkdir(parents=True, exist_ok=True)
