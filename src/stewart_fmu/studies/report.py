@@ -5,8 +5,9 @@ metric against what it varies) and the metrics as a table. Plotly draws them in 
 its script is written into the file once, so the report opens anywhere, offline.
 
 The plots are written as plotly's figure data (traces and layout, nested as plotly.js reads
-them) and serialised without plotly's property validation, which a run's report spent three
-quarters of its time in (docs/benchmarks.md); a test validates every figure kind instead.
+them) and serialised without plotly's property validation, which is most of what building
+them through ``plotly.graph_objects`` costs (docs/benchmarks.md); a test validates every kind
+of plot instead.
 """
 
 from __future__ import annotations
