@@ -58,15 +58,20 @@ def master_wall(folder: Path, native: bool, rounds: int) -> float:
     return best
 
 
+def command_wall(arguments: list[str], native: bool) -> float:
+    """One ``stewart-fmu <arguments> [--native] --no-progress`` in a fresh process, from the checkout (s)."""
+    command = [sys.executable, "-m", "stewart_fmu.cli", *arguments, "--no-progress", *(["--native"] if native else [])]
+    start = time.perf_counter()
+    subprocess.run(command, capture_output=True, check=False, cwd=REPO)
+    return time.perf_counter() - start
+
+
 def cli_wall(folder: Path, native: bool, rounds: int) -> float:
     """The best of ``rounds`` runs of ``stewart-fmu run`` in a fresh process, plots and report included (s)."""
     best = float("inf")
     for _ in range(rounds):
         with tempfile.TemporaryDirectory() as out:
-            command = [sys.executable, "-m", "stewart_fmu.cli", "run", str(folder), "--out", out, "--no-progress"]
-            start = time.perf_counter()
-            subprocess.run([*command, *(["--native"] if native else [])], capture_output=True, check=False)
-            best = min(best, time.perf_counter() - start)
+            best = min(best, command_wall(["run", str(folder), "--out", out], native))
     return best
 
 
@@ -77,11 +82,8 @@ STUDY_CASES = ("jacobi", "legs", "noise", "payload", "push", "sine")
 def study_wall(native: bool) -> tuple[float, int]:
     """``stewart-fmu robustness`` over :data:`STUDY_CASES`, NMPC and PID, in a fresh process: (s, runs made)."""
     with tempfile.TemporaryDirectory() as out:
-        command = [sys.executable, "-m", "stewart_fmu.cli", "robustness", "--out", out, "--no-progress"]
-        command += [f"--case={case}" for case in STUDY_CASES] + ["--controller=nmpc", "--controller=pid"]
-        start = time.perf_counter()
-        subprocess.run([*command, *(["--native"] if native else [])], capture_output=True, check=False, cwd=REPO)
-        wall = time.perf_counter() - start
+        choice = [f"--case={case}" for case in STUDY_CASES] + ["--controller=nmpc", "--controller=pid"]
+        wall = command_wall(["robustness", "--out", out, *choice], native)
         table = Path(out) / "robustness.csv"
         return wall, len(pd.read_csv(table)) if table.is_file() else 0
 
