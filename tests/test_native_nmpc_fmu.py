@@ -32,6 +32,8 @@ from stewart_fmu.names import (
     REFERENCE_RATE_NAMES,
 )
 from stewart_fmu.native import build
+from stewart_fmu.native.avx_copy import HEADER as AVX_HEADER
+from stewart_fmu.native.avx_copy import avx_copy_name
 from stewart_fmu.studies.catalogue import WALL_TIME_COLUMNS
 from stewart_fmu.studies.robustness import CASES
 from stewart_fmu.trajectories import TRAJECTORIES
@@ -313,8 +315,8 @@ def test_every_native_fmu_carries_the_avx_copy_that_its_c_calls(fmu_dir: Path) -
         with zipfile.ZipFile(fmu_dir / f"{variant.model_identifier}.fmu") as archive:
             names = [name for name in archive.namelist() if name.startswith("sources/") and name.endswith(".c")]
             texts = {name.removeprefix("sources/"): archive.read(name).decode() for name in names}
-        copy = f"{variant.generated}_avx.c"
-        callers = [name for name, text in texts.items() if name != copy and '#include "generated_avx.h"' in text]
+        copy = avx_copy_name(Path(f"{variant.generated}.c"))
+        callers = [name for name, text in texts.items() if name != copy and f'#include "{AVX_HEADER}"' in text]
         assert (copy in texts) == bool(callers), (variant.model_identifier, callers)  # (else it fails to link)
         carriers += [variant.model_identifier] if callers else []
     assert sorted(carriers) == ["NMPCNative", "NMPCNative3"]  # the real-time iteration's C calls it
