@@ -86,9 +86,9 @@ def test_the_all_native_nmpc_robustness_cases_give_the_python_loops_numbers(
     tmp_path: Path, fmu_dir: Path, case: str
 ) -> None:
     # Each robustness case of the NMPC on trajectory IV (payload, push, noise, legs only, Jacobi
-    # order, delay ...), every component on its twin (Disturbance and Sensors too), 8 s: past the push.
+    # order, delay ...), every component on its twin (Disturbance and Sensors too), 20 s.
     folder = robustness_scenario(tmp_path, f"eight_osc_{case}_nmpc", fmu_dir)
-    python, native = (run_loop(folder, native, 8.0, CASES[case].algorithm) for native in (False, True))
+    python, native = (run_loop(folder, native, 20.0, CASES[case].algorithm) for native in (False, True))
     # Combined (a heavier plant, encoder noise, Jacobi order): while the delay search switches in
     # the first second, the loop amplifies rounding (2e-11 N at 0.05 s, then 1.8e-7 N at 0.55 s
     # after the switch at 0.43 s, 7.3e-7 N since the first step's mixing went undamped: the same
