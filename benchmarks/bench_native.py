@@ -7,7 +7,9 @@ are what to read (the machine's speed varies from run to run). Then the NMPC's s
 master, in both step orders, as the FMU reports them (``solve_time``, ``preparation_time``):
 the PythonFMU NMPC against the native one, the rest of the loop native in both; the largest step
 is also given as the largest of each step's least time over the rounds, which a pause of the
-machine in one run does not move. Last, the robustness study of the six first cases with the
+machine in one run does not move. Then the floor under ``Master.run``: the same all-native
+loops of circle_osc in a plain C host (``tests/c_host/loop_host.c``, no Python in its process),
+against ``Master.run`` in turn. Last, the robustness study of the six first cases with the
 NMPC and the PID (48 runs, ``stewart-fmu robustness``, one per core at a time), once on the
 PythonFMU FMUs and once ``--native`` (``--no-study`` leaves it out: the PythonFMU one takes
 minutes).
@@ -30,8 +32,12 @@ import pandas as pd
 from stewart_fmu.cosim.master import Master, StoppedRunError
 from stewart_fmu.cosim.native_twins import use_native_twins
 from stewart_fmu.cosim.ssp import load_scenario
+from stewart_fmu.trajectories import TRAJECTORIES
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+from loop_host_build import build_loop_host  # noqa: E402  (the tests' builder of the C loop host)
+
 SCENARIOS = (
     "circle_osc_pid",
     "robustness/circle_osc_noise_pid",
@@ -88,6 +94,19 @@ def study_wall(native: bool) -> tuple[float, int]:
         return wall, len(pd.read_csv(table)) if table.is_file() else 0
 
 
+def c_loop_wall(controller: str, rounds: int) -> float:
+    """The best of ``rounds`` runs of the C loop host over circle_osc's 2000 steps, empty environment (s)."""
+    with tempfile.TemporaryDirectory() as folder:
+        host, arguments = build_loop_host(Path(folder), REPO / "fmus", 2, windows=False, controller=controller)
+        command = [str(host), *arguments, str(list(TRAJECTORIES).index("circle_osc") + 1), "2000"]
+        best = float("inf")
+        for _ in range(rounds):
+            start = time.perf_counter()
+            subprocess.run(command, env={}, capture_output=True, check=True)
+            best = min(best, time.perf_counter() - start)
+    return best
+
+
 def nmpc_steps(folder: Path, controller: str, algorithm: str) -> np.ndarray:
     """The NMPC's step times (s) in one 20 s run, every other component native: (steps, 2) feedback, whole step."""
     scenario = load_scenario(folder)
@@ -117,6 +136,14 @@ def main(argv: list[str] | None = None) -> None:
             f"  {name:34s} Master.run {python:6.2f} s -> {native:5.2f} s ({python / native:5.1f} x; native "
             f"{20 / native:6.0f} x real time)   CLI {python_cli:5.2f} s -> {native_cli:5.2f} s "
             f"({python_cli / native_cli:4.1f} x; native {20 / native_cli:4.1f} x real time)"
+        )
+    print("the floor: circle_osc's all-native loop in a plain C host (no Python) against Master.run, in turn")
+    for controller in ("PID", "NMPC"):
+        folder = REPO / "scenarios" / f"circle_osc_{controller.lower()}"
+        c_host, master = c_loop_wall(controller, args.rounds), master_wall(folder, True, args.rounds)
+        print(
+            f"  {controller:5s} C host {c_host:5.2f} s ({20 / c_host:4.0f} x real time)   Master.run {master:5.2f} s "
+            f"({20 / master:4.0f} x): the master's Python adds {master - c_host:5.2f} s ({master / c_host:.2f} x)"
         )
     print("the NMPC's step in the master, circle_osc_nmpc (ms; the first step apart; whole: with the preparation)")
     for algorithm in ("gauss-seidel", "jacobi"):

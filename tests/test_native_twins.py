@@ -27,6 +27,7 @@ from conftest import (
 )
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
+from loop_host_build import build_loop_host
 
 from stewart_fmu.cosim.host import FmuHost
 from stewart_fmu.cosim.master import Master
@@ -40,9 +41,7 @@ from stewart_fmu.names import (
     NATIVE_TWINS,
     PLANT_OUTPUT_NAMES,
     POSE_NAMES,
-    RATE_NAMES,
     REFERENCE_POSE_NAMES,
-    REFERENCE_RATE_NAMES,
 )
 from stewart_fmu.native.build import VARIANTS
 from stewart_fmu.native.twins import TWINS
@@ -306,63 +305,11 @@ def test_a_twin_builds_from_its_sources_alone(name: str, fmu_dir: Path, tmp_path
     assert needed_libraries(folder / "binaries" / VARIANTS[name].platform / f"{name}.so") == {"libm.so.6", "libc.so.6"}
 
 
-LOOP_HOST = Path(__file__).parent / "c_host" / "loop_host.c"
-
-
-def _wiring(fmu_dir: Path, suffix: str, controller: str) -> str:
-    """``loop_wiring.h``: the value references the C host connects, from the twins' model descriptions."""
-    references = {
-        fmu: {
-            v.name: v.valueReference for v in read_model_description(str(fmu_dir / f"{fmu}{suffix}.fmu")).modelVariables
-        }
-        for fmu in NATIVE_TWINS
-    }
-    trajectory, control, plant = (references[name] for name in ("Trajectory", controller, "StewartPlatform"))
-    nmpc = controller == "NMPC"
-    reference = REFERENCE_POSE_NAMES + (REFERENCE_RATE_NAMES if nmpc else ())
-    measured = (POSE_NAMES + RATE_NAMES) if nmpc else (LEG_NAMES + LEG_RATE_NAMES)
-
-    def table(name: str, variables: dict[str, int], names: tuple[str, ...]) -> str:
-        return f"static const unsigned {name}[{len(names)}] = {{{', '.join(str(variables[n]) for n in names)}}};"
-
-    setting = [] if nmpc else [f"static const unsigned SETTING = {control['kd']};", "#define SETTING_VALUE 25.0"]
-    return "\n".join(
-        [
-            f"#define N_REFERENCE {len(reference)}",
-            f"#define N_MEASURED {len(measured)}",
-            table("REFERENCE_OUT", trajectory, reference),
-            table("REFERENCE_IN", control, reference),
-            table("MEASURED_OUT", plant, measured),
-            table("MEASURED_IN", control, measured),
-            table("FORCES_OUT", control, FORCE_NAMES),
-            table("FORCES_IN", plant, FORCE_NAMES),
-            table("POSE_OUT", plant, POSE_NAMES),
-            *setting,  # (kd: the PID scenarios' binding)
-            f"#define TRAJECTORY_NUMBER {trajectory['trajectory_number']}",
-            "",
-        ]
-    )
-
-
 def loop_host(
     tmp_path: Path, fmu_dir: Path, version: int, windows: bool, controller: str = "PID"
 ) -> tuple[list[str], list[str]]:
-    """The C loop host built for FMI ``version`` (Linux, or win64 with mingw-w64) and its arguments but the last two."""
-    suffix = "Native" if version == 2 else "Native3"
-    (tmp_path / "loop_wiring.h").write_text(_wiring(fmu_dir, suffix, controller))
-    headers = Path(fmpy.__file__).parent / "c-code"
-    compiler = "x86_64-w64-mingw32-gcc" if windows else "gcc"
-    host = tmp_path / ("loop_host.exe" if windows else "loop_host")
-    flags = ["-O1", "-std=c99", "-Wall", "-Werror", f"-DFMI_VERSION={version}", f"-I{headers}", f"-I{tmp_path}"]
-    libraries = [] if windows else ["-ldl", "-lm"]
-    subprocess.run([compiler, *flags, str(LOOP_HOST), "-o", str(host), *libraries], check=True)
-    arguments = []
-    for name in ("Trajectory", controller, "StewartPlatform"):
-        fmu = fmu_dir / f"{name}{suffix}.fmu"
-        folder = Path(fmpy.extract(str(fmu), unzipdir=str(tmp_path / fmu.stem)))
-        variant = VARIANTS[fmu.stem]
-        binary = f"{variant.windows_platform}/{fmu.stem}.dll" if windows else f"{variant.platform}/{fmu.stem}.so"
-        arguments += [str(folder / "binaries" / binary), read_model_description(str(fmu)).guid]
+    """The C loop host's command (under wine for win64) and its arguments but the last two."""
+    host, arguments = build_loop_host(tmp_path, fmu_dir, version, windows, controller)
     return ([wine_program(), str(host)] if windows else [str(host)]), arguments
 
 
