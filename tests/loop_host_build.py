@@ -65,9 +65,25 @@ def _wiring(fmu_dir: Path, suffix: str, controller: str) -> str:
 def build_loop_host(
     tmp_path: Path, fmu_dir: Path, version: int, windows: bool, controller: str = "PID"
 ) -> tuple[Path, list[str]]:
-    """The C loop host built in ``tmp_path`` for FMI ``version`` (Linux, or win64 with mingw-w64).
+    """Build the C loop host for FMI ``version`` and unpack the twins it loads.
 
-    Returns the host's path and its arguments but the last two (the trajectory's number, the steps).
+    Parameters
+    ----------
+    tmp_path
+        Folder for the host, its wiring header and the unpacked FMUs.
+    fmu_dir
+        Folder of the built FMUs (``make fmus``).
+    version
+        2 or 3: the twins ``<FMU>Native.fmu`` or ``<FMU>Native3.fmu``.
+    windows
+        Build a win64 program with mingw-w64 (run it under wine) instead of a Linux one.
+    controller
+        ``"PID"`` or ``"NMPC"``.
+
+    Returns
+    -------
+    tuple[Path, list[str]]
+        The host's path, and its arguments but the last two (the trajectory's number, the steps).
     """
     suffix = "Native" if version == 2 else "Native3"
     (tmp_path / "loop_wiring.h").write_text(_wiring(fmu_dir, suffix, controller))
