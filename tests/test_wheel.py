@@ -16,6 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from stewart_fmu.names import FORCE_NAMES
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -102,7 +104,7 @@ def test_installed_wheel_builds_the_native_twins_which_give_the_pythonfmu_number
         _run(command + flags, work)
         tables[bool(flags)] = pd.read_csv(work / out / "results.csv")
     python, native = tables[False], tables[True]
-    forces = [f"controller.F{i}" for i in range(1, 7)]
+    forces = [f"controller.{name}" for name in FORCE_NAMES]
     assert list(python.columns) == list(native.columns) and len(python) == len(native) == 31
     assert np.abs(python[forces].to_numpy() - native[forces].to_numpy()).max() < 1e-8
     assert np.abs(python[forces].to_numpy()).max() > 1.0  # (forces that move it)
